@@ -1,0 +1,172 @@
+"""Rig drive signals: what the four posts and the aeroloaders are asked to do over time.
+
+A :class:`Drive` is the rig's input, independent of where it came from (the embedded synthetic lap,
+a road-profile CSV, or, later, drive-file iteration on telemetry). It is time-first and SI:
+``road_m`` is the post (road) displacement under each corner, ``(n_steps, 4)`` in the order
+fl, fr, rl, rr, positive up; ``ax_mps2`` > 0 accelerating, ``ay_mps2`` > 0 turning left (ISO 8855).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+CORNERS = ("fl", "fr", "rl", "rr")
+ROAD_COLUMNS = tuple(f"road_{c}_m" for c in CORNERS)
+OPTIONAL_COLUMNS = ("ax_mps2", "ay_mps2", "speed_mps")
+
+
+class DriveError(ValueError):
+    """Bad drive input: the message names the file or argument, what was expected and what came in."""
+
+
+def _check_1d(name: str, value: np.ndarray) -> np.ndarray:
+    value = np.asarray(value, dtype=float)
+    if value.ndim != 1:
+        raise DriveError(f"{name}: expected 1-D float array, got shape {value.shape}")
+    if not np.all(np.isfinite(value)):
+        bad = int(np.flatnonzero(~np.isfinite(value))[0])
+        raise DriveError(f"{name}: expected finite values, got {value[bad]} at sample {bad}")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Drive:
+    """Post displacements and body loads vs time for one lap.
+
+    Attributes:
+        name: what this drive is (appears in output file names).
+        time_s: (n_steps,), s, strictly increasing.
+        road_m: (n_steps, 4), m, road (post) displacement under fl, fr, rl, rr, positive up.
+        ax_mps2: (n_steps,), m/s^2, longitudinal acceleration, > 0 accelerating.
+        ay_mps2: (n_steps,), m/s^2, lateral acceleration, > 0 turning left.
+        speed_mps: (n_steps,), m/s, forward speed (aero loads).
+    """
+
+    name: str
+    time_s: np.ndarray
+    road_m: np.ndarray
+    ax_mps2: np.ndarray
+    ay_mps2: np.ndarray
+    speed_mps: np.ndarray
+
+    def __post_init__(self):
+        time_s = _check_1d("time_s", self.time_s)
+        if time_s.size < 2:
+            raise DriveError(f"time_s: expected at least 2 samples, got {time_s.size}")
+        steps = np.diff(time_s)
+        if np.any(steps <= 0):
+            bad = int(np.flatnonzero(steps <= 0)[0])
+            raise DriveError(
+                f"time_s: expected strictly increasing time, got {time_s[bad]} then {time_s[bad + 1]} "
+                f"at samples {bad}-{bad + 1}"
+            )
+        road_m = np.asarray(self.road_m, dtype=float)
+        if road_m.shape != (time_s.size, 4):
+            raise DriveError(f"road_m: expected shape ({time_s.size}, 4), got {road_m.shape}")
+        if not np.all(np.isfinite(road_m)):
+            row = int(np.flatnonzero(~np.all(np.isfinite(road_m), axis=1))[0])
+            raise DriveError(f"road_m: expected finite values, got {road_m[row]} at sample {row}")
+        object.__setattr__(self, "time_s", time_s)
+        object.__setattr__(self, "road_m", road_m)
+        for name in OPTIONAL_COLUMNS:
+            value = _check_1d(name, getattr(self, name))
+            if value.size != time_s.size:
+                raise DriveError(f"{name}: expected {time_s.size} samples like time_s, got {value.size}")
+            object.__setattr__(self, name, value)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1] - self.time_s[0])
+
+    def resampled(self, dt_s: float, *, duration_s: float | None = None) -> Drive:
+        """This drive on a uniform grid of step ``dt_s`` from t = 0, linearly interpolated.
+
+        Time is shifted so that the first sample is at 0. ``duration_s`` cuts the drive short; asking
+        for more than it holds is an error, not a silent hold of the last value.
+        """
+        if not dt_s > 0:
+            raise DriveError(f"dt_s: expected a positive step, got {dt_s}")
+        available_s = self.duration_s
+        if duration_s is None:
+            duration_s = available_s
+        if not 0 < duration_s <= available_s + 1e-9:
+            raise DriveError(f"duration_s: expected a value in (0, {available_s:.3f}] s, got {duration_s}")
+        n_steps = int(np.floor(duration_s / dt_s + 1e-9)) + 1
+        t_new = np.arange(n_steps) * dt_s
+        t_old = self.time_s - self.time_s[0]
+
+        def on_grid(values: np.ndarray) -> np.ndarray:
+            return np.interp(t_new, t_old, values)
+
+        return Drive(
+            name=self.name,
+            time_s=t_new,
+            road_m=np.column_stack([on_grid(self.road_m[:, i]) for i in range(4)]),
+            ax_mps2=on_grid(self.ax_mps2),
+            ay_mps2=on_grid(self.ay_mps2),
+            speed_mps=on_grid(self.speed_mps),
+        )
+
+    def write_csv(self, path: Path) -> None:
+        """Write the road-profile CSV that :func:`read_road_csv` reads (temporary name, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        header = ["time_s", *ROAD_COLUMNS, *OPTIONAL_COLUMNS]
+        table = np.column_stack([self.time_s, self.road_m, self.ax_mps2, self.ay_mps2, self.speed_mps])
+        np.savetxt(tmp, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+        tmp.replace(path)
+
+
+def read_road_csv(path: Path) -> Drive:
+    """Read a road-profile CSV: header ``time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m``.
+
+    Optional columns ``ax_mps2,ay_mps2,speed_mps`` carry the body loads; missing ones are zero. Any
+    sample rate (resample with :meth:`Drive.resampled`). Every error names the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DriveError(f"{path}: road file not found")
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError) as err:
+        raise DriveError(f"{path}: cannot read as CSV text ({err})") from None
+    if not rows:
+        raise DriveError(f"{path}: empty file, expected a header row time_s,{','.join(ROAD_COLUMNS)}")
+    header = [h.strip() for h in rows[0]]
+    required = ("time_s", *ROAD_COLUMNS)
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise DriveError(f"{path}: missing column(s) {', '.join(missing)}; the header has {', '.join(header)}")
+    unknown = [c for c in header if c not in required and c not in OPTIONAL_COLUMNS]
+    if unknown:
+        raise DriveError(
+            f"{path}: unknown column(s) {', '.join(unknown)}; expected {', '.join(required + OPTIONAL_COLUMNS)}"
+        )
+    body = [r for r in rows[1:] if any(cell.strip() for cell in r)]
+    values = np.empty((len(body), len(header)))
+    for line, row in enumerate(body, start=2):
+        if len(row) != len(header):
+            raise DriveError(f"{path}: line {line}: expected {len(header)} values, got {len(row)}")
+        for col, cell in enumerate(row):
+            try:
+                values[line - 2, col] = float(cell)
+            except ValueError:
+                raise DriveError(f"{path}: line {line}, column {header[col]}: expected a number, got {cell!r}") from None
+    column = {name: values[:, header.index(name)] for name in header}
+    zeros = np.zeros(len(body))
+    try:
+        return Drive(
+            name=path.stem,
+            time_s=column["time_s"],
+            road_m=np.column_stack([column[c] for c in ROAD_COLUMNS]) if len(body) else np.zeros((0, 4)),
+            ax_mps2=column.get("ax_mps2", zeros),
+            ay_mps2=column.get("ay_mps2", zeros),
+            speed_mps=column.get("speed_mps", zeros),
+        )
+    except DriveError as err:
+        raise DriveError(f"{path}: {err}") from None

@@ -1,0 +1,144 @@
+"""What the car did on the rig: body motion, travels, tyre loads, load transfer, and their spectra.
+
+A :class:`Response` holds time-first arrays in SI, corners in the order fl, fr, rl, rr. It covers
+the paper's Table 3 outputs (roll, pitch, heave, wheel and road displacements) plus suspension
+travel, damper velocity, tyre load and load transfer, both measured from the simulated tyre loads
+and from the steady-state formula of DESIGN.md section 5.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import signal
+
+from replay.drive import CORNERS
+
+BODY_BAND_HZ = (0.0, 5.0)
+"""Body modes (heave, pitch, roll) of a race car live here."""
+WHEEL_HOP_BAND_HZ = (10.0, 30.0)
+"""Wheel hop (unsprung mass between spring and tyre) of this car: about 16-18 Hz."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Response:
+    """Time histories of one car over one drive.
+
+    Attributes (n = number of output steps):
+        time_s: (n,), s.
+        heave_m: (n,), m, sprung-body COG displacement from design, > 0 up.
+        pitch_rad: (n,), rad, > 0 nose down.
+        roll_rad: (n,), rad, > 0 left side up.
+        road_m: (n, 4), m, commanded road (post) displacement.
+        post_m: (n, 4), m, post displacement the rig achieved (what the tyre stands on).
+        wheel_m: (n, 4), m, wheel-centre vertical displacement from design (the paper's y_i).
+        travel_m: (n, 4), m, suspension travel, > 0 in bump.
+        damper_velocity_mps: (n, 4), m/s, damper shaft velocity (motion ratio applied), > 0 in bump.
+        tyre_load_n: (n, 4), N, total vertical tyre load (static + dynamic), never negative.
+        lateral_transfer_n: (n, 2), N, front and rear lateral load transfer from the
+            tyre loads, (right - left) / 2, > 0 when load moves to the right wheels (left turn).
+        longitudinal_transfer_n: (n,), N, load moved onto the rear axle, > 0 accelerating.
+        lateral_transfer_steady_n, longitudinal_transfer_steady_n: the same from the steady-state
+            formula (DESIGN.md section 5) at the measured a_x, a_y and roll-centre heights.
+        ax_mps2, ay_mps2, speed_mps: (n,), the body-load inputs.
+    """
+
+    time_s: np.ndarray
+    heave_m: np.ndarray
+    pitch_rad: np.ndarray
+    roll_rad: np.ndarray
+    road_m: np.ndarray
+    post_m: np.ndarray
+    wheel_m: np.ndarray
+    travel_m: np.ndarray
+    damper_velocity_mps: np.ndarray
+    tyre_load_n: np.ndarray
+    lateral_transfer_n: np.ndarray
+    longitudinal_transfer_n: np.ndarray
+    lateral_transfer_steady_n: np.ndarray
+    longitudinal_transfer_steady_n: np.ndarray
+    ax_mps2: np.ndarray
+    ay_mps2: np.ndarray
+    speed_mps: np.ndarray
+
+    @property
+    def weight_transfer_n(self) -> np.ndarray:
+        """Total weight transfer dW_1 + dW_2 + dW_long (the paper's eq. 29), from the tyre loads, (n,), N."""
+        return self.lateral_transfer_n.sum(axis=1) + self.longitudinal_transfer_n
+
+    @property
+    def weight_transfer_steady_n(self) -> np.ndarray:
+        """Total weight transfer from the steady-state formula, (n,), N."""
+        return self.lateral_transfer_steady_n.sum(axis=1) + self.longitudinal_transfer_steady_n
+
+    @property
+    def tyre_load_variation_n(self) -> np.ndarray:
+        """Contact-patch load about its lap mean, (n, 4), N."""
+        return self.tyre_load_n - self.tyre_load_n.mean(axis=0)
+
+    def channels(self) -> dict[str, np.ndarray]:
+        """Every scalar response channel by its column name (the parquet and MCAP names), each (n,)."""
+        out = {
+            "time_s": self.time_s,
+            "heave_m": self.heave_m,
+            "pitch_rad": self.pitch_rad,
+            "roll_rad": self.roll_rad,
+        }
+        per_corner = {
+            "road": self.road_m,
+            "post": self.post_m,
+            "wheel": self.wheel_m,
+            "travel": self.travel_m,
+        }
+        for quantity, values in per_corner.items():
+            for i, c in enumerate(CORNERS):
+                out[f"{quantity}_{c}_m"] = values[:, i]
+        for i, c in enumerate(CORNERS):
+            out[f"damper_velocity_{c}_mps"] = self.damper_velocity_mps[:, i]
+        for i, c in enumerate(CORNERS):
+            out[f"tyre_load_{c}_n"] = self.tyre_load_n[:, i]
+        variation = self.tyre_load_variation_n
+        for i, c in enumerate(CORNERS):
+            out[f"tyre_load_variation_{c}_n"] = variation[:, i]
+        out["lateral_transfer_front_n"] = self.lateral_transfer_n[:, 0]
+        out["lateral_transfer_rear_n"] = self.lateral_transfer_n[:, 1]
+        out["longitudinal_transfer_n"] = self.longitudinal_transfer_n
+        out["weight_transfer_n"] = self.weight_transfer_n
+        out["weight_transfer_steady_n"] = self.weight_transfer_steady_n
+        out["ax_mps2"] = self.ax_mps2
+        out["ay_mps2"] = self.ay_mps2
+        out["speed_mps"] = self.speed_mps
+        return out
+
+
+def summary_metrics(response: Response) -> dict[str, dict[str, float]]:
+    """RMS and peak (largest magnitude) of every channel but time; RMS is about zero, not the mean."""
+    metrics = {}
+    for name, values in response.channels().items():
+        if name == "time_s":
+            continue
+        metrics[name] = {"rms": float(np.sqrt(np.mean(values**2))), "peak": float(np.max(np.abs(values)))}
+    return metrics
+
+
+def spectra(response: Response, *, segment_s: float = 4.0) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Welch power spectral density of every channel but time: name -> (frequency_hz, psd in unit^2/Hz).
+
+    The mean is removed (``detrend="constant"``) so a static offset does not leak into the lowest bins.
+    """
+    dt_s = float(response.time_s[1] - response.time_s[0])
+    nperseg = min(int(round(segment_s / dt_s)), response.time_s.size)
+    out = {}
+    for name, values in response.channels().items():
+        if name == "time_s":
+            continue
+        freq_hz, psd = signal.welch(values, fs=1.0 / dt_s, nperseg=nperseg, detrend="constant")
+        out[name] = (freq_hz, psd)
+    return out
+
+
+def band_rms(freq_hz: np.ndarray, psd: np.ndarray, band_hz: tuple[float, float]) -> float:
+    """RMS of a signal in a frequency band, from its one-sided PSD (integrated with the trapezoid rule)."""
+    inside = (freq_hz >= band_hz[0]) & (freq_hz <= band_hz[1])
+    return float(np.sqrt(np.trapezoid(psd[inside], freq_hz[inside]))) if inside.sum() > 1 else 0.0
