@@ -1,0 +1,335 @@
+"""Recordings of a replay: rerun ``.rrd``, MCAP, the response as parquet, and a JSON summary.
+
+Every file is written under a temporary name in its own folder and renamed when complete, so a
+reader never sees half a file. :func:`write_all` writes the four together or none of them.
+
+Decimation: the parquet file and the rerun time series keep every output step. The MCAP topics
+(default ``every=10``) and the rerun 3D rig (default ``every_3d=10``) keep every 10th step, i.e.
+100 Hz at the 1 ms step: above the body modes (< 5 Hz) and the wheel hop (16-18 Hz), and it keeps a
+65 s lap to a few MB and well under a second per file, where 1 kHz JSON messages take about 3 s and
+tens of MB. Decimation is plain sampling (no anti-alias filter), so the values equal the response's
+at those steps.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import rerun as rr
+import rerun.blueprint as rrb
+from mcap.writer import CompressionType, Writer
+
+from replay.drive import CORNERS
+from replay.response import Response, summary_metrics
+
+APP_ID = "sevenpost"
+TIMELINE = "sim_time"
+INPUT_CHANNELS = ("time_s", *(f"road_{c}_m" for c in CORNERS), "ax_mps2", "ay_mps2", "speed_mps")
+"""Channels of the MCAP ``/inputs`` topic; ``/response`` carries ``time_s`` and all the others."""
+UNITS = {"s": "s", "m": "m", "rad": "rad", "n": "N", "mps": "m/s", "mps2": "m/s^2"}
+"""Unit by channel-name suffix."""
+CORNER_COLORS = {"fl": (230, 60, 60), "fr": (60, 170, 60), "rl": (60, 110, 230), "rr": (240, 160, 30)}
+ARROW_M_PER_N = 1e-4
+"""Tyre-load arrow length: 1 m per 10 kN (a static corner load of about 1.6 kN is 0.16 m)."""
+OUTPUT_SUFFIXES = {"rrd": ".rrd", "mcap": ".mcap", "parquet": ".response.parquet", "summary": ".summary.json"}
+
+
+@dataclasses.dataclass(frozen=True)
+class CarGeometry:
+    """What the 3D view needs of the car (DESIGN.md section 3), m.
+
+    Attributes:
+        a1_m, a2_m: COG to front and rear axle.
+        track_front_m, track_rear_m: track widths t1, t2.
+        cog_height_m: COG height h above the ground at design ride height.
+        wheel_radius_front_m, wheel_radius_rear_m: drawn wheel radius. Table 1's "dynamic tyre
+            radius" of 0.66 / 0.70 m looks like a diameter for an IndyCar wheel, so 0.33 m is drawn.
+    """
+
+    a1_m: float = 1.8
+    a2_m: float = 1.248
+    track_front_m: float = 1.70
+    track_rear_m: float = 1.58
+    cog_height_m: float = 0.30
+    wheel_radius_front_m: float = 0.33
+    wheel_radius_rear_m: float = 0.33
+
+    def corner_xy_m(self) -> np.ndarray:
+        """Contact-patch positions in the body frame at the COG, x forward, y left, (4, 2), m."""
+        return np.array(
+            [
+                [self.a1_m, self.track_front_m / 2],
+                [self.a1_m, -self.track_front_m / 2],
+                [-self.a2_m, self.track_rear_m / 2],
+                [-self.a2_m, -self.track_rear_m / 2],
+            ]
+        )
+
+    def wheel_radius_m(self) -> np.ndarray:
+        """Wheel radius per corner, (4,), m."""
+        front, rear = self.wheel_radius_front_m, self.wheel_radius_rear_m
+        return np.array([front, front, rear, rear])
+
+
+@contextlib.contextmanager
+def _atomic(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it to ``path`` on success, remove it on failure."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _check_every(name: str, every: int) -> None:
+    if not isinstance(every, int) or every < 1:
+        raise ValueError(f"{name}: expected an integer >= 1, got {every!r}")
+
+
+def _unit(channel: str) -> str:
+    return UNITS.get(channel.rsplit("_", 1)[-1], "")
+
+
+def write_parquet(path: str | Path, response: Response) -> None:
+    """Write every response channel as a float64 column, one row per output step."""
+    table = pa.table({name: pa.array(values, type=pa.float64()) for name, values in response.channels().items()})
+    with _atomic(Path(path)) as tmp:
+        pq.write_table(table, tmp)
+
+
+def write_summary_json(
+    path: str | Path, *, setup_name: str, setup_scalars: dict[str, float], response: Response
+) -> None:
+    """Write the setup name, its scalar parameters and each channel's RMS and peak as JSON."""
+    summary = {
+        "setup_name": setup_name,
+        "setup_scalars": {name: float(value) for name, value in setup_scalars.items()},
+        "metrics": summary_metrics(response),
+    }
+    with _atomic(Path(path)) as tmp:
+        tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+
+
+def format_summary_table(metrics: dict[str, dict[str, float]]) -> str:
+    """Render :func:`replay.response.summary_metrics` as an aligned plain-text table."""
+    width = max([len("channel"), *map(len, metrics)])
+    lines = [f"{'channel':<{width}}  {'unit':<5}  {'rms':>12}  {'peak':>12}"]
+    lines += [
+        f"{name:<{width}}  {_unit(name):<5}  {m['rms']:>12.5g}  {m['peak']:>12.5g}" for name, m in metrics.items()
+    ]
+    return "\n".join(lines)
+
+
+def _json_schema(title: str, names: list[str]) -> bytes:
+    properties = {name: {"type": "number", "description": _unit(name)} for name in names}
+    schema = {"title": title, "type": "object", "properties": properties, "required": names}
+    return json.dumps(schema).encode()
+
+
+def write_mcap(path: str | Path, response: Response, *, every: int = 10) -> None:
+    """Write ``/inputs`` and ``/response`` topics (JSON messages, zstd chunks) that Foxglove plots.
+
+    Args:
+        path: output ``.mcap``.
+        response: what to write.
+        every: keep every ``every``-th output step (default 10: 100 Hz at 1 ms, see the module docstring).
+    """
+    _check_every("every", every)
+    channels = {name: values[::every] for name, values in response.channels().items()}
+    topics = {
+        "/inputs": list(INPUT_CHANNELS),
+        "/response": ["time_s", *(name for name in channels if name not in INPUT_CHANNELS)],
+    }
+    time_ns = np.round(channels["time_s"] * 1e9).astype(np.int64).tolist()
+    with _atomic(Path(path)) as tmp, tmp.open("wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer.start()
+        for topic, names in topics.items():
+            schema_id = writer.register_schema(
+                f"sevenpost{topic.replace('/', '.')}", "jsonschema", _json_schema(topic, names)
+            )
+            channel_id = writer.register_channel(topic, "json", schema_id)
+            rows = np.column_stack([channels[name] for name in names]).tolist()
+            for sequence, (t_ns, row) in enumerate(zip(time_ns, rows, strict=True)):
+                data = json.dumps(dict(zip(names, row, strict=True)), separators=(",", ":"), allow_nan=False)
+                writer.add_message(channel_id, log_time=t_ns, data=data.encode(), publish_time=t_ns, sequence=sequence)
+        writer.finish()
+
+
+def body_quaternion_xyzw(pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
+    """Body orientation R = R_y(pitch) R_x(roll) as quaternions (x, y, z, w), (n, 4).
+
+    ISO 8855: pitch > 0 about +y puts the nose (+x) down, roll > 0 about +x lifts the left side (+y).
+    """
+    sy, cy = np.sin(pitch_rad / 2), np.cos(pitch_rad / 2)
+    sx, cx = np.sin(roll_rad / 2), np.cos(roll_rad / 2)
+    return np.column_stack([cy * sx, sy * cx, -sy * sx, cy * cx])
+
+
+def rig_blueprint() -> rrb.Blueprint:
+    """The viewer layout: the rig in 3D beside body, travel, tyre-load and weight-transfer plots."""
+    plots = [
+        rrb.TimeSeriesView(origin=f"/plots/{group}", name=name)
+        for group, name in [
+            ("body", "Body"),
+            ("travel", "Travel"),
+            ("tyre_load", "Tyre load"),
+            ("weight_transfer", "Weight transfer"),
+        ]
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Spatial3DView(origin="/rig", name="Rig"), rrb.Vertical(*plots), column_shares=[1, 1]),
+        collapse_panels=True,
+    )
+
+
+def _send_plots(rec: rr.RecordingStream, response: Response) -> None:
+    series = {
+        "plots/body/heave_m": (response.heave_m, "heave (m)", (200, 200, 200)),
+        "plots/body/pitch_rad": (response.pitch_rad, "pitch (rad)", (230, 120, 200)),
+        "plots/body/roll_rad": (response.roll_rad, "roll (rad)", (100, 200, 230)),
+        "plots/weight_transfer/measured": (response.weight_transfer_n, "measured (N)", (230, 60, 60)),
+        "plots/weight_transfer/steady_state": (response.weight_transfer_steady_n, "steady state (N)", (60, 110, 230)),
+    }
+    for i, c in enumerate(CORNERS):
+        series[f"plots/travel/{c}"] = (response.travel_m[:, i], f"{c} travel (m)", CORNER_COLORS[c])
+        series[f"plots/tyre_load/{c}"] = (response.tyre_load_n[:, i], f"{c} tyre load (N)", CORNER_COLORS[c])
+    time = rr.TimeColumn(TIMELINE, duration=response.time_s)
+    for entity, (values, name, color) in series.items():
+        rec.log(entity, rr.SeriesLines(colors=color, names=name, widths=1.5), static=True)
+        rec.send_columns(entity, indexes=[time], columns=rr.Scalars.columns(scalars=values))
+
+
+def _send_rig(rec: rr.RecordingStream, response: Response, geometry: CarGeometry, every: int) -> None:
+    steps = slice(None, None, every)
+    n = response.time_s[steps].size
+    time = rr.TimeColumn(TIMELINE, duration=response.time_s[steps])
+    corner_xy = geometry.corner_xy_m()
+    radius = geometry.wheel_radius_m()
+    colors = [CORNER_COLORS[c] for c in CORNERS]
+    per_corner = [4] * n
+
+    def at_corners(z_m: np.ndarray) -> np.ndarray:
+        """(n, 4) heights -> (4 n, 3) points at the four corners."""
+        xy = np.broadcast_to(corner_xy, (n, 4, 2))
+        return np.concatenate([xy, z_m[:, :, None]], axis=2).reshape(-1, 3)
+
+    rec.log("rig", rr.ViewCoordinates.FLU, static=True)
+    body_length_m = geometry.a1_m + geometry.a2_m + 0.6
+    body_center_x_m = (geometry.a1_m - geometry.a2_m) / 2
+    rec.log(
+        "rig/body",
+        rr.Boxes3D(half_sizes=[body_length_m / 2, 0.5, 0.1], centers=[body_center_x_m, 0, 0], colors=(170, 170, 190)),
+        static=True,
+    )
+    translation = np.zeros((n, 3))
+    translation[:, 2] = geometry.cog_height_m + response.heave_m[steps]
+    quaternion = body_quaternion_xyzw(response.pitch_rad[steps], response.roll_rad[steps])
+    rec.send_columns(
+        "rig/body", indexes=[time], columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion)
+    )
+
+    axle_along_y = rr.RotationAxisAngle(axis=[1, 0, 0], angle=np.pi / 2)
+    rec.log(
+        "rig/wheels",
+        rr.Cylinders3D(lengths=[0.3] * 4, radii=radius, rotation_axis_angles=[axle_along_y] * 4, colors=(40, 40, 40)),
+        static=True,
+    )
+    wheel_centers = at_corners(response.wheel_m[steps] + radius)
+    rec.send_columns(
+        "rig/wheels", indexes=[time], columns=rr.Cylinders3D.columns(centers=wheel_centers).partition(per_corner)
+    )
+
+    post_half_height_m = 0.025
+    rec.log("rig/posts", rr.Boxes3D(half_sizes=[[0.3, 0.25, post_half_height_m]] * 4, colors=colors), static=True)
+    post_centers = at_corners(response.post_m[steps] - post_half_height_m)
+    rec.send_columns(
+        "rig/posts", indexes=[time], columns=rr.Boxes3D.columns(centers=post_centers).partition(per_corner)
+    )
+
+    rec.log("rig/tyre_load", rr.Arrows3D.from_fields(colors=colors), static=True)
+    vectors = np.zeros((4 * n, 3))
+    vectors[:, 2] = ARROW_M_PER_N * response.tyre_load_n[steps].reshape(-1)
+    arrows = rr.Arrows3D.columns(origins=at_corners(response.post_m[steps]), vectors=vectors)
+    rec.send_columns("rig/tyre_load", indexes=[time], columns=arrows.partition(per_corner))
+
+
+def write_rrd(
+    path: str | Path, response: Response, *, car_geometry: CarGeometry = CarGeometry(), every_3d: int = 10
+) -> None:
+    """Write a rerun recording: time series, the rig in 3D, and the viewer layout, on timeline ``sim_time``.
+
+    Args:
+        path: output ``.rrd``.
+        response: what to write.
+        car_geometry: positions and sizes of the drawn car.
+        every_3d: keep every ``every_3d``-th step for the 3D rig (default 10: 100 Hz at 1 ms); the
+            time series keep every step.
+    """
+    _check_every("every_3d", every_3d)
+    with _atomic(Path(path)) as tmp:
+        rec = rr.RecordingStream(APP_ID)
+        rec.save(tmp)
+        try:
+            rec.send_blueprint(rig_blueprint())
+            _send_plots(rec, response)
+            _send_rig(rec, response, car_geometry, every_3d)
+            rec.flush()
+        finally:
+            rec.disconnect()
+
+
+def write_all(
+    out_dir: str | Path,
+    name: str,
+    response: Response,
+    *,
+    setup_name: str,
+    setup_scalars: dict[str, float],
+    car_geometry: CarGeometry = CarGeometry(),
+) -> dict[str, Path]:
+    """Write ``<name>.rrd``, ``.mcap``, ``.response.parquet`` and ``.summary.json`` into ``out_dir``.
+
+    All four are written into a temporary folder inside ``out_dir`` and then moved into place, so
+    a failure leaves none of this call's files behind (and older files of the same name untouched
+    unless the move itself fails part-way). The error is re-raised.
+
+    Returns:
+        Path of each output by kind: ``rrd``, ``mcap``, ``parquet``, ``summary``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {kind: out_dir / f"{name}{suffix}" for kind, suffix in OUTPUT_SUFFIXES.items()}
+    staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp"))
+    moved: list[Path] = []
+    try:
+        write_rrd(staging / paths["rrd"].name, response, car_geometry=car_geometry)
+        write_mcap(staging / paths["mcap"].name, response)
+        write_parquet(staging / paths["parquet"].name, response)
+        write_summary_json(
+            staging / paths["summary"].name, setup_name=setup_name, setup_scalars=setup_scalars, response=response
+        )
+        for path in paths.values():
+            os.replace(staging / path.name, path)
+            moved.append(path)
+    except BaseException:
+        for path in moved:
+            path.unlink(missing_ok=True)
+        raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return paths

@@ -1,0 +1,274 @@
+"""Setup sheets: the adjustable part of the car, read from and written to TOML, validated on load.
+
+A sheet has the scalars (COG height h, pitch-centre height b), per axle the roll stiffness and the
+characteristic curves as ``[[x, y], ...]`` tables (coil spring, bump and rebound stops, damper,
+roll-centre height), the tyre, and optionally an aero map. ``replay/setups/baseline.toml`` is the
+documented baseline. Every error names the file and the key, what was expected and what came in.
+Roll stiffness is entered in N m/deg and stored in N m/rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+import tomli_w
+
+from replay.car import Car
+from replay.tables import Table, TableError
+
+SETUPS_DIR = Path(__file__).resolve().parent / "setups"
+BASELINE = SETUPS_DIR / "baseline.toml"
+AXLES = ("front", "rear")
+
+
+class SetupError(ValueError):
+    """A setup sheet that cannot be a physical setup."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AxleSetup:
+    """One axle's setup (both corners alike).
+
+    Attributes:
+        roll_stiffness_nm_per_rad: k_phi of the axle (springs plus anti-roll bar).
+        spring_motion_ratio, damper_motion_ratio: component travel / wheel travel.
+        spring: coil force change from its static preload vs coil compression from design, at the coil.
+        bump_stop: force vs wheel travel, zero below its first point.
+        rebound_stop: force vs wheel travel, zero above its last point (negative values).
+        damper: force vs shaft velocity, > 0 in bump.
+        roll_centre: roll-centre height above the ground vs axle ride-height change (m vs m).
+        tyre_stiffness_n_per_m, tyre_damping_ns_per_m: vertical tyre.
+    """
+
+    roll_stiffness_nm_per_rad: float
+    spring_motion_ratio: float
+    damper_motion_ratio: float
+    spring: Table
+    bump_stop: Table
+    rebound_stop: Table
+    damper: Table
+    roll_centre: Table
+    tyre_stiffness_n_per_m: float
+    tyre_damping_ns_per_m: float
+
+    @property
+    def spring_wheel_rate_n_per_m(self) -> float:
+        """Coil rate at design position times MR^2."""
+        return self.spring.slope_at(0.0) * self.spring_motion_ratio**2
+
+    def arb_wheel_rate_n_per_m(self, track_m: float) -> float:
+        """Anti-roll-bar wheel rate that realises k_phi: k_phi = (k_w + 2 k_arb) t^2 / 2 (may be negative)."""
+        return self.roll_stiffness_nm_per_rad / track_m**2 - self.spring_wheel_rate_n_per_m / 2
+
+
+@dataclasses.dataclass(frozen=True)
+class Aero:
+    """Downforce = 0.5 rho (Cl A) v^2, ``front_share`` of it on the front axle."""
+
+    cl_a_m2: float
+    front_share: float
+    air_density_kg_per_m3: float = 1.2
+
+    def downforce_n(self, speed_mps):
+        return 0.5 * self.air_density_kg_per_m3 * self.cl_a_m2 * speed_mps**2
+
+
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """A whole setup sheet. ``front`` and ``rear`` are :class:`AxleSetup`; ``aero`` may be None."""
+
+    name: str
+    description: str
+    cog_height_m: float
+    pitch_centre_height_m: float
+    front: AxleSetup
+    rear: AxleSetup
+    aero: Aero | None = None
+
+    @property
+    def axles(self) -> tuple[AxleSetup, AxleSetup]:
+        return (self.front, self.rear)
+
+    def scalars(self) -> dict[str, float]:
+        """The paper's scalar setup parameters, in the sheet's units."""
+        return {
+            "cog_height_m": self.cog_height_m,
+            "roll_stiffness_front_nm_per_deg": math.radians(self.front.roll_stiffness_nm_per_rad),
+            "roll_stiffness_rear_nm_per_deg": math.radians(self.rear.roll_stiffness_nm_per_rad),
+        }
+
+    def check_feasible(self, car: Car, source: str = "setup") -> None:
+        """Raise :class:`SetupError` if a k_phi is below what the springs alone give (a negative ARB)."""
+        for axle_name, axle, track_m in zip(AXLES, self.axles, car.track_m, strict=True):
+            if axle.arb_wheel_rate_n_per_m(track_m) < 0:
+                springs_only = axle.spring_wheel_rate_n_per_m * track_m**2 / 2
+                raise SetupError(
+                    f"{source}: {axle_name}.roll_stiffness_nm_per_deg: expected at least "
+                    f"{math.radians(springs_only):.1f} N m/deg (what the springs alone give), got "
+                    f"{math.radians(axle.roll_stiffness_nm_per_rad):.1f}: the anti-roll bar would need a negative rate"
+                )
+
+    def to_dict(self) -> dict:
+        """The sheet as TOML-ready data (the inverse of :func:`setup_from_dict`)."""
+        out = {
+            "name": self.name,
+            "description": self.description,
+            "cog_height_m": self.cog_height_m,
+            "pitch_centre_height_m": self.pitch_centre_height_m,
+        }
+        for axle_name, axle in zip(AXLES, self.axles, strict=True):
+            section = {"roll_stiffness_nm_per_deg": math.radians(axle.roll_stiffness_nm_per_rad)}
+            for key, (field, _) in _AXLE_SCALARS.items():
+                if field != "roll_stiffness_nm_per_rad":
+                    section[key] = getattr(axle, field)
+            for key, (field, _) in _AXLE_TABLES.items():
+                section[key] = getattr(axle, field).points()
+            out[axle_name] = section
+        if self.aero is not None:
+            out["aero"] = dataclasses.asdict(self.aero)
+        return out
+
+    def write(self, path: Path) -> None:
+        """Write the sheet as TOML (temporary name, then rename: never half-written)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(tomli_w.dumps(self.to_dict()))
+        tmp.replace(path)
+
+
+# TOML key -> (AxleSetup field, must be > 0 rather than >= 0); roll stiffness is converted from N m/deg.
+_AXLE_SCALARS = {
+    "roll_stiffness_nm_per_deg": ("roll_stiffness_nm_per_rad", True),
+    "spring_motion_ratio": ("spring_motion_ratio", True),
+    "damper_motion_ratio": ("damper_motion_ratio", True),
+    "tyre_stiffness_n_per_m": ("tyre_stiffness_n_per_m", True),
+    "tyre_damping_ns_per_m": ("tyre_damping_ns_per_m", False),
+}
+# TOML key -> (AxleSetup field, extrapolation outside the points)
+_AXLE_TABLES = {
+    "spring_force_n_vs_compression_m": ("spring", "linear"),
+    "bump_stop_force_n_vs_travel_m": ("bump_stop", "linear"),
+    "rebound_stop_force_n_vs_travel_m": ("rebound_stop", "linear"),
+    "damper_force_n_vs_velocity_mps": ("damper", "linear"),
+    "roll_centre_height_m_vs_ride_height_change_m": ("roll_centre", "hold"),
+}
+_TOP_SCALARS = ("cog_height_m", "pitch_centre_height_m")
+_AERO_KEYS = ("cl_a_m2", "front_share", "air_density_kg_per_m3")
+
+
+def _number(source: str, key: str, value, *, positive: bool = True) -> float:
+    """A finite number, > 0 where ``positive`` else >= 0."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise SetupError(f"{source}: {key}: expected a number, got {value!r}")
+    if value < 0 or (positive and value == 0):
+        raise SetupError(f"{source}: {key}: expected a {'positive' if positive else 'non-negative'} number, got {value!r}")
+    return float(value)
+
+
+def _check_keys(source: str, where: str, data: dict, allowed) -> None:
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        prefix = f"{where}." if where else ""
+        raise SetupError(f"{source}: unknown key {prefix}{unknown[0]}; expected one of {', '.join(sorted(allowed))}")
+    missing = [k for k in allowed if k not in data and k not in ("description", "aero", "air_density_kg_per_m3")]
+    if missing:
+        prefix = f"{where}." if where else ""
+        raise SetupError(f"{source}: missing key {prefix}{missing[0]}")
+
+
+def _table(source: str, key: str, points, extrapolate) -> Table:
+    try:
+        return Table.from_points(key, points, extrapolate)
+    except (TableError, TypeError, ValueError) as err:
+        raise SetupError(f"{source}: {err}") from None
+
+
+def _axle(source: str, axle_name: str, data) -> AxleSetup:
+    if not isinstance(data, dict):
+        raise SetupError(f"{source}: {axle_name}: expected a table of keys, got {data!r:.60}")
+    _check_keys(source, axle_name, data, [*_AXLE_SCALARS, *_AXLE_TABLES])
+    fields = {}
+    for key, (field, positive) in _AXLE_SCALARS.items():
+        fields[field] = _number(source, f"{axle_name}.{key}", data[key], positive=positive)
+    fields["roll_stiffness_nm_per_rad"] = math.degrees(fields["roll_stiffness_nm_per_rad"])
+    for key, (field, extrapolate) in _AXLE_TABLES.items():
+        fields[field] = _table(source, f"{axle_name}.{key}", data[key], extrapolate)
+    _check_curves(source, axle_name, fields)
+    return AxleSetup(**fields)
+
+
+def _check_curves(source: str, axle_name: str, fields: dict) -> None:
+    """Physical shapes: springs and dampers never push back the wrong way, stops sit outside design."""
+    for field, key, what in (
+        ("spring", "spring_force_n_vs_compression_m", "stiffness"),
+        ("damper", "damper_force_n_vs_velocity_mps", "damping"),
+        ("bump_stop", "bump_stop_force_n_vs_travel_m", "stiffness"),
+        ("rebound_stop", "rebound_stop_force_n_vs_travel_m", "stiffness"),
+    ):
+        table = fields[field]
+        if not table.is_monotone_increasing():
+            i = next(i for i in range(table.x.size - 1) if table.y[i + 1] < table.y[i])
+            raise SetupError(
+                f"{source}: {axle_name}.{key}: expected non-negative {what} (y never falling), got "
+                f"y={table.y[i]:g} at x={table.x[i]:g} then y={table.y[i + 1]:g} at x={table.x[i + 1]:g}"
+            )
+    for field, key in (("spring", "spring_force_n_vs_compression_m"), ("damper", "damper_force_n_vs_velocity_mps")):
+        at_zero = float(fields[field](0.0))
+        if abs(at_zero) > 1e-9:
+            raise SetupError(f"{source}: {axle_name}.{key}: expected y = 0 at x = 0, got {at_zero:g}")
+    bump, rebound = fields["bump_stop"], fields["rebound_stop"]
+    if bump.x[0] < 0 or bump.y[0] != 0:
+        raise SetupError(
+            f"{source}: {axle_name}.bump_stop_force_n_vs_travel_m: expected a first point [gap >= 0, 0], "
+            f"got [{bump.x[0]:g}, {bump.y[0]:g}]"
+        )
+    if rebound.x[-1] > 0 or rebound.y[-1] != 0:
+        raise SetupError(
+            f"{source}: {axle_name}.rebound_stop_force_n_vs_travel_m: expected a last point [limit <= 0, 0], "
+            f"got [{rebound.x[-1]:g}, {rebound.y[-1]:g}]"
+        )
+
+
+def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None) -> Setup:
+    """A validated :class:`Setup` from parsed TOML; ``car`` (default: the IndyCar) checks feasibility."""
+    _check_keys(source, "", data, ["name", "description", *_TOP_SCALARS, *AXLES, "aero"])
+    if not isinstance(data["name"], str) or not data["name"]:
+        raise SetupError(f"{source}: name: expected a non-empty string, got {data['name']!r}")
+    aero = None
+    if "aero" in data:
+        _check_keys(source, "aero", data["aero"], _AERO_KEYS)
+        aero = Aero(
+            cl_a_m2=_number(source, "aero.cl_a_m2", data["aero"]["cl_a_m2"], positive=False),
+            front_share=_number(source, "aero.front_share", data["aero"]["front_share"], positive=False),
+            air_density_kg_per_m3=_number(
+                source, "aero.air_density_kg_per_m3", data["aero"].get("air_density_kg_per_m3", 1.2)
+            ),
+        )
+        if aero.front_share > 1:
+            raise SetupError(f"{source}: aero.front_share: expected a fraction in [0, 1], got {aero.front_share}")
+    setup = Setup(
+        name=data["name"],
+        description=str(data.get("description", "")),
+        cog_height_m=_number(source, "cog_height_m", data["cog_height_m"]),
+        pitch_centre_height_m=_number(source, "pitch_centre_height_m", data["pitch_centre_height_m"], positive=False),
+        front=_axle(source, "front", data["front"]),
+        rear=_axle(source, "rear", data["rear"]),
+        aero=aero,
+    )
+    setup.check_feasible(car or Car.default(), source)
+    return setup
+
+
+def load_setup(path: Path = BASELINE, *, car: Car | None = None) -> Setup:
+    """Read and validate a setup sheet (TOML)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SetupError(f"{path}: setup file not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise SetupError(f"{path}: not valid TOML ({err})") from None
+    return setup_from_dict(data, source=str(path), car=car)

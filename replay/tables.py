@@ -1,0 +1,98 @@
+"""Validated piecewise-linear lookup tables, the form every characteristic curve of a setup takes.
+
+A table is a list of (x, y) points with strictly increasing x. Between points it interpolates
+linearly. Outside the points it does what ``extrapolate`` says, a stated choice:
+
+- ``"linear"``: continue the first/last segment (springs, stops and dampers keep their end rates),
+- ``"hold"``: keep the end value (roll-centre height beyond the measured ride-height range).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import numpy as np
+
+Extrapolation = Literal["linear", "hold"]
+MAX_POINTS = 64
+"""Largest table the compiled callback packs (the paper's curves have 21 points)."""
+
+
+class TableError(ValueError):
+    """A table that is not a function of x: the message names the table and the offending point."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """y(x) through points, linear between them.
+
+    Attributes:
+        name: what the table is, e.g. ``front.damper.force_n_vs_velocity_mps`` (used in errors).
+        x: (n,), strictly increasing, 2 <= n <= MAX_POINTS.
+        y: (n,).
+        extrapolate: behaviour outside [x[0], x[-1]]: "linear" or "hold".
+    """
+
+    name: str
+    x: np.ndarray
+    y: np.ndarray
+    extrapolate: Extrapolation = "linear"
+
+    def __post_init__(self):
+        x = np.asarray(self.x, dtype=float)
+        y = np.asarray(self.y, dtype=float)
+        if x.ndim != 1 or y.ndim != 1:
+            raise TableError(f"{self.name}: expected 1-D x and y, got shapes {x.shape} and {y.shape}")
+        if x.size != y.size:
+            raise TableError(f"{self.name}: expected as many y as x values, got {x.size} x and {y.size} y")
+        if not 2 <= x.size <= MAX_POINTS:
+            raise TableError(f"{self.name}: expected 2 to {MAX_POINTS} points, got {x.size}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+            raise TableError(f"{self.name}: expected finite numbers, got x={x.tolist()} y={y.tolist()}")
+        steps = np.diff(x)
+        if np.any(steps <= 0):
+            i = int(np.flatnonzero(steps <= 0)[0])
+            raise TableError(
+                f"{self.name}: expected strictly increasing x, got x[{i}]={x[i]:g} then x[{i + 1}]={x[i + 1]:g}"
+            )
+        if self.extrapolate not in ("linear", "hold"):
+            raise TableError(f"{self.name}: expected extrapolate 'linear' or 'hold', got {self.extrapolate!r}")
+        x.flags.writeable = False
+        y.flags.writeable = False
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "y", y)
+
+    @classmethod
+    def from_points(cls, name: str, points, extrapolate: Extrapolation = "linear") -> Table:
+        """A table from ``[[x0, y0], [x1, y1], ...]`` as written in a setup sheet."""
+        array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 2))
+        if array.ndim != 2 or array.shape[1] != 2:
+            raise TableError(f"{name}: expected a list of [x, y] pairs, got {points!r:.80}")
+        return cls(name, array[:, 0], array[:, 1], extrapolate)
+
+    def points(self) -> list[list[float]]:
+        """The table as ``[[x, y], ...]`` for writing back into a setup sheet."""
+        return [[float(a), float(b)] for a, b in zip(self.x, self.y, strict=True)]
+
+    def __call__(self, x):
+        """y at x (any shape)."""
+        x = np.asarray(x, dtype=float)
+        y = np.interp(x, self.x, self.y)
+        if self.extrapolate == "linear":
+            y = np.where(x < self.x[0], self.y[0] + self.slope(0) * (x - self.x[0]), y)
+            y = np.where(x > self.x[-1], self.y[-1] + self.slope(-1) * (x - self.x[-1]), y)
+        return y
+
+    def slope(self, segment: int) -> float:
+        """dy/dx of one segment (negative indices count from the end)."""
+        i = range(self.x.size - 1)[segment]
+        return float((self.y[i + 1] - self.y[i]) / (self.x[i + 1] - self.x[i]))
+
+    def slope_at(self, x0: float) -> float:
+        """dy/dx of the segment that holds x0 (the right-hand one at a point)."""
+        i = int(np.clip(np.searchsorted(self.x, x0, side="right") - 1, 0, self.x.size - 2))
+        return self.slope(i)
+
+    def is_monotone_increasing(self) -> bool:
+        return bool(np.all(np.diff(self.y) >= 0))

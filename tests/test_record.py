@@ -1,0 +1,212 @@
+"""Recordings read back against the response they were written from: parquet, JSON, MCAP, rerun."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import rerun as rr
+from mcap.reader import make_reader
+
+from replay import record
+from replay.record import CarGeometry
+from replay.response import Response, summary_metrics
+
+DT_S = 1e-3
+N_STEPS = 3000
+HEAVE_AMPLITUDE_M = 0.01
+PITCH_AMPLITUDE_RAD = 0.004
+ROLL_AMPLITUDE_RAD = 0.02
+TYRE_STATIC_N = 1600.0
+TYRE_AMPLITUDE_N = 400.0
+
+
+def make_response(n_steps: int = N_STEPS) -> Response:
+    """Sines of known amplitude and whole periods over the record (1-4 Hz), every array its right shape."""
+    time_s = np.arange(n_steps) * DT_S
+
+    def sine(amplitude: float, freq_hz: float, n_columns: int | None = None) -> np.ndarray:
+        if n_columns is None:
+            return amplitude * np.sin(2 * np.pi * freq_hz * time_s)
+        phases = np.arange(n_columns) * np.pi / 4
+        return amplitude * np.sin(2 * np.pi * freq_hz * time_s[:, None] + phases)
+
+    return Response(
+        time_s=time_s,
+        heave_m=sine(HEAVE_AMPLITUDE_M, 1.0),
+        pitch_rad=sine(PITCH_AMPLITUDE_RAD, 2.0),
+        roll_rad=sine(ROLL_AMPLITUDE_RAD, 1.0),
+        road_m=sine(0.02, 3.0, 4),
+        post_m=sine(0.019, 3.0, 4),
+        wheel_m=sine(0.015, 3.0, 4),
+        travel_m=sine(0.03, 2.0, 4),
+        damper_velocity_mps=sine(0.2, 4.0, 4),
+        tyre_load_n=TYRE_STATIC_N + sine(TYRE_AMPLITUDE_N, 2.0, 4),
+        lateral_transfer_n=sine(500.0, 1.0, 2),
+        longitudinal_transfer_n=sine(300.0, 2.0),
+        lateral_transfer_steady_n=sine(450.0, 1.0, 2),
+        longitudinal_transfer_steady_n=sine(280.0, 2.0),
+        ax_mps2=sine(20.0, 1.0),
+        ay_mps2=sine(30.0, 2.0),
+        speed_mps=60.0 + sine(5.0, 1.0),
+    )
+
+
+@pytest.fixture(autouse=True)
+def _rerun_home(tmp_path, monkeypatch):
+    """Keep rerun's config and analytics out of the real home folder."""
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "home" / ".config"))
+    monkeypatch.setenv("RERUN_ANALYTICS", "0")
+
+
+def test_parquet_round_trip_is_exact(tmp_path):
+    response = make_response()
+    path = tmp_path / "lap.response.parquet"
+    record.write_parquet(path, response)
+    table = pq.read_table(path)
+    channels = response.channels()
+    assert table.column_names == list(channels)
+    assert table.num_rows == N_STEPS
+    for name, values in channels.items():
+        assert table.schema.field(name).type == pa.float64()
+        np.testing.assert_array_equal(table.column(name).to_numpy(), values)
+
+
+def test_summary_json_has_known_rms_and_peak(tmp_path):
+    response = make_response()
+    path = tmp_path / "lap.summary.json"
+    record.write_summary_json(path, setup_name="baseline", setup_scalars={"cog_height_m": 0.3}, response=response)
+    summary = json.loads(path.read_text())
+    assert summary["setup_name"] == "baseline"
+    assert summary["setup_scalars"] == {"cog_height_m": 0.3}
+    metrics = summary["metrics"]
+    assert set(metrics) == set(response.channels()) - {"time_s"}
+    for name, amplitude in [
+        ("heave_m", HEAVE_AMPLITUDE_M),
+        ("pitch_rad", PITCH_AMPLITUDE_RAD),
+        ("roll_rad", ROLL_AMPLITUDE_RAD),
+    ]:
+        assert metrics[name]["rms"] == pytest.approx(amplitude / np.sqrt(2), rel=1e-9)
+        assert metrics[name]["peak"] == pytest.approx(amplitude, rel=1e-9)
+    tyre_rms_n = np.sqrt(TYRE_STATIC_N**2 + TYRE_AMPLITUDE_N**2 / 2)
+    assert metrics["tyre_load_fl_n"]["rms"] == pytest.approx(tyre_rms_n, rel=1e-9)
+    assert metrics["tyre_load_fl_n"]["peak"] == pytest.approx(TYRE_STATIC_N + TYRE_AMPLITUDE_N, rel=1e-9)
+
+
+def test_summary_table_is_aligned_with_units():
+    table = record.format_summary_table(summary_metrics(make_response()))
+    lines = table.splitlines()
+    assert lines[0].split() == ["channel", "unit", "rms", "peak"]
+    assert len(lines) == len(make_response().channels())
+    assert len({len(line) for line in lines}) == 1
+    units = {line.split()[0]: line.split()[1] for line in lines[1:]}
+    assert units["roll_rad"] == "rad"
+    assert units["tyre_load_fl_n"] == "N"
+    assert units["damper_velocity_fl_mps"] == "m/s"
+    assert units["ax_mps2"] == "m/s^2"
+
+
+@pytest.mark.parametrize("every", [1, 10])
+def test_mcap_messages_equal_the_decimated_arrays(tmp_path, every):
+    response = make_response()
+    path = tmp_path / "lap.mcap"
+    record.write_mcap(path, response, every=every)
+    channels = response.channels()
+    received: dict[str, list[dict[str, float]]] = {"/inputs": [], "/response": []}
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert {chunk.compression for chunk in summary.chunk_indexes} == {"zstd"}
+        for schema, channel, message in reader.iter_messages():
+            assert schema.encoding == "jsonschema"
+            assert channel.message_encoding == "json"
+            assert set(json.loads(schema.data)["properties"]) == set(json.loads(message.data))
+            assert message.log_time == message.publish_time == round(json.loads(message.data)["time_s"] * 1e9)
+            received[channel.topic].append(json.loads(message.data))
+    assert set(received["/inputs"][0]) == set(record.INPUT_CHANNELS)
+    assert set(received["/inputs"][0]) | set(received["/response"][0]) == set(channels)
+    for messages in received.values():
+        assert len(messages) == len(range(0, N_STEPS, every))
+        for name in messages[0]:
+            np.testing.assert_array_equal([m[name] for m in messages], channels[name][::every])
+
+
+def _temporal_column(path, entity: str, component: str) -> tuple[np.ndarray, np.ndarray]:
+    """(sim_time in s, component values) of one entity in an .rrd, read with rerun's chunk API."""
+    chunks = rr.chunk.RrdReader(path).stream().filter(content=entity, is_static=False).to_chunks()
+    batch = pa.Table.from_batches([chunk.to_record_batch() for chunk in chunks]).sort_by("sim_time")
+    time_s = batch.column("sim_time").cast(pa.int64()).to_numpy() * 1e-9
+    values = np.array(batch.column(component).to_pylist())
+    return time_s, values
+
+
+def test_rrd_reads_back_signals_rig_and_blueprint(tmp_path):
+    response = make_response()
+    path = tmp_path / "lap.rrd"
+    geometry = CarGeometry()
+    record.write_rrd(path, response, car_geometry=geometry)
+    reader = rr.chunk.RrdReader(path)
+    assert reader.blueprints(), "no blueprint in the recording"
+    assert len(reader.store()) > 0, "no footer/manifest"
+
+    time_s, roll = _temporal_column(path, "/plots/body/roll_rad", "Scalars:scalars")
+    np.testing.assert_allclose(time_s, response.time_s, atol=1e-9)
+    np.testing.assert_array_equal(roll[:, 0], response.roll_rad)
+    for i, c in enumerate(("fl", "fr", "rl", "rr")):
+        _, load = _temporal_column(path, f"/plots/tyre_load/{c}", "Scalars:scalars")
+        np.testing.assert_array_equal(load[:, 0], response.tyre_load_n[:, i])
+
+    time_s, translation = _temporal_column(path, "/rig/body", "Transform3D:translation")
+    np.testing.assert_allclose(time_s, response.time_s[::10], atol=1e-9)
+    np.testing.assert_allclose(translation[:, 0, 2], geometry.cog_height_m + response.heave_m[::10], atol=1e-6)
+    _, vectors = _temporal_column(path, "/rig/tyre_load", "Arrows3D:vectors")
+    assert vectors.shape == (N_STEPS // 10, 4, 3)
+    np.testing.assert_allclose(vectors[:, :, 2], record.ARROW_M_PER_N * response.tyre_load_n[::10], rtol=1e-6)
+
+
+def test_body_quaternion_follows_iso_8855():
+    angle = np.array([0.1])
+    zero = np.zeros(1)
+
+    def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        u, w = q[0, :3], q[0, 3]
+        return v + 2 * w * np.cross(u, v) + 2 * np.cross(u, np.cross(u, v))
+
+    nose = rotate(record.body_quaternion_xyzw(angle, zero), np.array([1.0, 0, 0]))
+    np.testing.assert_allclose(nose, [np.cos(0.1), 0, -np.sin(0.1)], atol=1e-12)  # pitch > 0: nose down
+    left = rotate(record.body_quaternion_xyzw(zero, angle), np.array([0, 1.0, 0]))
+    np.testing.assert_allclose(left, [0, np.cos(0.1), np.sin(0.1)], atol=1e-12)  # roll > 0: left side up
+
+
+def test_write_all_writes_four_files_and_no_temporaries(tmp_path):
+    paths = record.write_all(
+        tmp_path / "out", "lap", make_response(), setup_name="baseline", setup_scalars={"cog_height_m": 0.3}
+    )
+    assert {path.name for path in paths.values()} == {
+        "lap.rrd",
+        "lap.mcap",
+        "lap.response.parquet",
+        "lap.summary.json",
+    }
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(path.name for path in paths.values())
+
+
+def test_write_all_leaves_nothing_when_a_writer_fails(tmp_path, monkeypatch):
+    def fail(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(record, "write_parquet", fail)
+    with pytest.raises(RuntimeError, match="disk full"):
+        record.write_all(tmp_path, "lap", make_response(), setup_name="baseline", setup_scalars={})
+    assert [p.name for p in tmp_path.iterdir() if p.name != "home"] == []
+
+
+@pytest.mark.parametrize("every", [0, -1, 2.5])
+def test_bad_decimation_is_rejected(tmp_path, every):
+    with pytest.raises(ValueError, match="every: expected an integer >= 1"):
+        record.write_mcap(tmp_path / "lap.mcap", make_response(), every=every)
+    assert list(tmp_path.iterdir()) == []
