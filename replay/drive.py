@@ -156,7 +156,9 @@ def read_road_csv(path: Path) -> Drive:
             try:
                 values[line - 2, col] = float(cell)
             except ValueError:
-                raise DriveError(f"{path}: line {line}, column {header[col]}: expected a number, got {cell!r}") from None
+                raise DriveError(
+                    f"{path}: line {line}, column {header[col]}: expected a number, got {cell!r}"
+                ) from None
     column = {name: values[:, header.index(name)] for name in header}
     zeros = np.zeros(len(body))
     try:

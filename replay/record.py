@@ -192,8 +192,7 @@ def rig_blueprint() -> rrb.Blueprint:
         ]
     ]
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Spatial3DView(origin="/rig", name="Rig"), rrb.Vertical(*plots), column_shares=[1, 1]),
-        collapse_panels=True,
+        rrb.Horizontal(rrb.Spatial3DView(origin="/rig", name="Rig"), rrb.Vertical(*plots), column_shares=[1, 1])
     )
 
 

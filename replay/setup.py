@@ -164,7 +164,9 @@ def _number(source: str, key: str, value, *, positive: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise SetupError(f"{source}: {key}: expected a number, got {value!r}")
     if value < 0 or (positive and value == 0):
-        raise SetupError(f"{source}: {key}: expected a {'positive' if positive else 'non-negative'} number, got {value!r}")
+        raise SetupError(
+            f"{source}: {key}: expected a {'positive' if positive else 'non-negative'} number, got {value!r}"
+        )
     return float(value)
 
 

@@ -1,0 +1,367 @@
+"""The rig's passive-force callback: one function for every car in a model, compiled or plain Python.
+
+MuJoCo calls ``mjcb_passive`` once per force evaluation (four times a step with RK4). The compiled
+route is a numba ``@cfunc``: MuJoCo calls its pointer without taking the GIL, so it runs at engine
+speed and inside ``mujoco.rollout``'s threads. It reads ``qpos``, ``qvel``, ``userdata``, ``time``
+and writes ``qfrc_passive`` through the ``mjData*`` it is given (the pointer fields' byte offsets
+are found once, by matching known arrays against the struct's words, and checked), and it reads the
+setups from the model's ``rig_parameters`` custom numeric, so one compiled function serves every
+setup, every car and every thread. The plain-Python route (:func:`python_callback`) evaluates
+:class:`replay.forces.CarForces` and is the reference the compiled one must match to round-off.
+
+Callbacks are global: install them only through :func:`installed`, which restores the previous one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import functools
+
+import mujoco
+import numba
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+from replay.forces import CarForces
+from replay.tables import MAX_POINTS, Table
+
+MAGIC = 7.0e7 + 2021.0
+"""First word of ``rig_parameters``: the compiled callback leaves any other model alone."""
+
+# userdata, shared by every car of a model: inputs of the current step
+UD_STEP_TIME, UD_AX, UD_AY = 0, 1, 2
+UD_ROAD = 3  # 4 values, m, road under fl, fr, rl, rr at the step's start
+UD_ROAD_RATE = 7  # 4 values, m/s, its rate over the step
+N_USERDATA = 11
+
+# rig_parameters = header (magic, n_cars, block size), then one block per car
+HEADER = 3
+TABLE_SIZE = 2 + 2 * MAX_POINTS  # n_points, hold flag, x[MAX_POINTS], y[MAX_POINTS]
+TABLES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")  # per axle
+T_SPRING, T_BUMP_STOP, T_REBOUND_STOP, T_DAMPER, T_ROLL_CENTRE = range(len(TABLES))
+# where each quantity starts in a car block; per-corner quantities take 4 slots, per-axle 2
+QADR = 0  # 11: qpos (= dof) address of heave, pitch, roll, 4 travels, 4 posts
+ROAD_INPUT = 11
+CORNER_X = 12
+CORNER_Y = 16
+SPRING_MR = 20
+SPRING_PRELOAD = 24
+DAMPER_MR = 28
+TYRE_K = 32
+TYRE_C = 36
+TYRE_STATIC = 40
+ARB_RATE = 44
+AXLE_SPRUNG_MASS = 46
+AXLE_UNSPRUNG_MASS = 48
+UNSPRUNG_COG = 50
+TRACK = 52
+SPRUNG_MASS = 54
+PITCH_CENTRE = 55
+WHEELBASE = 56
+A1 = 57
+DESIGN_ROLL_AXIS = 58
+TABLES_AT = 59
+BLOCK_SIZE = TABLES_AT + 2 * len(TABLES) * TABLE_SIZE
+
+
+@numba.njit(cache=True)
+def table_slot(axle, table):
+    return TABLES_AT + (axle * 5 + table) * TABLE_SIZE
+
+
+def _pack_table(block: np.ndarray, at: int, table: Table) -> None:
+    n = table.x.size
+    block[at] = n
+    block[at + 1] = 1.0 if table.extrapolate == "hold" else 0.0
+    block[at + 2 : at + 2 + n] = table.x
+    block[at + 2 + MAX_POINTS : at + 2 + MAX_POINTS + n] = table.y
+
+
+def pack_car(forces: CarForces, qadr: np.ndarray, *, tyre_on_road_input: bool) -> np.ndarray:
+    """One car's block of ``rig_parameters``: its joint addresses and every force element's numbers."""
+    car, setup = forces.car, forces.setup
+    block = np.zeros(BLOCK_SIZE)
+    block[QADR : QADR + 11] = qadr
+    block[ROAD_INPUT] = float(tyre_on_road_input)
+    block[CORNER_X : CORNER_X + 4] = car.corner_x_m
+    block[CORNER_Y : CORNER_Y + 4] = car.corner_y_m
+    block[SPRING_MR : SPRING_MR + 4] = [s.motion_ratio for s in forces.springs]
+    block[SPRING_PRELOAD : SPRING_PRELOAD + 4] = [s.preload_n for s in forces.springs]
+    block[DAMPER_MR : DAMPER_MR + 4] = [d.motion_ratio for d in forces.dampers]
+    block[TYRE_K : TYRE_K + 4] = [t.stiffness_n_per_m for t in forces.tyres]
+    block[TYRE_C : TYRE_C + 4] = [t.damping_ns_per_m for t in forces.tyres]
+    block[TYRE_STATIC : TYRE_STATIC + 4] = [t.static_load_n for t in forces.tyres]
+    block[ARB_RATE : ARB_RATE + 2] = [a.wheel_rate_n_per_m for a in forces.arbs]
+    block[AXLE_SPRUNG_MASS : AXLE_SPRUNG_MASS + 2] = car.axle_sprung_mass_kg
+    block[AXLE_UNSPRUNG_MASS : AXLE_UNSPRUNG_MASS + 2] = car.axle_unsprung_mass_kg
+    block[UNSPRUNG_COG : UNSPRUNG_COG + 2] = car.unsprung_cog_height_m
+    block[TRACK : TRACK + 2] = car.track_m
+    block[SPRUNG_MASS] = car.sprung_mass_kg
+    block[PITCH_CENTRE] = setup.pitch_centre_height_m
+    block[WHEELBASE] = car.wheelbase_m
+    block[A1] = car.a1_m
+    block[DESIGN_ROLL_AXIS] = forces.design_roll_axis_height_m
+    for axle_index, axle in enumerate(setup.axles):
+        for table_index, table in enumerate(TABLES):
+            _pack_table(block, table_slot(axle_index, table_index), getattr(axle, table))
+    return block
+
+
+def pack_rig(blocks: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate([[MAGIC, len(blocks), BLOCK_SIZE], *blocks])
+
+
+# ---------------------------------------------------------------------------------------------
+# The compiled callback.
+
+
+@numba.njit(cache=True)
+def _table(p, at, x):
+    """Piecewise-linear lookup in a packed table (the same formula as numpy.interp + extrapolation)."""
+    n = int(p[at])
+    xs = at + 2
+    ys = at + 2 + MAX_POINTS
+    if x <= p[xs]:
+        if p[at + 1] > 0.5 or x == p[xs]:
+            return p[ys]
+        return p[ys] + (p[ys + 1] - p[ys]) / (p[xs + 1] - p[xs]) * (x - p[xs])
+    if x >= p[xs + n - 1]:
+        if p[at + 1] > 0.5 or x == p[xs + n - 1]:
+            return p[ys + n - 1]
+        k = n - 2
+        return p[ys + n - 1] + (p[ys + k + 1] - p[ys + k]) / (p[xs + k + 1] - p[xs + k]) * (x - p[xs + n - 1])
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if p[xs + mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    slope = (p[ys + lo + 1] - p[ys + lo]) / (p[xs + lo + 1] - p[xs + lo])
+    return slope * (x - p[xs + lo]) + p[ys + lo]
+
+
+@numba.njit(cache=True)
+def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
+    """Add one car's suspension, tyre and load-transfer forces to ``qfrc`` (see replay.forces)."""
+    adr = np.empty(11, np.int64)
+    for k in range(11):
+        adr[k] = int(p[b + QADR + k])
+    z = qpos[adr[0]]
+    theta = qpos[adr[1]]
+    phi = qpos[adr[2]]
+    st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
+    ax = userdata[UD_AX]
+    ay = userdata[UD_AY]
+    tau = time - userdata[UD_STEP_TIME]
+    road_input = p[b + ROAD_INPUT] > 0.5
+
+    travel = np.empty(4)
+    for i in range(4):
+        travel[i] = qpos[adr[3 + i]]
+    roll_centre = np.empty(2)
+    for j in range(2):
+        roll_centre[j] = _table(p, b + table_slot(j, T_ROLL_CENTRE), -(travel[2 * j] + travel[2 * j + 1]) / 2)
+    m_s = p[b + SPRUNG_MASS]
+    wheelbase = p[b + WHEELBASE]
+    q_b = roll_centre[0] + (roll_centre[1] - roll_centre[0]) * p[b + A1] / wheelbase
+    qfrc[adr[2]] += -m_s * ay * (q_b - p[b + DESIGN_ROLL_AXIS])
+    longitudinal = (
+        ax
+        * (
+            m_s * p[b + PITCH_CENTRE]
+            + p[b + AXLE_UNSPRUNG_MASS] * p[b + UNSPRUNG_COG]
+            + p[b + AXLE_UNSPRUNG_MASS + 1] * p[b + UNSPRUNG_COG + 1]
+        )
+        / wheelbase
+    )
+
+    for i in range(4):
+        j = i // 2
+        right = i % 2
+        s = travel[i]
+        s_rate = qvel[adr[3 + i]]
+        # spring on its perch, stops, damper (forces at the wheel, > 0 push the body up)
+        mr = p[b + SPRING_MR + i]
+        coil = max(p[b + SPRING_PRELOAD + i] + _table(p, b + table_slot(j, T_SPRING), mr * s), 0.0)
+        force = mr * coil
+        force += max(_table(p, b + table_slot(j, T_BUMP_STOP), s), 0.0)
+        force += min(_table(p, b + table_slot(j, T_REBOUND_STOP), s), 0.0)
+        mr_d = p[b + DAMPER_MR + i]
+        force += mr_d * _table(p, b + table_slot(j, T_DAMPER), mr_d * s_rate)
+        arb = p[b + ARB_RATE + j] * (travel[2 * j] - travel[2 * j + 1])
+        force += -arb if right else arb
+        qfrc[adr[3 + i]] -= force
+
+        # wheel height and its Jacobian, exact in the body angles
+        x = p[b + CORNER_X + i]
+        y = p[b + CORNER_Y + i]
+        lateral = y * sp + s * cp
+        height = z - x * st + ct * lateral
+        j_theta = -x * ct - st * lateral
+        j_phi = ct * (y * cp - s * sp)
+        j_s = ct * cp
+        height_rate = qvel[adr[0]] + j_theta * qvel[adr[1]] + j_phi * qvel[adr[2]] + j_s * s_rate
+        if road_input:
+            road_rate = userdata[UD_ROAD_RATE + i]
+            road = userdata[UD_ROAD + i] + road_rate * tau
+        else:
+            road = qpos[adr[7 + i]]
+            road_rate = qvel[adr[7 + i]]
+        tyre = p[b + TYRE_STATIC + i]
+        tyre += p[b + TYRE_K + i] * (road - height)
+        tyre += p[b + TYRE_C + i] * (road_rate - height_rate)
+        tyre = max(tyre, 0.0)
+
+        # load the links and unsprung masses move onto the tyre (it bypasses the springs)
+        lateral_transfer = (
+            ay
+            * (p[b + AXLE_SPRUNG_MASS + j] * roll_centre[j] + p[b + AXLE_UNSPRUNG_MASS + j] * p[b + UNSPRUNG_COG + j])
+            / p[b + TRACK + j]
+        )
+        transfer = lateral_transfer if right else -lateral_transfer
+        transfer += 0.5 * longitudinal if j == 1 else -0.5 * longitudinal
+        wheel_force = tyre - transfer
+        qfrc[adr[0]] += wheel_force
+        qfrc[adr[1]] += j_theta * wheel_force
+        qfrc[adr[2]] += j_phi * wheel_force
+        qfrc[adr[3 + i]] += j_s * wheel_force
+
+
+def _pointer_offsets(struct_address: int, arrays: dict[str, np.ndarray], n_words: int = 60000) -> dict[str, int]:
+    """Byte offset of each named pointer field in a MuJoCo struct, found by matching the array's address.
+
+    Several fields can hold the same address when zero-size arrays precede a field; the field itself
+    is then the last match (a zero-size field after it points past its data, not at it).
+    """
+    words = np.ctypeslib.as_array((ctypes.c_uint64 * n_words).from_address(struct_address))
+    offsets = {}
+    for name, array in arrays.items():
+        hits = np.flatnonzero(words == array.ctypes.data)
+        if hits.size == 0:
+            raise RuntimeError(f"mjData/mjModel field {name}: pointer not found in the struct")
+        offsets[name] = int(hits[-1]) * 8
+    return offsets
+
+
+@intrinsic
+def _pointer_at(typingctx, base, offset):
+    """The double* stored at byte ``offset`` of the struct at ``base``."""
+    sig = types.CPointer(types.float64)(base, offset)
+
+    def codegen(context, builder, signature, args):
+        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+        pointer_type = context.get_value_type(types.CPointer(types.CPointer(types.float64)))
+        return builder.load(builder.inttoptr(address, pointer_type))
+
+    return sig, codegen
+
+
+@intrinsic
+def _double_at(typingctx, base, offset):
+    """The double stored at byte ``offset`` of the struct at ``base``."""
+    sig = types.float64(base, offset)
+
+    def codegen(context, builder, signature, args):
+        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+        return builder.load(builder.inttoptr(address, context.get_value_type(types.CPointer(types.float64))))
+
+    return sig, codegen
+
+
+def _struct_offsets() -> dict[str, int]:
+    """Offsets of the fields the compiled callback reads, found on a probe model and checked on another."""
+    xml = """<mujoco><size nuserdata="3"/><custom><numeric name="p" size="2"/></custom>
+      <worldbody><body><joint type="slide"/><geom size="0.1"/></body>
+      <body><joint type="slide"/><geom size="0.1"/></body></worldbody></mujoco>"""
+    found = []
+    for extra_dof in (0, 1):
+        model = mujoco.MjModel.from_xml_string(
+            xml.replace("</worldbody>", "<body><joint/><geom size='.1'/></body>" * extra_dof + "</worldbody>")
+        )
+        data = mujoco.MjData(model)
+        data.time = 1234.5678
+        offsets = _pointer_offsets(
+            data._address,
+            {"qpos": data.qpos, "qvel": data.qvel, "qfrc_passive": data.qfrc_passive, "userdata": data.userdata},
+        )
+        offsets.update(_pointer_offsets(model._address, {"numeric_data": model.numeric_data}))
+        doubles = np.ctypeslib.as_array((ctypes.c_double * 60000).from_address(data._address))
+        offsets["time"] = int(np.flatnonzero(doubles == 1234.5678)[-1]) * 8
+        found.append(offsets)
+    if found[0] != found[1]:
+        raise RuntimeError(f"mjData field offsets differ between probe models: {found}")
+    return found[0]
+
+
+@functools.cache
+def compiled_callback():
+    """The numba cfunc ``void(const mjModel*, mjData*)`` (compiled once per process)."""
+    off = _struct_offsets()
+    o_qpos, o_qvel, o_qfrc, o_user, o_time, o_numeric = (
+        off["qpos"],
+        off["qvel"],
+        off["qfrc_passive"],
+        off["userdata"],
+        off["time"],
+        off["numeric_data"],
+    )
+
+    @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
+    def passive(model, data):
+        header = numba.carray(_pointer_at(model, o_numeric), HEADER)
+        if header[0] != MAGIC:
+            return
+        n_cars = int(header[1])
+        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * BLOCK_SIZE)
+        n_dof = 0
+        for c in range(n_cars):
+            for k in range(11):
+                n_dof = max(n_dof, int(p[HEADER + c * BLOCK_SIZE + QADR + k]) + 1)
+        qpos = numba.carray(_pointer_at(data, o_qpos), n_dof)
+        qvel = numba.carray(_pointer_at(data, o_qvel), n_dof)
+        qfrc = numba.carray(_pointer_at(data, o_qfrc), n_dof)
+        userdata = numba.carray(_pointer_at(data, o_user), N_USERDATA)
+        time = _double_at(data, o_time)
+        for c in range(n_cars):
+            car_forces(p, HEADER + c * BLOCK_SIZE, qpos, qvel, userdata, time, qfrc)
+
+    return ctypes.cast(passive.address, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)), passive
+
+
+def python_callback(cars: list[tuple[CarForces, np.ndarray, bool]]):
+    """The plain-Python reference: ``mjcb_passive(m, d)`` evaluating :class:`CarForces` for each car.
+
+    ``cars`` holds (forces, qadr (11,), tyre_on_road_input) per car.
+    """
+
+    def passive(model, data):
+        ud = data.userdata
+        tau = data.time - ud[UD_STEP_TIME]
+        for forces, qadr, road_input in cars:
+            car_dofs, posts = qadr[:7], qadr[7:]
+            if road_input:
+                rate = ud[UD_ROAD_RATE : UD_ROAD_RATE + 4]
+                road, road_rate = ud[UD_ROAD : UD_ROAD + 4] + rate * tau, rate
+            else:
+                road, road_rate = data.qpos[posts], data.qvel[posts]
+            qfrc, _ = forces.generalised_force(
+                data.qpos[car_dofs], data.qvel[car_dofs], road, road_rate, ud[UD_AX], ud[UD_AY]
+            )
+            data.qfrc_passive[car_dofs] += qfrc
+
+    return passive
+
+
+@contextlib.contextmanager
+def installed(callback):
+    """Install ``callback`` as mjcb_passive for the duration of the block, then restore the previous one."""
+    previous = mujoco.get_mjcb_passive()
+    mujoco.set_mjcb_passive(callback)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_passive(previous)

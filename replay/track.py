@@ -1,0 +1,321 @@
+"""The embedded default lap: a synthetic street-circuit lap, generated as a :class:`~replay.drive.Drive`.
+
+The lap is SYNTHETIC: no telemetry went into it. It stands in for the Houston street-circuit
+telemetry of the paper (D'Andrea et al. 2021, DESIGN.md section 1), which is not public, and is
+built in the spirit of that circuit: a clockwise street course of about 2.4 km with 90-degree
+corners, two tight hairpins, one fast sweeper and a few long straights, laid partly on rough
+concrete (parking-lot slabs with expansion joints) and partly on smoother asphalt, with a few
+bumps and kerbs. :data:`TRACK` describes it; :func:`default_lap` drives it.
+
+Speed: a quasi-steady-state lap-time simulation on the track's curvature (forward pass limited by
+power and traction, backward pass by braking, both inside a friction ellipse), over a periodic
+(flying) lap. Curvature is averaged over :data:`CLOTHOID_LENGTH_M` of distance, which turns every
+joint between a straight and an arc into a linear curvature ramp (a clothoid), so a_y has no steps;
+speed is smoothed in time over :data:`BRAKE_RISE_S` (a brake pressure or throttle rise time) and
+a_x = dv/dt of that speed, so a_x has no impulses. a_y = v^2 * curvature, curvature > 0 to the left.
+
+Vehicle limits (plausible IndyCar road/street-course numbers, not fitted to any car):
+
+- mass 730 kg: Table 1's 673.44 kg vehicle plus a driver (DESIGN.md section 3);
+- power 550 kW at the wheels: the 2.2 l twin-turbo V6 at its top (push-to-pass) figures,
+  about 740 hp;
+- downforce C_L A = 3.0 m^2 and drag C_D A = 1.2 m^2 at air density 1.2 kg/m^3 (a road-course
+  aero kit: about 1.2 g of downforce at 70 m/s, a drag-limited top speed near 91 m/s);
+- tyre friction mu = 1.5 laterally and 1.6 longitudinally on the normal load m g + downforce, so
+  a_y_max(v) = g (mu_lat + k_aero v^2) with k_aero = mu_lat rho C_L A / (2 m g): about 1.5 g at
+  walking pace, 3.3 g at 70 m/s; braking about -4.6 g at 78 m/s with drag;
+- traction on the driven rear axle, which carries a1 / l = 58.4 % of the load (Table 1).
+
+Road: one absolute height profile per wheel track (left, right) as a function of distance,
+periodic over the lap, sampled at each wheel's distance: front wheels at the car's distance s(t),
+rear wheels at s(t) - wheelbase, i.e. the front road delayed by wheelbase / speed. Left and right
+tracks are the same for the front (1.70 m) and rear (1.58 m) axles. The profile is
+
+- an ISO 8608 random profile with displacement PSD Gd(n) = Gd(n0) (n / n0)^-2, n0 = 0.1 cycles/m,
+  the class geometric means Gd(n0) = 64e-6 m^3 (class B, asphalt) and 256e-6 m^3 (class C,
+  concrete), over 0.01-10 cycles/m, by random phases on the lap's own frequency grid (k / lap
+  length, one inverse FFT; seeded). Class B gives 8.0 mm RMS over that band, class C 16 mm.
+  The class changes over :data:`SURFACE_BLEND_M` so the road has no steps;
+- left/right coherence: the right track takes the left track's phase with weight gamma(n) and an
+  independent phase with weight sqrt(1 - gamma^2), so both tracks keep the same PSD and their
+  magnitude-squared coherence is gamma^2, with gamma(n) = exp(-n B / :data:`COHERENCE_LENGTH_M`),
+  B the mean track width. This simple exponential is a stand-in for the measured shapes (Bogsch,
+  Ammon: near 1 at long wavelengths, falling with wavenumber times track width): gamma^2 is about
+  0.85 at 20 m wavelengths and 0.04 at 1 m. It was chosen for having one parameter, not fitted to
+  a measured road;
+- concrete expansion joints every :data:`SEAM_SPACING_M` on concrete, across both tracks: raised
+  cosine dips or ridges 3-6 mm high (seeded) and :data:`SEAM_WIDTH_M` long, the width of a tyre
+  contact patch that envelopes the sharp joint;
+- the :class:`Bump` s of :data:`TRACK`: raised-cosine humps across both tracks;
+- kerbs at chosen corners, under the inside wheels only (the right track in a right-hand corner),
+  trapezoidal with :data:`KERB_RAMP_M` ramps, centred on the apex.
+
+Nothing is removed: the random part has zero mean over the lap and the features add well under a
+millimetre to the mean.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+
+from replay.drive import Drive, DriveError
+
+G_MPS2 = 9.81
+WHEELBASE_M = 3.084
+TRACK_WIDTH_M = (1.70 + 1.58) / 2
+"""Mean of the front and rear track widths (DESIGN.md section 3), m: the left/right spacing of the road."""
+
+MASS_KG = 730.0
+POWER_W = 550e3
+MU_LAT = 1.5
+MU_LONG = 1.6
+CLA_M2 = 3.0
+CDA_M2 = 1.2
+AIR_DENSITY_KGPM3 = 1.2
+REAR_LOAD_SHARE = 1.8 / 3.084
+"""a1 / l (Table 1): the driven rear axle's share of the normal load."""
+
+CLOTHOID_LENGTH_M = 10.0
+"""Curvature is averaged over this distance: the length of the curvature ramp at every segment joint."""
+BRAKE_RISE_S = 0.03
+"""Standard deviation of the Gaussian that smooths speed in time: throttle and brake pressure do not jump."""
+SPEED_STEP_M = 0.5
+"""Distance step of the lap-time simulation."""
+
+N0_CYCLES_PER_M = 0.1
+GD_N0_M3 = {"asphalt": 64e-6, "concrete": 256e-6}
+"""ISO 8608 Gd(n0) per surface: class B (asphalt) and class C (concrete) geometric means, m^3."""
+BAND_CYCLES_PER_M = (0.01, 10.0)
+COHERENCE_LENGTH_M = 1.0
+ROAD_STEP_M = 0.025
+"""Distance step of the road profile: four points per shortest generated wavelength (0.1 m)."""
+SURFACE_BLEND_M = 10.0
+SEAM_SPACING_M = 17.0
+SEAM_WIDTH_M = 0.3
+SEAM_HEIGHT_M = (0.003, 0.006)
+KERB_RAMP_M = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class Bump:
+    """A smooth hump across both wheel tracks: a raised cosine ``length_m`` long, ``height_m`` high.
+
+    ``at_m`` is the distance of its crest from the start of its straight.
+    """
+
+    at_m: float
+    length_m: float
+    height_m: float
+
+
+def _check_surface(surface: str) -> None:
+    if surface not in GD_N0_M3:
+        raise ValueError(f"surface: expected one of {', '.join(GD_N0_M3)}, got {surface!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Straight:
+    """A straight of ``length_m`` on ``surface`` ("asphalt" or "concrete"), with optional bumps."""
+
+    length_m: float
+    surface: str = "asphalt"
+    bumps: tuple[Bump, ...] = ()
+
+    def __post_init__(self):
+        _check_surface(self.surface)
+
+    @property
+    def curvature_1pm(self) -> float:
+        return 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Corner:
+    """A constant-radius arc turning ``angle_deg`` to the ``direction`` ("left" or "right").
+
+    A kerb (``kerb_height_m`` > 0) lies under the inside wheels only, centred on the apex (the
+    middle of the arc), ``kerb_length_m`` long including its ramps.
+    """
+
+    radius_m: float
+    angle_deg: float
+    direction: str
+    surface: str = "asphalt"
+    kerb_height_m: float = 0.0
+    kerb_length_m: float = 0.0
+
+    def __post_init__(self):
+        _check_surface(self.surface)
+        if self.direction not in ("left", "right"):
+            raise ValueError(f"direction: expected 'left' or 'right', got {self.direction!r}")
+
+    @property
+    def length_m(self) -> float:
+        return self.radius_m * math.radians(self.angle_deg)
+
+    @property
+    def curvature_1pm(self) -> float:
+        """1 / radius, > 0 turning left (ISO 8855)."""
+        return (1.0 if self.direction == "left" else -1.0) / self.radius_m
+
+
+TRACK = (
+    Straight(170.0, "concrete"),  # start/finish straight over the parking-lot slabs, continuing from T9
+    Corner(14.0, 90.0, "right", "concrete", kerb_height_m=0.040, kerb_length_m=4.0),  # T1
+    Straight(190.0, "concrete"),
+    Corner(30.0, 90.0, "left", kerb_height_m=0.025, kerb_length_m=5.0),  # T2
+    Straight(190.0),
+    Corner(150.0, 90.0, "right"),  # T3: the fast sweeper
+    Straight(60.0, bumps=(Bump(30.0, 2.0, 0.015),)),
+    Corner(20.0, 90.0, "right"),  # T4
+    Straight(500.0, bumps=(Bump(180.0, 3.0, 0.012), Bump(360.0, 1.5, 0.018))),  # the longest straight
+    Corner(20.0, 90.0, "right"),  # T5
+    Straight(120.0),
+    Corner(20.0, 90.0, "left", kerb_height_m=0.050, kerb_length_m=3.0),  # T6
+    Straight(100.0),
+    Corner(25.0, 90.0, "right"),  # T7
+    Straight(394.0, "concrete"),
+    Corner(12.0, 180.0, "right", "concrete", kerb_height_m=0.030, kerb_length_m=6.0),  # T8: the hairpin
+    Straight(80.0, "concrete"),
+    Corner(35.0, 90.0, "left", "concrete"),  # T9
+    Straight(72.0, "concrete"),
+)
+"""The default circuit, in driving order from the start/finish line: clockwise, about 2.4 km."""
+
+
+def _segment_starts_m() -> np.ndarray:
+    """(len(TRACK) + 1,), m: distance of each segment's start, then the lap length."""
+    return np.concatenate([[0.0], np.cumsum([seg.length_m for seg in TRACK])])
+
+
+def _per_segment(s_m: np.ndarray, values: list) -> np.ndarray:
+    """The value of the segment each distance in ``s_m`` (within one lap) lies on."""
+    index = np.searchsorted(_segment_starts_m(), s_m, side="right") - 1
+    return np.asarray(values)[np.clip(index, 0, len(TRACK) - 1)]
+
+
+def _speed_mps(abs_curvature_1pm: np.ndarray, step_m: float) -> np.ndarray:
+    """Quasi-steady-state speed on a periodic distance grid, m/s: min of a forward and a backward pass."""
+    downforce_1pm = 0.5 * AIR_DENSITY_KGPM3 * CLA_M2 / MASS_KG  # downforce / (m v^2)
+    drag_1pm = 0.5 * AIR_DENSITY_KGPM3 * CDA_M2 / MASS_KG
+    # v^2 k = mu_lat (g + downforce v^2): no limit where the downforce alone holds the curvature
+    excess_1pm = abs_curvature_1pm - MU_LAT * downforce_1pm
+    v_limit = np.where(excess_1pm > 0, np.sqrt(MU_LAT * G_MPS2 / np.maximum(excess_1pm, 1e-12)), np.inf)
+
+    def grip_left(v: float, k: float) -> float:
+        """Share of the longitudinal grip the friction ellipse leaves at lateral acceleration v^2 k."""
+        ratio = v * v * k / (MU_LAT * (G_MPS2 + downforce_1pm * v * v))
+        return math.sqrt(max(1.0 - ratio * ratio, 0.0))
+
+    start = int(np.argmin(v_limit))  # the slowest point: there the speed is at its limit
+    k = np.roll(abs_curvature_1pm, -start).tolist()
+    k.append(k[0])
+    v = np.roll(v_limit, -start).tolist()
+    v.append(v[0])
+    for i in range(len(v) - 1):
+        drive = min(POWER_W / (MASS_KG * v[i]), MU_LONG * REAR_LOAD_SHARE * (G_MPS2 + downforce_1pm * v[i] ** 2))
+        a = drive * grip_left(v[i], k[i]) - drag_1pm * v[i] ** 2
+        v[i + 1] = min(v[i + 1], math.sqrt(max(v[i] ** 2 + 2.0 * a * step_m, 0.0)))
+    for i in range(len(v) - 2, -1, -1):
+        brake = MU_LONG * (G_MPS2 + downforce_1pm * v[i + 1] ** 2) * grip_left(v[i + 1], k[i + 1])
+        a = brake + drag_1pm * v[i + 1] ** 2
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * a * step_m))
+    return np.roll(np.asarray(v[:-1]), start)
+
+
+def _add_shape(profile_m: np.ndarray, step_m: float, centre_m: float, length_m: float, height_m: float, shape) -> None:
+    """Add ``height_m * shape(d_m, length_m)`` around ``centre_m`` to a periodic profile of step ``step_m``."""
+    first, last = math.floor((centre_m - length_m / 2) / step_m), math.ceil((centre_m + length_m / 2) / step_m)
+    index = np.arange(first, last + 1)
+    profile_m[index % profile_m.size] += height_m * shape(index * step_m - centre_m, length_m)
+
+
+def _raised_cosine(d_m: np.ndarray, length_m: float) -> np.ndarray:
+    return np.where(np.abs(d_m) < length_m / 2, 0.5 * (1.0 + np.cos(2.0 * np.pi * d_m / length_m)), 0.0)
+
+
+def _trapezoid(d_m: np.ndarray, length_m: float) -> np.ndarray:
+    return np.clip((length_m / 2 - np.abs(d_m)) / KERB_RAMP_M, 0.0, 1.0)
+
+
+def _road_m(rng: np.random.Generator, lap_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance grid (n,) over one lap with a step near ROAD_STEP_M, and the left and right road on it, m."""
+    n = round(lap_m / ROAD_STEP_M)
+    step_m = lap_m / n
+    s_m = np.arange(n) * step_m
+    n_cpm = np.arange(n // 2 + 1) / lap_m
+    band = (n_cpm >= BAND_CYCLES_PER_M[0]) & (n_cpm <= BAND_CYCLES_PER_M[1])
+    # class-B cosine amplitudes sqrt(2 Gd(n) dn), dn = 1 / lap; irfft wants them times n / 2
+    amplitude_m = np.zeros(n_cpm.size)
+    amplitude_m[band] = np.sqrt(2.0 * GD_N0_M3["asphalt"] * (n_cpm[band] / N0_CYCLES_PER_M) ** -2 / lap_m)
+    gamma = np.exp(-n_cpm * TRACK_WIDTH_M / COHERENCE_LENGTH_M)
+    common = np.exp(2j * np.pi * rng.random(n_cpm.size))
+    own = np.exp(2j * np.pi * rng.random(n_cpm.size))
+    left = np.fft.irfft(n / 2 * amplitude_m * common, n)
+    right = np.fft.irfft(n / 2 * amplitude_m * (gamma * common + np.sqrt(1.0 - gamma**2) * own), n)
+
+    concrete = _per_segment(s_m, [seg.surface == "concrete" for seg in TRACK]).astype(float)
+    class_c_gain = math.sqrt(GD_N0_M3["concrete"] / GD_N0_M3["asphalt"])
+    blend = uniform_filter1d(concrete, size=round(SURFACE_BLEND_M / ROAD_STEP_M), mode="wrap")
+    gain = 1.0 + (class_c_gain - 1.0) * blend
+    left *= gain
+    right *= gain
+
+    seams_m = np.arange(SEAM_SPACING_M / 2, lap_m, SEAM_SPACING_M)
+    seams_m = seams_m[_per_segment(seams_m, [seg.surface == "concrete" for seg in TRACK])]
+    seam_heights_m = rng.uniform(*SEAM_HEIGHT_M, seams_m.size) * rng.choice([-1.0, 1.0], seams_m.size)
+    for centre_m, height_m in zip(seams_m, seam_heights_m, strict=True):
+        for profile in (left, right):
+            _add_shape(profile, step_m, centre_m, SEAM_WIDTH_M, height_m, _raised_cosine)
+    for start_m, seg in zip(_segment_starts_m(), TRACK, strict=False):
+        if isinstance(seg, Straight):
+            for bump in seg.bumps:
+                for profile in (left, right):
+                    _add_shape(profile, step_m, start_m + bump.at_m, bump.length_m, bump.height_m, _raised_cosine)
+        elif seg.kerb_height_m > 0:
+            inside = left if seg.direction == "left" else right
+            apex_m = start_m + seg.length_m / 2
+            _add_shape(inside, step_m, apex_m, seg.kerb_length_m, seg.kerb_height_m, _trapezoid)
+    return s_m, left, right
+
+
+def default_lap(*, seed: int = 2021, dt_s: float = 0.001) -> Drive:
+    """One flying lap of :data:`TRACK` on a uniform time grid of step ``dt_s`` from 0, name "default_lap".
+
+    The same ``seed`` gives the same road; the speed, a_x and a_y do not depend on it.
+    """
+    if not dt_s > 0:
+        raise DriveError(f"dt_s: expected a positive step, got {dt_s}")
+    starts_m = _segment_starts_m()
+    lap_m = float(starts_m[-1])
+    n = round(lap_m / SPEED_STEP_M)
+    step_m = lap_m / n
+    s_grid_m = np.arange(n) * step_m
+    curvature_1pm = uniform_filter1d(
+        _per_segment(s_grid_m, [seg.curvature_1pm for seg in TRACK]),
+        size=round(CLOTHOID_LENGTH_M / step_m),
+        mode="wrap",
+    )
+    v_grid = np.append(_speed_mps(np.abs(curvature_1pm), step_m), 0.0)
+    v_grid[-1] = v_grid[0]
+    t_grid_s = np.concatenate([[0.0], np.cumsum(2.0 * step_m / (v_grid[1:] + v_grid[:-1]))])
+    time_s = np.arange(math.floor(t_grid_s[-1] / dt_s) + 1) * dt_s
+    speed_mps = gaussian_filter1d(np.interp(time_s, t_grid_s, v_grid), BRAKE_RISE_S / dt_s, mode="wrap")
+    s_m = cumulative_trapezoid(speed_mps, dx=dt_s, initial=0.0)
+    road_grid_m, left, right = _road_m(np.random.default_rng(seed), lap_m)
+    road_m = np.column_stack(
+        [np.interp(x, road_grid_m, side, period=lap_m) for x in (s_m, s_m - WHEELBASE_M) for side in (left, right)]
+    )
+    return Drive(
+        name="default_lap",
+        time_s=time_s,
+        road_m=road_m,
+        ax_mps2=np.gradient(speed_mps, dt_s),
+        ay_mps2=speed_mps**2 * np.interp(s_m, s_grid_m, curvature_1pm, period=lap_m),
+        speed_mps=speed_mps,
+    )

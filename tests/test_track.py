@@ -1,0 +1,173 @@
+"""The embedded default lap: determinism, lap-time simulation limits, sign conventions and the road."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from scipy import integrate, signal
+
+from replay.drive import DriveError
+from replay.track import TRACK, Corner, Straight, default_lap
+
+G_MPS2 = 9.81
+WHEELBASE_M = 3.084  # DESIGN.md section 3
+DT_S = 0.001
+
+
+@pytest.fixture(scope="module")
+def lap():
+    start_s = time.perf_counter()
+    drive = default_lap()
+    print(f"default_lap generated in {time.perf_counter() - start_s:.3f} s")
+    return drive
+
+
+def front_distance_m(drive) -> np.ndarray:
+    """Distance of the front axle along the lap, from integrating the speed channel."""
+    return integrate.cumulative_trapezoid(drive.speed_mps, drive.time_s, initial=0.0)
+
+
+def segment_starts_m() -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum([seg.length_m for seg in TRACK])])
+
+
+def on_distance_grid(drive, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The front road (n, 2: left, right) resampled on a uniform distance grid over the lap."""
+    s_m = front_distance_m(drive)
+    grid_m = np.arange(0.0, s_m[-1], step_m)
+    return grid_m, np.column_stack([np.interp(grid_m, s_m, drive.road_m[:, i]) for i in (0, 1)])
+
+
+def test_track_is_a_closed_clockwise_street_circuit():
+    x_m = y_m = heading_rad = 0.0
+    for seg in TRACK:
+        if isinstance(seg, Straight):
+            x_m += seg.length_m * math.cos(heading_rad)
+            y_m += seg.length_m * math.sin(heading_rad)
+        else:
+            turn_rad = math.radians(seg.angle_deg) * (1.0 if seg.direction == "left" else -1.0)
+            centre_x_m = x_m - seg.radius_m * math.sin(heading_rad) * np.sign(turn_rad)
+            centre_y_m = y_m + seg.radius_m * math.cos(heading_rad) * np.sign(turn_rad)
+            heading_rad += turn_rad
+            x_m = centre_x_m + seg.radius_m * math.sin(heading_rad) * np.sign(turn_rad)
+            y_m = centre_y_m - seg.radius_m * math.cos(heading_rad) * np.sign(turn_rad)
+    assert math.degrees(heading_rad) == pytest.approx(-360.0)
+    assert math.hypot(x_m, y_m) < 1.0
+    assert 2200.0 < segment_starts_m()[-1] < 2600.0
+
+
+def test_same_seed_same_lap_other_seed_other_road():
+    first, again, other = default_lap(seed=5), default_lap(seed=5), default_lap(seed=6)
+    assert first.name == "default_lap"
+    for name in ("time_s", "road_m", "ax_mps2", "ay_mps2", "speed_mps"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(again, name))
+    assert np.abs(first.road_m - other.road_m).max() > 0.005
+    np.testing.assert_array_equal(first.speed_mps, other.speed_mps)
+
+
+def test_uniform_time_grid_from_zero():
+    drive = default_lap(dt_s=0.002)
+    assert drive.time_s[0] == 0.0
+    np.testing.assert_allclose(np.diff(drive.time_s), 0.002, rtol=1e-9)
+
+
+def test_bad_step_is_refused():
+    with pytest.raises(DriveError, match="dt_s"):
+        default_lap(dt_s=0.0)
+
+
+def test_lap_time_and_top_speed(lap):
+    print(f"lap time {lap.duration_s:.2f} s, top speed {lap.speed_mps.max():.1f} m/s")
+    assert 60.0 <= lap.duration_s <= 70.0
+    assert 70.0 <= lap.speed_mps.max() <= 85.0
+    assert front_distance_m(lap)[-1] == pytest.approx(segment_starts_m()[-1], abs=1.0)
+
+
+def test_accelerations_within_limits(lap):
+    ay_g, ax_g = lap.ay_mps2 / G_MPS2, lap.ax_mps2 / G_MPS2
+    print(f"peak |a_y| {np.abs(ay_g).max():.2f} g, a_x {ax_g.min():.2f} to {ax_g.max():.2f} g")
+    assert 2.5 <= np.abs(ay_g).max() <= 4.0
+    assert -5.5 <= ax_g.min() and ax_g.max() <= 1.5
+    assert ax_g.min() < -4.0  # braking at high speed reaches a race car's figures
+
+
+def test_ax_is_the_derivative_of_speed(lap):
+    speed_mps = lap.speed_mps[0] + integrate.cumulative_trapezoid(lap.ax_mps2, lap.time_s, initial=0.0)
+    np.testing.assert_allclose(speed_mps, lap.speed_mps, atol=0.05)
+
+
+def test_signals_have_no_steps(lap):
+    assert np.abs(np.diff(lap.ay_mps2)).max() < 0.1 * G_MPS2  # per 1 ms step
+    assert np.abs(np.diff(lap.ax_mps2)).max() < 0.2 * G_MPS2
+
+
+def test_corner_direction_gives_the_sign_of_ay(lap):
+    s_m = front_distance_m(lap)
+    starts_m = segment_starts_m()
+    corners = [(i, seg) for i, seg in enumerate(TRACK) if isinstance(seg, Corner)]
+    assert {seg.direction for _, seg in corners} == {"left", "right"}
+    for i, seg in corners:
+        middle = (s_m > starts_m[i] + seg.length_m / 3) & (s_m < starts_m[i + 1] - seg.length_m / 3)
+        assert middle.any()
+        if seg.direction == "right":
+            assert np.all(lap.ay_mps2[middle] < 0.0), f"segment {i}"
+        else:
+            assert np.all(lap.ay_mps2[middle] > 0.0), f"segment {i}"
+
+
+@pytest.mark.parametrize(("surface", "gd_n0_m3"), [("asphalt", 64e-6), ("concrete", 256e-6)])
+def test_road_rms_matches_iso_8608_class(lap, surface, gd_n0_m3):
+    """Class B on asphalt, class C on concrete: Gd(n) = Gd(n0) (n / 0.1)^-2 over 0.01-10 cycles/m."""
+    expected_m = math.sqrt(integrate.quad(lambda n: gd_n0_m3 * (n / 0.1) ** -2, 0.01, 10.0)[0])
+    grid_m, road_m = on_distance_grid(lap, 0.05)
+    starts_m = segment_starts_m()
+    index = np.searchsorted(starts_m, grid_m, side="right") - 1
+    on_surface = np.array([seg.surface == surface for seg in TRACK])[index]
+    rms_m = np.sqrt(np.mean(road_m[on_surface] ** 2))
+    print(f"{surface}: road RMS {rms_m * 1e3:.1f} mm, ISO 8608 {expected_m * 1e3:.1f} mm")
+    assert expected_m / 2 < rms_m < expected_m * 2
+
+
+def test_road_mean_near_zero(lap):
+    assert np.all(np.abs(lap.road_m.mean(axis=0)) < 0.002)
+
+
+def test_rear_wheels_see_the_front_road_a_wheelbase_later(lap):
+    fastest = int(np.argmax(lap.speed_mps))
+    window = slice(fastest - 300, fastest + 300)
+    expected_delay_s = WHEELBASE_M / lap.speed_mps[window].mean()
+    for front, rear in ((0, 2), (1, 3)):
+        front_rate = np.diff(lap.road_m[window, front])
+        rear_rate = np.diff(lap.road_m[window, rear])
+        correlation = signal.correlate(rear_rate, front_rate, mode="full")
+        lags = signal.correlation_lags(rear_rate.size, front_rate.size, mode="full")
+        delay_s = lags[np.argmax(correlation)] * DT_S
+        assert delay_s == pytest.approx(expected_delay_s, abs=0.002)
+
+
+def test_left_right_coherence_falls_with_wavenumber(lap):
+    step_m = 0.05
+    _, road_m = on_distance_grid(lap, step_m)
+    n_cpm, coherence = signal.coherence(road_m[:, 0], road_m[:, 1], fs=1.0 / step_m, nperseg=2048)
+    low = coherence[(n_cpm >= 0.02) & (n_cpm <= 0.1)].mean()
+    high = coherence[(n_cpm >= 1.0) & (n_cpm <= 3.0)].mean()
+    print(f"left/right coherence: {low:.2f} at 0.02-0.1 cycles/m, {high:.2f} at 1-3 cycles/m")
+    assert low > 0.6
+    assert high < 0.3
+
+
+def test_kerbs_lie_under_the_inside_wheels_only(lap):
+    grid_m, road_m = on_distance_grid(lap, 0.05)
+    starts_m = segment_starts_m()
+    kerbs = [(i, seg) for i, seg in enumerate(TRACK) if isinstance(seg, Corner) and seg.kerb_height_m > 0]
+    assert {seg.direction for _, seg in kerbs} == {"left", "right"}
+    for i, seg in kerbs:
+        assert 0.025 <= seg.kerb_height_m <= 0.060
+        inside, outside = (0, 1) if seg.direction == "left" else (1, 0)
+        lift_m = road_m[:, inside] - road_m[:, outside]
+        from_apex_m = np.abs(grid_m - (starts_m[i] + seg.length_m / 2))
+        top = lift_m[from_apex_m < seg.kerb_length_m / 2 - 0.5].mean()
+        around = lift_m[(from_apex_m > seg.kerb_length_m / 2 + 1.0) & (from_apex_m < seg.kerb_length_m / 2 + 6.0)]
+        kerb_m = top - around.mean()
+        assert 0.6 * seg.kerb_height_m < kerb_m < 1.4 * seg.kerb_height_m, f"segment {i}: {kerb_m * 1e3:.1f} mm"
