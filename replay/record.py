@@ -29,8 +29,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 from mcap.writer import CompressionType, Writer
 
+from replay.car import Car
 from replay.drive import CORNERS
-from replay.response import Response, summary_metrics
+from replay.response import BODY_BAND_HZ, WHEEL_HOP_BAND_HZ, Response, spectra, summary_metrics
 
 APP_ID = "sevenpost"
 TIMELINE = "sim_time"
@@ -41,44 +42,42 @@ UNITS = {"s": "s", "m": "m", "rad": "rad", "n": "N", "mps": "m/s", "mps2": "m/s^
 CORNER_COLORS = {"fl": (230, 60, 60), "fr": (60, 170, 60), "rl": (60, 110, 230), "rr": (240, 160, 30)}
 ARROW_M_PER_N = 1e-4
 """Tyre-load arrow length: 1 m per 10 kN (a static corner load of about 1.6 kN is 0.16 m)."""
-OUTPUT_SUFFIXES = {"rrd": ".rrd", "mcap": ".mcap", "parquet": ".response.parquet", "summary": ".summary.json"}
+OUTPUT_SUFFIXES = {
+    "rrd": ".rrd",
+    "mcap": ".mcap",
+    "parquet": ".response.parquet",
+    "summary": ".summary.json",
+    "spectra": ".spectra.png",
+}
+SPECTRA_CHANNELS = {
+    "body": ("heave_m", "pitch_rad", "roll_rad"),
+    "travel": tuple(f"travel_{c}_m" for c in CORNERS),
+    "tyre load": tuple(f"tyre_load_{c}_n" for c in CORNERS),
+    "weight transfer": ("weight_transfer_n",),
+}
 
 
 @dataclasses.dataclass(frozen=True)
 class CarGeometry:
-    """What the 3D view needs of the car (DESIGN.md section 3), m.
+    """What the 3D view needs of the car, m.
 
     Attributes:
-        a1_m, a2_m: COG to front and rear axle.
-        track_front_m, track_rear_m: track widths t1, t2.
+        corner_xy_m: (4, 2), contact-patch positions in the body frame at the COG, x forward, y left.
         cog_height_m: COG height h above the ground at design ride height.
-        wheel_radius_front_m, wheel_radius_rear_m: drawn wheel radius. Table 1's "dynamic tyre
-            radius" of 0.66 / 0.70 m looks like a diameter for an IndyCar wheel, so 0.33 m is drawn.
+        wheel_radius_m: (4,), drawn wheel radius (the car's unsprung COG height, replay/car.py).
     """
 
-    a1_m: float = 1.8
-    a2_m: float = 1.248
-    track_front_m: float = 1.70
-    track_rear_m: float = 1.58
-    cog_height_m: float = 0.30
-    wheel_radius_front_m: float = 0.33
-    wheel_radius_rear_m: float = 0.33
+    corner_xy_m: np.ndarray
+    cog_height_m: float
+    wheel_radius_m: np.ndarray
 
-    def corner_xy_m(self) -> np.ndarray:
-        """Contact-patch positions in the body frame at the COG, x forward, y left, (4, 2), m."""
-        return np.array(
-            [
-                [self.a1_m, self.track_front_m / 2],
-                [self.a1_m, -self.track_front_m / 2],
-                [-self.a2_m, self.track_rear_m / 2],
-                [-self.a2_m, -self.track_rear_m / 2],
-            ]
+    @classmethod
+    def from_car(cls, car: Car, *, cog_height_m: float) -> CarGeometry:
+        return cls(
+            corner_xy_m=np.column_stack([car.corner_x_m, car.corner_y_m]),
+            cog_height_m=cog_height_m,
+            wheel_radius_m=np.repeat(car.unsprung_cog_height_m, 2),
         )
-
-    def wheel_radius_m(self) -> np.ndarray:
-        """Wheel radius per corner, (4,), m."""
-        front, rear = self.wheel_radius_front_m, self.wheel_radius_rear_m
-        return np.array([front, front, rear, rear])
 
 
 @contextlib.contextmanager
@@ -90,6 +89,9 @@ def _atomic(path: Path) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o666 & ~umask)  # mkstemp makes 0600; give the file the mode a plain open() would
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -126,12 +128,39 @@ def write_summary_json(
 
 def format_summary_table(metrics: dict[str, dict[str, float]]) -> str:
     """Render :func:`replay.response.summary_metrics` as an aligned plain-text table."""
+    columns = {"rms": "rms", "peak": "peak", "body_band_rms": "rms_0-5Hz", "wheel_hop_band_rms": "rms_10-30Hz"}
     width = max([len("channel"), *map(len, metrics)])
-    lines = [f"{'channel':<{width}}  {'unit':<5}  {'rms':>12}  {'peak':>12}"]
-    lines += [
-        f"{name:<{width}}  {_unit(name):<5}  {m['rms']:>12.5g}  {m['peak']:>12.5g}" for name, m in metrics.items()
-    ]
+    lines = [f"{'channel':<{width}}  {'unit':<5}" + "".join(f"  {label:>12}" for label in columns.values())]
+    for name, m in metrics.items():
+        lines.append(f"{name:<{width}}  {_unit(name):<5}" + "".join(f"  {m[key]:>12.5g}" for key in columns))
     return "\n".join(lines)
+
+
+def write_spectra_png(path: str | Path, response: Response, *, title: str = "power spectra") -> None:
+    """PNG of the Welch PSDs of body motion, travels, tyre loads and weight transfer, bands shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    psd = spectra(response)
+    fig, axes = plt.subplots(len(SPECTRA_CHANNELS), 1, figsize=(9, 11), sharex=True)
+    for ax, (group, names) in zip(axes, SPECTRA_CHANNELS.items(), strict=True):
+        for name in names:
+            freq_hz, power = psd[name]
+            ax.semilogy(freq_hz[1:], power[1:], label=name)
+        ax.axvspan(*BODY_BAND_HZ, color="tab:blue", alpha=0.08, label="body band")
+        ax.axvspan(*WHEEL_HOP_BAND_HZ, color="tab:red", alpha=0.08, label="wheel-hop band")
+        ax.set_ylabel(f"{group} PSD [{_unit(names[0])}^2/Hz]")
+        ax.legend(fontsize=7, ncol=3, loc="upper right")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[-1].set_xlim(0, 40)
+    axes[-1].set_xlabel("frequency [Hz]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    with _atomic(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
 
 
 def _json_schema(title: str, names: list[str]) -> bytes:
@@ -217,8 +246,8 @@ def _send_rig(rec: rr.RecordingStream, response: Response, geometry: CarGeometry
     steps = slice(None, None, every)
     n = response.time_s[steps].size
     time = rr.TimeColumn(TIMELINE, duration=response.time_s[steps])
-    corner_xy = geometry.corner_xy_m()
-    radius = geometry.wheel_radius_m()
+    corner_xy = geometry.corner_xy_m
+    radius = geometry.wheel_radius_m
     colors = [CORNER_COLORS[c] for c in CORNERS]
     per_corner = [4] * n
 
@@ -228,8 +257,9 @@ def _send_rig(rec: rr.RecordingStream, response: Response, geometry: CarGeometry
         return np.concatenate([xy, z_m[:, :, None]], axis=2).reshape(-1, 3)
 
     rec.log("rig", rr.ViewCoordinates.FLU, static=True)
-    body_length_m = geometry.a1_m + geometry.a2_m + 0.6
-    body_center_x_m = (geometry.a1_m - geometry.a2_m) / 2
+    front_m, rear_m = corner_xy[0, 0], -corner_xy[2, 0]
+    body_length_m = front_m + rear_m + 0.6
+    body_center_x_m = (front_m - rear_m) / 2
     rec.log(
         "rig/body",
         rr.Boxes3D(half_sizes=[body_length_m / 2, 0.5, 0.1], centers=[body_center_x_m, 0, 0], colors=(170, 170, 190)),
@@ -267,9 +297,7 @@ def _send_rig(rec: rr.RecordingStream, response: Response, geometry: CarGeometry
     rec.send_columns("rig/tyre_load", indexes=[time], columns=arrows.partition(per_corner))
 
 
-def write_rrd(
-    path: str | Path, response: Response, *, car_geometry: CarGeometry = CarGeometry(), every_3d: int = 10
-) -> None:
+def write_rrd(path: str | Path, response: Response, *, car_geometry: CarGeometry, every_3d: int = 10) -> None:
     """Write a rerun recording: time series, the rig in 3D, and the viewer layout, on timeline ``sim_time``.
 
     Args:
@@ -299,7 +327,7 @@ def write_all(
     *,
     setup_name: str,
     setup_scalars: dict[str, float],
-    car_geometry: CarGeometry = CarGeometry(),
+    car_geometry: CarGeometry,
 ) -> dict[str, Path]:
     """Write ``<name>.rrd``, ``.mcap``, ``.response.parquet`` and ``.summary.json`` into ``out_dir``.
 
@@ -322,6 +350,7 @@ def write_all(
         write_summary_json(
             staging / paths["summary"].name, setup_name=setup_name, setup_scalars=setup_scalars, response=response
         )
+        write_spectra_png(staging / paths["spectra"].name, response, title=f"{name}: power spectra")
         for path in paths.values():
             os.replace(staging / path.name, path)
             moved.append(path)

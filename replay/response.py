@@ -113,12 +113,20 @@ class Response:
 
 
 def summary_metrics(response: Response) -> dict[str, dict[str, float]]:
-    """RMS and peak (largest magnitude) of every channel but time; RMS is about zero, not the mean."""
+    """Per channel but time: RMS (about zero, not the mean), peak (largest magnitude), and the RMS of its
+    fluctuation in the body band (0-5 Hz) and the wheel-hop band (10-30 Hz), from the Welch PSD."""
+    psd = spectra(response)
     metrics = {}
     for name, values in response.channels().items():
         if name == "time_s":
             continue
-        metrics[name] = {"rms": float(np.sqrt(np.mean(values**2))), "peak": float(np.max(np.abs(values)))}
+        freq_hz, power = psd[name]
+        metrics[name] = {
+            "rms": float(np.sqrt(np.mean(values**2))),
+            "peak": float(np.max(np.abs(values))),
+            "body_band_rms": band_rms(freq_hz, power, BODY_BAND_HZ),
+            "wheel_hop_band_rms": band_rms(freq_hz, power, WHEEL_HOP_BAND_HZ),
+        }
     return metrics
 
 

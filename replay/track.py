@@ -2,10 +2,11 @@
 
 The lap is SYNTHETIC: no telemetry went into it. It stands in for the Houston street-circuit
 telemetry of the paper (D'Andrea et al. 2021, DESIGN.md section 1), which is not public, and is
-built in the spirit of that circuit: a clockwise street course of about 2.4 km with 90-degree
-corners, two tight hairpins, one fast sweeper and a few long straights, laid partly on rough
-concrete (parking-lot slabs with expansion joints) and partly on smoother asphalt, with a few
-bumps and kerbs. :data:`TRACK` describes it; :func:`default_lap` drives it.
+built in the spirit of that circuit: a closed, clockwise street course of 2.41 km whose nine
+corners are 90-degree street corners of 14-35 m radius, except a 180-degree hairpin of 12 m and a
+fast sweeper of 150 m, with long straights of 500 m and 394 m, laid partly on rough concrete
+(parking-lot slabs with expansion joints) and partly on smoother asphalt, with a few bumps and
+kerbs. :data:`TRACK` describes it; :func:`default_lap` drives it.
 
 Speed: a quasi-steady-state lap-time simulation on the track's curvature (forward pass limited by
 power and traction, backward pass by braking, both inside a friction ellipse), over a periodic
@@ -14,11 +15,12 @@ joint between a straight and an arc into a linear curvature ramp (a clothoid), s
 speed is smoothed in time over :data:`BRAKE_RISE_S` (a brake pressure or throttle rise time) and
 a_x = dv/dt of that speed, so a_x has no impulses. a_y = v^2 * curvature, curvature > 0 to the left.
 
-Vehicle limits (plausible IndyCar road/street-course numbers, not fitted to any car):
+Vehicle limits (plausible IndyCar road/street-course numbers, chosen for the resulting lateral,
+braking and top-speed figures, not fitted to any car or taken from published team data):
 
 - mass 730 kg: Table 1's 673.44 kg vehicle plus a driver (DESIGN.md section 3);
-- power 550 kW at the wheels: the 2.2 l twin-turbo V6 at its top (push-to-pass) figures,
-  about 740 hp;
+- power 550 kW at the wheels, about 740 hp: the top of the range quoted for IndyCar's 2.2 l
+  twin-turbo V6 with push-to-pass;
 - downforce C_L A = 3.0 m^2 and drag C_D A = 1.2 m^2 at air density 1.2 kg/m^3 (a road-course
   aero kit: about 1.2 g of downforce at 70 m/s, a drag-limited top speed near 91 m/s);
 - tyre friction mu = 1.5 laterally and 1.6 longitudinally on the normal load m g + downforce, so
@@ -28,8 +30,8 @@ Vehicle limits (plausible IndyCar road/street-course numbers, not fitted to any 
 
 Road: one absolute height profile per wheel track (left, right) as a function of distance,
 periodic over the lap, sampled at each wheel's distance: front wheels at the car's distance s(t),
-rear wheels at s(t) - wheelbase, i.e. the front road delayed by wheelbase / speed. Left and right
-tracks are the same for the front (1.70 m) and rear (1.58 m) axles. The profile is
+rear wheels at s(t) - wheelbase, i.e. the front road delayed by wheelbase / speed. The same left
+and right profiles serve the front (1.70 m track) and rear (1.58 m) axles. The profile is
 
 - an ISO 8608 random profile with displacement PSD Gd(n) = Gd(n0) (n / n0)^-2, n0 = 0.1 cycles/m,
   the class geometric means Gd(n0) = 64e-6 m^3 (class B, asphalt) and 256e-6 m^3 (class C,
@@ -46,18 +48,19 @@ tracks are the same for the front (1.70 m) and rear (1.58 m) axles. The profile 
 - concrete expansion joints every :data:`SEAM_SPACING_M` on concrete, across both tracks: raised
   cosine dips or ridges 3-6 mm high (seeded) and :data:`SEAM_WIDTH_M` long, the width of a tyre
   contact patch that envelopes the sharp joint;
-- the :class:`Bump` s of :data:`TRACK`: raised-cosine humps across both tracks;
+- the bumps (:class:`Bump`) of :data:`TRACK`: raised-cosine humps across both tracks;
 - kerbs at chosen corners, under the inside wheels only (the right track in a right-hand corner),
   trapezoidal with :data:`KERB_RAMP_M` ramps, centred on the apex.
 
-Nothing is removed: the random part has zero mean over the lap and the features add well under a
-millimetre to the mean.
+Nothing is removed: the random part has zero mean over the lap before the class gain is applied,
+and the lap mean of the whole road stays well under a millimetre.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
@@ -212,23 +215,31 @@ def _speed_mps(abs_curvature_1pm: np.ndarray, step_m: float) -> np.ndarray:
         ratio = v * v * k / (MU_LAT * (G_MPS2 + downforce_1pm * v * v))
         return math.sqrt(max(1.0 - ratio * ratio, 0.0))
 
-    start = int(np.argmin(v_limit))  # the slowest point: there the speed is at its limit
-    k = np.roll(abs_curvature_1pm, -start).tolist()
-    k.append(k[0])
-    v = np.roll(v_limit, -start).tolist()
-    v.append(v[0])
-    for i in range(len(v) - 1):
-        drive = min(POWER_W / (MASS_KG * v[i]), MU_LONG * REAR_LOAD_SHARE * (G_MPS2 + downforce_1pm * v[i] ** 2))
-        a = drive * grip_left(v[i], k[i]) - drag_1pm * v[i] ** 2
-        v[i + 1] = min(v[i + 1], math.sqrt(max(v[i] ** 2 + 2.0 * a * step_m, 0.0)))
-    for i in range(len(v) - 2, -1, -1):
-        brake = MU_LONG * (G_MPS2 + downforce_1pm * v[i + 1] ** 2) * grip_left(v[i + 1], k[i + 1])
-        a = brake + drag_1pm * v[i + 1] ** 2
-        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * a * step_m))
-    return np.roll(np.asarray(v[:-1]), start)
+    # start at the slowest point, where the speed is at its limit, and close the loop there (plain floats: fast)
+    start = int(np.argmin(v_limit))
+    k_1pm = np.roll(abs_curvature_1pm, -start).tolist()
+    k_1pm.append(k_1pm[0])
+    v_mps = np.roll(v_limit, -start).tolist()
+    v_mps.append(v_mps[0])
+    for i in range(len(v_mps) - 1):
+        v = v_mps[i]
+        drive_mps2 = min(POWER_W / (MASS_KG * v), MU_LONG * REAR_LOAD_SHARE * (G_MPS2 + downforce_1pm * v * v))
+        a_mps2 = drive_mps2 * grip_left(v, k_1pm[i]) - drag_1pm * v * v
+        v_mps[i + 1] = min(v_mps[i + 1], math.sqrt(max(v * v + 2.0 * a_mps2 * step_m, 0.0)))
+    for i in range(len(v_mps) - 2, -1, -1):
+        v = v_mps[i + 1]
+        brake_mps2 = MU_LONG * (G_MPS2 + downforce_1pm * v * v) * grip_left(v, k_1pm[i + 1])
+        v_mps[i] = min(v_mps[i], math.sqrt(v * v + 2.0 * (brake_mps2 + drag_1pm * v * v) * step_m))
+    return np.roll(np.asarray(v_mps[:-1]), start)
 
 
-def _add_shape(profile_m: np.ndarray, step_m: float, centre_m: float, length_m: float, height_m: float, shape) -> None:
+_Shape = Callable[[np.ndarray, float], np.ndarray]
+"""A feature's height profile, 0 to 1, from (distance from its centre in m, its length in m)."""
+
+
+def _add_shape(
+    profile_m: np.ndarray, step_m: float, centre_m: float, length_m: float, height_m: float, shape: _Shape
+) -> None:
     """Add ``height_m * shape(d_m, length_m)`` around ``centre_m`` to a periodic profile of step ``step_m``."""
     first, last = math.floor((centre_m - length_m / 2) / step_m), math.ceil((centre_m + length_m / 2) / step_m)
     index = np.arange(first, last + 1)
@@ -256,38 +267,48 @@ def _road_m(rng: np.random.Generator, lap_m: float) -> tuple[np.ndarray, np.ndar
     gamma = np.exp(-n_cpm * TRACK_WIDTH_M / COHERENCE_LENGTH_M)
     common = np.exp(2j * np.pi * rng.random(n_cpm.size))
     own = np.exp(2j * np.pi * rng.random(n_cpm.size))
-    left = np.fft.irfft(n / 2 * amplitude_m * common, n)
-    right = np.fft.irfft(n / 2 * amplitude_m * (gamma * common + np.sqrt(1.0 - gamma**2) * own), n)
+    left_m = np.fft.irfft(n / 2 * amplitude_m * common, n)
+    right_m = np.fft.irfft(n / 2 * amplitude_m * (gamma * common + np.sqrt(1.0 - gamma**2) * own), n)
 
-    concrete = _per_segment(s_m, [seg.surface == "concrete" for seg in TRACK]).astype(float)
+    is_concrete = [seg.surface == "concrete" for seg in TRACK]
     class_c_gain = math.sqrt(GD_N0_M3["concrete"] / GD_N0_M3["asphalt"])
-    blend = uniform_filter1d(concrete, size=round(SURFACE_BLEND_M / ROAD_STEP_M), mode="wrap")
+    blend = uniform_filter1d(_per_segment(s_m, is_concrete).astype(float), round(SURFACE_BLEND_M / step_m), mode="wrap")
     gain = 1.0 + (class_c_gain - 1.0) * blend
-    left *= gain
-    right *= gain
+    left_m *= gain
+    right_m *= gain
 
     seams_m = np.arange(SEAM_SPACING_M / 2, lap_m, SEAM_SPACING_M)
-    seams_m = seams_m[_per_segment(seams_m, [seg.surface == "concrete" for seg in TRACK])]
+    seams_m = seams_m[_per_segment(seams_m, is_concrete)]
     seam_heights_m = rng.uniform(*SEAM_HEIGHT_M, seams_m.size) * rng.choice([-1.0, 1.0], seams_m.size)
     for centre_m, height_m in zip(seams_m, seam_heights_m, strict=True):
-        for profile in (left, right):
-            _add_shape(profile, step_m, centre_m, SEAM_WIDTH_M, height_m, _raised_cosine)
+        for profile_m in (left_m, right_m):
+            _add_shape(profile_m, step_m, centre_m, SEAM_WIDTH_M, height_m, _raised_cosine)
     for start_m, seg in zip(_segment_starts_m(), TRACK, strict=False):
         if isinstance(seg, Straight):
             for bump in seg.bumps:
-                for profile in (left, right):
-                    _add_shape(profile, step_m, start_m + bump.at_m, bump.length_m, bump.height_m, _raised_cosine)
+                for profile_m in (left_m, right_m):
+                    _add_shape(profile_m, step_m, start_m + bump.at_m, bump.length_m, bump.height_m, _raised_cosine)
         elif seg.kerb_height_m > 0:
-            inside = left if seg.direction == "left" else right
+            inside_m = left_m if seg.direction == "left" else right_m
             apex_m = start_m + seg.length_m / 2
-            _add_shape(inside, step_m, apex_m, seg.kerb_length_m, seg.kerb_height_m, _trapezoid)
-    return s_m, left, right
+            _add_shape(inside_m, step_m, apex_m, seg.kerb_length_m, seg.kerb_height_m, _trapezoid)
+    return s_m, left_m, right_m
 
 
 def default_lap(*, seed: int = 2021, dt_s: float = 0.001) -> Drive:
-    """One flying lap of :data:`TRACK` on a uniform time grid of step ``dt_s`` from 0, name "default_lap".
+    """One flying lap of :data:`TRACK` (about 64 s), starting on the start/finish line.
 
-    The same ``seed`` gives the same road; the speed, a_x and a_y do not depend on it.
+    Args:
+        seed: seeds the road (random profile and seam heights); the same seed gives the same road.
+            Speed, a_x and a_y do not depend on it.
+        dt_s: s, step of the uniform time grid, which starts at 0.
+
+    Returns:
+        A :class:`~replay.drive.Drive` named "default_lap"; its rear wheels see the front road
+        a wheelbase later (at the lap start, the end of the lap: it is a flying lap).
+
+    Raises:
+        DriveError: ``dt_s`` is not positive.
     """
     if not dt_s > 0:
         raise DriveError(f"dt_s: expected a positive step, got {dt_s}")
@@ -301,15 +322,15 @@ def default_lap(*, seed: int = 2021, dt_s: float = 0.001) -> Drive:
         size=round(CLOTHOID_LENGTH_M / step_m),
         mode="wrap",
     )
-    v_grid = np.append(_speed_mps(np.abs(curvature_1pm), step_m), 0.0)
-    v_grid[-1] = v_grid[0]
+    v_grid = _speed_mps(np.abs(curvature_1pm), step_m)
+    v_grid = np.append(v_grid, v_grid[0])  # closed: the lap ends where it started
     t_grid_s = np.concatenate([[0.0], np.cumsum(2.0 * step_m / (v_grid[1:] + v_grid[:-1]))])
     time_s = np.arange(math.floor(t_grid_s[-1] / dt_s) + 1) * dt_s
     speed_mps = gaussian_filter1d(np.interp(time_s, t_grid_s, v_grid), BRAKE_RISE_S / dt_s, mode="wrap")
     s_m = cumulative_trapezoid(speed_mps, dx=dt_s, initial=0.0)
-    road_grid_m, left, right = _road_m(np.random.default_rng(seed), lap_m)
+    road_grid_m, left_m, right_m = _road_m(np.random.default_rng(seed), lap_m)
     road_m = np.column_stack(
-        [np.interp(x, road_grid_m, side, period=lap_m) for x in (s_m, s_m - WHEELBASE_M) for side in (left, right)]
+        [np.interp(x, road_grid_m, side, period=lap_m) for x in (s_m, s_m - WHEELBASE_M) for side in (left_m, right_m)]
     )
     return Drive(
         name="default_lap",

@@ -12,8 +12,11 @@ import rerun as rr
 from mcap.reader import make_reader
 
 from replay import record
+from replay.car import Car
 from replay.record import CarGeometry
 from replay.response import Response, summary_metrics
+
+GEOMETRY = CarGeometry.from_car(Car.default(), cog_height_m=0.30)
 
 DT_S = 1e-3
 N_STEPS = 3000
@@ -100,7 +103,7 @@ def test_summary_json_has_known_rms_and_peak(tmp_path):
 def test_summary_table_is_aligned_with_units():
     table = record.format_summary_table(summary_metrics(make_response()))
     lines = table.splitlines()
-    assert lines[0].split() == ["channel", "unit", "rms", "peak"]
+    assert lines[0].split() == ["channel", "unit", "rms", "peak", "rms_0-5Hz", "rms_10-30Hz"]
     assert len(lines) == len(make_response().channels())
     assert len({len(line) for line in lines}) == 1
     units = {line.split()[0]: line.split()[1] for line in lines[1:]}
@@ -147,7 +150,7 @@ def _temporal_column(path, entity: str, component: str) -> tuple[np.ndarray, np.
 def test_rrd_reads_back_signals_rig_and_blueprint(tmp_path):
     response = make_response()
     path = tmp_path / "lap.rrd"
-    geometry = CarGeometry()
+    geometry = GEOMETRY
     record.write_rrd(path, response, car_geometry=geometry)
     reader = rr.chunk.RrdReader(path)
     assert reader.blueprints(), "no blueprint in the recording"
@@ -184,13 +187,19 @@ def test_body_quaternion_follows_iso_8855():
 
 def test_write_all_writes_four_files_and_no_temporaries(tmp_path):
     paths = record.write_all(
-        tmp_path / "out", "lap", make_response(), setup_name="baseline", setup_scalars={"cog_height_m": 0.3}
+        tmp_path / "out",
+        "lap",
+        make_response(),
+        setup_name="baseline",
+        setup_scalars={"cog_height_m": 0.3},
+        car_geometry=GEOMETRY,
     )
     assert {path.name for path in paths.values()} == {
         "lap.rrd",
         "lap.mcap",
         "lap.response.parquet",
         "lap.summary.json",
+        "lap.spectra.png",
     }
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(path.name for path in paths.values())
 
@@ -201,7 +210,9 @@ def test_write_all_leaves_nothing_when_a_writer_fails(tmp_path, monkeypatch):
 
     monkeypatch.setattr(record, "write_parquet", fail)
     with pytest.raises(RuntimeError, match="disk full"):
-        record.write_all(tmp_path, "lap", make_response(), setup_name="baseline", setup_scalars={})
+        record.write_all(
+            tmp_path, "lap", make_response(), setup_name="baseline", setup_scalars={}, car_geometry=GEOMETRY
+        )
     assert [p.name for p in tmp_path.iterdir() if p.name != "home"] == []
 
 

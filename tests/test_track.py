@@ -129,6 +129,15 @@ def test_road_rms_matches_iso_8608_class(lap, surface, gd_n0_m3):
     assert expected_m / 2 < rms_m < expected_m * 2
 
 
+def test_concrete_is_class_c_rougher_than_asphalt_class_b(lap):
+    """A class step is a factor 4 in PSD, 2 in RMS: what the factor-2 band above cannot tell apart."""
+    grid_m, road_m = on_distance_grid(lap, 0.05)
+    index = np.searchsorted(segment_starts_m(), grid_m, side="right") - 1
+    concrete = np.array([seg.surface == "concrete" for seg in TRACK])[index]
+    ratio = np.sqrt(np.mean(road_m[concrete] ** 2) / np.mean(road_m[~concrete] ** 2))
+    assert 1.5 < ratio < 2.7
+
+
 def test_road_mean_near_zero(lap):
     assert np.all(np.abs(lap.road_m.mean(axis=0)) < 0.002)
 

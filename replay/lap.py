@@ -1,0 +1,111 @@
+"""``python -m replay.lap``: replay one lap on the virtual seven-post rig and record what the car did.
+
+With no argument it runs the embedded synthetic default lap (replay/track.py) with the baseline
+setup (replay/setups/baseline.toml) and writes into ``logs/``:
+
+- ``<name>.rrd``: rerun recording with a blueprint (3D rig beside time series); open with ``rerun FILE``,
+- ``<name>.mcap``: input and response channels as JSON messages (Foxglove plots them),
+- ``<name>.response.parquet``: one row per step (time_s, heave_m, pitch_rad, roll_rad, per corner
+  road/post/wheel/travel/damper velocity/tyre load, load transfer),
+- ``<name>.summary.json``: the setup's name and scalars and, per channel, RMS, peak and band RMS,
+- ``<name>.spectra.png``: power spectra of body motion and tyre loads with the bands marked,
+
+and prints the summary as a table. Bad input exits with status 2 and one line naming what was wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from replay.drive import Drive, DriveError, read_road_csv
+from replay.record import CarGeometry, format_summary_table, write_all
+from replay.response import summary_metrics
+from replay.rig import DivergedError, Rig
+from replay.setup import BASELINE, SetupError, load_setup
+from replay.tables import TableError
+from replay.track import default_lap
+
+LOGS_DIR = Path(__file__).resolve().parent.parent / "logs"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m replay.lap",
+        description=__doc__.split("\n\n")[0]
+        + " With no argument: the embedded synthetic lap, the baseline setup, outputs in logs/.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Example: python -m replay.lap --setup my_setup.toml --duration 20 --headless",
+    )
+    parser.add_argument(
+        "--road",
+        type=Path,
+        help="road-profile CSV: header time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m and optionally "
+        "ax_mps2,ay_mps2,speed_mps; any sample rate (resampled to the 1 ms step). Default: the embedded lap.",
+    )
+    parser.add_argument("--setup", type=Path, default=BASELINE, help="setup sheet (TOML). Default: %(default)s")
+    parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
+    parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
+    parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
+    parser.add_argument(
+        "--headless",
+        action="store_true",
+        help="never open the rerun viewer (by default it opens when a display is available)",
+    )
+    return parser
+
+
+def replay_lap(
+    drive: Drive,
+    setup_path: Path,
+    out_dir: Path,
+    *,
+    name: str | None = None,
+    duration_s: float | None = None,
+    quiet: bool = False,
+) -> dict:
+    """Run one setup over one drive and write every output. Returns the written paths by kind."""
+    setup = load_setup(setup_path)
+    rig = Rig([setup])
+    drive = drive.resampled(rig.timestep_s, duration_s=duration_s)
+    started = time.perf_counter()
+    with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
+        qpos, qvel = rig.run(drive, progress=bar.update)
+    wall_s = time.perf_counter() - started
+    response = rig.responses(drive, qpos, qvel)[0]
+    name = name or f"{drive.name}_{setup.name}"
+    geometry = CarGeometry.from_car(rig.car, cog_height_m=setup.cog_height_m)
+    paths = write_all(
+        out_dir, name, response, setup_name=setup.name, setup_scalars=setup.scalars(), car_geometry=geometry
+    )
+    if not quiet:
+        print(format_summary_table(summary_metrics(response)))
+        print(f"\n{drive.duration_s:.1f} s of lap in {wall_s:.2f} s wall; wrote:")
+        for path in paths.values():
+            print(f"  {path}")
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        drive = read_road_csv(args.road) if args.road else default_lap()
+        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration)
+    except (DriveError, SetupError, TableError, DivergedError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if not args.headless and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        subprocess.Popen([sys.executable, "-m", "rerun", str(paths["rrd"])])
+    else:
+        print(f"\nview it: rerun {paths['rrd']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
