@@ -53,17 +53,18 @@
       <geom name="tub" class="visual" type="box" size="1.9 0.35 0.12" pos="0.2 0 0.05" rgba="0.1 0.3 0.8 1"/>
       <geom name="engine_cover" class="visual" type="box" size="0.6 0.25 0.2" pos="-0.8 0 0.2" rgba="0.1 0.3 0.8 1"/>
       <!-- aeroloader attachment points, in the COG plane: front centre on the front axle, rear pair on the rear axle -->
-      <site name="aero_front" class="aeroloader" pos="1.8 0 0"/>
+      <site name="aero_front" class="aeroloader" pos="1.836 0 0"/>
       <site name="aero_rear_left" class="aeroloader" pos="-1.248 0.79 0"/>
       <site name="aero_rear_right" class="aeroloader" pos="-1.248 -0.79 0"/>
 
-      <!-- a1 = 1.8 m to the front axle, a2 = 1.248 m to the rear; track 1.70 m front, 1.58 m rear -->
-      <body name="fl_wheel" pos="1.8 0.85 0">
+      <!-- a2 = 1.248 m to the rear axle and wheelbase l = 3.084 m (front static share a2 / l = 40.5 %), so
+           a1 = 1.836 m: Table 1's a1 = 1.8 m does not add up to its wheelbase. Track 1.70 m front, 1.58 m rear -->
+      <body name="fl_wheel" pos="1.836 0.85 0">
         <joint name="fl_travel" class="travel"/>
         <inertial pos="0 0 0" mass="29.4" diaginertia="0.01 0.01 0.01"/>
         <geom name="fl_wheel" class="wheel_visual" pos="0 0 0.03"/>
       </body>
-      <body name="fr_wheel" pos="1.8 -0.85 0">
+      <body name="fr_wheel" pos="1.836 -0.85 0">
         <joint name="fr_travel" class="travel"/>
         <inertial pos="0 0 0" mass="29.4" diaginertia="0.01 0.01 0.01"/>
         <geom name="fr_wheel" class="wheel_visual" pos="0 0 0.03"/>

@@ -11,7 +11,7 @@
   <compiler angle="radian" autolimits="true"/>
   <!-- RK4 at 1 ms: implicitfast adds numerical damping (11 % tyre-force error at 1 ms, DESIGN.md section 6) -->
   <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
-  <size nuserdata="11"/>
+  <size nuserdata="15"/>
 
   <default>
     <default class="rig">
@@ -21,7 +21,7 @@
         <!-- the pan's top face is the road surface: at z = 0 in design position -->
         <geom type="box" size="0.3 0.22 0.02" pos="0 0 -0.02" rgba="0.5 0.5 0.5 1" group="2" density="0"/>
         <!-- kp: N/m, kv: N s/m, 0.7 of critical for the 50 kg post; ctrlrange is the post's stroke, m -->
-        <position kp="1e7" kv="31305" ctrlrange="-0.2 0.2"/>
+        <position kp="3e7" kv="54221" ctrlrange="-0.2 0.2"/>
       </default>
     </default>
   </default>
@@ -32,12 +32,12 @@
     <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="6 4 0.1" pos="0 0 -0.25" rgba="0.8 0.8 0.8 1" contype="0" conaffinity="0"/>
     <!-- posts carry their own weight (gravcomp): the servo sees only what it must move -->
-    <body name="fl_post" pos="1.8 0.85 0" childclass="post" gravcomp="1">
+    <body name="fl_post" pos="1.836 0.85 0" childclass="post" gravcomp="1">
       <joint name="fl_post"/>
       <inertial pos="0 0 -0.02" mass="50" diaginertia="1 1 1"/>
       <geom name="fl_post"/>
     </body>
-    <body name="fr_post" pos="1.8 -0.85 0" childclass="post" gravcomp="1">
+    <body name="fr_post" pos="1.836 -0.85 0" childclass="post" gravcomp="1">
       <joint name="fr_post"/>
       <inertial pos="0 0 -0.02" mass="50" diaginertia="1 1 1"/>
       <geom name="fr_post"/>

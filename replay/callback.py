@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
 import functools
 
 import mujoco
@@ -32,9 +33,10 @@ MAGIC = 7.0e7 + 2021.0
 
 # userdata, shared by every car of a model: inputs of the current step
 UD_STEP_TIME, UD_AX, UD_AY = 0, 1, 2
-UD_ROAD = 3  # 4 values, m, road under fl, fr, rl, rr at the step's start
-UD_ROAD_RATE = 7  # 4 values, m/s, its rate over the step
-N_USERDATA = 11
+UD_ROAD = 3  # 4 values, m, road r_k under fl, fr, rl, rr at the step's start
+UD_ROAD_RATE = 7  # 4 values, m/s, its rate v_k at the step's start
+UD_ROAD_ACCEL = 11  # 4 values, m/s^2, its acceleration a_k over the step: r = r_k + v_k tau + a_k tau^2 / 2
+N_USERDATA = 15
 
 # rig_parameters = header (magic, n_cars, block size), then one block per car
 HEADER = 3
@@ -62,7 +64,10 @@ PITCH_CENTRE = 55
 WHEELBASE = 56
 A1 = 57
 DESIGN_ROLL_AXIS = 58
-TABLES_AT = 59
+POST_KP = 59
+POST_KV = 60
+POST_MASS = 61
+TABLES_AT = 62
 BLOCK_SIZE = TABLES_AT + 2 * len(TABLES) * TABLE_SIZE
 
 
@@ -79,8 +84,8 @@ def _pack_table(block: np.ndarray, at: int, table: Table) -> None:
     block[at + 2 + MAX_POINTS : at + 2 + MAX_POINTS + n] = table.y
 
 
-def pack_car(forces: CarForces, qadr: np.ndarray, *, tyre_on_road_input: bool) -> np.ndarray:
-    """One car's block of ``rig_parameters``: its joint addresses and every force element's numbers."""
+def pack_car(forces: CarForces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road_input: bool) -> np.ndarray:
+    """One car's block of ``rig_parameters``: its joint addresses, every force element's numbers, the servo gains."""
     car, setup = forces.car, forces.setup
     block = np.zeros(BLOCK_SIZE)
     block[QADR : QADR + 11] = qadr
@@ -103,6 +108,9 @@ def pack_car(forces: CarForces, qadr: np.ndarray, *, tyre_on_road_input: bool) -
     block[WHEELBASE] = car.wheelbase_m
     block[A1] = car.a1_m
     block[DESIGN_ROLL_AXIS] = forces.design_roll_axis_height_m
+    block[POST_KP] = servo.kp_n_per_m
+    block[POST_KV] = servo.kv_ns_per_m
+    block[POST_MASS] = servo.post_mass_kg
     for axle_index, axle in enumerate(setup.axles):
         for table_index, table in enumerate(TABLES):
             _pack_table(block, table_slot(axle_index, table_index), getattr(axle, table))
@@ -205,9 +213,12 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         j_phi = ct * (y * cp - s * sp)
         j_s = ct * cp
         height_rate = qvel[adr[0]] + j_theta * qvel[adr[1]] + j_phi * qvel[adr[2]] + j_s * s_rate
+        road_accel = userdata[UD_ROAD_ACCEL + i]
+        road_rate_cmd = userdata[UD_ROAD_RATE + i] + road_accel * tau
+        road_cmd = userdata[UD_ROAD + i] + (userdata[UD_ROAD_RATE + i] + 0.5 * road_accel * tau) * tau
         if road_input:
-            road_rate = userdata[UD_ROAD_RATE + i]
-            road = userdata[UD_ROAD + i] + road_rate * tau
+            road = road_cmd
+            road_rate = road_rate_cmd
         else:
             road = qpos[adr[7 + i]]
             road_rate = qvel[adr[7 + i]]
@@ -229,6 +240,13 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         qfrc[adr[1]] += j_theta * wheel_force
         qfrc[adr[2]] += j_phi * wheel_force
         qfrc[adr[3 + i]] += j_s * wheel_force
+
+        # the post servo's feed-forward: with ctrl = r_k this completes kp (r - x) + kv (r' - x') + m r''
+        qfrc[adr[7 + i]] += (
+            p[b + POST_KP] * (road_cmd - userdata[UD_ROAD + i])
+            + p[b + POST_KV] * road_rate_cmd
+            + p[b + POST_MASS] * road_accel
+        )
 
 
 def _pointer_offsets(struct_address: int, arrays: dict[str, np.ndarray], n_words: int = 60000) -> dict[str, int]:
@@ -332,7 +350,42 @@ def compiled_callback():
     return ctypes.cast(passive.address, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)), passive
 
 
-def python_callback(cars: list[tuple[CarForces, np.ndarray, bool]]):
+@dataclasses.dataclass(frozen=True)
+class PostServo:
+    """The posts' position servo with feed-forward: F = kp (r - x) + kv (r' - x') + m r''.
+
+    Over each step the road is the quadratic r = r_k + v_k tau + a_k tau^2 / 2 through the samples
+    (:func:`road_over_steps`). MuJoCo's position actuator gives kp (r_k - x) - kv x' with ctrl = r_k;
+    the callback adds the rest, so the post tracks the road whatever the servo's own lag (3 ms at
+    kv = 0.7 critical), and in the same way at any step size.
+    """
+
+    kp_n_per_m: float
+    kv_ns_per_m: float
+    post_mass_kg: float
+
+    def feed_forward_n(self, rate_mps, accel_mps2, tau_s):
+        return (
+            self.kp_n_per_m * (rate_mps + 0.5 * accel_mps2 * tau_s) * tau_s
+            + self.kv_ns_per_m * (rate_mps + accel_mps2 * tau_s)
+            + self.post_mass_kg * accel_mps2
+        )
+
+
+def road_over_steps(road_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rate v_k and acceleration a_k of the road over each step, both (n_steps, 4).
+
+    a_k is the mean of the three-point second differences at both ends of the step, and v_k is chosen
+    so that the quadratic lands on the next sample: v_k = (r_k+1 - r_k) / dt - a_k dt / 2.
+    """
+    padded = np.vstack([road_m[:1], road_m, road_m[-1:], road_m[-1:]])
+    second = np.diff(padded, n=2, axis=0) / dt_s**2
+    accel = 0.5 * (second[:-1] + second[1:])
+    chord = np.vstack([np.diff(road_m, axis=0), np.zeros((1, road_m.shape[1]))]) / dt_s
+    return chord - 0.5 * accel * dt_s, accel
+
+
+def python_callback(cars: list[tuple[CarForces, np.ndarray, bool]], servo: PostServo):
     """The plain-Python reference: ``mjcb_passive(m, d)`` evaluating :class:`CarForces` for each car.
 
     ``cars`` holds (forces, qadr (11,), tyre_on_road_input) per car.
@@ -341,17 +394,20 @@ def python_callback(cars: list[tuple[CarForces, np.ndarray, bool]]):
     def passive(model, data):
         ud = data.userdata
         tau = data.time - ud[UD_STEP_TIME]
+        rate = ud[UD_ROAD_RATE : UD_ROAD_RATE + 4]
+        accel = ud[UD_ROAD_ACCEL : UD_ROAD_ACCEL + 4]
         for forces, qadr, road_input in cars:
             car_dofs, posts = qadr[:7], qadr[7:]
             if road_input:
-                rate = ud[UD_ROAD_RATE : UD_ROAD_RATE + 4]
-                road, road_rate = ud[UD_ROAD : UD_ROAD + 4] + rate * tau, rate
+                road = ud[UD_ROAD : UD_ROAD + 4] + (rate + 0.5 * accel * tau) * tau
+                road_rate = rate + accel * tau
             else:
                 road, road_rate = data.qpos[posts], data.qvel[posts]
             qfrc, _ = forces.generalised_force(
                 data.qpos[car_dofs], data.qvel[car_dofs], road, road_rate, ud[UD_AX], ud[UD_AY]
             )
             data.qfrc_passive[car_dofs] += qfrc
+            data.qfrc_passive[posts] += servo.feed_forward_n(rate, accel, tau)
 
     return passive
 

@@ -204,18 +204,19 @@ class CarForces:
         )
 
     def steady_state_transfer_n(self, ax_mps2, ay_mps2, roll_centre_m: np.ndarray):
-        """Steady-state load transfer: lateral per axle (..., 2) and longitudinal (...,), N.
+        """Steady-state load transfer (DESIGN.md section 5): lateral per axle (..., 2) and longitudinal (...,), N.
 
         dW_j = (a_y / t_j) [m_s (h - q_b) k_phi,j / (k_phi,1 + k_phi,2) + m_s,j q_j + m_u,j r_j];
-        dW_long = a_x (m_s h + sum_j m_u,j r_j) / l (DESIGN.md's m a_x h / l with each unsprung mass at
-        its own COG height rather than at h).
+        dW_long = a_x (m_s h + sum_j m_u,j r_j) / l (DESIGN.md's m a_x h / l, with each unsprung mass
+        at its own COG height rather than at h). The textbook split of the elastic part assumes rigid
+        tyres: with real ones the body rolls on them too, and the axle whose tyres carry more link
+        transfer deflects more, which moves a few per cent of the elastic part between the axles.
         """
         car, setup = self.car, self.setup
         lateral, longitudinal = self.link_and_unsprung_transfer_n(ax_mps2, ay_mps2, roll_centre_m)
         k_phi = np.array([axle.roll_stiffness_nm_per_rad for axle in setup.axles])
-        elastic_moment = (
-            car.sprung_mass_kg * np.asarray(ay_mps2) * (setup.cog_height_m - self.roll_axis_height_m(roll_centre_m))
-        )
+        q_b = self.roll_axis_height_m(roll_centre_m)
+        elastic_moment = car.sprung_mass_kg * np.asarray(ay_mps2) * (setup.cog_height_m - q_b)
         lateral = lateral + elastic_moment[..., None] * (k_phi / k_phi.sum()) / car.track_m
         pitch_moment = car.sprung_mass_kg * np.asarray(ax_mps2) * (setup.cog_height_m - setup.pitch_centre_height_m)
         return lateral, longitudinal + pitch_moment / car.wheelbase_m

@@ -73,7 +73,7 @@ def replay_lap(
     """Run one setup over one drive and write every output. Returns the written paths by kind."""
     setup = load_setup(setup_path)
     rig = Rig([setup])
-    drive = drive.resampled(rig.timestep_s, duration_s=duration_s)
+    drive = rig.prepare(drive, duration_s=duration_s)
     started = time.perf_counter()
     with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
         qpos, qvel = rig.run(drive, progress=bar.update)

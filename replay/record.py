@@ -49,6 +49,7 @@ OUTPUT_SUFFIXES = {
     "summary": ".summary.json",
     "spectra": ".spectra.png",
 }
+SPECTRA_MAX_HZ = 40.0
 SPECTRA_CHANNELS = {
     "body": ("heave_m", "pitch_rad", "roll_rad"),
     "travel": tuple(f"travel_{c}_m" for c in CORNERS),
@@ -148,13 +149,14 @@ def write_spectra_png(path: str | Path, response: Response, *, title: str = "pow
     for ax, (group, names) in zip(axes, SPECTRA_CHANNELS.items(), strict=True):
         for name in names:
             freq_hz, power = psd[name]
-            ax.semilogy(freq_hz[1:], power[1:], label=name)
+            shown = (freq_hz > 0) & (freq_hz <= SPECTRA_MAX_HZ)
+            ax.semilogy(freq_hz[shown], power[shown], label=name)
         ax.axvspan(*BODY_BAND_HZ, color="tab:blue", alpha=0.08, label="body band")
         ax.axvspan(*WHEEL_HOP_BAND_HZ, color="tab:red", alpha=0.08, label="wheel-hop band")
         ax.set_ylabel(f"{group} PSD [{_unit(names[0])}^2/Hz]")
         ax.legend(fontsize=7, ncol=3, loc="upper right")
         ax.grid(True, which="both", alpha=0.3)
-    axes[-1].set_xlim(0, 40)
+    axes[-1].set_xlim(0, SPECTRA_MAX_HZ)
     axes[-1].set_xlabel("frequency [Hz]")
     fig.suptitle(title)
     fig.tight_layout()

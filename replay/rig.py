@@ -9,11 +9,13 @@ stepping: a drive must be on the model's time step.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
 from mujoco import rollout
+from scipy import signal
 
 from replay import callback
 from replay.car import RIG_XML, Car
@@ -25,6 +27,8 @@ from replay.setup import Setup
 CAR_JOINTS = ("heave", "pitch", "roll", *(f"{c}_travel" for c in CORNERS))
 POST_JOINTS = tuple(f"{c}_post" for c in CORNERS)
 AEROLOADERS = ("aero_front", "aero_rear_left", "aero_rear_right")
+RIG_BANDWIDTH_HZ = 50.0
+"""Road content the posts are asked to reproduce: wheel hop (16-20 Hz) with room to spare."""
 CHUNK_STEPS = 5000
 """Steps per rollout call: bounds the control array's memory and paces the progress bar."""
 
@@ -63,6 +67,7 @@ class Rig:
         world.add_numeric(name="rig_parameters", size=callback.HEADER + len(setups) * callback.BLOCK_SIZE)
         for k, setup in enumerate(setups):
             rig = mujoco.MjSpec.from_file(str(RIG_XML))
+            rig.option.timestep, rig.option.integrator = world.option.timestep, world.option.integrator
             rig.body("chassis").pos[2] = setup.cog_height_m
             frame = world.worldbody.add_frame(pos=[0.0, car_spacing_m * k, 0.0])
             world.attach(rig, prefix=f"car{k}/", frame=frame)
@@ -83,20 +88,20 @@ class Rig:
             [[self.model.actuator(p + name).id for name in AEROLOADERS] for p in self.prefixes]
         )
         self.tyre_on_road_input = tyre_on_road_input
+        servo = self.model.actuator(self.post_actuators[0, 0])
+        self.servo = callback.PostServo(
+            kp_n_per_m=float(servo.gainprm[0]),
+            kv_ns_per_m=float(-servo.biasprm[2]),
+            post_mass_kg=float(self.model.body(self.prefixes[0] + "fl_post").mass[0]),
+        )
         blocks = [
-            callback.pack_car(f, q, tyre_on_road_input=tyre_on_road_input)
+            callback.pack_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input)
             for f, q in zip(self.forces, self.qadr, strict=True)
         ]
         numeric = self.model.numeric("rig_parameters")
         if numeric.adr[0] != 0:
-            raise RuntimeError(
-                "rig_parameters must be the model's first custom numeric (the compiled callback reads it at 0)"
-            )
+            raise RuntimeError("rig_parameters must be the model's first custom numeric (the callback reads it at 0)")
         self.model.numeric_data[: numeric.size[0]] = callback.pack_rig(blocks)
-        servo = self.model.actuator(self.post_actuators[0, 0])
-        self.post_kp = float(servo.gainprm[0])
-        self.post_kv = float(-servo.biasprm[2])
-        self.post_mass_kg = float(self.model.body(self.prefixes[0] + "fl_post").mass[0])
 
     @property
     def n_cars(self) -> int:
@@ -109,7 +114,7 @@ class Rig:
     def python_callback(self):
         """The plain-Python reference callback for this rig's cars."""
         return callback.python_callback(
-            [(f, q, self.tyre_on_road_input) for f, q in zip(self.forces, self.qadr, strict=True)]
+            [(f, q, self.tyre_on_road_input) for f, q in zip(self.forces, self.qadr, strict=True)], self.servo
         )
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -135,98 +140,110 @@ class Rig:
             out[:, k, 2] = rear_pair / 2 - roll_nm / car.track_m[1]
         return out
 
-    def post_command_m(self, road_m: np.ndarray, dt_s: float) -> np.ndarray:
-        """Post servo command with velocity and acceleration feed-forward, (n_steps, 4), m.
-
-        The post obeys m x'' = kp (u - x) - kv x'; u = r + (kv r' + m r'') / kp makes x = r exactly in
-        continuous time, so the servo's lag (3 ms at kv = 0.7 critical) does not reach the tyre.
-        """
-        rate = np.gradient(road_m, dt_s, axis=0)
-        accel = np.gradient(rate, dt_s, axis=0)
-        return road_m + (self.post_kv * rate + self.post_mass_kg * accel) / self.post_kp
-
     def controls(self, drive: Drive) -> np.ndarray:
         """(n_steps, nu + nuserdata) for ``mujoco.rollout`` with control_spec CTRL | USERDATA.
 
-        Step k holds its inputs over [t_k, t_k+1): aeroloader and post commands at mid-step, the road
-        and its rate at t_k for the callback's linear hold.
+        Step k holds its inputs over [t_k, t_k+1): the post command is the road at t_k (the callback adds
+        the servo feed-forward, :class:`replay.callback.PostServo`), the aeroloaders and a_x, a_y take
+        their mid-step values, and the userdata carry t_k and the road's quadratic over the step.
         """
         dt = self.timestep_s
-        mid = Drive(
-            drive.name,
-            drive.time_s + dt / 2,
-            0.5 * (drive.road_m + np.vstack([drive.road_m[1:], drive.road_m[-1:]])),
-            *(0.5 * (a + np.append(a[1:], a[-1])) for a in (drive.ax_mps2, drive.ay_mps2, drive.speed_mps)),
+        road_rate, road_accel = callback.road_over_steps(drive.road_m, dt)
+
+        def mid_step(values: np.ndarray) -> np.ndarray:
+            return 0.5 * (values + np.append(values[1:], values[-1]))
+
+        mid = dataclasses.replace(
+            drive, ax_mps2=mid_step(drive.ax_mps2), ay_mps2=mid_step(drive.ay_mps2), speed_mps=mid_step(drive.speed_mps)
         )
-        n = drive.time_s.size
-        control = np.zeros((n, self.model.nu + self.model.nuserdata))
-        posts = self.post_command_m(mid.road_m, dt)
+        control = np.zeros((drive.time_s.size, self.model.nu + self.model.nuserdata))
         aero = self.aeroloader_forces_n(mid)
         for k in range(self.n_cars):
-            control[:, self.post_actuators[k]] = posts
+            control[:, self.post_actuators[k]] = drive.road_m
             control[:, self.aero_actuators[k]] = aero[:, k]
         user = control[:, self.model.nu :]
         user[:, callback.UD_STEP_TIME] = drive.time_s
         user[:, callback.UD_AX] = mid.ax_mps2
         user[:, callback.UD_AY] = mid.ay_mps2
         user[:, callback.UD_ROAD : callback.UD_ROAD + 4] = drive.road_m
-        user[:, callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = np.vstack(
-            [np.diff(drive.road_m, axis=0) / dt, np.zeros((1, 4))]
-        )
+        user[:, callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = road_rate
+        user[:, callback.UD_ROAD_ACCEL : callback.UD_ROAD_ACCEL + 4] = road_accel
         return control
+
+    def prepare(self, drive: Drive, *, duration_s: float | None = None) -> Drive:
+        """The drive as the rig replays it: on the model's step, the road low-passed at the rig's bandwidth.
+
+        A servo-hydraulic post reproduces its command up to a few tens of Hz; content above
+        ``RIG_BANDWIDTH_HZ`` (wavelengths shorter than the tyre's contact patch at speed) is removed
+        with a zero-phase Butterworth filter, so that what the posts are commanded is what they do.
+        """
+        drive = drive.resampled(self.timestep_s, duration_s=duration_s)
+        sos = signal.butter(4, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
+        road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
+        return dataclasses.replace(drive, road_m=road)
 
     # -- stepping -------------------------------------------------------------------------------
 
-    def initial_state(self, drive: Drive) -> np.ndarray:
-        """Design position with every post at the drive's first road height and the car sitting on it."""
+    def initial_state(self, drive: Drive, *, car_qpos: np.ndarray | None = None) -> np.ndarray:
+        """Full physics state at t = 0: every post at the drive's first road height and rate, the car at
+        design position on it, or at ``car_qpos`` ((7,) heave, pitch, roll, travels) if given."""
         data = mujoco.MjData(self.model)
+        road_rate, _ = callback.road_over_steps(drive.road_m[:4], self.timestep_s)
         for q in self.qadr:
             data.qpos[q[7:]] = drive.road_m[0]
+            data.qvel[q[7:]] = road_rate[0]
+            if car_qpos is not None:
+                data.qpos[q[:7]] = car_qpos
         state = np.empty(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
         mujoco.mj_getState(self.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         return state
 
     def run(
-        self,
-        drive: Drive,
-        *,
-        compiled: bool = True,
-        progress: Callable[[int], None] | None = None,
-        n_threads: int = 1,
+        self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Roll the drive out. Returns qpos and qvel, each (n_cars, n_steps, nq), state k at time_s[k].
+        """Replay a drive from design position. Returns qpos and qvel, each (n_steps, nq), row k at time_s[k].
 
         ``progress(n)`` is called with the number of steps done after each chunk.
         """
         self._check_drive(drive)
-        control = self.controls(drive)
+        return self.rollout(self.controls(drive), self.initial_state(drive), compiled=compiled, progress=progress)
+
+    def rollout(
+        self,
+        control: np.ndarray,
+        initial_state: np.ndarray,
+        *,
+        compiled: bool = True,
+        progress: Callable[[int], None] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Step the model through ``control`` ((n_steps, nu + nuserdata), see :meth:`controls`).
+
+        Returns qpos and qvel, each (n_steps, nq): row 0 is the initial state, row k the state after k steps
+        (the last control row is not used).
+        """
         spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_USERDATA
-        n_steps = drive.time_s.size
-        state = self.initial_state(drive)[None]
-        nq = self.model.nq
-        qpos = np.empty((1, n_steps, nq))
-        qvel = np.empty((1, n_steps, nq))
-        qpos[:, 0], qvel[:, 0] = state[:, 1 : 1 + nq], state[:, 1 + nq : 1 + 2 * nq]
-        datas = [mujoco.MjData(self.model) for _ in range(n_threads)]
+        n_steps, nq = control.shape[0], self.model.nq
+        state = initial_state[None]
+        qpos = np.empty((n_steps, nq))
+        qvel = np.empty((n_steps, nq))
+        qpos[0], qvel[0] = state[0, 1 : 1 + nq], state[0, 1 + nq : 1 + 2 * nq]
+        data = mujoco.MjData(self.model)
         fn = callback.compiled_callback()[0] if compiled else self.python_callback()
         with callback.installed(fn):
             for start in range(0, n_steps - 1, CHUNK_STEPS):
                 stop = min(start + CHUNK_STEPS, n_steps - 1)
-                states, _ = rollout.rollout(self.model, datas, state, control[None, start:stop], control_spec=spec)
-                if not np.all(np.isfinite(states)):
+                states, _ = rollout.rollout(self.model, data, state, control[None, start:stop], control_spec=spec)
+                if not np.all(np.isfinite(states)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
                     raise DivergedError(
                         f"the integration diverged between t = {start * self.timestep_s:.3f} and "
                         f"{stop * self.timestep_s:.3f} s"
                     )
-                qpos[:, start + 1 : stop + 1] = states[:, :, 1 : 1 + nq]
-                qvel[:, start + 1 : stop + 1] = states[:, :, 1 + nq : 1 + 2 * nq]
+                qpos[start + 1 : stop + 1] = states[0, :, 1 : 1 + nq]
+                qvel[start + 1 : stop + 1] = states[0, :, 1 + nq : 1 + 2 * nq]
                 state = states[:, -1]
                 if progress:
                     progress(stop - start)
-        for data in datas:
-            if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-                raise DivergedError("MuJoCo reported a bad acceleration (the integration diverged and was reset)")
-        return qpos[0], qvel[0]
+        return qpos, qvel
 
     def _check_drive(self, drive: Drive) -> None:
         steps = np.diff(drive.time_s)

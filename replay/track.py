@@ -34,9 +34,10 @@ rear wheels at s(t) - wheelbase, i.e. the front road delayed by wheelbase / spee
 and right profiles serve the front (1.70 m track) and rear (1.58 m) axles. The profile is
 
 - an ISO 8608 random profile with displacement PSD Gd(n) = Gd(n0) (n / n0)^-2, n0 = 0.1 cycles/m,
-  the class geometric means Gd(n0) = 64e-6 m^3 (class B, asphalt) and 256e-6 m^3 (class C,
-  concrete), over 0.01-10 cycles/m, by random phases on the lap's own frequency grid (k / lap
-  length, one inverse FFT; seeded). Class B gives 8.0 mm RMS over that band, class C 16 mm.
+  the class geometric means Gd(n0) = 16e-6 m^3 (class A, asphalt: a race track is smoother than a
+  public road) and 64e-6 m^3 (class B, the street circuit's concrete), over 0.01-10 cycles/m, by
+  random phases on the lap's own frequency grid (k / lap length, one inverse FFT; seeded). Class A
+  gives 4.0 mm RMS over that band, class B 8.0 mm.
   The class changes over :data:`SURFACE_BLEND_M` so the road has no steps;
 - left/right coherence: the right track takes the left track's phase with weight gamma(n) and an
   independent phase with weight sqrt(1 - gamma^2), so both tracks keep the same PSD and their
@@ -80,8 +81,8 @@ MU_LONG = 1.6
 CLA_M2 = 3.0
 CDA_M2 = 1.2
 AIR_DENSITY_KGPM3 = 1.2
-REAR_LOAD_SHARE = 1.8 / 3.084
-"""a1 / l (Table 1): the driven rear axle's share of the normal load."""
+REAR_LOAD_SHARE = 1.836 / 3.084
+"""a1 / l (mjcf/car.xml): the driven rear axle's share of the normal load."""
 
 CLOTHOID_LENGTH_M = 10.0
 """Curvature is averaged over this distance: the length of the curvature ramp at every segment joint."""
@@ -91,8 +92,8 @@ SPEED_STEP_M = 0.5
 """Distance step of the lap-time simulation."""
 
 N0_CYCLES_PER_M = 0.1
-GD_N0_M3 = {"asphalt": 64e-6, "concrete": 256e-6}
-"""ISO 8608 Gd(n0) per surface: class B (asphalt) and class C (concrete) geometric means, m^3."""
+GD_N0_M3 = {"asphalt": 16e-6, "concrete": 64e-6}
+"""ISO 8608 Gd(n0) per surface: class A (asphalt) and class B (concrete) geometric means, m^3."""
 BAND_CYCLES_PER_M = (0.01, 10.0)
 COHERENCE_LENGTH_M = 1.0
 ROAD_STEP_M = 0.025
@@ -254,14 +255,15 @@ def _trapezoid(d_m: np.ndarray, length_m: float) -> np.ndarray:
     return np.clip((length_m / 2 - np.abs(d_m)) / KERB_RAMP_M, 0.0, 1.0)
 
 
-def _road_m(rng: np.random.Generator, lap_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distance grid (n,) over one lap with a step near ROAD_STEP_M, and the left and right road on it, m."""
+def random_profile_m(rng: np.random.Generator, lap_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ISO 8608 part of the road: distance grid (n,) over one lap with a step near ROAD_STEP_M, and the
+    left and right random profiles on it (coherent at long wavelengths, one class rougher on concrete), m."""
     n = round(lap_m / ROAD_STEP_M)
     step_m = lap_m / n
     s_m = np.arange(n) * step_m
     n_cpm = np.arange(n // 2 + 1) / lap_m
     band = (n_cpm >= BAND_CYCLES_PER_M[0]) & (n_cpm <= BAND_CYCLES_PER_M[1])
-    # class-B cosine amplitudes sqrt(2 Gd(n) dn), dn = 1 / lap; irfft wants them times n / 2
+    # asphalt-class cosine amplitudes sqrt(2 Gd(n) dn), dn = 1 / lap; irfft wants them times n / 2
     amplitude_m = np.zeros(n_cpm.size)
     amplitude_m[band] = np.sqrt(2.0 * GD_N0_M3["asphalt"] * (n_cpm[band] / N0_CYCLES_PER_M) ** -2 / lap_m)
     gamma = np.exp(-n_cpm * TRACK_WIDTH_M / COHERENCE_LENGTH_M)
@@ -271,12 +273,17 @@ def _road_m(rng: np.random.Generator, lap_m: float) -> tuple[np.ndarray, np.ndar
     right_m = np.fft.irfft(n / 2 * amplitude_m * (gamma * common + np.sqrt(1.0 - gamma**2) * own), n)
 
     is_concrete = [seg.surface == "concrete" for seg in TRACK]
-    class_c_gain = math.sqrt(GD_N0_M3["concrete"] / GD_N0_M3["asphalt"])
+    concrete_gain = math.sqrt(GD_N0_M3["concrete"] / GD_N0_M3["asphalt"])
     blend = uniform_filter1d(_per_segment(s_m, is_concrete).astype(float), round(SURFACE_BLEND_M / step_m), mode="wrap")
-    gain = 1.0 + (class_c_gain - 1.0) * blend
-    left_m *= gain
-    right_m *= gain
+    gain = 1.0 + (concrete_gain - 1.0) * blend
+    return s_m, left_m * gain, right_m * gain
 
+
+def _road_m(rng: np.random.Generator, lap_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance grid (n,) over one lap, and the left and right road on it: random profile plus features, m."""
+    s_m, left_m, right_m = random_profile_m(rng, lap_m)
+    step_m = s_m[1] - s_m[0]
+    is_concrete = [seg.surface == "concrete" for seg in TRACK]
     seams_m = np.arange(SEAM_SPACING_M / 2, lap_m, SEAM_SPACING_M)
     seams_m = seams_m[_per_segment(seams_m, is_concrete)]
     seam_heights_m = rng.uniform(*SEAM_HEIGHT_M, seams_m.size) * rng.choice([-1.0, 1.0], seams_m.size)

@@ -8,7 +8,7 @@ import pytest
 from scipy import integrate, signal
 
 from replay.drive import DriveError
-from replay.track import TRACK, Corner, Straight, default_lap
+from replay.track import TRACK, Corner, Straight, default_lap, random_profile_m
 
 G_MPS2 = 9.81
 WHEELBASE_M = 3.084  # DESIGN.md section 3
@@ -116,9 +116,9 @@ def test_corner_direction_gives_the_sign_of_ay(lap):
             assert np.all(lap.ay_mps2[middle] > 0.0), f"segment {i}"
 
 
-@pytest.mark.parametrize(("surface", "gd_n0_m3"), [("asphalt", 64e-6), ("concrete", 256e-6)])
+@pytest.mark.parametrize(("surface", "gd_n0_m3"), [("asphalt", 16e-6), ("concrete", 64e-6)])
 def test_road_rms_matches_iso_8608_class(lap, surface, gd_n0_m3):
-    """Class B on asphalt, class C on concrete: Gd(n) = Gd(n0) (n / 0.1)^-2 over 0.01-10 cycles/m."""
+    """Class A on asphalt, class B on concrete: Gd(n) = Gd(n0) (n / 0.1)^-2 over 0.01-10 cycles/m."""
     expected_m = math.sqrt(integrate.quad(lambda n: gd_n0_m3 * (n / 0.1) ** -2, 0.01, 10.0)[0])
     grid_m, road_m = on_distance_grid(lap, 0.05)
     starts_m = segment_starts_m()
@@ -129,7 +129,7 @@ def test_road_rms_matches_iso_8608_class(lap, surface, gd_n0_m3):
     assert expected_m / 2 < rms_m < expected_m * 2
 
 
-def test_concrete_is_class_c_rougher_than_asphalt_class_b(lap):
+def test_concrete_is_one_class_rougher_than_asphalt(lap):
     """A class step is a factor 4 in PSD, 2 in RMS: what the factor-2 band above cannot tell apart."""
     grid_m, road_m = on_distance_grid(lap, 0.05)
     index = np.searchsorted(segment_starts_m(), grid_m, side="right") - 1
@@ -155,10 +155,10 @@ def test_rear_wheels_see_the_front_road_a_wheelbase_later(lap):
         assert delay_s == pytest.approx(expected_delay_s, abs=0.002)
 
 
-def test_left_right_coherence_falls_with_wavenumber(lap):
-    step_m = 0.05
-    _, road_m = on_distance_grid(lap, step_m)
-    n_cpm, coherence = signal.coherence(road_m[:, 0], road_m[:, 1], fs=1.0 / step_m, nperseg=2048)
+def test_left_right_coherence_falls_with_wavenumber():
+    """On the random profile alone: the one-sided kerbs are incoherent by design."""
+    s_m, left_m, right_m = random_profile_m(np.random.default_rng(2021), 2400.0)
+    n_cpm, coherence = signal.coherence(left_m, right_m, fs=1.0 / (s_m[1] - s_m[0]), nperseg=2048)
     low = coherence[(n_cpm >= 0.02) & (n_cpm <= 0.1)].mean()
     high = coherence[(n_cpm >= 1.0) & (n_cpm <= 3.0)].mean()
     print(f"left/right coherence: {low:.2f} at 0.02-0.1 cycles/m, {high:.2f} at 1-3 cycles/m")

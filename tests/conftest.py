@@ -1,0 +1,60 @@
+"""Shared fixtures: the baseline setup, simple drives, and the path to ../shared/data."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from replay.drive import Drive
+from replay.setup import load_setup
+from replay.tables import Table
+
+SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+
+
+@pytest.fixture(autouse=True)
+def _quiet_home(tmp_path_factory, monkeypatch):
+    """rerun and ray write into the home folder: keep them in a temporary one."""
+    home = tmp_path_factory.getbasetemp() / "home"
+    home.mkdir(exist_ok=True)
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(home / ".config"))
+
+
+@pytest.fixture(scope="session")
+def baseline():
+    return load_setup()
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"{SHARED_DATA} is absent (a fresh clone has no ../shared): real-data test skipped")
+    return SHARED_DATA
+
+
+def constant_drive(duration_s: float, *, dt_s: float = 1e-3, ax_mps2=0.0, ay_mps2=0.0, speed_mps=0.0, road_m=None):
+    """A drive on flat posts (or ``road_m`` (n, 4)) with constant body loads, starting at t = 0."""
+    time_s = np.arange(int(round(duration_s / dt_s)) + 1) * dt_s
+    n = time_s.size
+    return Drive(
+        "test",
+        time_s,
+        np.zeros((n, 4)) if road_m is None else road_m,
+        np.full(n, float(ax_mps2)),
+        np.full(n, float(ay_mps2)),
+        np.full(n, float(speed_mps)),
+    )
+
+
+def with_axles(setup, **changes):
+    """The setup with the same change applied to both axles (AxleSetup field -> value or Table points)."""
+    axles = {}
+    for name in ("front", "rear"):
+        axle = getattr(setup, name)
+        fields = {k: Table.from_points(f"{name}.{k}", v) if isinstance(v, list) else v for k, v in changes.items()}
+        axles[name] = dataclasses.replace(axle, **fields)
+    return dataclasses.replace(setup, **axles)
