@@ -1,0 +1,110 @@
+"""The compiled callback against the plain-Python reference, and cars in a batch against cars alone."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import with_axles
+
+from replay import callback
+from replay.drive import Drive
+from replay.rig import Rig
+from replay.setup import Aero
+
+
+def other_setups(baseline):
+    softer = with_axles(baseline, spring=[[-0.1, -9000.0], [0.0, 0.0], [0.1, 9000.0]])
+    return [
+        dataclasses.replace(softer, name="soft", cog_height_m=0.27),
+        dataclasses.replace(baseline, name="more_aero", aero=Aero(cl_a_m2=2.5, front_share=0.45)),
+    ]
+
+
+def random_drive(n_steps: int, seed: int = 0) -> Drive:
+    rng = np.random.default_rng(seed)
+    time_s = np.arange(n_steps) * 1e-3
+    road = np.cumsum(rng.normal(0.0, 2e-4, (n_steps, 4)), axis=0)
+    return Drive(
+        "random",
+        time_s,
+        road,
+        8.0 * np.sin(3.0 * time_s),
+        20.0 * np.sin(2.0 * time_s + 0.5),
+        50.0 + 10.0 * time_s,
+    )
+
+
+def passive_force(rig: Rig, fn, qpos, qvel, userdata):
+    data = mujoco.MjData(rig.model)
+    data.qpos[:], data.qvel[:], data.userdata[:] = qpos, qvel, userdata
+    data.time = userdata[callback.UD_STEP_TIME] + 3e-4
+    with callback.installed(fn):
+        mujoco.mj_forward(rig.model, data)
+    return data.qfrc_passive.copy()
+
+
+def test_compiled_forces_equal_the_python_reference_at_random_states(baseline):
+    rig = Rig([baseline, *other_setups(baseline)])
+    rng = np.random.default_rng(1)
+    compiled = callback.compiled_callback()[0]
+    reference = rig.python_callback()
+    for _ in range(20):
+        qpos = rng.normal(0.0, 0.02, rig.model.nq)  # travels into the stops, wheels off the posts
+        qvel = rng.normal(0.0, 0.5, rig.model.nv)
+        userdata = rng.normal(0.0, 10.0, rig.model.nuserdata)
+        fast = passive_force(rig, compiled, qpos, qvel, userdata)
+        slow = passive_force(rig, reference, qpos, qvel, userdata)
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12 * np.abs(slow).max())  # round-off
+        assert np.abs(fast).max() > 100.0  # forces did act
+
+
+def test_compiled_replay_equals_the_python_reference(baseline):
+    rig = Rig([baseline, *other_setups(baseline)])
+    drive = random_drive(400)
+    fast = rig.run(drive)
+    slow = rig.run(drive, compiled=False)
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+
+
+def test_a_car_in_a_batch_moves_as_it_does_alone(baseline):
+    setups = [baseline, *other_setups(baseline)]
+    drive = random_drive(3000, seed=2)
+    batch = Rig(setups)
+    together = batch.responses(drive, *batch.run(drive))
+    for k, setup in enumerate(setups):
+        alone_rig = Rig([setup])
+        alone = alone_rig.responses(drive, *alone_rig.run(drive))[0]
+        for name, values in alone.channels().items():
+            scale = max(np.abs(values).max(), 1e-12)
+            np.testing.assert_allclose(together[k].channels()[name], values, rtol=0, atol=1e-9 * scale, err_msg=name)
+    # and the setups do differ: the batch is not three copies of one car
+    assert np.abs(together[0].heave_m - together[1].heave_m).max() > 1e-4
+
+
+def test_compiled_callback_leaves_other_models_alone():
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint type='slide' axis='0 0 1'/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    with_callback, without = mujoco.MjData(model), mujoco.MjData(model)
+    with callback.installed(callback.compiled_callback()[0]):
+        mujoco.mj_step(model, with_callback, 100)
+    mujoco.mj_step(model, without, 100)
+    np.testing.assert_array_equal(with_callback.qpos, without.qpos)
+
+
+def test_installed_restores_the_previous_callback():
+    def previous(model, data):
+        pass
+
+    mujoco.set_mjcb_passive(previous)
+    try:
+        with pytest.raises(RuntimeError), callback.installed(callback.compiled_callback()[0]):
+            assert mujoco.get_mjcb_passive() is not previous
+            raise RuntimeError("a failing replay")
+        assert mujoco.get_mjcb_passive() is previous
+    finally:
+        mujoco.set_mjcb_passive(None)
