@@ -1,0 +1,112 @@
+"""Replay of the default lap for one setup, against the bare MuJoCo engine in the same run.
+
+The bare engine steps the same rig (bodies, joints, posts, aeroloaders, integrator, step, controls)
+with the suspension as MuJoCo's own linear elements: joint stiffness and damping on the travels,
+a fixed tendon per anti-roll bar, a spatial tendon spring per tyre. Ratios, not absolute times,
+are what to compare: the machine is shared and noisy.
+
+    python bench/bench_lap.py [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from replay import callback
+from replay.car import RIG_XML
+from replay.drive import CORNERS
+from replay.rig import Rig
+from replay.setup import load_setup
+from replay.track import default_lap
+
+
+def native_rig(rig: Rig) -> mujoco.MjModel:
+    """The rig with linear native elements in place of the callback (springs at their design rates)."""
+    forces, car = rig.forces[0], rig.car
+    spec = mujoco.MjSpec.from_file(str(RIG_XML))
+    spec.body("chassis").pos[2] = forces.setup.cog_height_m
+    for i, c in enumerate(CORNERS):
+        axle = forces.setup.axles[i // 2]
+        joint = spec.joint(f"{c}_travel")
+        joint.stiffness = [axle.spring_wheel_rate_n_per_m, 0.0, 0.0]  # linear term only
+        joint.springref = car.static_spring_load_n[i] / axle.spring_wheel_rate_n_per_m
+        joint.damping = [axle.damper.slope_at(0.0) * axle.damper_motion_ratio**2, 0.0, 0.0]
+        spec.body(f"{c}_wheel").add_site(name=f"{c}_hub")
+        spec.body(f"{c}_post").add_site(name=f"{c}_pan")
+        tyre = spec.add_tendon(
+            name=f"{c}_tyre",
+            stiffness=[axle.tyre_stiffness_n_per_m, 0.0, 0.0],
+            damping=[axle.tyre_damping_ns_per_m, 0.0, 0.0],
+        )
+        tyre.wrap_site(f"{c}_pan")
+        tyre.wrap_site(f"{c}_hub")
+        tyre.springlength = [forces.setup.cog_height_m - car.static_tyre_load_n[i] / axle.tyre_stiffness_n_per_m] * 2
+    for j, (left, right) in enumerate((("fl", "fr"), ("rl", "rr"))):
+        arb = spec.add_tendon(name=f"arb_{j}", stiffness=[forces.arbs[j].wheel_rate_n_per_m, 0.0, 0.0])
+        arb.wrap_joint(f"{left}_travel", 1.0)
+        arb.wrap_joint(f"{right}_travel", -1.0)
+    spec.nuserdata = rig.model.nuserdata
+    return spec.compile()
+
+
+def time_rollout(model, control, state, repeat):
+    data = mujoco.MjData(model)
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_USERDATA
+    best = np.inf
+    for _ in range(repeat):
+        started = time.perf_counter()
+        rollout.rollout(model, data, state[None], control[None], control_spec=spec)
+        best = min(best, time.perf_counter() - started)
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
+    args = parser.parse_args()
+
+    started = time.perf_counter()
+    rig = Rig([load_setup()])
+    drive = rig.prepare(default_lap())
+    prepare_s = time.perf_counter() - started
+    control = rig.controls(drive)
+    n_steps = drive.time_s.size - 1
+    state = rig.initial_state(drive)
+    rig.run(drive)  # compile the callback once before timing
+
+    best = np.inf
+    for _ in range(args.repeat):
+        started = time.perf_counter()
+        qpos, qvel = rig.run(drive)
+        best = min(best, time.perf_counter() - started)
+    started = time.perf_counter()
+    rig.responses(drive, qpos, qvel)
+    responses_s = time.perf_counter() - started
+
+    native = native_rig(rig)
+    native_s = time_rollout(native, control[:, : native.nu + native.nuserdata], state, args.repeat)
+
+    short = 2000
+    started = time.perf_counter()
+    rig.rollout(control[:short], state, compiled=False)
+    python_steps_per_s = (short - 1) / (time.perf_counter() - started)
+
+    print(f"default lap: {drive.duration_s:.1f} s, {n_steps} steps of {rig.timestep_s * 1e3:g} ms, RK4, one car")
+    print(f"  bare engine, native linear elements : {native_s:6.3f} s  ({n_steps / native_s:9.0f} steps/s)  1.00x")
+    print(
+        f"  full model, compiled callback       : {best:6.3f} s  ({n_steps / best:9.0f} steps/s)  {best / native_s:.2f}x"
+    )
+    print(
+        f"  full model, Python callback         : {n_steps / python_steps_per_s:6.1f} s  "
+        f"({python_steps_per_s:9.0f} steps/s)  {n_steps / python_steps_per_s / native_s:.0f}x  (timed on {short} steps)"
+    )
+    print(f"  lap generation and drive preparation: {prepare_s:6.3f} s; responses from the states: {responses_s:.3f} s")
+
+
+if __name__ == "__main__":
+    main()
