@@ -17,7 +17,6 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from replay import callback
 from replay.car import RIG_XML
 from replay.drive import CORNERS
 from replay.rig import Rig
@@ -98,9 +97,8 @@ def main() -> None:
 
     print(f"default lap: {drive.duration_s:.1f} s, {n_steps} steps of {rig.timestep_s * 1e3:g} ms, RK4, one car")
     print(f"  bare engine, native linear elements : {native_s:6.3f} s  ({n_steps / native_s:9.0f} steps/s)  1.00x")
-    print(
-        f"  full model, compiled callback       : {best:6.3f} s  ({n_steps / best:9.0f} steps/s)  {best / native_s:.2f}x"
-    )
+    ratio = best / native_s
+    print(f"  full model, compiled callback       : {best:6.3f} s  ({n_steps / best:9.0f} steps/s)  {ratio:.2f}x")
     print(
         f"  full model, Python callback         : {n_steps / python_steps_per_s:6.1f} s  "
         f"({python_steps_per_s:9.0f} steps/s)  {n_steps / python_steps_per_s / native_s:.0f}x  (timed on {short} steps)"
