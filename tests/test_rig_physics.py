@@ -201,3 +201,15 @@ def test_a_60_mm_kerb_at_speed_lifts_a_wheel_without_breaking_anything(baseline)
     assert airborne.any(), "the front-left wheel never left the kerb"
     # it lands again: the wheel is back on the road by the end
     assert response.tyre_load_n[-1, 0] > 0.5 * rig.car.static_tyre_load_n[0]
+
+
+def test_downforce_from_speed_loads_the_axles_by_the_aero_balance(baseline):
+    speed_mps = 60.0
+    rig = Rig([baseline])
+    response = settle(rig, constant_drive(3.0, speed_mps=speed_mps))
+    mean = steady(response)
+    downforce_n = 0.5 * 1.2 * 1.5 * speed_mps**2  # baseline.toml: rho = 1.2, Cl A = 1.5 m^2, 40 % front
+    gained = mean(response.tyre_load_n) - rig.car.static_tyre_load_n
+    assert gained.sum() == pytest.approx(downforce_n, rel=0.005)
+    assert gained[:2].sum() / gained.sum() == pytest.approx(0.40, abs=0.005)
+    assert mean(response.heave_m) < 0  # the body sinks onto its springs
