@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.files import atomic_path
+
 CORNERS = ("fl", "fr", "rl", "rr")
 ROAD_COLUMNS = tuple(f"road_{c}_m" for c in CORNERS)
 OPTIONAL_COLUMNS = ("ax_mps2", "ay_mps2", "speed_mps")
@@ -113,12 +115,10 @@ class Drive:
 
     def write_csv(self, path: Path) -> None:
         """Write the road-profile CSV that :func:`read_road_csv` reads (temporary name, then rename)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
         header = ["time_s", *ROAD_COLUMNS, *OPTIONAL_COLUMNS]
         table = np.column_stack([self.time_s, self.road_m, self.ax_mps2, self.ay_mps2, self.speed_mps])
-        np.savetxt(tmp, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
-        tmp.replace(path)
+        with atomic_path(Path(path)) as tmp:
+            np.savetxt(tmp, table, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
 
 
 def read_road_csv(path: Path) -> Drive:
@@ -131,13 +131,16 @@ def read_road_csv(path: Path) -> Drive:
     if not path.is_file():
         raise DriveError(f"{path}: road file not found")
     try:
-        with path.open(newline="") as f:
+        with path.open(newline="", encoding="utf-8-sig") as f:  # a spreadsheet's byte-order mark is not a name
             rows = list(csv.reader(f))
     except (OSError, UnicodeDecodeError) as err:
         raise DriveError(f"{path}: cannot read as CSV text ({err})") from None
     if not rows:
         raise DriveError(f"{path}: empty file, expected a header row time_s,{','.join(ROAD_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
+    repeated = sorted({h for h in header if header.count(h) > 1})
+    if repeated:
+        raise DriveError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
     required = ("time_s", *ROAD_COLUMNS)
     missing = [c for c in required if c not in header]
     if missing:

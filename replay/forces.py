@@ -77,9 +77,10 @@ class Tyre:
     damping_ns_per_m: float
     static_load_n: float
 
-    def force_n(self, travel_m, velocity_mps):
+    def force_n(self, deflection_m, deflection_rate_mps):
         return np.maximum(
-            self.static_load_n + self.stiffness_n_per_m * travel_m + self.damping_ns_per_m * velocity_mps, 0.0
+            self.static_load_n + self.stiffness_n_per_m * deflection_m + self.damping_ns_per_m * deflection_rate_mps,
+            0.0,
         )
 
 

@@ -35,8 +35,15 @@ from replay.track import default_lap
 LOGS_DIR = Path(__file__).resolve().parent.parent / "logs"
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one ``error: ...`` line and exit status 2, like every other bad input."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="python -m replay.lap",
         description=__doc__.split("\n\n")[0]
         + " With no argument: the embedded synthetic lap, the baseline setup, outputs in logs/.",
@@ -96,8 +103,15 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         drive = read_road_csv(args.road) if args.road else default_lap()
+    except DriveError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:
         paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration)
-    except (DriveError, SetupError, TableError, DivergedError) as err:
+    except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
+        print(f"error: {args.road or 'the default lap'}: {err}", file=sys.stderr)
+        return 2
+    except (SetupError, TableError, DivergedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     if not args.headless and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):

@@ -13,13 +13,11 @@ at those steps.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +29,7 @@ from mcap.writer import CompressionType, Writer
 
 from replay.car import Car
 from replay.drive import CORNERS
+from replay.files import atomic_path
 from replay.response import BODY_BAND_HZ, WHEEL_HOP_BAND_HZ, Response, spectra, summary_metrics
 
 APP_ID = "sevenpost"
@@ -81,23 +80,6 @@ class CarGeometry:
         )
 
 
-@contextlib.contextmanager
-def _atomic(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it to ``path`` on success, remove it on failure."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        tmp.chmod(0o666 & ~umask)  # mkstemp makes 0600; give the file the mode a plain open() would
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _check_every(name: str, every: int) -> None:
     if not isinstance(every, int) or every < 1:
         raise ValueError(f"{name}: expected an integer >= 1, got {every!r}")
@@ -110,7 +92,7 @@ def _unit(channel: str) -> str:
 def write_parquet(path: str | Path, response: Response) -> None:
     """Write every response channel as a float64 column, one row per output step."""
     table = pa.table({name: pa.array(values, type=pa.float64()) for name, values in response.channels().items()})
-    with _atomic(Path(path)) as tmp:
+    with atomic_path(Path(path)) as tmp:
         pq.write_table(table, tmp)
 
 
@@ -123,7 +105,7 @@ def write_summary_json(
         "setup_scalars": {name: float(value) for name, value in setup_scalars.items()},
         "metrics": summary_metrics(response),
     }
-    with _atomic(Path(path)) as tmp:
+    with atomic_path(Path(path)) as tmp:
         tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
 
 
@@ -160,7 +142,7 @@ def write_spectra_png(path: str | Path, response: Response, *, title: str = "pow
     axes[-1].set_xlabel("frequency [Hz]")
     fig.suptitle(title)
     fig.tight_layout()
-    with _atomic(Path(path)) as tmp:
+    with atomic_path(Path(path)) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
 
@@ -186,7 +168,7 @@ def write_mcap(path: str | Path, response: Response, *, every: int = 10) -> None
         "/response": ["time_s", *(name for name in channels if name not in INPUT_CHANNELS)],
     }
     time_ns = np.round(channels["time_s"] * 1e9).astype(np.int64).tolist()
-    with _atomic(Path(path)) as tmp, tmp.open("wb") as stream:
+    with atomic_path(Path(path)) as tmp, tmp.open("wb") as stream:
         writer = Writer(stream, compression=CompressionType.ZSTD)
         writer.start()
         for topic, names in topics.items():
@@ -310,7 +292,7 @@ def write_rrd(path: str | Path, response: Response, *, car_geometry: CarGeometry
             time series keep every step.
     """
     _check_every("every_3d", every_3d)
-    with _atomic(Path(path)) as tmp:
+    with atomic_path(Path(path)) as tmp:
         rec = rr.RecordingStream(APP_ID)
         rec.save(tmp)
         try:

@@ -179,6 +179,18 @@ class Rig:
         """
         drive = drive.resampled(self.timestep_s, duration_s=duration_s)
         sos = signal.butter(4, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
+        shortest = 3 * (2 * len(sos) + 1) + 1  # what the zero-phase filter's edge padding needs
+        if drive.time_s.size < shortest:
+            raise DriveError(
+                f"{drive.name}: expected at least {shortest} samples ({shortest * self.timestep_s * 1e3:.0f} ms) "
+                f"at {self.timestep_s} s, got {drive.time_s.size}"
+            )
+        stroke_m = self.model.actuator_ctrlrange[self.post_actuators[0, 0]]
+        if drive.road_m.min() < stroke_m[0] or drive.road_m.max() > stroke_m[1]:
+            raise DriveError(
+                f"{drive.name}: road_m: expected road heights within the posts' stroke {stroke_m[0]:g} to "
+                f"{stroke_m[1]:g} m, got {drive.road_m.min():.3g} to {drive.road_m.max():.3g} m"
+            )
         road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
         return dataclasses.replace(drive, road_m=road)
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import tomli_w
 
 from replay.car import Car
+from replay.files import write_atomically
 from replay.tables import Table, TableError
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
@@ -133,10 +134,7 @@ class Setup:
 
     def write(self, path: Path) -> None:
         """Write the sheet as TOML (temporary name, then rename: never half-written)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(tomli_w.dumps(self.to_dict()))
-        tmp.replace(path)
+        write_atomically(Path(path), tomli_w.dumps(self.to_dict()))
 
 
 # TOML key -> (AxleSetup field, must be > 0 rather than >= 0); roll stiffness is converted from N m/deg.
@@ -184,7 +182,7 @@ def _check_keys(source: str, where: str, data: dict, allowed) -> None:
 def _table(source: str, key: str, points, extrapolate) -> Table:
     try:
         return Table.from_points(key, points, extrapolate)
-    except (TableError, TypeError, ValueError) as err:
+    except TableError as err:
         raise SetupError(f"{source}: {err}") from None
 
 
@@ -241,6 +239,8 @@ def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None
         raise SetupError(f"{source}: name: expected a non-empty string, got {data['name']!r}")
     aero = None
     if "aero" in data:
+        if not isinstance(data["aero"], dict):
+            raise SetupError(f"{source}: aero: expected a table of keys, got {data['aero']!r:.60}")
         _check_keys(source, "aero", data["aero"], _AERO_KEYS)
         aero = Aero(
             cl_a_m2=_number(source, "aero.cl_a_m2", data["aero"]["cl_a_m2"], positive=False),

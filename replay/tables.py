@@ -23,7 +23,7 @@ class TableError(ValueError):
     """A table that is not a function of x: the message names the table and the offending point."""
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Table:
     """y(x) through points, linear between them.
 
@@ -66,10 +66,22 @@ class Table:
     @classmethod
     def from_points(cls, name: str, points, extrapolate: Extrapolation = "linear") -> Table:
         """A table from ``[[x0, y0], [x1, y1], ...]`` as written in a setup sheet."""
-        array = np.asarray(points, dtype=float) if len(points) else np.zeros((0, 2))
-        if array.ndim != 2 or array.shape[1] != 2:
+        try:
+            array = np.asarray(points, dtype=float)
+        except (TypeError, ValueError):
+            array = None
+        if array is None or array.ndim != 2 or array.shape[1] != 2:
             raise TableError(f"{name}: expected a list of [x, y] pairs, got {points!r:.80}")
         return cls(name, array[:, 0], array[:, 1], extrapolate)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Table):
+            return NotImplemented
+        same_points = np.array_equal(self.x, other.x) and np.array_equal(self.y, other.y)
+        return self.name == other.name and self.extrapolate == other.extrapolate and same_points
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.extrapolate, self.x.tobytes(), self.y.tobytes()))
 
     def points(self) -> list[list[float]]:
         """The table as ``[[x, y], ...]`` for writing back into a setup sheet."""

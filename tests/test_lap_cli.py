@@ -1,0 +1,338 @@
+"""``python -m replay.lap`` end to end: outputs of a short replay, a road CSV, ``--help`` and bad input.
+
+Most cases call :func:`replay.lap.main` in-process (fast); one runs the real entry point in a
+subprocess for its exit status. Bad input must exit with status 2, print one ``error:`` line on
+stderr that names the file (or argument) and what was wrong, and write nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+import tomllib
+import types
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import tomli_w
+
+from replay import lap
+from replay.drive import CORNERS
+from replay.record import OUTPUT_SUFFIXES
+from replay.setup import BASELINE, load_setup
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DURATION_S = 3.0
+DT_S = 1e-3
+ROAD_RATE_HZ = 200.0
+ROAD_DURATION_S = 2.0
+ROAD_AMPLITUDE_M = 0.005
+ROAD_FREQUENCY_HZ = 2.0
+ROAD_SPEED_MPS = 30.0
+ROAD_HEADER = "time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m,ax_mps2,ay_mps2,speed_mps"
+RESPONSE_COLUMNS = (
+    "time_s",
+    "heave_m",
+    "pitch_rad",
+    "roll_rad",
+    *(f"road_{c}_m" for c in CORNERS),
+    *(f"travel_{c}_m" for c in CORNERS),
+    *(f"tyre_load_{c}_n" for c in CORNERS),
+    "weight_transfer_n",
+)
+
+
+def output_names(stem: str) -> set[str]:
+    return {f"{stem}{suffix}" for suffix in OUTPUT_SUFFIXES.values()}
+
+
+def road_sine_m(time_s: np.ndarray) -> np.ndarray:
+    """(n, 4), m: a 5 mm, 2 Hz sine, each corner a quarter period behind the one before (fl, fr, rl, rr)."""
+    phase = np.arange(4) * np.pi / 2
+    return ROAD_AMPLITUDE_M * np.sin(2 * np.pi * ROAD_FREQUENCY_HZ * time_s[:, None] + phase)
+
+
+def write_road_csv(path: Path) -> Path:
+    """A valid road CSV: 2 s at 200 Hz of :func:`road_sine_m`, constant speed, no body accelerations."""
+    time_s = np.arange(int(ROAD_DURATION_S * ROAD_RATE_HZ) + 1) / ROAD_RATE_HZ
+    n = time_s.size
+    table = np.column_stack([time_s, road_sine_m(time_s), np.zeros(n), np.zeros(n), np.full(n, ROAD_SPEED_MPS)])
+    np.savetxt(path, table, delimiter=",", header=ROAD_HEADER, comments="", fmt="%.9g")
+    return path
+
+
+def run_main(argv: list[str]) -> tuple[int, str, str, list]:
+    """``lap.main(argv)`` with a display but the viewer launch recorded: (status, stdout, stderr, launches)."""
+    launches = []
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DISPLAY", ":99")  # --headless must win over an available display
+        mp.setattr(lap, "subprocess", types.SimpleNamespace(Popen=lambda *a, **k: launches.append(a)))
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            status = lap.main(argv)
+    return status, stdout.getvalue(), stderr.getvalue(), launches
+
+
+@pytest.fixture(scope="module")
+def baseline_run(tmp_path_factory):
+    """The default lap, 3 s of it, baseline setup, headless: (status, stdout, out folder, launches)."""
+    out = tmp_path_factory.mktemp("lap") / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(tmp_path_factory.getbasetemp() / "home"))
+        status, stdout, _, launches = run_main(["--duration", str(DURATION_S), "--out", str(out), "--headless"])
+    return status, stdout, out, launches
+
+
+# -- a short replay of the default lap ----------------------------------------------------------
+
+
+def test_default_lap_runs_and_writes_every_output_and_nothing_else(baseline_run):
+    status, _, out, launches = baseline_run
+    assert status == 0
+    assert set(os.listdir(out)) == output_names("default_lap_baseline")  # no .tmp files or staging folder
+    assert all((out / name).stat().st_size > 0 for name in os.listdir(out))
+    assert launches == []
+
+
+def test_default_lap_prints_the_summary_table(baseline_run):
+    _, stdout, out, _ = baseline_run
+    header = next(line for line in stdout.splitlines() if line.startswith("channel"))
+    assert header.split()[:2] == ["channel", "unit"]
+    rows = {line.split()[0]: line.split() for line in stdout.splitlines() if line.split()}
+    assert rows["roll_rad"][1] == "rad"
+    assert rows["tyre_load_fl_n"][1] == "N"
+    assert f"rerun {out / 'default_lap_baseline.rrd'}" in stdout
+
+
+def test_default_lap_summary_names_the_setup_and_its_scalars(baseline_run):
+    _, _, out, _ = baseline_run
+    summary = json.loads((out / "default_lap_baseline.summary.json").read_text())
+    assert summary["setup_name"] == "baseline"
+    assert summary["setup_scalars"] == pytest.approx(load_setup().scalars())
+    assert summary["setup_scalars"]["roll_stiffness_front_nm_per_deg"] == pytest.approx(3297.5)
+    assert summary["setup_scalars"]["roll_stiffness_rear_nm_per_deg"] == pytest.approx(2270.5)
+    assert summary["setup_scalars"]["cog_height_m"] == pytest.approx(0.30)
+    assert "roll_rad" in summary["metrics"]
+
+
+def test_default_lap_parquet_has_one_row_per_step(baseline_run):
+    _, _, out, _ = baseline_run
+    table = pq.read_table(out / "default_lap_baseline.response.parquet")
+    assert table.num_rows == int(round(DURATION_S / DT_S)) + 1 == 3001
+    assert set(RESPONSE_COLUMNS) <= set(table.column_names)
+    time_s = table.column("time_s").to_numpy()
+    assert time_s[0] == 0.0
+    np.testing.assert_allclose(np.diff(time_s), DT_S, rtol=1e-9)
+    for name in table.column_names:
+        assert np.all(np.isfinite(table.column(name).to_numpy())), name
+    for c in CORNERS:
+        load = table.column(f"tyre_load_{c}_n").to_numpy()
+        assert load.min() >= 0.0, c
+        assert load.mean() > 1000.0, c  # the car stands on its tyres (static load about 1.6-2.4 kN)
+
+
+# -- a road CSV ---------------------------------------------------------------------------------
+
+
+def test_road_csv_is_resampled_to_the_step(tmp_path):
+    road = write_road_csv(tmp_path / "sine_road.csv")
+    out = tmp_path / "out"
+    status, stdout, _, _ = run_main(["--road", str(road), "--out", str(out), "--headless"])
+    assert status == 0
+    assert "roll_rad" in stdout
+    assert set(os.listdir(out)) == output_names("sine_road_baseline")
+    table = pq.read_table(out / "sine_road_baseline.response.parquet")
+    assert table.num_rows == int(round(ROAD_DURATION_S / DT_S)) + 1 == 2001
+    time_s = table.column("time_s").to_numpy()
+    np.testing.assert_allclose(time_s, np.arange(2001) * DT_S, atol=1e-12)
+    expected = road_sine_m(time_s)
+    for i, c in enumerate(CORNERS):
+        # a 2 Hz sine goes through the linear resampling and the 50 Hz rig low-pass unchanged to 1 %
+        np.testing.assert_allclose(table.column(f"road_{c}_m").to_numpy(), expected[:, i], atol=0.01 * ROAD_AMPLITUDE_M)
+    speed = table.column("speed_mps").to_numpy()
+    np.testing.assert_allclose(speed, ROAD_SPEED_MPS)
+
+
+# -- help ---------------------------------------------------------------------------------------
+
+
+def test_help_exits_zero_and_lists_the_options(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        lap.main(["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--road", "--setup", "--out", "--duration", "--headless"):
+        assert option in text
+
+
+# -- bad input ----------------------------------------------------------------------------------
+
+
+def garbled_binary(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = tmp_path / "binary.csv"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe\x00")
+    return ["--road", str(path)], str(path), "cannot read as CSV text"
+
+
+def non_numeric_cell(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = write_road_csv(tmp_path / "non_numeric.csv")
+    lines = path.read_text().splitlines()
+    cells = lines[2].split(",")
+    cells[2] = "abc"
+    lines[2] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return ["--road", str(path)], str(path), "line 3, column road_fr_m: expected a number, got 'abc'"
+
+
+def missing_column(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = tmp_path / "missing_column.csv"
+    time_s = np.arange(401) / ROAD_RATE_HZ
+    table = np.column_stack([time_s, road_sine_m(time_s)[:, :3]])
+    np.savetxt(path, table, delimiter=",", header="time_s,road_fl_m,road_fr_m,road_rl_m", comments="", fmt="%.9g")
+    return ["--road", str(path)], str(path), "missing column(s) road_rr_m"
+
+
+def nan_value(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = write_road_csv(tmp_path / "nan_value.csv")
+    lines = path.read_text().splitlines()
+    cells = lines[11].split(",")
+    cells[3] = "nan"
+    lines[11] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return ["--road", str(path)], str(path), "road_m: expected finite values"
+
+
+def time_not_increasing(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = write_road_csv(tmp_path / "time_back.csv")
+    lines = path.read_text().splitlines()
+    lines[5], lines[6] = lines[6], lines[5]  # samples 3 and 4 swapped
+    path.write_text("\n".join(lines) + "\n")
+    return ["--road", str(path)], str(path), "time_s: expected strictly increasing time"
+
+
+def missing_road(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = tmp_path / "no_such_road.csv"
+    return ["--road", str(path)], str(path), "road file not found"
+
+
+def baseline_with(tmp_path: Path, name: str, change) -> Path:
+    data = tomllib.loads(BASELINE.read_text())
+    change(data)
+    path = tmp_path / name
+    path.write_text(tomli_w.dumps(data))
+    return path
+
+
+def unknown_setup_key(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = baseline_with(tmp_path, "unknown_key.toml", lambda d: d["front"].update(anti_dive_pct=30.0))
+    return ["--setup", str(path)], str(path), "unknown key front.anti_dive_pct"
+
+
+def damper_x_not_increasing(tmp_path: Path) -> tuple[list[str], str, str]:
+    def swap(data):
+        points = data["rear"]["damper_force_n_vs_velocity_mps"]
+        points[7], points[8] = points[8], points[7]
+
+    path = baseline_with(tmp_path, "bad_damper.toml", swap)
+    return ["--setup", str(path)], str(path), "rear.damper_force_n_vs_velocity_mps: expected strictly increasing x"
+
+
+def duration_past_the_lap(tmp_path: Path) -> tuple[list[str], str, str]:
+    return ["--duration", "100"], "duration_s", "expected a value in (0, 63.458] s, got 100.0"
+
+
+def duration_past_the_road(tmp_path: Path) -> tuple[list[str], str, str]:
+    road = write_road_csv(tmp_path / "short_road.csv")
+    return ["--road", str(road), "--duration", "5"], "duration_s", "expected a value in (0, 2.000] s, got 5.0"
+
+
+def negative_duration(tmp_path: Path) -> tuple[list[str], str, str]:
+    return ["--duration", "-1"], "duration_s", "got -1.0"
+
+
+def road_shorter_than_the_filter(tmp_path: Path) -> tuple[list[str], str, str]:
+    path = tmp_path / "ten_ms.csv"
+    path.write_text(ROAD_HEADER + "\n0,0,0,0,0,0,0,0\n0.01,0.001,0,0,0,0,0,0\n")
+    return ["--road", str(path)], str(path), ""
+
+
+def duration_shorter_than_the_filter(tmp_path: Path) -> tuple[list[str], str, str]:
+    return ["--duration", "0.005"], "", ""
+
+
+@pytest.mark.parametrize(
+    "make_case",
+    [
+        missing_road,
+        garbled_binary,
+        non_numeric_cell,
+        missing_column,
+        nan_value,
+        time_not_increasing,
+        unknown_setup_key,
+        damper_x_not_increasing,
+        duration_past_the_lap,
+        duration_past_the_road,
+        negative_duration,
+        road_shorter_than_the_filter,
+        duration_shorter_than_the_filter,
+    ],
+    ids=lambda f: f.__name__,
+)
+def test_bad_input_exits_2_with_one_error_line_and_writes_nothing(tmp_path, capsys, make_case):
+    argv, names, what = make_case(tmp_path)
+    out = tmp_path / "out"
+    status = lap.main([*argv, "--out", str(out), "--headless"])
+    captured = capsys.readouterr()
+    assert status == 2
+    lines = captured.err.splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("error: ")
+    assert names in lines[0]
+    assert what in lines[0]
+    assert captured.out == ""
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_non_numeric_duration_is_an_argparse_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        lap.main(["--duration", "three", "--out", str(out), "--headless"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].endswith("error: argument --duration: invalid float value: 'three'")
+    assert not out.exists()
+
+
+def test_non_numeric_duration_prints_one_error_line(capsys):
+    with pytest.raises(SystemExit):
+        lap.main(["--duration", "three", "--headless"])
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+
+
+# -- the real entry point -----------------------------------------------------------------------
+
+
+def test_module_entry_point_exits_2_on_bad_input(tmp_path):
+    """``python -m replay.lap`` as a user runs it: the exit status reaches the shell, stderr is one line."""
+    missing = tmp_path / "no_such_road.csv"
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [sys.executable, "-m", "replay.lap", "--road", str(missing), "--out", str(out), "--headless"],
+        cwd=REPO_ROOT,
+        env=os.environ.copy(),  # HOME is the temporary one (tests/conftest.py)
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.splitlines() == [f"error: {missing}: road file not found"]
+    assert result.stdout == ""
+    assert not out.exists()

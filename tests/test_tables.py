@@ -1,0 +1,169 @@
+"""Piecewise-linear tables against hand-computed values, and their validation at construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from replay.tables import MAX_POINTS, Table, TableError
+
+# y rises 10 per unit on [0, 1], 30 per unit on [1, 3] (y = 10, 70 at the ends), then falls 20 per unit.
+X = [0.0, 1.0, 3.0, 4.0]
+Y = [0.0, 10.0, 70.0, 50.0]
+
+
+@pytest.fixture
+def linear() -> Table:
+    return Table("test.linear", X, Y, "linear")
+
+
+@pytest.fixture
+def hold() -> Table:
+    return Table("test.hold", X, Y, "hold")
+
+
+@pytest.mark.parametrize("x, y", [(0.0, 0.0), (1.0, 10.0), (3.0, 70.0), (4.0, 50.0)])
+def test_at_points(linear, hold, x, y):
+    assert linear(x) == pytest.approx(y, abs=1e-12)
+    assert hold(x) == pytest.approx(y, abs=1e-12)
+
+
+@pytest.mark.parametrize("x, y", [(0.5, 5.0), (0.25, 2.5), (2.0, 40.0), (1.5, 25.0), (3.5, 60.0), (3.9, 52.0)])
+def test_between_points(linear, hold, x, y):
+    assert linear(x) == pytest.approx(y, abs=1e-12)
+    assert hold(x) == pytest.approx(y, abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    "x, y",
+    [
+        (-1.0, -10.0),  # first segment continued: slope 10
+        (-0.5, -5.0),
+        (5.0, 30.0),  # last segment continued: slope -20
+        (6.5, 0.0),
+    ],
+)
+def test_linear_extrapolation_continues_end_segments(linear, x, y):
+    assert linear(x) == pytest.approx(y, abs=1e-12)
+
+
+@pytest.mark.parametrize("x, y", [(-1.0, 0.0), (-100.0, 0.0), (5.0, 50.0), (100.0, 50.0)])
+def test_hold_extrapolation_keeps_end_values(hold, x, y):
+    assert hold(x) == pytest.approx(y, abs=1e-12)
+
+
+def test_vectorised_any_shape(linear):
+    x = np.array([[-1.0, 0.5], [2.0, 5.0]])
+    np.testing.assert_allclose(linear(x), [[-10.0, 5.0], [40.0, 30.0]], atol=1e-12)
+    assert linear(x).shape == (2, 2)
+
+
+@pytest.mark.parametrize("segment, slope", [(0, 10.0), (1, 30.0), (2, -20.0), (-1, -20.0), (-3, 10.0)])
+def test_slope(linear, segment, slope):
+    assert linear.slope(segment) == pytest.approx(slope)
+
+
+def test_slope_out_of_range(linear):
+    with pytest.raises(IndexError):
+        linear.slope(3)
+
+
+@pytest.mark.parametrize(
+    "x0, slope",
+    [
+        (-5.0, 10.0),  # left of the table: the first segment
+        (0.0, 10.0),
+        (0.5, 10.0),
+        (1.0, 30.0),  # at a point: the right-hand segment
+        (2.9, 30.0),
+        (3.0, -20.0),
+        (4.0, -20.0),  # at the last point: the last segment
+        (9.0, -20.0),
+    ],
+)
+def test_slope_at(linear, x0, slope):
+    assert linear.slope_at(x0) == pytest.approx(slope)
+
+
+def test_points_round_trip():
+    points = [[-0.1, -12765.0], [0.0, 0.0], [0.1, 12765.0]]
+    table = Table.from_points("front.spring", points, "hold")
+    assert table.points() == points
+    assert all(type(v) is float for pair in table.points() for v in pair)
+    again = Table.from_points("front.spring", table.points(), "hold")
+    np.testing.assert_array_equal(again.x, [-0.1, 0.0, 0.1])
+    np.testing.assert_array_equal(again.y, [-12765.0, 0.0, 12765.0])
+    assert again.extrapolate == "hold"
+
+
+def test_arrays_are_read_only(linear):
+    with pytest.raises(ValueError):
+        linear.x[0] = 5.0
+
+
+def test_monotone():
+    assert Table("t", [0, 1, 2], [0, 1, 1]).is_monotone_increasing()
+    assert not Table("t", [0, 1, 2], [0, 1, 0.5]).is_monotone_increasing()
+
+
+def test_max_points_accepted():
+    x = np.arange(MAX_POINTS, dtype=float)
+    assert Table("t", x, x)(MAX_POINTS - 1.5) == pytest.approx(MAX_POINTS - 1.5)
+
+
+@pytest.mark.parametrize(
+    "x, y, extrapolate, match",
+    [
+        (
+            [0.0, 1.0, 1.0],
+            [0, 1, 2],
+            "linear",
+            r"front\.damper: expected strictly increasing x, got x\[1\]=1 then x\[2\]=1",
+        ),
+        (
+            [0.0, 2.0, 1.0],
+            [0, 1, 2],
+            "linear",
+            r"front\.damper: expected strictly increasing x, got x\[1\]=2 then x\[2\]=1",
+        ),
+        ([0.0, 1.0, 2.0], [0, 1], "linear", r"front\.damper: expected as many y as x values, got 3 x and 2 y"),
+        ([0.0], [0.0], "linear", rf"front\.damper: expected 2 to {MAX_POINTS} points, got 1"),
+        (
+            np.arange(MAX_POINTS + 1.0),
+            np.arange(MAX_POINTS + 1.0),
+            "linear",
+            rf"front\.damper: expected 2 to {MAX_POINTS} points, got {MAX_POINTS + 1}",
+        ),
+        ([0.0, np.nan], [0, 1], "linear", r"front\.damper: expected finite numbers"),
+        ([0.0, 1.0], [0, np.inf], "linear", r"front\.damper: expected finite numbers"),
+        ([-np.inf, 1.0], [0, 1], "linear", r"front\.damper: expected finite numbers"),
+        ([[0.0, 1.0], [2.0, 3.0]], [[0, 1], [2, 3]], "linear", r"front\.damper: expected 1-D x and y"),
+        ([0.0, 1.0], [[0, 1]], "linear", r"front\.damper: expected 1-D x and y"),
+        ([0.0, 1.0], [0, 1], "clamp", r"front\.damper: expected extrapolate 'linear' or 'hold', got 'clamp'"),
+    ],
+)
+def test_invalid_table(x, y, extrapolate, match):
+    with pytest.raises(TableError, match=match):
+        Table("front.damper", x, y, extrapolate)
+
+
+@pytest.mark.parametrize(
+    "points, match",
+    [
+        ([1.0, 2.0, 3.0], r"rear\.bump_stop: expected a list of \[x, y\] pairs"),
+        ([[0.0, 1.0, 2.0], [1.0, 2.0, 3.0]], r"rear\.bump_stop: expected a list of \[x, y\] pairs"),
+        ([[[0.0, 1.0]], [[1.0, 2.0]]], r"rear\.bump_stop: expected a list of \[x, y\] pairs"),
+        ([], r"rear\.bump_stop: expected a list of \[x, y\] pairs, got \[\]"),
+        ([[0.0, 0.0]], rf"rear\.bump_stop: expected 2 to {MAX_POINTS} points, got 1"),
+        ([[0.0, 0.0], [0.0, 1.0]], r"rear\.bump_stop: expected strictly increasing x"),
+    ],
+)
+def test_invalid_points(points, match):
+    with pytest.raises(TableError, match=match):
+        Table.from_points("rear.bump_stop", points)
+
+
+@pytest.mark.parametrize("points", [[[0.0, 1.0], [2.0]], [["a", 1.0], [2.0, 3.0]], 5.0])
+def test_invalid_points_not_numeric_names_table(points):
+    with pytest.raises(TableError, match=r"rear\.bump_stop: expected a list of \[x, y\] pairs"):
+        Table.from_points("rear.bump_stop", points)
