@@ -1,0 +1,192 @@
+"""Drive-file iteration (time waveform replication): the road that makes the car on the rig move as logged.
+
+A rig cannot push on damper travels, it moves posts; the road under the car is unknown. As real
+seven-post rigs do (MTS RPC), we:
+
+1. estimate the frequency response F(f) from the four post displacements to the four travels on the
+   model, from a run on band-limited random road (H1 estimator, 4 x 4 per frequency);
+2. take a first drive A_1 = F^-1 T for the target travels T;
+3. iterate A_k+1 = A_k + g F^-1 (T - R_k), with R_k the simulated travels, until the travel error
+   stops falling (or ``max_iterations``), keeping the best drive.
+
+The inertial and aero loads go through the aeroloaders from the logged a_x, a_y and speed; they, not
+the road, make the quasi-static travels (a road that moves slowly lifts the whole car and leaves the
+travels alone). The road therefore acts in ``band_hz`` (0.5-20 Hz by default): that is where the
+inverse is applied and where the error is measured; below it the loads decide, above it the wheel
+hop is done and the rig's bandwidth ends.
+
+Status (issue 3, open): not yet wired into ``python -m replay.lap``. On the default lap it takes the
+band travel error from 86 % (loads alone) to 11-24 % in two passes, short of the 2 % target: the
+baseline's soft front coil goes loose 13 mm into droop and the car is far from linear over that
+road (F from random road predicts the front travels within 45 % at 0.5-2 Hz, the rear within 5 %).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from scipy import signal
+
+from replay.drive import CORNERS, Drive
+from replay.rig import Rig
+
+IDENTIFICATION_RMS_M = 0.001
+SEGMENT_S = 4.0
+"""Welch segment of the cross-spectra: 0.25 Hz resolution."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FrequencyResponse:
+    """F(f): travel / post displacement, (n_freq, 4 travels, 4 posts), and the frequencies, Hz."""
+
+    freq_hz: np.ndarray
+    matrix: np.ndarray
+
+    def regularised_inverse(self, band_hz: tuple[float, float], relative: float = 0.05) -> np.ndarray:
+        """Tikhonov inverse (F^H F + lambda^2 I)^-1 F^H, lambda = ``relative`` x the median largest gain in the band.
+
+        Where the road hardly moves a travel (the whole car rising with a slow road) a plain inverse
+        would ask for metres of road to fix a millimetre; lambda caps that.
+        """
+        inside = (self.freq_hz >= band_hz[0]) & (self.freq_hz <= band_hz[1])
+        lam = relative * np.median(np.linalg.svd(self.matrix[inside], compute_uv=False)[:, 0])
+        h_conj = np.conj(np.swapaxes(self.matrix, 1, 2))
+        return np.linalg.solve(h_conj @ self.matrix + lam**2 * np.eye(4), h_conj)
+
+    def inverse_applied(self, error_m: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
+        """F^-1 applied to a time history (n, 4) within ``band_hz`` (cosine-tapered edges), (n, 4) m."""
+        n = error_m.shape[0]
+        spectrum = np.fft.rfft(error_m, axis=0)
+        freq = np.fft.rfftfreq(n, dt_s)
+        inverse = self.regularised_inverse(band_hz)
+        weights = _band_weights(freq, band_hz)
+        out = np.zeros_like(spectrum)
+        inside = weights > 0
+        for i in range(4):
+            for j in range(4):
+                entry = np.interp(freq[inside], self.freq_hz, inverse[:, i, j].real) + 1j * np.interp(
+                    freq[inside], self.freq_hz, inverse[:, i, j].imag
+                )
+                out[inside, i] += entry * spectrum[inside, j]
+        return np.fft.irfft(out * weights[:, None], n, axis=0)
+
+
+def _band_weights(freq_hz: np.ndarray, band_hz: tuple[float, float], taper: float = 0.25) -> np.ndarray:
+    """1 inside the band, a raised-cosine taper over ``taper`` of an octave at each end, 0 outside."""
+    low, high = band_hz
+    weights = np.zeros_like(freq_hz)
+    weights[(freq_hz >= low) & (freq_hz <= high)] = 1.0
+    for edge, sign in ((low, -1.0), (high, 1.0)):
+        far = edge * 2.0 ** (sign * taper)
+        lo, hi = sorted((edge, far))
+        ramp = (freq_hz > lo) & (freq_hz < hi)
+        weights[ramp] = 0.5 * (1 + np.cos(np.pi * np.abs(freq_hz[ramp] - edge) / (hi - lo)))
+    return weights
+
+
+def band_passed(values: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
+    """Zero-phase band-pass of (n, k) time histories, the band in which errors are measured."""
+    sos = signal.butter(4, band_hz, btype="bandpass", fs=1.0 / dt_s, output="sos")
+    return signal.sosfiltfilt(sos, values, axis=0)
+
+
+def identify_frequency_response(rig: Rig, loads: Drive, loads_only_travel_m: np.ndarray, *, seed: int = 0):
+    """F about the lap's own operating points: a band-limited random road under the four posts while the
+    aeroloaders replay the lap's loads; H1 = S_yx S_xx^-1 from that road to the travel it adds to
+    ``loads_only_travel_m`` (the same loads on a flat road). At speed the car sits lower, on its
+    stops and dampers' other slopes: an F identified at rest would miss that."""
+    dt = rig.timestep_s
+    n = loads.time_s.size
+    rng = np.random.default_rng(seed)
+    # a road-like spectrum (displacement PSD falling as f^-2 above 1 Hz, as ISO 8608 roads do at speed),
+    # so that dampers and tyres see the velocities they see on the lap
+    sos = signal.butter(4, (0.2, 40.0), btype="bandpass", fs=1.0 / dt, output="sos")
+    shape = signal.butter(1, 1.0, fs=1.0 / dt, output="sos")
+    road = signal.sosfiltfilt(sos, signal.sosfilt(shape, rng.standard_normal((n, 4)), axis=0), axis=0)
+    road *= IDENTIFICATION_RMS_M / road.std(axis=0)
+    drive = rig.prepare(dataclasses.replace(loads, name="identification", road_m=road))
+    qpos, _ = rig.run(drive)
+    travel = qpos[:, rig.qadr[0, 3:7]] - loads_only_travel_m
+    nperseg = int(SEGMENT_S / dt)
+    kw = {"fs": 1.0 / dt, "nperseg": nperseg, "detrend": "constant"}
+    freq, _ = signal.csd(drive.road_m[:, 0], drive.road_m[:, 0], **kw)
+    s_xx = np.empty((freq.size, 4, 4), complex)
+    s_yx = np.empty((freq.size, 4, 4), complex)
+    for j in range(4):
+        for k in range(4):
+            s_xx[:, j, k] = signal.csd(drive.road_m[:, k], drive.road_m[:, j], **kw)[1]  # E[X_j conj(X_k)]
+            s_yx[:, j, k] = signal.csd(drive.road_m[:, k], travel[:, j], **kw)[1]  # E[Y_j conj(X_k)]
+    return FrequencyResponse(freq, s_yx @ np.linalg.pinv(s_xx))
+
+
+@dataclasses.dataclass(frozen=True)
+class Iteration:
+    """One pass: the RMS travel error per corner in the band, m and % of the target's band RMS."""
+
+    number: int
+    error_rms_m: np.ndarray
+    error_pct: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class IdentifiedDrive:
+    drive: Drive
+    simulated_travel_m: np.ndarray
+    history: tuple[Iteration, ...]
+    band_hz: tuple[float, float]
+
+    @property
+    def best(self) -> Iteration:
+        return min(self.history, key=lambda it: it.error_pct.max())
+
+
+def identify_drive(
+    rig: Rig,
+    loads: Drive,
+    target_travel_m: np.ndarray,
+    *,
+    band_hz: tuple[float, float] = (0.5, 20.0),
+    gain: float = 1.0,
+    max_iterations: int = 8,
+    progress: Callable[[Iteration], None] | None = None,
+) -> IdentifiedDrive:
+    """The road under which ``rig``'s first car reproduces ``target_travel_m`` ((n, 4), m, bump > 0).
+
+    ``loads`` gives time, a_x, a_y and speed on the rig's step (its road is ignored). Stops after
+    ``max_iterations`` or when the worst corner's error stops falling by at least 1 % of itself.
+    """
+    dt = rig.timestep_s
+    target = band_passed(target_travel_m, dt, band_hz)
+    target_rms = np.sqrt(np.mean(target**2, axis=0))
+    road = np.zeros_like(target_travel_m)  # pass 0: what the loads alone do
+    history, best, response = [], None, None
+    for number in range(0, max_iterations + 1):
+        drive = dataclasses.replace(loads, road_m=road)
+        qpos, _ = rig.run(drive)
+        travel = qpos[:, rig.qadr[0, 3:7]]
+        if response is None:
+            response = identify_frequency_response(rig, loads, travel)
+        error = target - band_passed(travel, dt, band_hz)
+        rms = np.sqrt(np.mean(error**2, axis=0))
+        iteration = Iteration(number, rms, 100 * rms / target_rms)
+        history.append(iteration)
+        if progress:
+            progress(iteration)
+        if best is None or iteration.error_pct.max() < 0.99 * best[0].error_pct.max():
+            best = (iteration, drive, travel)
+        elif number > 1:
+            break
+        road = road + (1.0 if number == 0 else gain) * response.inverse_applied(error, dt, band_hz)
+        stroke = rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
+        road = np.clip(road, 0.95 * stroke[0], 0.95 * stroke[1])
+    _, drive, travel = best
+    return IdentifiedDrive(drive, travel, tuple(history), band_hz)
+
+
+def format_iteration(iteration: Iteration) -> str:
+    corners = "  ".join(
+        f"{c} {1e3 * e:6.2f} mm {p:5.1f} %" for c, e, p in zip(CORNERS, iteration.error_rms_m, iteration.error_pct)
+    )
+    return f"iteration {iteration.number}: travel error {corners}"
