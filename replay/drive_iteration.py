@@ -187,6 +187,7 @@ def identify_drive(
 
 def format_iteration(iteration: Iteration) -> str:
     corners = "  ".join(
-        f"{c} {1e3 * e:6.2f} mm {p:5.1f} %" for c, e, p in zip(CORNERS, iteration.error_rms_m, iteration.error_pct)
+        f"{c} {1e3 * e:6.2f} mm {p:5.1f} %"
+        for c, e, p in zip(CORNERS, iteration.error_rms_m, iteration.error_pct, strict=True)
     )
     return f"iteration {iteration.number}: travel error {corners}"
