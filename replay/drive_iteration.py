@@ -3,22 +3,23 @@
 A rig cannot push on damper travels, it moves posts; the road under the car is unknown. As real
 seven-post rigs do (MTS RPC), we:
 
-1. estimate the frequency response F(f) from the four post displacements to the four travels on the
-   model, from a run on band-limited random road (H1 estimator, 4 x 4 per frequency);
-2. take a first drive A_1 = F^-1 T for the target travels T;
-3. iterate A_k+1 = A_k + g F^-1 (T - R_k), with R_k the simulated travels, until the travel error
-   stops falling (or ``max_iterations``), keeping the best drive.
+1. replay the loads alone on a flat road (R_0), and estimate the frequency response F(f) from the
+   four post displacements to the four travels about that run, from band-limited random road added
+   under the posts (H1 estimator, 4 x 4 per frequency);
+2. take a first drive A_1 = F^-1 (T - R_0) for the target travels T;
+3. iterate A_k+1 = A_k + g F^-1 (T - R_k), with R_k the simulated travels and a learning gain g that
+   halves when a pass does not lower the error, keeping the best drive.
 
 The inertial and aero loads go through the aeroloaders from the logged a_x, a_y and speed; they, not
-the road, make the quasi-static travels (a road that moves slowly lifts the whole car and leaves the
-travels alone). The road therefore acts in ``band_hz`` (0.5-20 Hz by default): that is where the
-inverse is applied and where the error is measured; below it the loads decide, above it the wheel
-hop is done and the rig's bandwidth ends.
+the road, make the quasi-static travels. The road acts in ``band_hz``, where the inverse is applied
+and the error is measured: 2-20 Hz by default. Below about 2 Hz a road that lifts the whole car
+barely moves its travels (at 0.5 Hz the heave gain is 0.004 against 0.7 for warp: a condition number
+near 200), so travels alone do not pin the slow road down and a 2 % error in F turns into a wrong
+step; above 20 Hz the wheel hop is done and the rig's bandwidth ends.
 
-Status (issue 3, open): not yet wired into ``python -m replay.lap``. On the default lap it takes the
-band travel error from 86 % (loads alone) to 11-24 % in two passes, short of the 2 % target: the
-baseline's soft front coil goes loose 13 mm into droop and the car is far from linear over that
-road (F from random road predicts the front travels within 45 % at 0.5-2 Hz, the rear within 5 %).
+Measured (bench/bench_drive_iteration.py, default lap, baseline): the band error per corner falls
+from 98 % (loads alone) to 4-9 % in 8 passes, about 0.85 s each; the floor is set by the car's
+nonlinearity (front wheels airborne 3-5 % of the lap, rear on its bump stops at speed).
 """
 
 from __future__ import annotations
@@ -58,8 +59,9 @@ class FrequencyResponse:
     def inverse_applied(self, error_m: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
         """F^-1 applied to a time history (n, 4) within ``band_hz`` (cosine-tapered edges), (n, 4) m."""
         n = error_m.shape[0]
-        spectrum = np.fft.rfft(error_m, axis=0)
-        freq = np.fft.rfftfreq(n, dt_s)
+        n_fft = 2 * n  # zero-padded: a linear, not circular, convolution (the lap's end must not wrap onto its start)
+        spectrum = np.fft.rfft(error_m, n_fft, axis=0)
+        freq = np.fft.rfftfreq(n_fft, dt_s)
         inverse = self.regularised_inverse(band_hz)
         weights = _band_weights(freq, band_hz)
         out = np.zeros_like(spectrum)
@@ -70,7 +72,7 @@ class FrequencyResponse:
                     freq[inside], self.freq_hz, inverse[:, i, j].imag
                 )
                 out[inside, i] += entry * spectrum[inside, j]
-        return np.fft.irfft(out * weights[:, None], n, axis=0)
+        return np.fft.irfft(out * weights[:, None], n_fft, axis=0)[:n]
 
 
 def _band_weights(freq_hz: np.ndarray, band_hz: tuple[float, float], taper: float = 0.25) -> np.ndarray:
@@ -92,13 +94,13 @@ def band_passed(values: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -
     return signal.sosfiltfilt(sos, values, axis=0)
 
 
-def identify_frequency_response(rig: Rig, loads: Drive, loads_only_travel_m: np.ndarray, *, seed: int = 0):
-    """F about the lap's own operating points: a band-limited random road under the four posts while the
-    aeroloaders replay the lap's loads; H1 = S_yx S_xx^-1 from that road to the travel it adds to
-    ``loads_only_travel_m`` (the same loads on a flat road). At speed the car sits lower, on its
-    stops and dampers' other slopes: an F identified at rest would miss that."""
+def identify_frequency_response(rig: Rig, about: Drive, about_travel_m: np.ndarray, *, seed: int = 0):
+    """F about a drive's own operating points: a band-limited random road added under the four posts of
+    ``about`` (the lap's loads and its current road); H1 = S_yx S_xx^-1 from that added road to the
+    travel it adds to ``about_travel_m``. At speed the car sits lower, on its stops and its dampers'
+    other slopes: an F identified at rest would miss that."""
     dt = rig.timestep_s
-    n = loads.time_s.size
+    n = about.time_s.size
     rng = np.random.default_rng(seed)
     # a road-like spectrum (displacement PSD falling as f^-2 above 1 Hz, as ISO 8608 roads do at speed),
     # so that dampers and tyres see the velocities they see on the lap
@@ -106,18 +108,19 @@ def identify_frequency_response(rig: Rig, loads: Drive, loads_only_travel_m: np.
     shape = signal.butter(1, 1.0, fs=1.0 / dt, output="sos")
     road = signal.sosfiltfilt(sos, signal.sosfilt(shape, rng.standard_normal((n, 4)), axis=0), axis=0)
     road *= IDENTIFICATION_RMS_M / road.std(axis=0)
-    drive = rig.prepare(dataclasses.replace(loads, name="identification", road_m=road))
+    drive = dataclasses.replace(about, name="identification", road_m=about.road_m + road)
     qpos, _ = rig.run(drive)
-    travel = qpos[:, rig.qadr[0, 3:7]] - loads_only_travel_m
+    travel = qpos[:, rig.qadr[0, 3:7]] - about_travel_m
+    road = drive.road_m - about.road_m
     nperseg = int(SEGMENT_S / dt)
     kw = {"fs": 1.0 / dt, "nperseg": nperseg, "detrend": "constant"}
-    freq, _ = signal.csd(drive.road_m[:, 0], drive.road_m[:, 0], **kw)
+    freq, _ = signal.csd(road[:, 0], road[:, 0], **kw)
     s_xx = np.empty((freq.size, 4, 4), complex)
     s_yx = np.empty((freq.size, 4, 4), complex)
     for j in range(4):
         for k in range(4):
-            s_xx[:, j, k] = signal.csd(drive.road_m[:, k], drive.road_m[:, j], **kw)[1]  # E[X_j conj(X_k)]
-            s_yx[:, j, k] = signal.csd(drive.road_m[:, k], travel[:, j], **kw)[1]  # E[Y_j conj(X_k)]
+            s_xx[:, j, k] = signal.csd(road[:, k], road[:, j], **kw)[1]  # E[X_j conj(X_k)]
+            s_yx[:, j, k] = signal.csd(road[:, k], travel[:, j], **kw)[1]  # E[Y_j conj(X_k)]
     return FrequencyResponse(freq, s_yx @ np.linalg.pinv(s_xx))
 
 
@@ -139,7 +142,7 @@ class IdentifiedDrive:
 
     @property
     def best(self) -> Iteration:
-        return min(self.history, key=lambda it: it.error_pct.max())
+        return min(self.history, key=lambda it: it.error_pct.mean())
 
 
 def identify_drive(
@@ -147,42 +150,48 @@ def identify_drive(
     loads: Drive,
     target_travel_m: np.ndarray,
     *,
-    band_hz: tuple[float, float] = (0.5, 20.0),
-    gain: float = 1.0,
+    band_hz: tuple[float, float] = (2.0, 20.0),
     max_iterations: int = 8,
     progress: Callable[[Iteration], None] | None = None,
 ) -> IdentifiedDrive:
     """The road under which ``rig``'s first car reproduces ``target_travel_m`` ((n, 4), m, bump > 0).
 
-    ``loads`` gives time, a_x, a_y and speed on the rig's step (its road is ignored). Stops after
-    ``max_iterations`` or when the worst corner's error stops falling by at least 1 % of itself.
+    ``loads`` gives time, a_x, a_y and speed on the rig's step (its road is ignored). Each pass tries
+    A + g F^-1 (T - R) from the best drive so far; a pass that does not lower the error halves the
+    learning gain g (the car is not linear: airborne wheels, stops, digressive dampers) and one that
+    does raises it back towards 1. Stops after ``max_iterations`` passes or when g falls below 1/16.
     """
     dt = rig.timestep_s
     target = band_passed(target_travel_m, dt, band_hz)
     target_rms = np.sqrt(np.mean(target**2, axis=0))
-    road = np.zeros_like(target_travel_m)  # pass 0: what the loads alone do
-    history, best, response = [], None, None
-    for number in range(0, max_iterations + 1):
-        drive = dataclasses.replace(loads, road_m=road)
-        qpos, _ = rig.run(drive)
+    stroke = 0.95 * rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
+
+    def simulate(number: int, road: np.ndarray):
+        qpos, _ = rig.run(dataclasses.replace(loads, road_m=road))
         travel = qpos[:, rig.qadr[0, 3:7]]
-        if response is None:
-            response = identify_frequency_response(rig, loads, travel)
         error = target - band_passed(travel, dt, band_hz)
         rms = np.sqrt(np.mean(error**2, axis=0))
         iteration = Iteration(number, rms, 100 * rms / target_rms)
-        history.append(iteration)
         if progress:
             progress(iteration)
-        if best is None or iteration.error_pct.max() < 0.99 * best[0].error_pct.max():
-            best = (iteration, drive, travel)
-        elif number > 1:
-            break
-        road = road + (1.0 if number == 0 else gain) * response.inverse_applied(error, dt, band_hz)
-        stroke = rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
-        road = np.clip(road, 0.95 * stroke[0], 0.95 * stroke[1])
-    _, drive, travel = best
-    return IdentifiedDrive(drive, travel, tuple(history), band_hz)
+        return iteration, travel, error
+
+    road = np.zeros_like(target_travel_m)  # pass 0: what the loads alone do
+    best, travel, error = simulate(0, road)
+    response = identify_frequency_response(rig, dataclasses.replace(loads, road_m=road), travel)
+    history, step, gain = [best], response.inverse_applied(error, dt, band_hz), 1.0
+    for number in range(1, max_iterations + 1):
+        candidate = np.clip(road + gain * step, stroke[0], stroke[1])
+        iteration, candidate_travel, candidate_error = simulate(number, candidate)
+        history.append(iteration)
+        if iteration.error_pct.mean() < best.error_pct.mean():
+            best, road, travel = iteration, candidate, candidate_travel
+            step, gain = response.inverse_applied(candidate_error, dt, band_hz), min(1.0, 2.0 * gain)
+        else:
+            gain /= 2.0
+            if gain < 1.0 / 16.0:
+                break
+    return IdentifiedDrive(dataclasses.replace(loads, road_m=road), travel, tuple(history), band_hz)
 
 
 def format_iteration(iteration: Iteration) -> str:
