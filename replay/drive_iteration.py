@@ -34,6 +34,11 @@ from replay.drive import CORNERS, Drive
 from replay.rig import Rig
 
 IDENTIFICATION_RMS_M = 0.001
+"""Random road added for identification: small enough that the car stays near its operating points."""
+IDENTIFICATION_MIN_S = 60.0
+"""Shortest identification run: 0.25 Hz bins averaged 29 times (50 % overlap)."""
+SETTLE_S = 2.0
+"""The car starts at rest on a moving road: its first seconds are a transient no road can undo."""
 SEGMENT_S = 4.0
 """Welch segment of the cross-spectra: 0.25 Hz resolution."""
 
@@ -88,19 +93,34 @@ def _band_weights(freq_hz: np.ndarray, band_hz: tuple[float, float], taper: floa
     return weights
 
 
+def settled_window(time_s: np.ndarray) -> np.ndarray:
+    """Weights (n,) that leave out the start, where the car settles from rest whatever the road, and the
+    last half second, where zero-phase filters see the record's end: raised-cosine ramps, 1 between."""
+    t = time_s - time_s[0]
+    rise = np.clip(t / SETTLE_S, 0.0, 1.0)
+    fall = np.clip((t[-1] - t) / 0.5, 0.0, 1.0)
+    return 0.5 * (1 - np.cos(np.pi * rise)) * 0.5 * (1 - np.cos(np.pi * fall))
+
+
 def band_passed(values: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
     """Zero-phase band-pass of (n, k) time histories, the band in which errors are measured."""
     sos = signal.butter(4, band_hz, btype="bandpass", fs=1.0 / dt_s, output="sos")
     return signal.sosfiltfilt(sos, values, axis=0)
 
 
-def identify_frequency_response(rig: Rig, about: Drive, about_travel_m: np.ndarray, *, seed: int = 0):
+def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> FrequencyResponse:
     """F about a drive's own operating points: a band-limited random road added under the four posts of
-    ``about`` (the lap's loads and its current road); H1 = S_yx S_xx^-1 from that added road to the
-    travel it adds to ``about_travel_m``. At speed the car sits lower, on its stops and its dampers'
-    other slopes: an F identified at rest would miss that."""
+    ``about`` (the lap's loads on its road so far); H1 = S_yx S_xx^-1 from that added road to the travel
+    it adds. At speed the car sits lower, on its stops and its dampers' other slopes: an F identified at
+    rest would miss that. A drive shorter than IDENTIFICATION_MIN_S is repeated to that length."""
     dt = rig.timestep_s
-    n = about.time_s.size
+    repeats = int(np.ceil(IDENTIFICATION_MIN_S / about.duration_s))
+    n = repeats * about.time_s.size
+    about = Drive(
+        about.name,
+        np.arange(n) * dt,
+        *(np.concatenate([a] * repeats) for a in (about.road_m, about.ax_mps2, about.ay_mps2, about.speed_mps)),
+    )
     rng = np.random.default_rng(seed)
     # a road-like spectrum (displacement PSD falling as f^-2 above 1 Hz, as ISO 8608 roads do at speed),
     # so that dampers and tyres see the velocities they see on the lap
@@ -108,19 +128,18 @@ def identify_frequency_response(rig: Rig, about: Drive, about_travel_m: np.ndarr
     shape = signal.butter(1, 1.0, fs=1.0 / dt, output="sos")
     road = signal.sosfiltfilt(sos, signal.sosfilt(shape, rng.standard_normal((n, 4)), axis=0), axis=0)
     road *= IDENTIFICATION_RMS_M / road.std(axis=0)
-    drive = dataclasses.replace(about, name="identification", road_m=about.road_m + road)
-    qpos, _ = rig.run(drive)
-    travel = qpos[:, rig.qadr[0, 3:7]] - about_travel_m
-    road = drive.road_m - about.road_m
-    nperseg = int(SEGMENT_S / dt)
-    kw = {"fs": 1.0 / dt, "nperseg": nperseg, "detrend": "constant"}
+    travel = [
+        rig.run(d)[0][:, rig.qadr[0, 3:7]] for d in (about, dataclasses.replace(about, road_m=about.road_m + road))
+    ]
+    added = travel[1] - travel[0]
+    kw = {"fs": 1.0 / dt, "nperseg": int(SEGMENT_S / dt), "detrend": "constant"}
     freq, _ = signal.csd(road[:, 0], road[:, 0], **kw)
     s_xx = np.empty((freq.size, 4, 4), complex)
     s_yx = np.empty((freq.size, 4, 4), complex)
     for j in range(4):
         for k in range(4):
             s_xx[:, j, k] = signal.csd(road[:, k], road[:, j], **kw)[1]  # E[X_j conj(X_k)]
-            s_yx[:, j, k] = signal.csd(road[:, k], travel[:, j], **kw)[1]  # E[Y_j conj(X_k)]
+            s_yx[:, j, k] = signal.csd(road[:, k], added[:, j], **kw)[1]  # E[Y_j conj(X_k)]
     return FrequencyResponse(freq, s_yx @ np.linalg.pinv(s_xx))
 
 
@@ -162,15 +181,16 @@ def identify_drive(
     does raises it back towards 1. Stops after ``max_iterations`` passes or when g falls below 1/16.
     """
     dt = rig.timestep_s
+    window = settled_window(loads.time_s)
     target = band_passed(target_travel_m, dt, band_hz)
-    target_rms = np.sqrt(np.mean(target**2, axis=0))
+    target_rms = np.sqrt(np.sum((target * window[:, None]) ** 2, axis=0) / np.sum(window**2))
     stroke = 0.95 * rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
 
     def simulate(number: int, road: np.ndarray):
         qpos, _ = rig.run(dataclasses.replace(loads, road_m=road))
         travel = qpos[:, rig.qadr[0, 3:7]]
-        error = target - band_passed(travel, dt, band_hz)
-        rms = np.sqrt(np.mean(error**2, axis=0))
+        error = (target - band_passed(travel, dt, band_hz)) * window[:, None]
+        rms = np.sqrt(np.sum(error**2, axis=0) / np.sum(window**2))
         iteration = Iteration(number, rms, 100 * rms / target_rms)
         if progress:
             progress(iteration)
@@ -178,7 +198,7 @@ def identify_drive(
 
     road = np.zeros_like(target_travel_m)  # pass 0: what the loads alone do
     best, travel, error = simulate(0, road)
-    response = identify_frequency_response(rig, dataclasses.replace(loads, road_m=road), travel)
+    response = identify_frequency_response(rig, dataclasses.replace(loads, road_m=road))
     history, step, gain = [best], response.inverse_applied(error, dt, band_hz), 1.0
     for number in range(1, max_iterations + 1):
         candidate = np.clip(road + gain * step, stroke[0], stroke[1])
