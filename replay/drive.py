@@ -115,10 +115,24 @@ class Drive:
 
     def write_csv(self, path: Path) -> None:
         """Write the road-profile CSV that :func:`read_road_csv` reads (temporary name, then rename)."""
-        header = ["time_s", *ROAD_COLUMNS, *OPTIONAL_COLUMNS]
-        table = np.column_stack([self.time_s, self.road_m, self.ax_mps2, self.ay_mps2, self.speed_mps])
+        columns = drive_channels(self)
         with atomic_path(Path(path)) as tmp:
-            np.savetxt(tmp, table, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+            np.savetxt(
+                tmp,
+                np.column_stack(list(columns.values())),
+                delimiter=",",
+                header=",".join(columns),
+                comments="",
+                fmt="%.17g",
+            )
+
+
+def drive_channels(drive: Drive) -> dict[str, np.ndarray]:
+    """The drive's columns by their road-profile CSV names, each (n,)."""
+    columns = {"time_s": drive.time_s}
+    columns.update({name: drive.road_m[:, i] for i, name in enumerate(ROAD_COLUMNS)})
+    columns.update({name: getattr(drive, name) for name in OPTIONAL_COLUMNS})
+    return columns
 
 
 def read_road_csv(path: Path) -> Drive:

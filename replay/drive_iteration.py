@@ -37,6 +37,7 @@ IDENTIFICATION_RMS_M = 0.001
 """Random road added for identification: small enough that the car stays near its operating points."""
 IDENTIFICATION_MIN_S = 60.0
 """Shortest identification run: 0.25 Hz bins averaged 29 times (50 % overlap)."""
+MAX_ITERATIONS = 8
 SETTLE_S = 2.0
 """The car starts at rest on a moving road: its first seconds are a transient no road can undo."""
 SEGMENT_S = 4.0
@@ -170,7 +171,7 @@ def identify_drive(
     target_travel_m: np.ndarray,
     *,
     band_hz: tuple[float, float] = (2.0, 20.0),
-    max_iterations: int = 8,
+    max_iterations: int = MAX_ITERATIONS,
     progress: Callable[[Iteration], None] | None = None,
 ) -> IdentifiedDrive:
     """The road under which ``rig``'s first car reproduces ``target_travel_m`` ((n, 4), m, bump > 0).

@@ -10,7 +10,11 @@ setup (replay/setups/baseline.toml) and writes into ``logs/``:
 - ``<name>.summary.json``: the setup's name and scalars and, per channel, RMS, peak and band RMS,
 - ``<name>.spectra.png``: power spectra of body motion and tyre loads with the bands marked,
 
-and prints the summary as a table. Bad input exits with status 2 and one line naming what was wrong.
+and prints the summary as a table. With ``--telemetry`` it first finds, by drive-file iteration,
+the road under which the car reproduces the logged damper travels, and saves that drive
+(``<name>.drive.csv``, replayable with ``--road``, ``<name>.drive.mcap``, and ``<name>.iteration.png``:
+measured vs simulated travels and the convergence). Bad input exits with status 2 and one line
+naming what was wrong.
 """
 
 from __future__ import annotations
@@ -22,14 +26,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
-from replay.drive import Drive, DriveError, read_road_csv
-from replay.record import CarGeometry, format_summary_table, write_all
+from replay import drive_iteration
+from replay.drive import Drive, DriveError, drive_channels, read_road_csv
+from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
 from replay.rig import DivergedError, Rig
 from replay.setup import BASELINE, SetupError, load_setup
 from replay.tables import TableError
+from replay.telemetry import TelemetryError, read_telemetry, select_lap
 from replay.track import default_lap
 
 LOGS_DIR = Path(__file__).resolve().parent.parent / "logs"
@@ -56,7 +63,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="road-profile CSV: header time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m and optionally "
         "ax_mps2,ay_mps2,speed_mps; any sample rate (resampled to the 1 ms step). Default: the embedded lap.",
     )
-    parser.add_argument("--setup", type=Path, default=BASELINE, help="setup sheet (TOML). Default: %(default)s")
+    parser.add_argument(
+        "--telemetry",
+        type=Path,
+        help="a logged run (MoTeC .ld or CSV export, iRacing .ibt, the project's lap CSV or MCAP): find the road "
+        "that reproduces its damper travels (drive-file iteration), save it as <name>.drive.csv, and replay it",
+    )
+    parser.add_argument("--lap", type=int, help="which lap of --telemetry. Default: the fastest complete lap")
+    parser.add_argument(
+        "--channel-map",
+        type=Path,
+        help="TOML naming the log's channels, units, signs and travel zero (see replay/channel_maps/). "
+        "Default: the one shipped for the log's format",
+    )
+    parser.add_argument(
+        "--setup",
+        type=Path,
+        default=BASELINE,
+        help="setup sheet (TOML); with --telemetry, also the car the road is identified on. Default: %(default)s",
+    )
     parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
@@ -66,6 +91,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="never open the rerun viewer (by default it opens when a display is available)",
     )
     return parser
+
+
+def drive_from_telemetry(
+    path: Path, setup_path: Path, out_dir: Path, *, lap_number: int | None, channel_map: Path | None, name: str | None
+) -> Drive:
+    """Find the drive that reproduces a logged lap's travels on the car of ``setup_path``; save it."""
+    lap = select_lap(read_telemetry(path, channel_map=channel_map), lap_number)
+    rig = Rig([load_setup(setup_path)])
+    flat = np.zeros((lap.time_s.size, 4))
+    label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
+    loads = rig.prepare(Drive(label, lap.time_s, flat, lap.ax_mps2, lap.ay_mps2, lap.speed_mps))
+    target = np.column_stack([np.interp(loads.time_s, lap.time_s, lap.travel_m[:, i]) for i in range(4)])
+    with tqdm(total=drive_iteration.MAX_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
+
+        def show(iteration):
+            bar.update()
+            bar.set_postfix_str(f"worst corner {iteration.error_pct.max():.1f} %")
+
+        result = drive_iteration.identify_drive(rig, loads, target, progress=show)
+    for iteration in result.history:
+        print(drive_iteration.format_iteration(iteration))
+    band = f"{result.band_hz[0]:g}-{result.band_hz[1]:g} Hz"
+    print(f"best: pass {result.best.number}, travel error in {band} {np.round(result.best.error_pct, 1)} % per corner")
+    stem = out_dir / (name or label)
+    result.drive.write_csv(stem.with_suffix(".drive.csv"))
+    write_topics_mcap(
+        stem.with_suffix(".drive.mcap"), drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}
+    )
+    errors = np.array([it.error_pct for it in result.history])
+    write_iteration_png(stem.with_suffix(".iteration.png"), loads.time_s, target, result.simulated_travel_m, errors)
+    for suffix in (".drive.csv", ".drive.mcap", ".iteration.png"):
+        print(f"  wrote {stem.with_suffix(suffix)}")
+    return result.drive
 
 
 def replay_lap(
@@ -101,9 +159,20 @@ def replay_lap(
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.road and args.telemetry:
+        print(
+            "error: --road and --telemetry: give one of them (a saved drive, or a log to identify one from)",
+            file=sys.stderr,
+        )
+        return 2
     try:
-        drive = read_road_csv(args.road) if args.road else default_lap()
-    except DriveError as err:
+        if args.telemetry:
+            drive = drive_from_telemetry(
+                args.telemetry, args.setup, args.out, lap_number=args.lap, channel_map=args.channel_map, name=args.name
+            )
+        else:
+            drive = read_road_csv(args.road) if args.road else default_lap()
+    except (DriveError, TelemetryError, SetupError, TableError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:

@@ -161,12 +161,20 @@ def write_mcap(path: str | Path, response: Response, *, every: int = 10) -> None
         response: what to write.
         every: keep every ``every``-th output step (default 10: 100 Hz at 1 ms, see the module docstring).
     """
-    _check_every("every", every)
-    channels = {name: values[::every] for name, values in response.channels().items()}
+    channels = response.channels()
     topics = {
         "/inputs": list(INPUT_CHANNELS),
         "/response": ["time_s", *(name for name in channels if name not in INPUT_CHANNELS)],
     }
+    write_topics_mcap(path, channels, topics, every=every)
+
+
+def write_topics_mcap(
+    path: str | Path, channels: dict[str, np.ndarray], topics: dict[str, list[str]], *, every: int = 1
+) -> None:
+    """Write each topic's channels (each (n,), one of them ``time_s``) as flat JSON messages, zstd chunks."""
+    _check_every("every", every)
+    channels = {name: np.asarray(values)[::every] for name, values in channels.items()}
     time_ns = np.round(channels["time_s"] * 1e9).astype(np.int64).tolist()
     with atomic_path(Path(path)) as tmp, tmp.open("wb") as stream:
         writer = Writer(stream, compression=CompressionType.ZSTD)
@@ -181,6 +189,42 @@ def write_mcap(path: str | Path, response: Response, *, every: int = 10) -> None
                 data = json.dumps(dict(zip(names, row, strict=True)), separators=(",", ":"), allow_nan=False)
                 writer.add_message(channel_id, log_time=t_ns, data=data.encode(), publish_time=t_ns, sequence=sequence)
         writer.finish()
+
+
+def write_iteration_png(
+    path: str | Path, time_s: np.ndarray, measured_m: np.ndarray, simulated_m: np.ndarray, error_pct: np.ndarray
+) -> None:
+    """PNG of measured vs simulated travel per corner (means removed) and the error per pass.
+
+    Args:
+        time_s: (n,); measured_m, simulated_m: (n, 4) travels; error_pct: (n_passes, 4) band error.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(5, 1, figsize=(11, 13))
+    for i, (ax, c) in enumerate(zip(axes[:4], CORNERS, strict=True)):
+        ax.plot(time_s, 1e3 * (measured_m[:, i] - measured_m[:, i].mean()), lw=0.7, label="measured")
+        ax.plot(time_s, 1e3 * (simulated_m[:, i] - simulated_m[:, i].mean()), lw=0.7, label="simulated", alpha=0.8)
+        ax.set_ylabel(f"travel {c} [mm]")
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[3].set_xlabel("time [s]")
+    for i, c in enumerate(CORNERS):
+        axes[4].semilogy(
+            np.arange(error_pct.shape[0]), error_pct[:, i], "o-", color=np.array(CORNER_COLORS[c]) / 255, label=c
+        )
+    axes[4].set_xlabel("pass (0: loads alone on a flat road)")
+    axes[4].set_ylabel("travel error in band [% RMS]")
+    axes[4].legend(fontsize=8)
+    axes[4].grid(True, which="both", alpha=0.3)
+    fig.suptitle("drive-file iteration: measured vs simulated travels, and convergence")
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
 
 
 def body_quaternion_xyzw(pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:

@@ -736,8 +736,12 @@ def select_lap(lap: Lap, number: int | None = None, *, min_duration_s: float = 5
 
     Complete: bounded by lap markers on both sides (not the first or last of :func:`split_laps`). By
     default laps shorter than ``min_duration_s`` (marker glitches) are passed over; asked for by
-    number, a lap that short is an error.
+    number, a lap that short is an error. A log without lap markers is taken as one lap, whole.
     """
+    if lap.lap_number is None and number is None:
+        if lap.duration_s < min_duration_s:
+            raise TelemetryError(f"{lap.source}: {lap.duration_s:.3f} s of log, shorter than {min_duration_s} s")
+        return dataclasses.replace(lap, time_s=lap.time_s - lap.time_s[0])
     laps = split_laps(lap)
     listing = ", ".join(
         f"{k} ({p.duration_s:.3f} s{', partial' if i in (0, len(laps) - 1) else ''})" for i, (k, p) in enumerate(laps)

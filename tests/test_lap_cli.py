@@ -25,7 +25,10 @@ import tomli_w
 from replay import lap
 from replay.drive import CORNERS
 from replay.record import OUTPUT_SUFFIXES
+from replay.rig import Rig
 from replay.setup import BASELINE, load_setup
+from replay.telemetry import Lap, write_lap_csv
+from replay.track import default_lap
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DURATION_S = 3.0
@@ -336,3 +339,30 @@ def test_module_entry_point_exits_2_on_bad_input(tmp_path):
     assert result.stderr.splitlines() == [f"error: {missing}: road file not found"]
     assert result.stdout == ""
     assert not out.exists()
+
+
+def test_telemetry_identifies_a_drive_that_replays_with_road(tmp_path):
+    """A lap CSV made from the default lap's own travels: identify its road, save it, replay it with --road."""
+    rig = Rig([load_setup()])
+    drive = rig.prepare(default_lap(), duration_s=12.0)
+    qpos, _ = rig.run(drive)
+    zeros = np.zeros_like(drive.time_s)
+    logged = Lap(
+        "synthetic", drive.time_s, drive.ax_mps2, drive.ay_mps2, zeros, drive.speed_mps, qpos[:, rig.qadr[0, 3:7]]
+    )
+    log = tmp_path / "lap.csv"
+    write_lap_csv(logged, log)
+    out = tmp_path / "out"
+    assert lap.main(["--telemetry", str(log), "--out", str(out), "--name", "found", "--headless"]) == 0
+    for suffix in (".drive.csv", ".drive.mcap", ".iteration.png", ".rrd", ".summary.json"):
+        assert (out / f"found{suffix}").is_file(), suffix
+    assert lap.main(["--road", str(out / "found.drive.csv"), "--out", str(out), "--name", "again", "--headless"]) == 0
+    replayed = pq.read_table(out / "again.response.parquet")
+    travel = np.column_stack([replayed.column(f"travel_{c}_m").to_numpy() for c in CORNERS])
+    error = np.std(travel - logged.travel_m, axis=0) / np.std(logged.travel_m, axis=0)
+    assert error.max() < 0.15, error  # the saved drive makes the car move as logged (mean removed)
+
+
+def test_road_and_telemetry_together_are_refused(tmp_path, capsys):
+    assert lap.main(["--road", "a.csv", "--telemetry", "b.ld", "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err.startswith("error: --road and --telemetry")
