@@ -1,7 +1,7 @@
-"""Drive-file identification on the default lap: from its travels alone, find the road (issue 3).
+"""Drive-file identification: from a lap's travels alone, find the drive (issue 3).
 
-The default lap's true road is known, so the identified road can be compared with it. Prints the
-error per pass, the wall time, and the road error in the iteration band.
+First the default lap, whose true road is known, so the identified road can be compared with it;
+then the fastest lap of the real MoTeC log in ../shared/data (another car), when it is there.
 
     python bench/bench_drive_iteration.py
 """
@@ -9,13 +9,19 @@ error per pass, the wall time, and the road error in the iteration band.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
 from replay import drive_iteration
+from replay.drive import Drive
 from replay.rig import Rig
 from replay.setup import load_setup
+from replay.telemetry import read_telemetry, select_lap
 from replay.track import default_lap
+
+SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+CHANNEL_MAPS = Path(__file__).resolve().parent.parent / "replay" / "channel_maps"
 
 
 def main() -> None:
@@ -29,16 +35,38 @@ def main() -> None:
     )
     wall_s = time.perf_counter() - started
     dt = rig.timestep_s
-    true_road = drive_iteration.band_passed(lap.road_m, dt, result.band_hz)
-    found_road = drive_iteration.band_passed(result.drive.road_m, dt, result.band_hz)
-    road_pct = 100 * np.std(found_road - true_road, axis=0) / np.std(true_road, axis=0)
+
+    def road_error_pct(band_hz):
+        true_road = drive_iteration.band_passed(lap.road_m, dt, band_hz)
+        found_road = drive_iteration.band_passed(result.drive.road_m, dt, band_hz)
+        return np.round(100 * np.std(found_road - true_road, axis=0) / np.std(true_road, axis=0), 1)
+
     fluctuation = target - target.mean(axis=0)
     simulated = result.simulated_travel_m - result.simulated_travel_m.mean(axis=0)
     full_pct = 100 * np.std(simulated - fluctuation, axis=0) / np.std(fluctuation, axis=0)
     print(f"{lap.duration_s:.1f} s lap, {len(result.history) - 1} passes in {wall_s:.1f} s wall")
     print(f"  best pass: {drive_iteration.format_iteration(result.best)}")
-    print(f"  road error in {result.band_hz[0]:g}-{result.band_hz[1]:g} Hz, % of its RMS: {np.round(road_pct, 1)}")
+    for band_hz in ((0.5, 20.0), (2.0, 20.0), (5.0, 20.0)):
+        print(f"  road error in {band_hz[0]:g}-{band_hz[1]:g} Hz, % of its RMS: {road_error_pct(band_hz)}")
+    correction = result.drive.body_load_correction
+    print(f"  body-load corrections found, RMS (heave N, pitch N m, roll N m): {np.round(correction.std(axis=0))}")
     print(f"  travel error over the whole band, % of the travel's RMS: {np.round(full_pct, 1)}")
+
+    log_path = SHARED_DATA / "motec_calder_2005.ld"
+    if not log_path.is_file():
+        print(f"{log_path} is absent: real-log case skipped")
+        return
+    log = select_lap(read_telemetry(log_path, channel_map=CHANNEL_MAPS / "motec_calder_2005.toml"))
+    flat = np.zeros((log.time_s.size, 4))
+    loads = rig.prepare(Drive("calder", log.time_s, flat, log.ax_mps2, log.ay_mps2, log.speed_mps))
+    measured = np.column_stack([np.interp(loads.time_s, log.time_s, log.travel_m[:, i]) for i in range(4)])
+    started = time.perf_counter()
+    result = drive_iteration.identify_drive(rig, loads, measured)
+    print(
+        f"real MoTeC log, fastest lap ({log.duration_s:.2f} s): {len(result.history) - 1} passes in "
+        f"{time.perf_counter() - started:.1f} s; first {drive_iteration.format_iteration(result.history[0])}"
+    )
+    print(f"  best {drive_iteration.format_iteration(result.best)}")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,8 @@ setup, every car and every thread. The plain-Python route (:func:`python_callbac
 :class:`replay.forces.CarForces` and is the reference the compiled one must match to round-off.
 
 Callbacks are global: install them only through :func:`installed`, which restores the previous one.
+A car block's :data:`HELD` flag makes the compiled callback hold that car still instead (a sweep's
+diverged car, :meth:`replay.rig.Rig.hold`); the plain-Python reference has no such state.
 """
 
 from __future__ import annotations
@@ -67,7 +69,9 @@ DESIGN_ROLL_AXIS = 58
 POST_KP = 59
 POST_KV = 60
 POST_MASS = 61
-TABLES_AT = 62
+HELD = 62  # 1: the car is held still at design position (a sweep's diverged car), its forces not evaluated
+HOLD_FORCE = 63  # 7: generalised forces that hold it there against gravity, heave .. rr travel
+TABLES_AT = 70
 BLOCK_SIZE = TABLES_AT + 2 * len(TABLES) * TABLE_SIZE
 
 
@@ -84,11 +88,23 @@ def _pack_table(block: np.ndarray, at: int, table: Table) -> None:
     block[at + 2 + MAX_POINTS : at + 2 + MAX_POINTS + n] = table.y
 
 
-def pack_car(forces: CarForces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road_input: bool) -> np.ndarray:
-    """One car's block of ``rig_parameters``: its joint addresses, every force element's numbers, the servo gains."""
+def pack_car(
+    forces: CarForces,
+    qadr: np.ndarray,
+    servo: PostServo,
+    *,
+    tyre_on_road_input: bool,
+    hold_force: np.ndarray | None = None,
+) -> np.ndarray:
+    """One car's block of ``rig_parameters``: its joint addresses, every force element's numbers, the servo gains.
+
+    ``hold_force`` (7,) is what keeps the car at rest at design position once it is held (:data:`HELD`).
+    """
     car, setup = forces.car, forces.setup
     block = np.zeros(BLOCK_SIZE)
     block[QADR : QADR + 11] = qadr
+    if hold_force is not None:
+        block[HOLD_FORCE : HOLD_FORCE + 7] = hold_force
     block[ROAD_INPUT] = float(tyre_on_road_input)
     block[CORNER_X : CORNER_X + 4] = car.corner_x_m
     block[CORNER_Y : CORNER_Y + 4] = car.corner_y_m
@@ -154,29 +170,28 @@ def _table(p, at, x):
 
 @numba.njit(cache=True)
 def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
-    """Add one car's suspension, tyre and load-transfer forces to ``qfrc`` (see replay.forces)."""
-    adr = np.empty(11, np.int64)
-    for k in range(11):
-        adr[k] = int(p[b + QADR + k])
-    z = qpos[adr[0]]
-    theta = qpos[adr[1]]
-    phi = qpos[adr[2]]
+    """Add one car's suspension, tyre and load-transfer forces to ``qfrc`` (see replay.forces).
+
+    Scalars only (no array allocation): it runs four times a step for every car of a sweep.
+    """
+    heave, pitch, roll = int(p[b + QADR]), int(p[b + QADR + 1]), int(p[b + QADR + 2])
+    z = qpos[heave]
+    theta = qpos[pitch]
+    phi = qpos[roll]
     st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
     ax = userdata[UD_AX]
     ay = userdata[UD_AY]
     tau = time - userdata[UD_STEP_TIME]
     road_input = p[b + ROAD_INPUT] > 0.5
 
-    travel = np.empty(4)
-    for i in range(4):
-        travel[i] = qpos[adr[3 + i]]
-    roll_centre = np.empty(2)
-    for j in range(2):
-        roll_centre[j] = _table(p, b + table_slot(j, T_ROLL_CENTRE), -(travel[2 * j] + travel[2 * j + 1]) / 2)
+    s_fl, s_fr = qpos[int(p[b + QADR + 3])], qpos[int(p[b + QADR + 4])]
+    s_rl, s_rr = qpos[int(p[b + QADR + 5])], qpos[int(p[b + QADR + 6])]
+    roll_centre_front = _table(p, b + table_slot(0, T_ROLL_CENTRE), -(s_fl + s_fr) / 2)
+    roll_centre_rear = _table(p, b + table_slot(1, T_ROLL_CENTRE), -(s_rl + s_rr) / 2)
     m_s = p[b + SPRUNG_MASS]
     wheelbase = p[b + WHEELBASE]
-    q_b = roll_centre[0] + (roll_centre[1] - roll_centre[0]) * p[b + A1] / wheelbase
-    qfrc[adr[2]] += -m_s * ay * (q_b - p[b + DESIGN_ROLL_AXIS])
+    q_b = roll_centre_front + (roll_centre_rear - roll_centre_front) * p[b + A1] / wheelbase
+    qfrc[roll] += -m_s * ay * (q_b - p[b + DESIGN_ROLL_AXIS])
     longitudinal = (
         ax
         * (
@@ -190,8 +205,12 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
     for i in range(4):
         j = i // 2
         right = i % 2
-        s = travel[i]
-        s_rate = qvel[adr[3 + i]]
+        travel_dof = int(p[b + QADR + 3 + i])
+        s = qpos[travel_dof]
+        s_left = s_fl if j == 0 else s_rl
+        s_right = s_fr if j == 0 else s_rr
+        roll_centre = roll_centre_front if j == 0 else roll_centre_rear
+        s_rate = qvel[travel_dof]
         # spring on its perch, stops, damper (forces at the wheel, > 0 push the body up)
         mr = p[b + SPRING_MR + i]
         coil = max(p[b + SPRING_PRELOAD + i] + _table(p, b + table_slot(j, T_SPRING), mr * s), 0.0)
@@ -200,9 +219,9 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         force += min(_table(p, b + table_slot(j, T_REBOUND_STOP), s), 0.0)
         mr_d = p[b + DAMPER_MR + i]
         force += mr_d * _table(p, b + table_slot(j, T_DAMPER), mr_d * s_rate)
-        arb = p[b + ARB_RATE + j] * (travel[2 * j] - travel[2 * j + 1])
+        arb = p[b + ARB_RATE + j] * (s_left - s_right)
         force += -arb if right else arb
-        qfrc[adr[3 + i]] -= force
+        qfrc[travel_dof] -= force
 
         # wheel height and its Jacobian, exact in the body angles
         x = p[b + CORNER_X + i]
@@ -212,7 +231,7 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         j_theta = -x * ct - st * lateral
         j_phi = ct * (y * cp - s * sp)
         j_s = ct * cp
-        height_rate = qvel[adr[0]] + j_theta * qvel[adr[1]] + j_phi * qvel[adr[2]] + j_s * s_rate
+        height_rate = qvel[heave] + j_theta * qvel[pitch] + j_phi * qvel[roll] + j_s * s_rate
         road_accel = userdata[UD_ROAD_ACCEL + i]
         road_rate_cmd = userdata[UD_ROAD_RATE + i] + road_accel * tau
         road_cmd = userdata[UD_ROAD + i] + (userdata[UD_ROAD_RATE + i] + 0.5 * road_accel * tau) * tau
@@ -220,8 +239,9 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
             road = road_cmd
             road_rate = road_rate_cmd
         else:
-            road = qpos[adr[7 + i]]
-            road_rate = qvel[adr[7 + i]]
+            post = int(p[b + QADR + 7 + i])
+            road = qpos[post]
+            road_rate = qvel[post]
         tyre = p[b + TYRE_STATIC + i]
         tyre += p[b + TYRE_K + i] * (road - height)
         tyre += p[b + TYRE_C + i] * (road_rate - height_rate)
@@ -230,39 +250,39 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         # load the links and unsprung masses move onto the tyre (it bypasses the springs)
         lateral_transfer = (
             ay
-            * (p[b + AXLE_SPRUNG_MASS + j] * roll_centre[j] + p[b + AXLE_UNSPRUNG_MASS + j] * p[b + UNSPRUNG_COG + j])
+            * (p[b + AXLE_SPRUNG_MASS + j] * roll_centre + p[b + AXLE_UNSPRUNG_MASS + j] * p[b + UNSPRUNG_COG + j])
             / p[b + TRACK + j]
         )
         transfer = lateral_transfer if right else -lateral_transfer
         transfer += 0.5 * longitudinal if j == 1 else -0.5 * longitudinal
         wheel_force = tyre - transfer
-        qfrc[adr[0]] += wheel_force
-        qfrc[adr[1]] += j_theta * wheel_force
-        qfrc[adr[2]] += j_phi * wheel_force
-        qfrc[adr[3 + i]] += j_s * wheel_force
+        qfrc[heave] += wheel_force
+        qfrc[pitch] += j_theta * wheel_force
+        qfrc[roll] += j_phi * wheel_force
+        qfrc[travel_dof] += j_s * wheel_force
 
         # the post servo's feed-forward: with ctrl = r_k this completes kp (r - x) + kv (r' - x') + m r''
-        qfrc[adr[7 + i]] += (
+        qfrc[int(p[b + QADR + 7 + i])] += (
             p[b + POST_KP] * (road_cmd - userdata[UD_ROAD + i])
             + p[b + POST_KV] * road_rate_cmd
             + p[b + POST_MASS] * road_accel
         )
 
 
-def _pointer_offsets(struct_address: int, arrays: dict[str, np.ndarray], n_words: int = 60000) -> dict[str, int]:
-    """Byte offset of each named pointer field in a MuJoCo struct, found by matching the array's address.
+PROBE_WORDS = 60000
+"""Words read from a struct's address when looking for its fields (mjData's pointers sit past 160 kB of stats)."""
+
+
+def _pointer_hits(struct_address: int, arrays: dict[str, np.ndarray]) -> dict[str, set[int]]:
+    """Byte offsets, within :data:`PROBE_WORDS` of a struct's address, that hold each named array's address.
 
     Several fields can hold the same address when zero-size arrays precede a field; the field itself
-    is then the last match (a zero-size field after it points past its data, not at it).
+    is then the last match (a zero-size field after it points past its data, not at it). Past the
+    struct's end the address can turn up again (in a numpy array's header, say): :func:`_struct_offsets`
+    keeps only the offsets that every probe shares.
     """
-    words = np.ctypeslib.as_array((ctypes.c_uint64 * n_words).from_address(struct_address))
-    offsets = {}
-    for name, array in arrays.items():
-        hits = np.flatnonzero(words == array.ctypes.data)
-        if hits.size == 0:
-            raise RuntimeError(f"mjData/mjModel field {name}: pointer not found in the struct")
-        offsets[name] = int(hits[-1]) * 8
-    return offsets
+    words = np.ctypeslib.as_array((ctypes.c_uint64 * PROBE_WORDS).from_address(struct_address))
+    return {name: set((np.flatnonzero(words == array.ctypes.data) * 8).tolist()) for name, array in arrays.items()}
 
 
 @intrinsic
@@ -291,28 +311,32 @@ def _double_at(typingctx, base, offset):
 
 
 def _struct_offsets() -> dict[str, int]:
-    """Offsets of the fields the compiled callback reads, found on a probe model and checked on another."""
+    """Offsets of the fields the compiled callback reads, found on three probes of two models: for each field the
+    last offset at which every probe holds its own pointer (or its own time), so that a copy of a value that
+    happens to lie past one struct's end is not taken for the field."""
     xml = """<mujoco><size nuserdata="3"/><custom><numeric name="p" size="2"/></custom>
       <worldbody><body><joint type="slide"/><geom size="0.1"/></body>
       <body><joint type="slide"/><geom size="0.1"/></body></worldbody></mujoco>"""
-    found = []
-    for extra_dof in (0, 1):
+    probes, common = [], None
+    for k, extra_dof in enumerate((0, 1, 1)):
         model = mujoco.MjModel.from_xml_string(
             xml.replace("</worldbody>", "<body><joint/><geom size='.1'/></body>" * extra_dof + "</worldbody>")
         )
         data = mujoco.MjData(model)
-        data.time = 1234.5678
-        offsets = _pointer_offsets(
+        data.time = 1234.5678 + k
+        probes.append((model, data))  # all alive while probing: no probe reuses another's memory
+        hits = _pointer_hits(
             data._address,
             {"qpos": data.qpos, "qvel": data.qvel, "qfrc_passive": data.qfrc_passive, "userdata": data.userdata},
         )
-        offsets.update(_pointer_offsets(model._address, {"numeric_data": model.numeric_data}))
-        doubles = np.ctypeslib.as_array((ctypes.c_double * 60000).from_address(data._address))
-        offsets["time"] = int(np.flatnonzero(doubles == 1234.5678)[-1]) * 8
-        found.append(offsets)
-    if found[0] != found[1]:
-        raise RuntimeError(f"mjData field offsets differ between probe models: {found}")
-    return found[0]
+        hits.update(_pointer_hits(model._address, {"numeric_data": model.numeric_data}))
+        doubles = np.ctypeslib.as_array((ctypes.c_double * PROBE_WORDS).from_address(data._address))
+        hits["time"] = set((np.flatnonzero(doubles == data.time) * 8).tolist())
+        common = hits if common is None else {name: common[name] & offsets for name, offsets in hits.items()}
+    missing = [name for name, offsets in common.items() if not offsets]
+    if missing:
+        raise RuntimeError(f"mjData/mjModel field {missing[0]}: no offset common to the probe structs")
+    return {name: max(offsets) for name, offsets in common.items()}
 
 
 @functools.cache
@@ -345,7 +369,12 @@ def compiled_callback():
         userdata = numba.carray(_pointer_at(data, o_user), N_USERDATA)
         time = _double_at(data, o_time)
         for c in range(n_cars):
-            car_forces(p, HEADER + c * BLOCK_SIZE, qpos, qvel, userdata, time, qfrc)
+            b = HEADER + c * BLOCK_SIZE
+            if p[b + HELD] > 0.5:
+                for k in range(7):
+                    qfrc[int(p[b + QADR + k])] += p[b + HOLD_FORCE + k]
+            else:
+                car_forces(p, b, qpos, qvel, userdata, time, qfrc)
 
     return ctypes.cast(passive.address, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)), passive
 
@@ -410,6 +439,27 @@ def python_callback(cars: list[tuple[CarForces, np.ndarray, bool]], servo: PostS
             data.qfrc_passive[posts] += servo.feed_forward_n(rate, accel, tau)
 
     return passive
+
+
+@functools.cache
+def _ignore_warning():
+    @numba.cfunc(types.void(types.voidptr), nopython=True)
+    def ignore(message):
+        return
+
+    return ctypes.cast(ignore.address, ctypes.CFUNCTYPE(None, ctypes.c_char_p)), ignore
+
+
+@contextlib.contextmanager
+def warnings_silenced():
+    """MuJoCo's warnings neither printed nor appended to ``MUJOCO_LOG.TXT`` for the duration of the block (they are
+    still counted in ``mjData.warning``): for runs that handle divergence themselves. Restores the previous handler."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_ignore_warning()[0])
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 @contextlib.contextmanager

@@ -19,6 +19,8 @@ from replay.files import atomic_path
 CORNERS = ("fl", "fr", "rl", "rr")
 ROAD_COLUMNS = tuple(f"road_{c}_m" for c in CORNERS)
 OPTIONAL_COLUMNS = ("ax_mps2", "ay_mps2", "speed_mps")
+CORRECTION_COLUMNS = ("heave_correction_n", "pitch_correction_nm", "roll_correction_nm")
+"""Optional road-CSV columns: the body loads drive-file iteration adds (see Drive.body_load_correction)."""
 
 
 class DriveError(ValueError):
@@ -35,6 +37,20 @@ def _check_1d(name: str, value: np.ndarray) -> np.ndarray:
     return value
 
 
+def time_axis_problem(time_s: np.ndarray) -> str | None:
+    """Why ``time_s`` (1-D, finite) cannot be a time axis, or None: fewer than 2 samples, or not increasing."""
+    if time_s.size < 2:
+        return f"time_s: expected at least 2 samples, got {time_s.size}"
+    steps = np.diff(time_s)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0])
+        return (
+            f"time_s: expected strictly increasing time, got {time_s[i]:g} then {time_s[i + 1]:g} s "
+            f"at samples {i}-{i + 1}"
+        )
+    return None
+
+
 @dataclasses.dataclass(frozen=True)
 class Drive:
     """Post displacements and body loads vs time for one lap.
@@ -46,6 +62,10 @@ class Drive:
         ax_mps2: (n_steps,), m/s^2, longitudinal acceleration, > 0 accelerating.
         ay_mps2: (n_steps,), m/s^2, lateral acceleration, > 0 turning left.
         speed_mps: (n_steps,), m/s, forward speed (aero loads).
+        body_load_correction: (n_steps, 3), heave force N (> 0 up), pitch moment N m (> 0 nose down) and
+            roll moment N m (> 0 left up) that the aeroloaders add to the loads from a_x, a_y and speed:
+            found by drive-file iteration where the logged car moved differently from this one; zero
+            (the default, None) otherwise.
     """
 
     name: str
@@ -54,18 +74,13 @@ class Drive:
     ax_mps2: np.ndarray
     ay_mps2: np.ndarray
     speed_mps: np.ndarray
+    body_load_correction: np.ndarray | None = None
 
     def __post_init__(self):
         time_s = _check_1d("time_s", self.time_s)
-        if time_s.size < 2:
-            raise DriveError(f"time_s: expected at least 2 samples, got {time_s.size}")
-        steps = np.diff(time_s)
-        if np.any(steps <= 0):
-            bad = int(np.flatnonzero(steps <= 0)[0])
-            raise DriveError(
-                f"time_s: expected strictly increasing time, got {time_s[bad]} then {time_s[bad + 1]} "
-                f"at samples {bad}-{bad + 1}"
-            )
+        problem = time_axis_problem(time_s)
+        if problem:
+            raise DriveError(problem)
         road_m = np.asarray(self.road_m, dtype=float)
         if road_m.shape != (time_s.size, 4):
             raise DriveError(f"road_m: expected shape ({time_s.size}, 4), got {road_m.shape}")
@@ -79,6 +94,13 @@ class Drive:
             if value.size != time_s.size:
                 raise DriveError(f"{name}: expected {time_s.size} samples like time_s, got {value.size}")
             object.__setattr__(self, name, value)
+        correction = np.zeros((time_s.size, 3)) if self.body_load_correction is None else self.body_load_correction
+        correction = np.asarray(correction, dtype=float)
+        if correction.shape != (time_s.size, 3) or not np.all(np.isfinite(correction)):
+            raise DriveError(
+                f"body_load_correction: expected finite values of shape ({time_s.size}, 3), got {correction.shape}"
+            )
+        object.__setattr__(self, "body_load_correction", correction)
 
     @property
     def duration_s(self) -> float:
@@ -111,6 +133,7 @@ class Drive:
             ax_mps2=on_grid(self.ax_mps2),
             ay_mps2=on_grid(self.ay_mps2),
             speed_mps=on_grid(self.speed_mps),
+            body_load_correction=np.column_stack([on_grid(self.body_load_correction[:, i]) for i in range(3)]),
         )
 
     def write_csv(self, path: Path) -> None:
@@ -132,6 +155,8 @@ def drive_channels(drive: Drive) -> dict[str, np.ndarray]:
     columns = {"time_s": drive.time_s}
     columns.update({name: drive.road_m[:, i] for i, name in enumerate(ROAD_COLUMNS)})
     columns.update({name: getattr(drive, name) for name in OPTIONAL_COLUMNS})
+    if np.any(drive.body_load_correction):
+        columns.update({name: drive.body_load_correction[:, i] for i, name in enumerate(CORRECTION_COLUMNS)})
     return columns
 
 
@@ -159,11 +184,10 @@ def read_road_csv(path: Path) -> Drive:
     missing = [c for c in required if c not in header]
     if missing:
         raise DriveError(f"{path}: missing column(s) {', '.join(missing)}; the header has {', '.join(header)}")
-    unknown = [c for c in header if c not in required and c not in OPTIONAL_COLUMNS]
+    known = (*required, *OPTIONAL_COLUMNS, *CORRECTION_COLUMNS)
+    unknown = [c for c in header if c not in known]
     if unknown:
-        raise DriveError(
-            f"{path}: unknown column(s) {', '.join(unknown)}; expected {', '.join(required + OPTIONAL_COLUMNS)}"
-        )
+        raise DriveError(f"{path}: unknown column(s) {', '.join(unknown)}; expected {', '.join(known)}")
     body = [r for r in rows[1:] if any(cell.strip() for cell in r)]
     values = np.empty((len(body), len(header)))
     for line, row in enumerate(body, start=2):
@@ -186,6 +210,7 @@ def read_road_csv(path: Path) -> Drive:
             ax_mps2=column.get("ax_mps2", zeros),
             ay_mps2=column.get("ay_mps2", zeros),
             speed_mps=column.get("speed_mps", zeros),
+            body_load_correction=np.column_stack([column.get(name, zeros) for name in CORRECTION_COLUMNS]),
         )
     except DriveError as err:
         raise DriveError(f"{path}: {err}") from None

@@ -1,25 +1,30 @@
-"""Drive-file iteration (time waveform replication): the road that makes the car on the rig move as logged.
+"""Drive-file iteration (time waveform replication): the drive that makes the car on the rig move as logged.
 
 A rig cannot push on damper travels, it moves posts; the road under the car is unknown. As real
-seven-post rigs do (MTS RPC), we:
+seven-post rigs do (MTS RPC), we iterate every actuator the rig has, the four posts and the three
+aeroloaders, against the four logged travels:
 
-1. replay the loads alone on a flat road (R_0), and estimate the frequency response F(f) from the
-   four post displacements to the four travels about that run, from band-limited random road added
-   under the posts (H1 estimator, 4 x 4 per frequency);
-2. take a first drive A_1 = F^-1 (T - R_0) for the target travels T;
-3. iterate A_k+1 = A_k + g F^-1 (T - R_k), with R_k the simulated travels and a learning gain g that
+1. replay the loads from the logged a_x, a_y and speed on a flat road (R_0), and estimate the frequency
+   response F(f) from the seven inputs (road under each post; heave, pitch and roll loads) to the four
+   travels about that run, from band-limited random inputs added to it (H1 estimator, 4 x 7);
+2. take a first drive A_1 = F^+ (T - R_0) for the target travels T, F^+ a weighted Tikhonov inverse;
+3. iterate A_k+1 = A_k + g F^+ (T - R_k), with R_k the simulated travels and a learning gain g that
    halves when a pass does not lower the error, keeping the best drive.
 
-The inertial and aero loads go through the aeroloaders from the logged a_x, a_y and speed; they, not
-the road, make the quasi-static travels. The road acts in ``band_hz``, where the inverse is applied
-and the error is measured: 2-20 Hz by default. Below about 2 Hz a road that lifts the whole car
-barely moves its travels (at 0.5 Hz the heave gain is 0.004 against 0.7 for warp: a condition number
-near 200), so travels alone do not pin the slow road down and a 2 % error in F turns into a wrong
-step; above 20 Hz the wheel hop is done and the rig's bandwidth ends.
+Why the aeroloaders too: below about 2 Hz a road that lifts the whole car barely moves its travels
+(at 0.5 Hz the heave gain is 0.004 against 0.7 for warp), so the quasi-static heave, pitch and roll of
+the travels must come from body loads; and a logged car is not this car, so the loads computed from
+a_x and a_y do not roll and pitch this one as the logged one rolled. The inverse weighs the inputs
+so that the road does what it can and the loads only what it cannot (``LOAD_PENALTY``, ``SPLIT_HZ``).
+The found drive is the road plus a ``body_load_correction``: both replay for any other setup.
 
-Measured (bench/bench_drive_iteration.py, default lap, baseline): the band error per corner falls
-from 98 % (loads alone) to 4-9 % in 8 passes, about 0.85 s each; the floor is set by the car's
-nonlinearity (front wheels airborne 3-5 % of the lap, rear on its bump stops at speed).
+Measured (bench/bench_drive_iteration.py): on the default lap, from its travels alone, the band
+travel error per corner falls from 63-71 % (loads alone) to 1.5-2.3 % in 8 passes, 15 s in all. The
+road that does it is not the true road (20-47 % off in 2-20 Hz): travels alone do not pin a road
+down, airborne wheels (3-5 % of this lap) see none of it, and part of its slow content is replaced
+by body loads. On the real Calder log (another car) 24-29 %: its low-frequency travels are far larger
+than this car's response to the same accelerations, and the loads that would force them reach the
+stops.
 """
 
 from __future__ import annotations
@@ -30,8 +35,9 @@ from collections.abc import Callable
 import numpy as np
 from scipy import signal
 
+from replay.car import GRAVITY_MPS2
 from replay.drive import CORNERS, Drive
-from replay.rig import Rig
+from replay.rig import DivergedError, Rig
 
 IDENTIFICATION_RMS_M = 0.001
 """Random road added for identification: small enough that the car stays near its operating points."""
@@ -44,35 +50,55 @@ SEGMENT_S = 4.0
 """Welch segment of the cross-spectra: 0.25 Hz resolution."""
 
 
+INPUT_SCALE = np.array([IDENTIFICATION_RMS_M] * 4 + [200.0, 300.0, 150.0])
+"""The seven inputs' identification amplitudes: road (m) under each post, then heave (N), pitch and roll
+(N m) loads; each moves the travels by about a millimetre, which makes them comparable in the inverse."""
+LOAD_PENALTY = 20.0
+"""How much dearer a body-load correction is than road: the road does what it can, the loads the rest."""
+SPLIT_HZ = 2.0
+"""Below this the body loads take over from the road (slow road lifts the whole car, moving no travel);
+above it the road does the work (the body loads would have to shake the car at its wheel hop)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class FrequencyResponse:
-    """F(f): travel / post displacement, (n_freq, 4 travels, 4 posts), and the frequencies, Hz."""
+    """F(f): travel per input, (n_freq, 4 travels, 7 inputs: 4 road, heave N, pitch N m, roll N m)."""
 
     freq_hz: np.ndarray
     matrix: np.ndarray
 
     def regularised_inverse(self, band_hz: tuple[float, float], relative: float = 0.05) -> np.ndarray:
-        """Tikhonov inverse (F^H F + lambda^2 I)^-1 F^H, lambda = ``relative`` x the median largest gain in the band.
+        """Weighted Tikhonov inverse (n_freq, 7, 4): u = S (G^H G + L^2)^-1 G^H e with G = F S, S the input scales.
 
-        Where the road hardly moves a travel (the whole car rising with a slow road) a plain inverse
-        would ask for metres of road to fix a millimetre; lambda caps that.
+        L is lambda = ``relative`` x the median largest gain in the band, growing as (f / SPLIT_HZ)^2 for the
+        loads above SPLIT_HZ and as (SPLIT_HZ / f)^2 for the road below it, so each input is used where it
+        acts; where neither does (the whole car rising with a slow road), lambda caps the step.
         """
+        scaled = self.matrix * INPUT_SCALE
         inside = (self.freq_hz >= band_hz[0]) & (self.freq_hz <= band_hz[1])
-        lam = relative * np.median(np.linalg.svd(self.matrix[inside], compute_uv=False)[:, 0])
-        h_conj = np.conj(np.swapaxes(self.matrix, 1, 2))
-        return np.linalg.solve(h_conj @ self.matrix + lam**2 * np.eye(4), h_conj)
+        lam = relative * np.median(np.linalg.svd(scaled[inside], compute_uv=False)[:, 0])
+        f = np.maximum(self.freq_hz, 1e-3)[:, None]
+        penalty = np.hstack(
+            [
+                np.repeat(np.maximum(1.0, (SPLIT_HZ / f) ** 2), 4, 1),
+                LOAD_PENALTY * np.repeat(np.maximum(1.0, (f / SPLIT_HZ) ** 2), 3, 1),
+            ]
+        )
+        g_conj = np.conj(np.swapaxes(scaled, 1, 2))
+        regulariser = (lam * penalty[:, :, None] * np.eye(7)) ** 2
+        return INPUT_SCALE[:, None] * np.linalg.solve(g_conj @ scaled + regulariser, g_conj)
 
     def inverse_applied(self, error_m: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
-        """F^-1 applied to a time history (n, 4) within ``band_hz`` (cosine-tapered edges), (n, 4) m."""
+        """F^-1 applied to a travel error (n, 4) within ``band_hz`` (cosine-tapered edges): inputs (n, 7)."""
         n = error_m.shape[0]
         n_fft = 2 * n  # zero-padded: a linear, not circular, convolution (the lap's end must not wrap onto its start)
         spectrum = np.fft.rfft(error_m, n_fft, axis=0)
         freq = np.fft.rfftfreq(n_fft, dt_s)
         inverse = self.regularised_inverse(band_hz)
         weights = _band_weights(freq, band_hz)
-        out = np.zeros_like(spectrum)
         inside = weights > 0
-        for i in range(4):
+        out = np.zeros((freq.size, 7), complex)
+        for i in range(7):
             for j in range(4):
                 entry = np.interp(freq[inside], self.freq_hz, inverse[:, i, j].real) + 1j * np.interp(
                     freq[inside], self.freq_hz, inverse[:, i, j].imag
@@ -110,38 +136,37 @@ def band_passed(values: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -
 
 
 def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> FrequencyResponse:
-    """F about a drive's own operating points: a band-limited random road added under the four posts of
-    ``about`` (the lap's loads on its road so far); H1 = S_yx S_xx^-1 from that added road to the travel
-    it adds. At speed the car sits lower, on its stops and its dampers' other slopes: an F identified at
-    rest would miss that. A drive shorter than IDENTIFICATION_MIN_S is repeated to that length."""
+    """F about a drive's own operating points: band-limited random road under the four posts and random
+    heave, pitch and roll loads from the aeroloaders, added to ``about`` (the lap's loads and its drive
+    so far); H1 = S_yx S_xx^-1 from those inputs to the travel they add. At speed the car sits lower, on
+    its stops and its dampers' other slopes: an F identified at rest would miss that. A drive shorter
+    than IDENTIFICATION_MIN_S is repeated to that length."""
     dt = rig.timestep_s
     repeats = int(np.ceil(IDENTIFICATION_MIN_S / about.duration_s))
     n = repeats * about.time_s.size
-    about = Drive(
-        about.name,
-        np.arange(n) * dt,
-        *(np.concatenate([a] * repeats) for a in (about.road_m, about.ax_mps2, about.ay_mps2, about.speed_mps)),
-    )
+    fields = ("road_m", "ax_mps2", "ay_mps2", "speed_mps", "body_load_correction")
+    about = Drive(about.name, np.arange(n) * dt, *(np.concatenate([getattr(about, f)] * repeats) for f in fields))
     rng = np.random.default_rng(seed)
     # a road-like spectrum (displacement PSD falling as f^-2 above 1 Hz, as ISO 8608 roads do at speed),
     # so that dampers and tyres see the velocities they see on the lap
-    sos = signal.butter(4, (0.2, 40.0), btype="bandpass", fs=1.0 / dt, output="sos")
+    sos = signal.butter(4, (0.1, 40.0), btype="bandpass", fs=1.0 / dt, output="sos")
     shape = signal.butter(1, 1.0, fs=1.0 / dt, output="sos")
-    road = signal.sosfiltfilt(sos, signal.sosfilt(shape, rng.standard_normal((n, 4)), axis=0), axis=0)
-    road *= IDENTIFICATION_RMS_M / road.std(axis=0)
-    travel = [
-        rig.run(d)[0][:, rig.qadr[0, 3:7]] for d in (about, dataclasses.replace(about, road_m=about.road_m + road))
-    ]
-    added = travel[1] - travel[0]
+    inputs = signal.sosfiltfilt(sos, signal.sosfilt(shape, rng.standard_normal((n, 7)), axis=0), axis=0)
+    inputs *= INPUT_SCALE / inputs.std(axis=0)
+    shaken = dataclasses.replace(
+        about, road_m=about.road_m + inputs[:, :4], body_load_correction=about.body_load_correction + inputs[:, 4:]
+    )
+    added = np.subtract(*(rig.run(d)[0][:, rig.qadr[0, 3:7]] for d in (shaken, about)))
     kw = {"fs": 1.0 / dt, "nperseg": int(SEGMENT_S / dt), "detrend": "constant"}
-    freq, _ = signal.csd(road[:, 0], road[:, 0], **kw)
-    s_xx = np.empty((freq.size, 4, 4), complex)
-    s_yx = np.empty((freq.size, 4, 4), complex)
-    for j in range(4):
-        for k in range(4):
-            s_xx[:, j, k] = signal.csd(road[:, k], road[:, j], **kw)[1]  # E[X_j conj(X_k)]
-            s_yx[:, j, k] = signal.csd(road[:, k], added[:, j], **kw)[1]  # E[Y_j conj(X_k)]
-    return FrequencyResponse(freq, s_yx @ np.linalg.pinv(s_xx))
+    freq, _ = signal.csd(inputs[:, 0], inputs[:, 0], **kw)
+    s_xx = np.empty((freq.size, 7, 7), complex)
+    s_yx = np.empty((freq.size, 4, 7), complex)
+    for k in range(7):
+        for j in range(7):
+            s_xx[:, j, k] = signal.csd(inputs[:, k], inputs[:, j], **kw)[1]  # E[X_j conj(X_k)]
+        for j in range(4):
+            s_yx[:, j, k] = signal.csd(inputs[:, k], added[:, j], **kw)[1]  # E[Y_j conj(X_k)]
+    return FrequencyResponse(freq, s_yx @ np.linalg.inv(s_xx))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,11 +195,12 @@ def identify_drive(
     loads: Drive,
     target_travel_m: np.ndarray,
     *,
-    band_hz: tuple[float, float] = (2.0, 20.0),
+    band_hz: tuple[float, float] = (0.2, 20.0),
     max_iterations: int = MAX_ITERATIONS,
     progress: Callable[[Iteration], None] | None = None,
 ) -> IdentifiedDrive:
-    """The road under which ``rig``'s first car reproduces ``target_travel_m`` ((n, 4), m, bump > 0).
+    """The drive (road, and body-load corrections) under which ``rig``'s first car reproduces
+    ``target_travel_m`` ((n, 4), m, bump > 0).
 
     ``loads`` gives time, a_x, a_y and speed on the rig's step (its road is ignored). Each pass tries
     A + g F^-1 (T - R) from the best drive so far; a pass that does not lower the error halves the
@@ -187,8 +213,14 @@ def identify_drive(
     target_rms = np.sqrt(np.sum((target * window[:, None]) ** 2, axis=0) / np.sum(window**2))
     stroke = 0.95 * rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
 
-    def simulate(number: int, road: np.ndarray):
-        qpos, _ = rig.run(dataclasses.replace(loads, road_m=road))
+    def simulate(number: int, drive: Drive):
+        try:
+            qpos, _ = rig.run(drive)
+        except DivergedError:  # a step too far for this car: report it as no better than anything
+            iteration = Iteration(number, np.full(4, np.inf), np.full(4, np.inf))
+            if progress:
+                progress(iteration)
+            return iteration, None, None
         travel = qpos[:, rig.qadr[0, 3:7]]
         error = (target - band_passed(travel, dt, band_hz)) * window[:, None]
         rms = np.sqrt(np.sum(error**2, axis=0) / np.sum(window**2))
@@ -197,22 +229,33 @@ def identify_drive(
             progress(iteration)
         return iteration, travel, error
 
-    road = np.zeros_like(target_travel_m)  # pass 0: what the loads alone do
-    best, travel, error = simulate(0, road)
-    response = identify_frequency_response(rig, dataclasses.replace(loads, road_m=road))
+    inputs = np.zeros((target_travel_m.shape[0], 7))  # pass 0: what the loads alone do
+
+    car = rig.car
+    weight_n = car.sprung_mass_kg * GRAVITY_MPS2
+    load_limit = np.array([weight_n, weight_n * car.wheelbase_m / 2, weight_n * car.track_m.mean() / 2])
+
+    def drive_of(inputs: np.ndarray) -> Drive:
+        """The drive for these inputs, within the posts' stroke and loads no larger than the sprung weight's."""
+        road = np.clip(inputs[:, :4], stroke[0], stroke[1])
+        correction = np.clip(loads.body_load_correction + inputs[:, 4:], -load_limit, load_limit)
+        return dataclasses.replace(loads, road_m=road, body_load_correction=correction)
+
+    best, travel, error = simulate(0, drive_of(inputs))
+    response = identify_frequency_response(rig, drive_of(inputs))
     history, step, gain = [best], response.inverse_applied(error, dt, band_hz), 1.0
     for number in range(1, max_iterations + 1):
-        candidate = np.clip(road + gain * step, stroke[0], stroke[1])
-        iteration, candidate_travel, candidate_error = simulate(number, candidate)
+        candidate = inputs + gain * step
+        iteration, candidate_travel, candidate_error = simulate(number, drive_of(candidate))
         history.append(iteration)
         if iteration.error_pct.mean() < best.error_pct.mean():
-            best, road, travel = iteration, candidate, candidate_travel
+            best, inputs, travel = iteration, candidate, candidate_travel
             step, gain = response.inverse_applied(candidate_error, dt, band_hz), min(1.0, 2.0 * gain)
         else:
             gain /= 2.0
             if gain < 1.0 / 16.0:
                 break
-    return IdentifiedDrive(dataclasses.replace(loads, road_m=road), travel, tuple(history), band_hz)
+    return IdentifiedDrive(drive_of(inputs), travel, tuple(history), band_hz)
 
 
 def format_iteration(iteration: Iteration) -> str:

@@ -9,6 +9,7 @@ and from the steady-state formula of DESIGN.md section 5.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 from scipy import signal
@@ -112,14 +113,12 @@ class Response:
         return out
 
 
-def summary_metrics(response: Response) -> dict[str, dict[str, float]]:
-    """Per channel but time: RMS (about zero, not the mean), peak (largest magnitude), and the RMS of its
-    fluctuation in the body band (0-5 Hz) and the wheel-hop band (10-30 Hz), from the Welch PSD."""
-    psd = spectra(response)
+def summary_metrics(response: Response, channels: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
+    """Per channel but time (or per one of ``channels``): RMS (about zero, not the mean), peak (largest magnitude),
+    and the RMS of its fluctuation in the body band (0-5 Hz) and the wheel-hop band (10-30 Hz), from the Welch PSD."""
+    psd = spectra(response, channels)
     metrics = {}
-    for name, values in response.channels().items():
-        if name == "time_s":
-            continue
+    for name, values in _selected(response, channels).items():
         freq_hz, power = psd[name]
         metrics[name] = {
             "rms": float(np.sqrt(np.mean(values**2))),
@@ -130,17 +129,29 @@ def summary_metrics(response: Response) -> dict[str, dict[str, float]]:
     return metrics
 
 
-def spectra(response: Response, *, segment_s: float = 4.0) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Welch power spectral density of every channel but time: name -> (frequency_hz, psd in unit^2/Hz).
+def _selected(response: Response, channels: Sequence[str] | None) -> dict[str, np.ndarray]:
+    every = response.channels()
+    del every["time_s"]
+    if channels is None:
+        return every
+    unknown = [c for c in channels if c not in every]
+    if unknown:
+        raise KeyError(f"channels: unknown channel {unknown[0]!r}; expected some of {', '.join(every)}")
+    return {name: every[name] for name in channels}
+
+
+def spectra(
+    response: Response, channels: Sequence[str] | None = None, *, segment_s: float = 4.0
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Welch power spectral density of every channel but time (or of ``channels``): name -> (frequency_hz, psd in
+    unit^2/Hz).
 
     The mean is removed (``detrend="constant"``) so a static offset does not leak into the lowest bins.
     """
     dt_s = float(response.time_s[1] - response.time_s[0])
     nperseg = min(int(round(segment_s / dt_s)), response.time_s.size)
     out = {}
-    for name, values in response.channels().items():
-        if name == "time_s":
-            continue
+    for name, values in _selected(response, channels).items():
         freq_hz, psd = signal.welch(values, fs=1.0 / dt_s, nperseg=nperseg, detrend="constant")
         out[name] = (freq_hz, psd)
     return out

@@ -5,10 +5,18 @@ packs every car's force elements into the model, turns a :class:`replay.drive.Dr
 commands, aeroloader forces and callback inputs, rolls it out with ``mujoco.rollout`` and turns the
 states into one :class:`replay.response.Response` per car. The driver supplies inputs, the rig owns
 stepping: a drive must be on the model's time step.
+
+:func:`rollout_rigs` steps several rigs at once in ``mujoco.rollout``'s threads and survives a car
+that diverges: MuJoCo resets the WHOLE ``mjData`` when one acceleration goes bad, so one car would
+poison every other car of its model. After each time chunk every car is checked (MuJoCo's warnings,
+a reset clock, non-finite or absurd coordinates); a car that failed is held still from the start of
+that chunk (:meth:`Rig.hold`) and the chunk is run again. Cars do not interact, so the others come
+out bit for bit as if it had never been there.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Callable, Sequence
 
@@ -30,11 +38,76 @@ AEROLOADERS = ("aero_front", "aero_rear_left", "aero_rear_right")
 RIG_BANDWIDTH_HZ = 50.0
 """Road content the posts are asked to reproduce: wheel hop (16-20 Hz) with room to spare."""
 CHUNK_STEPS = 5000
-"""Steps per rollout call: bounds the control array's memory and paces the progress bar."""
+"""Steps per rollout call: bounds the control array's memory, paces the progress bar, and is how far back a
+diverged car's neighbours are rerun."""
+SANE_LIMITS = np.array([0.5, 0.5, 0.5, 0.25, 0.25, 0.25, 0.25])
+"""Largest magnitude of each car coordinate (CAR_JOINTS: m, rad, rad, m x 4) that is still a car on a rig: beyond
+it the integration is taken to have diverged (the stops end travel near 0.06 m, the posts stroke 0.2 m)."""
+SANE_UNITS = ("m", "rad", "rad", "m", "m", "m", "m")
+BAD_STATE_WARNINGS = {
+    mujoco.mjtWarning.mjWARN_BADQPOS: "position",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "velocity",
+    mujoco.mjtWarning.mjWARN_BADQACC: "acceleration",
+}
+"""The warnings with which MuJoCo resets the whole mjData, and what each found bad."""
+CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_USERDATA
+"""What a row of :meth:`Rig.controls` sets: the actuators' controls and the callback's userdata."""
 
 
 class DivergedError(RuntimeError):
     """The integration blew up (MuJoCo reset the data); the message names the car and the time."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Divergence:
+    """A car whose integration failed: from ``time_s`` on it is held still and its states mean nothing.
+
+    Attributes:
+        car: index of the car in its rig.
+        time_s: the first output time at which it was found bad, s.
+        reason: what was found, e.g. ``"fl_travel = 0.31 m, beyond ±0.25"``.
+    """
+
+    car: int
+    time_s: float
+    reason: str
+
+
+def car_spec(setup: Setup, *, visuals: bool = True) -> mujoco.MjSpec:
+    """One car on its posts (``mjcf/rig.xml``), the chassis at the setup's COG height.
+
+    ``visuals=False`` drops every geom and light: they are drawn only (no contacts, no mass: the bodies carry
+    explicit inertials), and a headless sweep need not compute their poses.
+    """
+    spec = mujoco.MjSpec.from_file(str(RIG_XML))
+    spec.body("chassis").pos[2] = setup.cog_height_m
+    if not visuals:
+        for element in [*spec.geoms, *spec.lights]:
+            spec.delete(element)
+    return spec
+
+
+def batched_model(
+    specs: Sequence[mujoco.MjSpec], *, timestep_s: float, integrator: int, car_spacing_m: float = 3.0
+) -> mujoco.MjModel:
+    """One MjModel holding every car spec (names prefixed ``car{k}/``), with the callback's userdata and an empty
+    ``rig_parameters`` numeric sized for them (the compiled callback ignores the model until it is packed)."""
+    template = mujoco.MjSpec.from_file(str(RIG_XML))
+    world = mujoco.MjSpec()
+    world.option.timestep = timestep_s
+    world.option.integrator = integrator
+    world.option.gravity = template.option.gravity
+    world.nuserdata = callback.N_USERDATA
+    world.add_numeric(name="rig_parameters", size=callback.HEADER + len(specs) * callback.BLOCK_SIZE)
+    for k, spec in enumerate(specs):
+        spec.option.timestep, spec.option.integrator = timestep_s, integrator
+        spec.nuserdata = callback.N_USERDATA
+        frame = world.worldbody.add_frame(pos=[0.0, car_spacing_m * k, 0.0])
+        world.attach(spec, prefix=f"car{k}/", frame=frame)
+    model = world.compile()
+    if model.numeric("rig_parameters").adr[0] != 0:
+        raise RuntimeError("rig_parameters must be the model's first custom numeric (the callback reads it at 0)")
+    return model
 
 
 class Rig:
@@ -45,6 +118,7 @@ class Rig:
         tyre_on_road_input: tyres stand on the road itself, not on the posts (a reference for how
             well the posts track).
         timestep_s, integrator: override the MJCF's option (1 ms, RK4).
+        visuals: keep the drawn-only geoms and lights (see :func:`car_spec`); a headless sweep drops them.
     """
 
     def __init__(
@@ -55,23 +129,17 @@ class Rig:
         timestep_s: float | None = None,
         integrator: int | None = None,
         car_spacing_m: float = 3.0,
+        visuals: bool = True,
     ):
         if not setups:
             raise ValueError("setups: expected at least one setup, got none")
-        world = mujoco.MjSpec()
         template = mujoco.MjSpec.from_file(str(RIG_XML))
-        world.option.timestep = timestep_s or template.option.timestep
-        world.option.integrator = template.option.integrator if integrator is None else integrator
-        world.option.gravity = template.option.gravity
-        world.nuserdata = callback.N_USERDATA
-        world.add_numeric(name="rig_parameters", size=callback.HEADER + len(setups) * callback.BLOCK_SIZE)
-        for k, setup in enumerate(setups):
-            rig = mujoco.MjSpec.from_file(str(RIG_XML))
-            rig.option.timestep, rig.option.integrator = world.option.timestep, world.option.integrator
-            rig.body("chassis").pos[2] = setup.cog_height_m
-            frame = world.worldbody.add_frame(pos=[0.0, car_spacing_m * k, 0.0])
-            world.attach(rig, prefix=f"car{k}/", frame=frame)
-        self.model = world.compile()
+        self.model = batched_model(
+            [car_spec(s, visuals=visuals) for s in setups],
+            timestep_s=timestep_s or template.option.timestep,
+            integrator=template.option.integrator if integrator is None else integrator,
+            car_spacing_m=car_spacing_m,
+        )
         self.setups = tuple(setups)
         self.prefixes = tuple(f"car{k}/" for k in range(len(setups)))
         self.car = Car.from_model(self.model, self.prefixes[0])
@@ -94,14 +162,41 @@ class Rig:
             kv_ns_per_m=float(-servo.biasprm[2]),
             post_mass_kg=float(self.model.body(self.prefixes[0] + "fl_post").mass[0]),
         )
+        hold = self._hold_forces()
         blocks = [
-            callback.pack_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input)
-            for f, q in zip(self.forces, self.qadr, strict=True)
+            callback.pack_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input, hold_force=h)
+            for f, q, h in zip(self.forces, self.qadr, hold, strict=True)
         ]
-        numeric = self.model.numeric("rig_parameters")
-        if numeric.adr[0] != 0:
-            raise RuntimeError("rig_parameters must be the model's first custom numeric (the callback reads it at 0)")
-        self.model.numeric_data[: numeric.size[0]] = callback.pack_rig(blocks)
+        self.model.numeric_data[: callback.HEADER + self.n_cars * callback.BLOCK_SIZE] = callback.pack_rig(blocks)
+
+    def _hold_forces(self) -> np.ndarray:
+        """(n_cars, 7) generalised forces that balance gravity at rest at design position (:meth:`hold`)."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_comPos(self.model, data)
+        mujoco.mj_comVel(self.model, data)
+        bias = np.zeros(self.model.nv)
+        mujoco.mj_rne(self.model, data, 0, bias)
+        return bias[self.qadr[:, :7]]
+
+    def _block(self, car: int) -> np.ndarray:
+        start = callback.HEADER + car * callback.BLOCK_SIZE
+        return self.model.numeric_data[start : start + callback.BLOCK_SIZE]
+
+    def hold(self, car: int) -> None:
+        """Hold car ``car`` still from now on: the compiled callback applies only the forces that keep it at rest at
+        design position. Its state must be put there (:func:`rollout_rigs` does) and its aeroloaders switched off."""
+        self._block(car)[callback.HELD] = 1.0
+
+    def release(self) -> None:
+        """Let every held car go again (its setup's forces act once more)."""
+        for car in range(self.n_cars):
+            self._block(car)[callback.HELD] = 0.0
+
+    @property
+    def held(self) -> np.ndarray:
+        """(n_cars,) bool, which cars are held still."""
+        return np.array([self._block(car)[callback.HELD] > 0.5 for car in range(self.n_cars)])
 
     @property
     def n_cars(self) -> int:
@@ -123,18 +218,28 @@ class Rig:
         """(n_steps, n_cars, 3) aeroloader forces, N, front / rear left / rear right, > 0 pulling up.
 
         They realise the body loads a rig's aeroloaders apply from a_x, a_y and speed:
-        heave -D (downforce), pitch -m_s a_x (h - b) + aero, roll m_s a_y (h - q_b,design).
+        heave -D (downforce), pitch -m_s a_x (h - b) + aero, roll m_s a_y (h - q_b,design), plus the
+        drive's ``body_load_correction`` (drive-file iteration).
         """
         out = np.empty((drive.time_s.size, self.n_cars, 3))
+        correction = drive.body_load_correction
         for k, forces in enumerate(self.forces):
             car, setup = forces.car, forces.setup
-            inertia_pitch_nm = -car.sprung_mass_kg * drive.ax_mps2 * (setup.cog_height_m - setup.pitch_centre_height_m)
-            roll_nm = car.sprung_mass_kg * drive.ay_mps2 * (setup.cog_height_m - forces.design_roll_axis_height_m)
             downforce = setup.aero.downforce_n(drive.speed_mps) if setup.aero else np.zeros_like(drive.speed_mps)
             front_share = setup.aero.front_share if setup.aero else 0.0
-            # pitch moment about +y from a force F at x is -x F: front site at a1, rear sites at -a2
-            front = -inertia_pitch_nm / car.wheelbase_m - front_share * downforce
-            rear_pair = inertia_pitch_nm / car.wheelbase_m - (1 - front_share) * downforce
+            heave_n = -downforce + correction[:, 0]
+            pitch_nm = (
+                -car.sprung_mass_kg * drive.ax_mps2 * (setup.cog_height_m - setup.pitch_centre_height_m)
+                + (car.a1_m * front_share - car.a2_m * (1 - front_share)) * downforce
+                + correction[:, 1]
+            )
+            roll_nm = (
+                car.sprung_mass_kg * drive.ay_mps2 * (setup.cog_height_m - forces.design_roll_axis_height_m)
+                + correction[:, 2]
+            )
+            # a force F at x pitches the body by -x F: the front site is at a1, the rear pair at -a2
+            front = (car.a2_m * heave_n - pitch_nm) / car.wheelbase_m
+            rear_pair = (car.a1_m * heave_n + pitch_nm) / car.wheelbase_m
             out[:, k, 0] = front
             out[:, k, 1] = rear_pair / 2 + roll_nm / car.track_m[1]
             out[:, k, 2] = rear_pair / 2 - roll_nm / car.track_m[1]
@@ -231,31 +336,34 @@ class Rig:
         """Step the model through ``control`` ((n_steps, nu + nuserdata), see :meth:`controls`).
 
         Returns qpos and qvel, each (n_steps, nq): row 0 is the initial state, row k the state after k steps
-        (the last control row is not used).
+        (the last control row is not used). Raises :class:`DivergedError` if any car diverges.
         """
-        spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_USERDATA
-        n_steps, nq = control.shape[0], self.model.nq
-        state = initial_state[None]
-        qpos = np.empty((n_steps, nq))
-        qvel = np.empty((n_steps, nq))
-        qpos[0], qvel[0] = state[0, 1 : 1 + nq], state[0, 1 + nq : 1 + 2 * nq]
-        data = mujoco.MjData(self.model)
-        fn = callback.compiled_callback()[0] if compiled else self.python_callback()
-        with callback.installed(fn):
-            for start in range(0, n_steps - 1, CHUNK_STEPS):
-                stop = min(start + CHUNK_STEPS, n_steps - 1)
-                states, _ = rollout.rollout(self.model, data, state, control[None, start:stop], control_spec=spec)
-                if not np.all(np.isfinite(states)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-                    raise DivergedError(
-                        f"the integration diverged between t = {start * self.timestep_s:.3f} and "
-                        f"{stop * self.timestep_s:.3f} s"
-                    )
-                qpos[start + 1 : stop + 1] = states[0, :, 1 : 1 + nq]
-                qvel[start + 1 : stop + 1] = states[0, :, 1 + nq : 1 + 2 * nq]
-                state = states[:, -1]
-                if progress:
-                    progress(stop - start)
+        [(qpos, qvel, _)] = rollout_rigs(
+            [self], [control], [initial_state], compiled=compiled, hold_diverged=False, progress=progress
+        )
         return qpos, qvel
+
+    def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> dict[int, tuple[int, str]]:
+        """Cars whose states (n, nq) are not a car's: car -> (first bad row, what is wrong).
+
+        Bad means non-finite positions or velocities, or a coordinate beyond :data:`SANE_LIMITS`.
+        """
+        q, v = qpos[:, self.qadr], qvel[:, self.qadr]  # (n, n_cars, 11)
+        finite = np.isfinite(q).all(axis=2) & np.isfinite(v).all(axis=2)
+        beyond = np.abs(np.where(np.isfinite(q[..., :7]), q[..., :7], 0.0)) > SANE_LIMITS
+        bad = ~finite | beyond.any(axis=2)
+        out = {}
+        for car in np.flatnonzero(bad.any(axis=0)):
+            row = int(np.argmax(bad[:, car]))
+            if not finite[row, car]:
+                out[int(car)] = (row, "non-finite state")
+            else:
+                k = int(np.argmax(beyond[row, car]))
+                out[int(car)] = (
+                    row,
+                    f"{CAR_JOINTS[k]} = {q[row, car, k]:.3g} {SANE_UNITS[k]}, beyond ±{SANE_LIMITS[k]:g}",
+                )
+        return out
 
     def _check_drive(self, drive: Drive) -> None:
         steps = np.diff(drive.time_s)
@@ -267,23 +375,161 @@ class Rig:
 
     def responses(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray) -> list[Response]:
         """One :class:`Response` per car from the states of :meth:`run`."""
-        out = []
-        for k, forces in enumerate(self.forces):
-            q = qpos[:, self.qadr[k, :7]]
-            v = qvel[:, self.qadr[k, :7]]
-            if self.tyre_on_road_input:
-                post, post_rate = drive.road_m, np.gradient(drive.road_m, self.timestep_s, axis=0)
-            else:
-                post, post_rate = qpos[:, self.qadr[k, 7:]], qvel[:, self.qadr[k, 7:]]
-            out.append(response_from_states(forces, drive, q, v, post, post_rate))
-        return out
+        return [self.response(drive, qpos, qvel, k) for k in range(self.n_cars)]
+
+    def response(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray, car: int) -> Response:
+        """Car ``car``'s :class:`Response` from the states of :meth:`run`."""
+        q = qpos[:, self.qadr[car, :7]]
+        v = qvel[:, self.qadr[car, :7]]
+        if self.tyre_on_road_input:
+            post, post_rate = drive.road_m, np.gradient(drive.road_m, self.timestep_s, axis=0)
+        else:
+            post, post_rate = qpos[:, self.qadr[car, 7:]], qvel[:, self.qadr[car, 7:]]
+        return response_from_states(self.forces[car], drive, q, v, post, post_rate)
+
+
+def rollout_rigs(
+    rigs: Sequence[Rig],
+    controls: Sequence[np.ndarray],
+    initial_states: Sequence[np.ndarray],
+    *,
+    threads: int = 1,
+    compiled: bool = True,
+    hold_diverged: bool = True,
+    progress: Callable[[int], None] | None = None,
+) -> list[tuple[np.ndarray, np.ndarray, dict[int, Divergence]]]:
+    """Step several rigs (same size signature: as many cars each) through their controls, ``threads`` at a time.
+
+    Args:
+        rigs: the rigs; their models go to one ``mujoco.rollout`` call per time chunk.
+        controls: per rig, (n_steps, nu + nuserdata) (:meth:`Rig.controls`), all of the same length.
+        initial_states: per rig, the full physics state at t = 0 (:meth:`Rig.initial_state`).
+        threads: ``mujoco.rollout`` threads (one ``MjData`` each); the compiled callback needs no GIL.
+        compiled: the numba callback (else the plain-Python reference: one rig, no holding).
+        hold_diverged: hold a car that diverges still (:meth:`Rig.hold`) and go on, MuJoCo's warnings silenced
+            (the divergence says what went wrong); False raises :class:`DivergedError` instead.
+        progress: called with the number of steps done after each chunk.
+    Returns:
+        per rig: qpos and qvel, each (n_steps, nq), row 0 the initial state, and car -> :class:`Divergence` for
+        the cars held; a held car's rows from the start of the chunk in which it diverged are its held state.
+    """
+    if not compiled and (hold_diverged or len(rigs) > 1):
+        raise ValueError("compiled: the plain-Python callback serves one rig and cannot hold a car; use compiled=True")
+    n_steps, nq = controls[0].shape[0], rigs[0].model.nq
+    states = np.array(initial_states, dtype=float)
+    out = [(np.empty((n_steps, nq)), np.empty((n_steps, nq)), {}) for _ in rigs]
+    for (qpos, qvel, _), state in zip(out, states, strict=True):
+        qpos[0], qvel[0] = state[1 : 1 + nq], state[1 + nq : 1 + 2 * nq]
+    datas = [mujoco.MjData(rigs[0].model) for _ in range(max(1, min(threads, len(rigs))))]
+    for rig in rigs:
+        rig.release()
+    silenced = callback.warnings_silenced() if hold_diverged else contextlib.nullcontext()
+    with silenced, callback.installed(callback.compiled_callback()[0] if compiled else rigs[0].python_callback()):
+        for start in range(0, n_steps - 1, CHUNK_STEPS):
+            stop = min(start + CHUNK_STEPS, n_steps - 1)
+            pending = list(range(len(rigs)))
+            while pending:
+                chunk = [_chunk_controls(rigs[b], controls[b][start:stop]) for b in pending]
+                for data in datas:
+                    data.warning.number[:] = 0
+                models = [rigs[b].model for b in pending]
+                result, _ = rollout.rollout(
+                    models, datas[: len(pending)], states[pending], np.array(chunk), control_spec=CONTROL_SPEC
+                )
+                warned = any(data.warning[w].number for data in datas for w in BAD_STATE_WARNINGS)
+                reset = [_reset_row(result[i], start, rigs[b].timestep_s) for i, b in enumerate(pending)]
+                if warned and all(row is None for row in reset):
+                    reset = [0] * len(pending)  # a reset that left no trace in the clock: look at every rig
+                again = []
+                for i, b in enumerate(pending):
+                    found = _divergences(rigs[b], result[i], start, reset[i], chunk[i], states[b])
+                    if not found:
+                        qpos, qvel, _ = out[b]
+                        qpos[start + 1 : stop + 1] = result[i, :, 1 : 1 + nq]
+                        qvel[start + 1 : stop + 1] = result[i, :, 1 + nq : 1 + 2 * nq]
+                        states[b] = result[i, -1]
+                        continue
+                    if not hold_diverged:
+                        car, divergence = next(iter(found.items()))
+                        raise DivergedError(
+                            f"car {car} ({rigs[b].prefixes[car]}) diverged at t = {divergence.time_s:.3f} s: "
+                            f"{divergence.reason}"
+                        )
+                    for car, divergence in found.items():
+                        out[b][2][car] = divergence
+                        rigs[b].hold(car)
+                        states[b, 1 + rigs[b].qadr[car, :7]] = 0.0
+                        states[b, 1 + nq + rigs[b].qadr[car, :7]] = 0.0
+                    again.append(b)
+                pending = again
+            if progress:
+                progress(stop - start)
+    return out
+
+
+def _chunk_controls(rig: Rig, control: np.ndarray) -> np.ndarray:
+    """One chunk of a rig's controls, with the aeroloaders of its held cars off."""
+    held = np.flatnonzero(rig.held)
+    if held.size:
+        control = control.copy()
+        control[:, rig.aero_actuators[held].ravel()] = 0.0
+    return control
+
+
+def _reset_row(states: np.ndarray, start: int, dt_s: float) -> int | None:
+    """First row of a chunk's states (n, nstate) whose clock is not where it should be (MuJoCo reset the data)."""
+    expected = (start + 1 + np.arange(states.shape[0])) * dt_s
+    off = np.flatnonzero(~(np.abs(states[:, 0] - expected) < 0.5 * dt_s))
+    return int(off[0]) if off.size else None
+
+
+def _divergences(rig: Rig, states, start: int, reset: int | None, control, initial_state) -> dict[int, Divergence]:
+    """Cars that diverged in one chunk of a rig's rollout (states (n, nstate)), with when and why.
+
+    Rows before a reset are checked against :meth:`Rig.check_state`; a reset is pinned on its car by stepping the
+    chunk again alone and reading which degree of freedom MuJoCo's warning names.
+    """
+    dt, nq = rig.timestep_s, rig.model.nq
+    rows = slice(None, reset)
+    found = {
+        car: Divergence(car, (start + 1 + row) * dt, reason)
+        for car, (row, reason) in rig.check_state(states[rows, 1 : 1 + nq], states[rows, 1 + nq : 1 + 2 * nq]).items()
+    }
+    if reset is None:
+        return found
+    data = mujoco.MjData(rig.model)
+    alone, _ = rollout.rollout(rig.model, data, initial_state[None], control[None], control_spec=CONTROL_SPEC)
+    for warning, what in BAD_STATE_WARNINGS.items():
+        if data.warning[warning].number:
+            dof = data.warning[warning].lastinfo
+            car = int(np.flatnonzero((rig.qadr == dof).any(axis=1))[0])
+            row = _reset_row(alone[0], start, dt)
+            time_s = (start + 1 + (row or 0)) * dt
+            joint = rig.model.joint(rig.model.dof_jntid[dof]).name.removeprefix(rig.prefixes[car])
+            reason = f"MuJoCo found a bad {what} of {joint} and reset the model"
+            if car not in found or found[car].time_s > time_s:
+                found[car] = Divergence(car, time_s, reason)
+            break
+    if not found and _reset_row(alone[0], start, dt) is not None:
+        raise RuntimeError(
+            f"MuJoCo reset a rig of {rig.n_cars} cars at t = {(start + reset) * dt:.3f} s, naming no car"
+        )
+    return found
 
 
 def response_from_states(forces: CarForces, drive: Drive, q, v, post_m, post_rate_mps) -> Response:
     """Every response channel of one car from its coordinates (n, 7), velocities and post motion (n, 4)."""
     car = forces.car
-    _, tyre_load = forces.generalised_force(q, v, post_m, post_rate_mps, drive.ax_mps2, drive.ay_mps2)
-    height, _ = wheel_kinematics(q, car)
+    height, jac = wheel_kinematics(q, car)
+    height_rate = np.einsum("...ij,...j->...i", jac, v)
+    # the tyre loads of CarForces.generalised_force, from the same kinematics (computed once here)
+    tyre_load = np.stack(
+        [
+            t.force_n(post_m[:, i] - height[:, i], post_rate_mps[:, i] - height_rate[:, i])
+            for i, t in enumerate(forces.tyres)
+        ],
+        axis=-1,
+    )
     travel = q[:, 3:7]
     lateral = np.column_stack([(tyre_load[:, 1] - tyre_load[:, 0]) / 2, (tyre_load[:, 3] - tyre_load[:, 2]) / 2])
     static = car.static_tyre_load_n

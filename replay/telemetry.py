@@ -49,7 +49,7 @@ from mcap.writer import CompressionType, Writer
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
-from replay.drive import CORNERS
+from replay.drive import CORNERS, time_axis_problem
 
 MAX_TRAVEL_M = 0.25
 """A suspension travel beyond this is not a race car's: most likely a unit mix-up (mm read as m)."""
@@ -163,15 +163,9 @@ class Lap:
     def __post_init__(self):
         src = self.source
         time_s = _as_array(src, "time_s", self.time_s)
-        if time_s.size < 2:
-            raise TelemetryError(f"{src}: time_s: expected at least 2 samples, got {time_s.size}")
-        steps = np.diff(time_s)
-        if np.any(steps <= 0):
-            i = int(np.flatnonzero(steps <= 0)[0])
-            raise TelemetryError(
-                f"{src}: time_s: expected strictly increasing time, got {time_s[i]:g} then {time_s[i + 1]:g} s "
-                f"at samples {i}-{i + 1}"
-            )
+        problem = time_axis_problem(time_s)
+        if problem:
+            raise TelemetryError(f"{src}: {problem}")
         object.__setattr__(self, "time_s", time_s)
         for name in ("ax_mps2", "ay_mps2", "az_mps2", "speed_mps"):
             object.__setattr__(self, name, self._same_length(name, _as_array(src, name, getattr(self, name))))
