@@ -17,20 +17,19 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from replay.car import RIG_XML
 from replay.drive import CORNERS
-from replay.rig import Rig
+from replay.forces import CarForces
+from replay.rig import Rig, batched_model, car_spec
 from replay.setup import load_setup
 from replay.track import default_lap
 
 
-def native_rig(rig: Rig) -> mujoco.MjModel:
-    """The rig with linear native elements in place of the callback (springs at their design rates)."""
-    forces, car = rig.forces[0], rig.car
-    spec = mujoco.MjSpec.from_file(str(RIG_XML))
-    spec.body("chassis").pos[2] = forces.setup.cog_height_m
+def native_car_spec(forces: CarForces, *, visuals: bool = True) -> mujoco.MjSpec:
+    """One car on its posts with linear native elements in place of the callback (springs at their design rates)."""
+    car, setup = forces.car, forces.setup
+    spec = car_spec(setup, visuals=visuals)
     for i, c in enumerate(CORNERS):
-        axle = forces.setup.axles[i // 2]
+        axle = setup.axles[i // 2]
         joint = spec.joint(f"{c}_travel")
         joint.stiffness = [axle.spring_wheel_rate_n_per_m, 0.0, 0.0]  # linear term only
         joint.springref = car.static_spring_load_n[i] / axle.spring_wheel_rate_n_per_m
@@ -44,13 +43,18 @@ def native_rig(rig: Rig) -> mujoco.MjModel:
         )
         tyre.wrap_site(f"{c}_pan")
         tyre.wrap_site(f"{c}_hub")
-        tyre.springlength = [forces.setup.cog_height_m - car.static_tyre_load_n[i] / axle.tyre_stiffness_n_per_m] * 2
+        tyre.springlength = [setup.cog_height_m - car.static_tyre_load_n[i] / axle.tyre_stiffness_n_per_m] * 2
     for j, (left, right) in enumerate((("fl", "fr"), ("rl", "rr"))):
         arb = spec.add_tendon(name=f"arb_{j}", stiffness=[forces.arbs[j].wheel_rate_n_per_m, 0.0, 0.0])
         arb.wrap_joint(f"{left}_travel", 1.0)
         arb.wrap_joint(f"{right}_travel", -1.0)
-    spec.nuserdata = rig.model.nuserdata
-    return spec.compile()
+    return spec
+
+
+def native_rig(rig: Rig, *, visuals: bool = True) -> mujoco.MjModel:
+    """The rig's batched model with every car's callback replaced by native linear elements (same controls)."""
+    specs = [native_car_spec(forces, visuals=visuals) for forces in rig.forces]
+    return batched_model(specs, timestep_s=rig.timestep_s, integrator=int(rig.model.opt.integrator))
 
 
 def time_rollout(model, control, state, repeat):

@@ -269,8 +269,9 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         )
 
 
-PROBE_WORDS = 60000
-"""Words read from a struct's address when looking for its fields (mjData's pointers sit past 160 kB of stats)."""
+PROBE_WORDS = 32768
+"""Words read from a struct's address when looking for its fields: mjData's pointers sit 157 kB in, after its
+solver statistics; 256 kB covers that with room for a future MuJoCo, without reading far past the struct."""
 
 
 def _pointer_hits(struct_address: int, arrays: dict[str, np.ndarray]) -> dict[str, set[int]]:
@@ -312,8 +313,8 @@ def _double_at(typingctx, base, offset):
 
 def _struct_offsets() -> dict[str, int]:
     """Offsets of the fields the compiled callback reads, found on three probes of two models: for each field the
-    last offset at which every probe holds its own pointer (or its own time), so that a copy of a value that
-    happens to lie past one struct's end is not taken for the field."""
+    offsets at which every probe holds its own pointer (or its own time), of which the first run of adjacent
+    words ends at the field, so that a copy of a value lying past a struct's end is not taken for it."""
     xml = """<mujoco><size nuserdata="3"/><custom><numeric name="p" size="2"/></custom>
       <worldbody><body><joint type="slide"/><geom size="0.1"/></body>
       <body><joint type="slide"/><geom size="0.1"/></body></worldbody></mujoco>"""
@@ -336,7 +337,19 @@ def _struct_offsets() -> dict[str, int]:
     missing = [name for name, offsets in common.items() if not offsets]
     if missing:
         raise RuntimeError(f"mjData/mjModel field {missing[0]}: no offset common to the probe structs")
-    return {name: max(offsets) for name, offsets in common.items()}
+    return {name: _last_of_first_run(offsets) for name, offsets in common.items()}
+
+
+def _last_of_first_run(offsets: set[int], gap_bytes: int = 64) -> int:
+    """The field among the nearby words that share its address: ``buffer`` (whose first array is ``qpos``)
+    and zero-size arrays come before the field; later, isolated matches lie past the struct's end."""
+    ordered = sorted(offsets)
+    field = ordered[0]
+    for offset in ordered[1:]:
+        if offset - field > gap_bytes:
+            break
+        field = offset
+    return field
 
 
 @functools.cache

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 
 import mujoco
@@ -108,3 +109,19 @@ def test_installed_restores_the_previous_callback():
         assert mujoco.get_mjcb_passive() is previous
     finally:
         mujoco.set_mjcb_passive(None)
+
+
+def test_struct_offsets_hold_the_fields_of_another_model(baseline):
+    """The offsets are found on probe structs; they must hold the fields of any model's structs."""
+    offsets = callback._struct_offsets()
+    model = Rig([baseline, baseline]).model
+    data = mujoco.MjData(model)
+    data.time = 42.125
+
+    def word(address, offset, kind=ctypes.c_uint64):
+        return kind.from_address(address + offset).value
+
+    for name in ("qpos", "qvel", "qfrc_passive", "userdata"):
+        assert word(data._address, offsets[name]) == getattr(data, name).ctypes.data, name
+    assert word(model._address, offsets["numeric_data"]) == model.numeric_data.ctypes.data
+    assert word(data._address, offsets["time"], ctypes.c_double) == 42.125

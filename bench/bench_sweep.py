@@ -1,0 +1,175 @@
+"""Sweep throughput, in car-steps per second: the full table-driven model against the bare MuJoCo engine.
+
+The bare engine steps the same batched models (the same cars per model, posts, aeroloaders, RK4 at
+1 ms, controls) with MuJoCo's own linear elements in place of the callback (``bench_lap.native_rig``),
+in ``mujoco.rollout`` threads on every core. Against it, in the same run, on every core:
+
+- the full model in ``mujoco.rollout`` threads (one process) and in worker processes (one per core),
+  with the per-chunk divergence checks: the engine with the compiled callback;
+- ``learn.sweep.sweep`` end to end: setups from the design, simulation, metrics, Parquet chunks;
+- a 100-sample sweep of the whole default lap, wall time (``--lap-samples 0`` skips it).
+
+A scan over cars per model (one thread) shows why the sweep puts 8 cars in a model. Ratios, not
+absolute rates, are what to compare: the machine is shared and noisy (best of ``--repeat``).
+
+    python bench/bench_sweep.py [--cars 32] [--duration 20] [--repeat 2] [--lap-samples 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from bench_lap import native_rig
+from mujoco import rollout
+
+from learn import sweep
+from learn.space import SearchSpace
+from replay import callback
+from replay.rig import CONTROL_SPEC, Rig, rollout_rigs
+from replay.setup import SetupError
+from replay.track import default_lap
+
+
+def feasible_setups(space: SearchSpace, n: int) -> list:
+    setups = []
+    for k, values in enumerate(space.sample(4 * n, seed=0)):
+        try:
+            setups.append(space.setup(values, name=f"sample {k}"))
+        except SetupError:
+            continue
+    return setups[:n]
+
+
+def batched_rigs(setups) -> list[Rig]:
+    n = sweep.CARS_PER_MODEL
+    return [Rig(setups[i : i + n], visuals=False) for i in range(0, len(setups), n)]
+
+
+def best_of(repeat: int, run) -> float:
+    return best_in_rounds(repeat, {"run": run})["run"]
+
+
+def best_in_rounds(repeat: int, runs: dict) -> dict[str, float]:
+    """Best wall time of each run over ``repeat`` rounds, the runs taking turns (so that a busy spell of the
+    shared machine hits all of them)."""
+    best = dict.fromkeys(runs, np.inf)
+    for _ in range(repeat):
+        for name, run in runs.items():
+            started = time.perf_counter()
+            run()
+            best[name] = min(best[name], time.perf_counter() - started)
+    return best
+
+
+def bare_engine(rigs, controls, states, threads):
+    natives = [native_rig(rig, visuals=False) for rig in rigs]
+    datas = [mujoco.MjData(natives[0]) for _ in range(threads)]
+    with callback.installed(None):
+        rollout.rollout(natives, datas, np.array(states), np.array(controls), control_spec=CONTROL_SPEC)
+
+
+def _simulate_in_worker(setups, drive):
+    rigs = batched_rigs(setups)
+    rollout_rigs(rigs, [r.controls(drive) for r in rigs], [r.initial_state(drive) for r in rigs])
+
+
+def full_in_processes(setups, drive, workers):
+    share = -(-len(setups) // workers)
+    context = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        shares = [setups[i : i + share] for i in range(0, len(setups), share)]
+        list(pool.map(_simulate_in_worker, shares, [drive] * len(shares)))
+
+
+def cars_per_model_scan(space, drive, sizes):
+    print("cars per model, one thread, full model vs bare engine (car-steps/s):")
+    for n in sizes:
+        rig = Rig(feasible_setups(space, n), visuals=False)
+        control, state = rig.controls(drive), rig.initial_state(drive)
+        steps = n * (drive.time_s.size - 1)
+        full = best_of(2, lambda r=rig, c=control, s=state: rollout_rigs([r], [c], [s]))
+        bare = best_of(2, lambda r=rig, c=control, s=state: bare_engine([r], [c], [s], 1))
+        print(f"  {n:4d} cars: full {steps / full:9.0f}   bare {steps / bare:9.0f}   {bare / full:.2f}x")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cars", type=int, default=32, help="cars of the batched comparison")
+    parser.add_argument("--duration", type=float, default=20.0, help="seconds of the default lap per car")
+    parser.add_argument("--repeat", type=int, default=3, help="best of this many rounds")
+    parser.add_argument("--lap-samples", type=int, default=100, help="samples of the whole-lap sweep (0: skip)")
+    args = parser.parse_args()
+    cores = sweep.cores()
+    space = SearchSpace.load()
+    lap = default_lap()
+    drive = Rig([space.baseline], visuals=False).prepare(lap, duration_s=args.duration)
+    setups = feasible_setups(space, args.cars)
+    rigs = batched_rigs(setups)
+    controls, states = [r.controls(drive) for r in rigs], [r.initial_state(drive) for r in rigs]
+    car_steps = len(setups) * (drive.time_s.size - 1)
+    callback.compiled_callback()
+
+    with tempfile.TemporaryDirectory() as out:
+        folders = (Path(out) / str(k) for k in range(args.repeat))
+        runs = {
+            "bare": lambda: bare_engine(rigs, controls, states, cores),
+            "threads": lambda: rollout_rigs(rigs, controls, states, threads=cores),
+            "processes": lambda: full_in_processes(setups, drive, cores),
+            "sweep": lambda: sweep.sweep(
+                samples=args.cars,
+                out=next(folders),
+                drive=lap,
+                drive_source="default lap",
+                space=space,
+                duration_s=args.duration,
+                workers=cores,
+                quiet=True,
+            ),
+        }
+        best = best_in_rounds(args.repeat, runs)
+    bare, threads, processes, end_to_end = best["bare"], best["threads"], best["processes"], best["sweep"]
+    simulated = sum(1 for values in space.sample(args.cars, seed=0) if _feasible(space, values))
+    sweep_steps = simulated * (drive.time_s.size - 1)
+
+    rate = car_steps / bare
+    print(
+        f"{len(setups)} cars, {sweep.CARS_PER_MODEL} to a model, {args.duration:g} s of the default lap, {cores} cores"
+    )
+    print(f"  bare engine, native linear elements, rollout threads: {rate:9.0f} car-steps/s  1.00x")
+    for name, seconds, steps in (
+        ("full model, rollout threads", threads, car_steps),
+        ("full model, worker processes", processes, car_steps),
+        (f"learn.sweep end to end ({simulated} feasible)", end_to_end, sweep_steps),
+    ):
+        print(f"  {name:52s}: {steps / seconds:9.0f} car-steps/s  {steps / seconds / rate:.2f}x")
+    cars_per_model_scan(space, Rig([space.baseline], visuals=False).prepare(lap, duration_s=5.0), (1, 4, 8, 16, 32, 64))
+    if args.lap_samples:
+        with tempfile.TemporaryDirectory() as out:
+            started = time.perf_counter()
+            statuses, _ = sweep.sweep(
+                samples=args.lap_samples, out=Path(out), drive=lap, drive_source="default lap", space=space, quiet=True
+            )
+            wall = time.perf_counter() - started
+        print(
+            f"{args.lap_samples}-sample sweep of the whole default lap ({lap.duration_s:.1f} s): {wall:.1f} s wall, "
+            f"{statuses['ok'] + statuses['diverged']} simulated, {statuses['infeasible']} infeasible"
+        )
+
+
+def _feasible(space, values) -> bool:
+    try:
+        space.setup(values)
+    except SetupError:
+        return False
+    return True
+
+
+if __name__ == "__main__":
+    main()

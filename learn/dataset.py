@@ -1,0 +1,218 @@
+"""A sweep's dataset on disk: the manifest, the chunk files, and how to read them with pyarrow or pandas alone.
+
+Layout of a sweep folder::
+
+    sweep.json                     the manifest: what made the dataset (see :func:`manifest`)
+    samples/chunk-000000.parquet   one row per sample, chunk k holding samples k*chunk_size ...
+    timeseries/chunk-000000.parquet  only with --timeseries: decimated time series, one row per step
+
+``pandas.read_parquet("DIR/samples")`` or ``pyarrow.parquet.read_table("DIR/samples")`` reads the whole
+table (:func:`read_samples` also sorts it by ``sample_id``). Columns of ``samples``:
+
+- ``sample_id`` (int64): the sample's index in the seeded design, 0 .. samples - 1.
+- ``status`` (string): ``ok`` (simulated over the whole drive), ``diverged`` (the integration blew up:
+  the car was held still from then on and its metrics are NaN), ``infeasible`` (not a physical setup,
+  e.g. springs stiffer in roll than the asked k_phi: not simulated, metrics NaN).
+- ``reason`` (string): empty when ok; else what was wrong, naming the setup key or the coordinate.
+- ``diverged_time_s`` (float64, s): when the divergence was found; NaN unless diverged.
+- the setup parameters of :mod:`learn.space`, one column each, unit in the name (``cog_height_m``,
+  ``roll_stiffness_front_nm_per_deg``, ``damper_knee_velocity_rear_mps``, ...).
+- the response metrics of :mod:`learn.metrics`, ``{channel}_{statistic}`` (``roll_rad_rms``,
+  ``weight_transfer_n_peak``, ``tyre_load_variation_fl_n_body_band_rms``, ...), in the channel's unit.
+
+``timeseries`` rows: ``sample_id``, ``time_s`` and :data:`learn.metrics.TIMESERIES_CHANNELS`, for the ok samples.
+
+Each chunk is written under a temporary name (``.chunk-000000.parquet.tmp``, hidden from readers) and
+renamed, the time series before the samples, so that a chunk file present is a chunk complete. Every
+data page carries a checksum; :func:`read_chunk` reads a chunk back in full and checks its rows.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
+from learn.space import NAMES
+
+MANIFEST = "sweep.json"
+FORMAT = "sevenpost-sweep/1"
+STATUSES = ("ok", "diverged", "infeasible")
+ROOT = Path(__file__).resolve().parent.parent
+SOURCES = (
+    *(f"replay/{m}.py" for m in ("callback", "car", "drive", "forces", "response", "rig", "setup", "tables", "track")),
+    "mjcf/car.xml",
+    "mjcf/rig.xml",
+    "learn/space.py",
+    "learn/metrics.py",
+)
+"""The files whose content decides a sweep's numbers: a dataset is resumed only by the same code."""
+SAMPLE_SCHEMA = pa.schema(
+    [
+        ("sample_id", pa.int64()),
+        ("status", pa.string()),
+        ("reason", pa.string()),
+        ("diverged_time_s", pa.float64()),
+        *((name, pa.float64()) for name in NAMES),
+        *((name, pa.float64()) for name in METRIC_COLUMNS),
+    ]
+)
+TIMESERIES_SCHEMA = pa.schema(
+    [("sample_id", pa.int64()), ("time_s", pa.float64()), *((name, pa.float64()) for name in TIMESERIES_CHANNELS)]
+)
+
+
+class DatasetError(ValueError):
+    """A sweep folder that cannot be resumed or read: the message names the folder and what disagrees."""
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def code_version() -> dict:
+    """The package version and a hash of :data:`SOURCES`."""
+    digest = hashlib.sha256()
+    for name in SOURCES:
+        digest.update(name.encode() + b"\0" + (ROOT / name).read_bytes())
+    try:
+        version = metadata.version("sevenpost")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    return {"package": version, "sources_sha256": digest.hexdigest()}
+
+
+def manifest(*, samples: int, seed: int, chunk_size: int, space: dict, drive: dict, timeseries: int | None) -> dict:
+    """What makes a dataset: a rerun into the same folder must agree on every field but ``drive.source``."""
+    return {
+        "format": FORMAT,
+        "samples": samples,
+        "seed": seed,
+        "chunk_size": chunk_size,
+        "space_sha256": sha256(json.dumps(space, sort_keys=True).encode()),
+        "drive": drive,
+        "timeseries_decimation": timeseries,
+        "code": code_version(),
+        "space": space,
+    }
+
+
+def _differences(old, new, prefix: str = ""):
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new)):
+            if key in ("source", "space"):  # where the drive was read from; the space is compared by its hash
+                continue
+            yield from _differences(old.get(key), new.get(key), f"{prefix}{key}.")
+    elif old != new:
+        yield prefix.rstrip("."), old, new
+
+
+def open_folder(out: Path, wanted: dict) -> None:
+    """Start a sweep folder, or check that the one there was made with the same ``wanted`` manifest."""
+    out = Path(out)
+    path = out / MANIFEST
+    tmp = out / f".{MANIFEST}.tmp"
+    if path.is_file():
+        try:
+            found = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise DatasetError(f"{path}: not a sweep manifest ({err})") from None
+        for key, old, new in _differences(found, wanted):
+            raise DatasetError(
+                f"{out}: holds a sweep made with {key} = {old!r}, this one has {new!r}: "
+                "rerun with the same options to resume it, or give another --out"
+            )
+    else:
+        if out.exists() and {p.name for p in out.iterdir()} - {tmp.name}:
+            raise DatasetError(f"{out}: exists, is not empty and has no {MANIFEST}: give an empty or new --out")
+        out.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(wanted, indent=1) + "\n")
+        os.replace(tmp, path)
+    for sub in ("samples", "timeseries"):
+        (out / sub).mkdir(exist_ok=True)
+
+
+def chunk_path(out: Path, kind: str, index: int) -> Path:
+    return Path(out) / kind / f"chunk-{index:06d}.parquet"
+
+
+def remove_temporary(out: Path) -> None:
+    """Delete what a killed sweep left half-written."""
+    for sub in ("samples", "timeseries"):
+        for tmp in (Path(out) / sub).glob(".chunk-*.tmp"):
+            tmp.unlink()
+
+
+def write_chunk(out: Path, index: int, samples: pa.Table, timeseries: pa.Table | None) -> None:
+    """Write one chunk, time series first: each to a temporary name, then renamed."""
+    for kind, table in (("timeseries", timeseries), ("samples", samples)):
+        if table is None:
+            continue
+        path = chunk_path(out, kind, index)
+        tmp = path.with_name(f".{path.name}.tmp")
+        pq.write_table(table, tmp, write_page_checksum=True)
+        os.replace(tmp, path)
+
+
+class ChunkError(Exception):
+    """A chunk file that is missing, unreadable or not the chunk it should be: the message says which."""
+
+
+def read_chunk(out: Path, index: int, ids: np.ndarray, parameters: np.ndarray, timeseries: bool) -> pa.Table:
+    """Chunk ``index``'s samples, read back in full and checked; raises :class:`ChunkError` if it is not complete
+    and right: page checksums valid, exactly samples ``ids`` with their ``parameters`` (n, n_parameters), known
+    statuses, and the time series of its ok samples if the sweep keeps them."""
+    path = chunk_path(out, "samples", index)
+    if not path.is_file():
+        raise ChunkError("missing")
+    try:
+        table = pq.read_table(path, page_checksum_verification=True)
+    except (OSError, pa.ArrowException) as err:
+        raise ChunkError(f"unreadable ({err})") from None
+    if table.schema != SAMPLE_SCHEMA:
+        raise ChunkError("columns differ from the dataset's")
+    if not np.array_equal(table["sample_id"].to_numpy(), ids):
+        raise ChunkError(f"holds samples {table['sample_id'].to_pylist()}, expected {ids.tolist()}")
+    stored = np.column_stack([table[name].to_numpy() for name in NAMES])
+    if not np.array_equal(stored, parameters):
+        raise ChunkError("parameters differ from the design's")
+    statuses = set(table["status"].to_pylist())
+    if not statuses <= set(STATUSES):
+        raise ChunkError(f"unknown status {sorted(statuses - set(STATUSES))}")
+    if timeseries:
+        try:
+            series = pq.read_table(chunk_path(out, "timeseries", index), page_checksum_verification=True)
+        except (OSError, pa.ArrowException) as err:
+            raise ChunkError(f"time series unreadable ({err})") from None
+        ok = table.filter(pc.equal(table["status"], "ok"))["sample_id"].to_numpy()
+        if series.schema != TIMESERIES_SCHEMA or not np.array_equal(np.unique(series["sample_id"].to_numpy()), ok):
+            raise ChunkError("time series do not match the chunk's ok samples")
+    return table
+
+
+def remove_chunk(out: Path, index: int) -> None:
+    for kind in ("samples", "timeseries"):
+        chunk_path(out, kind, index).unlink(missing_ok=True)
+
+
+def read_samples(out: Path) -> pa.Table:
+    """The whole samples table of a sweep folder, sorted by ``sample_id``."""
+    folder = Path(out) / "samples"
+    if not folder.is_dir():
+        raise DatasetError(f"{out}: no samples/ folder: not a sweep dataset")
+    return pq.read_table(folder, schema=SAMPLE_SCHEMA).sort_by("sample_id")
+
+
+def read_timeseries(out: Path) -> pa.Table:
+    """The decimated time series of a sweep folder (empty if it kept none), sorted by sample and time."""
+    return pq.read_table(Path(out) / "timeseries", schema=TIMESERIES_SCHEMA).sort_by(
+        [("sample_id", "ascending"), ("time_s", "ascending")]
+    )

@@ -1,0 +1,51 @@
+"""What a sweep keeps of each simulated setup: response metrics as dataset columns, and decimated time series.
+
+Metrics are :func:`replay.response.summary_metrics` of a documented subset of the response
+channels, the same numbers ``python -m replay.lap`` writes into its summary: per channel its RMS
+(about zero), peak (largest magnitude), and RMS in the body band (0-5 Hz) and in the wheel-hop band
+(10-30 Hz) from the Welch PSD. A column is named ``{channel}_{statistic}``, the channel carrying
+its unit: ``roll_rad_rms``, ``weight_transfer_n_peak``, ``tyre_load_variation_fl_n_body_band_rms``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from replay.drive import CORNERS
+from replay.response import Response, summary_metrics
+
+METRIC_CHANNELS = (
+    "roll_rad",
+    "pitch_rad",
+    "heave_m",
+    "weight_transfer_n",
+    *(f"travel_{c}_m" for c in CORNERS),
+    *(f"tyre_load_{c}_n" for c in CORNERS),
+    *(f"tyre_load_variation_{c}_n" for c in CORNERS),
+)
+"""Body motion (rad, rad, m), total weight transfer dW_1 + dW_2 + dW_long from the tyre loads (N), suspension
+travel (m), total tyre load and its variation about the lap mean per corner (N)."""
+STATISTICS = ("rms", "peak", "body_band_rms", "wheel_hop_band_rms")
+METRIC_COLUMNS = tuple(f"{channel}_{statistic}" for channel in METRIC_CHANNELS for statistic in STATISTICS)
+TIMESERIES_CHANNELS = ("roll_rad", "pitch_rad", "heave_m", "weight_transfer_n") + tuple(
+    f"{quantity}_{c}_{unit}" for quantity, unit in (("travel", "m"), ("tyre_load", "n")) for c in CORNERS
+)
+"""Channels of the decimated time series (the variation is the load less its mean: not stored twice)."""
+
+
+def metrics(response: Response) -> dict[str, float]:
+    """Every :data:`METRIC_COLUMNS` value of one car's response."""
+    summary = summary_metrics(response, METRIC_CHANNELS)
+    return {f"{c}_{s}": summary[c][s] for c in METRIC_CHANNELS for s in STATISTICS}
+
+
+def decimated(response: Response, factor: int) -> dict[str, np.ndarray]:
+    """``time_s`` and :data:`TIMESERIES_CHANNELS` at every ``factor``-th step, low-passed first (zero-phase FIR,
+    scipy.signal.decimate) so that nothing above the new Nyquist frequency aliases into them."""
+    channels = response.channels()
+    out = {"time_s": channels["time_s"][::factor]}
+    for name in TIMESERIES_CHANNELS:
+        values = channels[name]
+        out[name] = signal.decimate(values, factor, ftype="fir", zero_phase=True) if factor > 1 else values
+    return out

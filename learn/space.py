@@ -1,0 +1,378 @@
+"""The search space of a setup sweep: the paper's setup parameters, curve families, bounds, sampling.
+
+Every setup parameter of the paper is a coordinate of the space: COG height h, per axle the roll
+stiffness k_phi, the roll-centre characteristic, the spring and the damper characteristics. A curve
+is varied as a smooth family around the baseline sheet's curve, a scale and a few shape parameters,
+so that every sample is a physical setup (monotone springs and dampers through zero, stops outside
+design, a roll centre that is a function of ride height), and the baseline values of the
+parameters give back the baseline curves exactly:
+
+- spring: ``spring_rate_{axle}_n_per_m``, the coil rate at design (at the coil); the baseline coil
+  table is scaled by rate / baseline rate.
+- bump stop: ``bump_stop_gap_{axle}_m``, wheel travel from design to first contact; the baseline
+  stop table moves along the travel axis, its shape kept.
+- damper (force vs shaft velocity, > 0 in bump): ``damper_low_speed_slope_{axle}_ns_per_m`` (slope
+  of the bump branch at zero), ``damper_knee_velocity_{axle}_mps`` (where the low-speed part ends),
+  ``damper_high_speed_slope_{axle}_ns_per_m`` (bump slope just above the knee), and
+  ``damper_rebound_ratio_{axle}`` (rebound / bump force at the knee). Each branch of the baseline is
+  warped: below the knee its velocity axis is stretched to the new knee and its force scaled to the
+  new low-speed slope; above the knee its slopes are scaled to the new high-speed slope, starting
+  from the new knee force; the rebound branch is then scaled to the new ratio.
+- roll centre (height above ground vs ride-height change): ``roll_centre_height_{axle}_m`` at
+  design and ``roll_centre_slope_{axle}_m_per_m`` there; the baseline curve's deviation from its
+  design height is scaled by slope / baseline slope and added to the new height.
+
+The scalars are ``cog_height_m`` and ``roll_stiffness_{axle}_nm_per_deg`` (N m/deg as in a setup
+sheet). Bounds come from a TOML file (``learn/space.toml`` by default): every parameter within
+``default_scale`` (0.5 to 1.5) times its baseline value unless ``[bounds]`` gives it
+``[lower, upper]`` in its own unit. A sample can still be infeasible (springs alone stiffer in roll
+than the asked k_phi, which would need a negative anti-roll bar): :meth:`SearchSpace.setup` raises
+:class:`replay.setup.SetupError` naming the key, and a sweep records it.
+
+Sampling is seeded: scrambled Sobol (``sampler = "sobol"``, the first n points of the sequence, so a
+larger sweep with the same seed starts with the smaller one) or a Latin hypercube
+(``"latin-hypercube"``), from ``scipy.stats.qmc``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import tomllib
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import qmc
+
+from replay.car import Car
+from replay.setup import AXLES, SETUPS_DIR, AxleSetup, Setup, SetupError, load_setup, setup_from_dict
+from replay.tables import Table
+
+DEFAULT_SPACE = Path(__file__).resolve().parent / "space.toml"
+SAMPLERS = ("sobol", "latin-hypercube")
+
+
+class SpaceError(ValueError):
+    """A search-space file that cannot define a space: the message names the file and the key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """One coordinate of the space.
+
+    Attributes:
+        name: the dataset column, with its unit.
+        description: what it is, for the documentation.
+        minimum: the smallest physical value (inclusive if ``minimum_inclusive``); None if any value is.
+    """
+
+    name: str
+    description: str
+    minimum: float | None = 0.0
+    minimum_inclusive: bool = False
+
+    def check(self, source: str, value: float, what: str) -> None:
+        if self.minimum is None:
+            return
+        ok = value >= self.minimum if self.minimum_inclusive else value > self.minimum
+        if not ok:
+            relation = ">=" if self.minimum_inclusive else ">"
+            raise SpaceError(
+                f"{source}: bounds.{self.name}: expected a {what} {relation} {self.minimum:g}, got {value:g}"
+            )
+
+
+def _axle_parameters(axle: str) -> list[Parameter]:
+    return [
+        Parameter(f"roll_stiffness_{axle}_nm_per_deg", f"{axle} roll stiffness k_phi (springs plus ARB), N m/deg"),
+        Parameter(f"spring_rate_{axle}_n_per_m", f"{axle} coil rate at design, at the coil, N/m"),
+        Parameter(f"bump_stop_gap_{axle}_m", f"{axle} wheel travel to bump-stop contact, m", 0.0, True),
+        Parameter(f"damper_low_speed_slope_{axle}_ns_per_m", f"{axle} damper bump slope at zero velocity, N s/m"),
+        Parameter(f"damper_knee_velocity_{axle}_mps", f"{axle} damper knee (end of the low-speed part), m/s"),
+        Parameter(f"damper_high_speed_slope_{axle}_ns_per_m", f"{axle} damper bump slope above the knee, N s/m"),
+        Parameter(f"damper_rebound_ratio_{axle}", f"{axle} damper rebound / bump force at the knee"),
+        Parameter(f"roll_centre_height_{axle}_m", f"{axle} roll-centre height above ground at design, m", None),
+        Parameter(
+            f"roll_centre_slope_{axle}_m_per_m", f"{axle} roll-centre height change per ride-height change, m/m", None
+        ),
+    ]
+
+
+PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("cog_height_m", "sprung-mass COG height h above the ground, m"),
+    *(p for axle in AXLES for p in _axle_parameters(axle)),
+)
+NAMES = tuple(p.name for p in PARAMETERS)
+
+
+# -- curve families --------------------------------------------------------------------------------
+
+
+def spring_curve(baseline: Table, rate_n_per_m: float) -> Table:
+    """The baseline coil table scaled to ``rate_n_per_m`` at design."""
+    return Table(baseline.name, baseline.x, baseline.y * (rate_n_per_m / baseline.slope_at(0.0)), baseline.extrapolate)
+
+
+def bump_stop_curve(baseline: Table, gap_m: float) -> Table:
+    """The baseline bump-stop table moved so that contact (its first point) is at ``gap_m``."""
+    return Table(baseline.name, baseline.x + (gap_m - baseline.x[0]), baseline.y, baseline.extrapolate)
+
+
+def roll_centre_curve(baseline: Table, height_m: float, slope_m_per_m: float) -> Table:
+    """height_m + (slope / baseline slope) (q_base(x) - q_base(0)): the baseline's shape at a new height and slope."""
+    at_design = float(baseline(0.0))
+    scale = slope_m_per_m / baseline.slope_at(0.0)
+    return Table(baseline.name, baseline.x, height_m + scale * (baseline.y - at_design), baseline.extrapolate)
+
+
+def _warped_branch(v: np.ndarray, f: np.ndarray, knee0: float, knee: float, low: float, high: float):
+    """One damper branch (v >= 0 rising from (0, 0), knee0 one of its points) warped to a new knee and slopes.
+
+    Below the knee: velocity x knee / knee0, force x low x knee / knee0 (slope at zero x low).
+    Above: from the new knee force, the baseline's force rise x high, along velocity shifted by knee - knee0.
+    """
+    at_knee = float(np.interp(knee0, v, f))
+    below = v <= knee0
+    v_new = np.where(below, v * (knee / knee0), knee + (v - knee0))
+    f_knee = low * (knee / knee0) * at_knee
+    f_new = np.where(below, low * (knee / knee0) * f, f_knee + high * (f - at_knee))
+    return v_new, f_new
+
+
+def damper_branches(curve: Table) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """(velocity, force) of the bump branch and of the rebound branch mirrored to v >= 0, F >= 0, both from (0, 0)."""
+    bump = curve.x >= 0
+    rebound = curve.x <= 0
+    return (curve.x[bump], curve.y[bump]), (-curve.x[rebound][::-1], -curve.y[rebound][::-1])
+
+
+def damper_curve(
+    baseline: Table,
+    *,
+    knee0_mps: float,
+    low_speed_slope_ns_per_m: float,
+    knee_velocity_mps: float,
+    high_speed_slope_ns_per_m: float,
+    rebound_ratio: float,
+) -> Table:
+    """The baseline damper warped to the given low-speed slope, knee, high-speed slope and rebound/bump ratio."""
+    (vb, fb), (vr, fr) = damper_branches(baseline)
+    low = low_speed_slope_ns_per_m / baseline.slope_at(0.0)
+    high = high_speed_slope_ns_per_m / baseline.slope_at(knee0_mps)
+    vb, fb = _warped_branch(vb, fb, knee0_mps, knee_velocity_mps, low, high)
+    vr, fr = _warped_branch(vr, fr, knee0_mps, knee_velocity_mps, low, high)
+    fr = fr * rebound_ratio / _rebound_ratio(baseline, knee0_mps)
+    x = np.concatenate([-vr[::-1], vb[1:]])
+    y = np.concatenate([-fr[::-1], fb[1:]])
+    return Table(baseline.name, x, y, baseline.extrapolate)
+
+
+def _rebound_ratio(curve: Table, knee_mps: float) -> float:
+    return float(-curve(-knee_mps) / curve(knee_mps))
+
+
+# -- the space -------------------------------------------------------------------------------------
+
+
+def baseline_values(setup: Setup, knee0_mps: float) -> dict[str, float]:
+    """Every parameter's value in a setup whose curves are members of the families (the baseline)."""
+    values = {"cog_height_m": setup.cog_height_m}
+    for name, axle in zip(AXLES, setup.axles, strict=True):
+        values[f"roll_stiffness_{name}_nm_per_deg"] = math.radians(axle.roll_stiffness_nm_per_rad)
+        values[f"spring_rate_{name}_n_per_m"] = axle.spring.slope_at(0.0)
+        values[f"bump_stop_gap_{name}_m"] = float(axle.bump_stop.x[0])
+        values[f"damper_low_speed_slope_{name}_ns_per_m"] = axle.damper.slope_at(0.0)
+        values[f"damper_knee_velocity_{name}_mps"] = knee0_mps
+        values[f"damper_high_speed_slope_{name}_ns_per_m"] = axle.damper.slope_at(knee0_mps)
+        values[f"damper_rebound_ratio_{name}"] = _rebound_ratio(axle.damper, knee0_mps)
+        values[f"roll_centre_height_{name}_m"] = float(axle.roll_centre(0.0))
+        values[f"roll_centre_slope_{name}_m_per_m"] = axle.roll_centre.slope_at(0.0)
+    return values
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchSpace:
+    """Bounds of every parameter around a baseline setup, and how to sample them.
+
+    Attributes:
+        baseline: the setup the curve families are built around.
+        knee0_mps: the baseline dampers' knee velocity (a point of both branches of both dampers).
+        lower, upper: (n_parameters,) bounds in :data:`NAMES` order; lower == upper fixes a parameter.
+        sampler: one of :data:`SAMPLERS`.
+        source: the file it came from.
+    """
+
+    baseline: Setup
+    knee0_mps: float
+    lower: np.ndarray
+    upper: np.ndarray
+    sampler: str = "sobol"
+    source: str = "space"
+
+    @classmethod
+    def load(cls, path: Path = DEFAULT_SPACE) -> SearchSpace:
+        """Read and check a search-space TOML file (see ``learn/space.toml``)."""
+        path = Path(path)
+        if not path.is_file():
+            raise SpaceError(f"{path}: search-space file not found")
+        try:
+            data = tomllib.loads(path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise SpaceError(f"{path}: not valid TOML ({err})") from None
+        return cls.from_dict(data, source=str(path), relative_to=path.parent)
+
+    @classmethod
+    def from_dict(cls, data: Mapping, *, source: str = "space", relative_to: Path | None = None) -> SearchSpace:
+        allowed = {"baseline", "baseline_damper_knee_mps", "default_scale", "sampler", "bounds"}
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise SpaceError(f"{source}: unknown key {unknown[0]}; expected one of {', '.join(sorted(allowed))}")
+        baseline = _baseline_setup(source, data.get("baseline", "baseline"), relative_to)
+        knee0 = _number(source, "baseline_damper_knee_mps", data.get("baseline_damper_knee_mps", 0.10))
+        for axle_name, axle in zip(AXLES, baseline.axles, strict=True):
+            _check_family_baseline(source, axle_name, axle, knee0)
+        scale = data.get("default_scale", [0.5, 1.5])
+        if not (isinstance(scale, list) and len(scale) == 2):
+            raise SpaceError(f"{source}: default_scale: expected [lower, upper] factors, got {scale!r}")
+        scale = [_number(source, "default_scale", s) for s in scale]
+        if scale[0] > scale[1]:
+            raise SpaceError(f"{source}: default_scale: expected lower <= upper, got {scale}")
+        sampler = data.get("sampler", "sobol")
+        if sampler not in SAMPLERS:
+            raise SpaceError(f"{source}: sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}")
+        bounds = data.get("bounds", {})
+        if not isinstance(bounds, dict):
+            raise SpaceError(f"{source}: bounds: expected a table of parameter = [lower, upper], got {bounds!r:.60}")
+        unknown = sorted(set(bounds) - set(NAMES))
+        if unknown:
+            raise SpaceError(f"{source}: bounds.{unknown[0]}: unknown parameter; expected one of {', '.join(NAMES)}")
+        base = baseline_values(baseline, knee0)
+        lower, upper = [], []
+        for parameter in PARAMETERS:
+            if parameter.name in bounds:
+                pair = bounds[parameter.name]
+                if not (isinstance(pair, list) and len(pair) == 2):
+                    raise SpaceError(f"{source}: bounds.{parameter.name}: expected [lower, upper], got {pair!r}")
+                lo, hi = (_number(source, f"bounds.{parameter.name}", v, signed=True) for v in pair)
+            else:
+                lo, hi = sorted(base[parameter.name] * s for s in scale)
+            if lo > hi:
+                raise SpaceError(f"{source}: bounds.{parameter.name}: expected lower <= upper, got [{lo:g}, {hi:g}]")
+            parameter.check(source, lo, "lower bound")
+            lower.append(lo)
+            upper.append(hi)
+        return cls(baseline, knee0, np.array(lower), np.array(upper), sampler, source)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return NAMES
+
+    def baseline_values(self) -> np.ndarray:
+        """(n_parameters,) the baseline setup's values."""
+        values = baseline_values(self.baseline, self.knee0_mps)
+        return np.array([values[name] for name in NAMES])
+
+    def to_dict(self) -> dict:
+        """What defines the space, as plain data (a sweep's manifest stores it and compares it on resume)."""
+        return {
+            "baseline": self.baseline.to_dict(),
+            "baseline_damper_knee_mps": self.knee0_mps,
+            "sampler": self.sampler,
+            "bounds": {n: [float(lo), float(hi)] for n, lo, hi in zip(NAMES, self.lower, self.upper, strict=True)},
+        }
+
+    def sample(self, n: int, *, seed: int) -> np.ndarray:
+        """(n, n_parameters) samples, deterministic for (seed, n, bounds)."""
+        if n < 1:
+            raise SpaceError(f"samples: expected a positive number of samples, got {n}")
+        if self.sampler == "sobol":
+            with warnings.catch_warnings():  # n need not be a power of two: the first n points are still a design
+                warnings.filterwarnings("ignore", message=".*balance properties.*", category=UserWarning)
+                unit = qmc.Sobol(len(NAMES), scramble=True, seed=seed).random(n)
+        else:
+            unit = qmc.LatinHypercube(len(NAMES), seed=seed).random(n)
+        return self.lower + unit * (self.upper - self.lower)
+
+    def setup(self, values: np.ndarray | Mapping[str, float], *, name: str = "sample") -> Setup:
+        """The setup at one point of the space, validated as a setup sheet is; raises SetupError naming the key."""
+        if not isinstance(values, Mapping):
+            values = dict(zip(NAMES, np.asarray(values, dtype=float).tolist(), strict=True))
+        axles = {
+            axle_name: self._axle(axle, axle_name, values)
+            for axle_name, axle in zip(AXLES, self.baseline.axles, strict=True)
+        }
+        candidate = dataclasses.replace(self.baseline, name=name, cog_height_m=values["cog_height_m"], **axles)
+        return setup_from_dict(candidate.to_dict(), source=name, car=_car())
+
+    def _axle(self, axle: AxleSetup, axle_name: str, values: Mapping[str, float]) -> AxleSetup:
+        def v(key: str) -> float:
+            return values[key.format(axle=axle_name)]
+
+        return dataclasses.replace(
+            axle,
+            roll_stiffness_nm_per_rad=math.degrees(v("roll_stiffness_{axle}_nm_per_deg")),
+            spring=spring_curve(axle.spring, v("spring_rate_{axle}_n_per_m")),
+            bump_stop=bump_stop_curve(axle.bump_stop, v("bump_stop_gap_{axle}_m")),
+            damper=damper_curve(
+                axle.damper,
+                knee0_mps=self.knee0_mps,
+                low_speed_slope_ns_per_m=v("damper_low_speed_slope_{axle}_ns_per_m"),
+                knee_velocity_mps=v("damper_knee_velocity_{axle}_mps"),
+                high_speed_slope_ns_per_m=v("damper_high_speed_slope_{axle}_ns_per_m"),
+                rebound_ratio=v("damper_rebound_ratio_{axle}"),
+            ),
+            roll_centre=roll_centre_curve(
+                axle.roll_centre, v("roll_centre_height_{axle}_m"), v("roll_centre_slope_{axle}_m_per_m")
+            ),
+        )
+
+
+@functools.cache
+def _car() -> Car:
+    return Car.default()
+
+
+def _number(source: str, key: str, value, *, signed: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise SpaceError(f"{source}: {key}: expected a finite number, got {value!r}")
+    if not signed and value <= 0:
+        raise SpaceError(f"{source}: {key}: expected a positive number, got {value!r}")
+    return float(value)
+
+
+def _baseline_setup(source: str, value, relative_to: Path | None) -> Setup:
+    if not isinstance(value, str) or not value:
+        raise SpaceError(f"{source}: baseline: expected a setup sheet path or name, got {value!r}")
+    path = Path(value)
+    candidates = [SETUPS_DIR / f"{value}.toml"] if path.suffix == "" else []
+    candidates += [(relative_to / path) if relative_to and not path.is_absolute() else path]
+    for candidate in candidates:
+        if candidate.is_file():
+            try:
+                return load_setup(candidate)
+            except SetupError as err:
+                raise SpaceError(f"{source}: baseline: {err}") from None
+    raise SpaceError(f"{source}: baseline: no setup sheet {value!r} (looked for {', '.join(map(str, candidates))})")
+
+
+def _check_family_baseline(source: str, axle_name: str, axle: AxleSetup, knee0: float) -> None:
+    """The baseline curves must be members of their families: the knee a point of both damper branches,
+    slopes that can be scaled (not zero)."""
+    for velocity in (knee0, -knee0):
+        if not np.any(np.isclose(axle.damper.x, velocity, rtol=0, atol=1e-12)):
+            raise SpaceError(
+                f"{source}: baseline_damper_knee_mps: expected a point of {axle_name}.damper_force_n_vs_velocity_mps "
+                f"at {velocity:g} m/s, got points at {axle.damper.x.tolist()}"
+            )
+    for what, slope in (
+        ("spring_force_n_vs_compression_m", axle.spring.slope_at(0.0)),
+        ("damper_force_n_vs_velocity_mps", axle.damper.slope_at(0.0)),
+        ("damper_force_n_vs_velocity_mps above the knee", axle.damper.slope_at(knee0)),
+        ("roll_centre_height_m_vs_ride_height_change_m", axle.roll_centre.slope_at(0.0)),
+        ("damper_force_n_vs_velocity_mps at the knee", float(axle.damper(knee0))),
+    ):
+        if not slope > 0:
+            raise SpaceError(f"{source}: baseline: {axle_name}.{what}: expected a rising curve to scale, got {slope:g}")

@@ -1,0 +1,419 @@
+"""``python -m learn.sweep``: simulate many setups over one drive, headless, into a resumable dataset.
+
+    python -m learn.sweep --samples N [--lap FILE | --road FILE] [--seed S] [--out DIR] [--workers K]
+                          [--ray ADDRESS] [--space FILE] [--duration S] [--chunk-size C] [--timeseries Q]
+
+The drive is the embedded default lap, a road-profile CSV (``--road``), or the drive that drive-file
+iteration found for a logged lap (``--lap``: the ``<name>.drive.csv`` that ``python -m replay.lap
+--telemetry LOG`` saves, road plus body-load correction); it is the track for every setup.
+The samples are a seeded design over the search space (:mod:`learn.space`), fixed by (seed, N,
+bounds), split into chunks of ``--chunk-size`` consecutive samples. A chunk is one task: its
+feasible setups are simulated as cars of one MjModel (``CARS_PER_MODEL`` at most, the fastest batch
+here), all driven by the same drive with one compiled callback (:func:`simulate`), and its rows are
+written as one Parquet file under a temporary name, then renamed (:mod:`learn.dataset`). A sweep
+killed at any moment is resumed by the same command: the chunks on disk are read back and checked,
+a bad one is redone, and only the missing ones run. The folder's manifest must agree with the
+command (seed, samples, bounds, drive, code), or the sweep refuses to mix datasets.
+
+Tasks run in local worker processes, one per core by default (``--workers``), or with
+``--ray ADDRESS`` (``auto`` for the cluster this machine belongs to) as Ray tasks with retries;
+every Ray node needs this package installed (``pip install -e ".[ray]"``). Bad input (bounds, a
+sample count, a missing file, a folder made by another sweep) exits with status 2 and one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import multiprocessing
+import os
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+from tqdm import tqdm
+
+from learn import dataset
+from learn.dataset import DatasetError
+from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS, decimated, metrics
+from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError
+from replay import callback
+from replay.drive import Drive, DriveError, read_road_csv
+from replay.rig import Rig, rollout_rigs
+from replay.setup import Setup, SetupError
+from replay.track import default_lap
+
+CARS_PER_MODEL = 8
+"""Cars per MjModel: MuJoCo's site transmissions (the aeroloaders) cost O(model size) each, so beyond about
+8-16 cars a bigger model gets slower per car (README, "Setup sweeps")."""
+DEFAULT_OUT = Path(__file__).resolve().parent.parent / "logs" / "sweep"
+
+
+class SweepError(ValueError):
+    """Bad sweep input: the message names the option or file."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CarResult:
+    """What one simulated setup gave: ``status`` ok or diverged, and its metrics and time series when ok."""
+
+    status: str
+    reason: str = ""
+    diverged_time_s: float = math.nan
+    metrics: dict[str, float] | None = None
+    timeseries: dict[str, np.ndarray] | None = None
+
+
+def simulate(
+    setups: Sequence[Setup],
+    drive: Drive,
+    *,
+    timeseries: int | None = None,
+    cars_per_model: int = CARS_PER_MODEL,
+) -> list[CarResult]:
+    """Replay one prepared drive (:meth:`Rig.prepare`) on every setup, ``cars_per_model`` cars to a model.
+
+    A car that diverges is held still and recorded (:func:`replay.rig.rollout_rigs`); the others go on
+    unchanged. ``timeseries``: also keep the decimated time series, every ``timeseries``-th step.
+    """
+    rigs = [Rig(setups[i : i + cars_per_model], visuals=False) for i in range(0, len(setups), cars_per_model)]
+    results: list[CarResult] = []
+    for size in dict.fromkeys(rig.n_cars for rig in rigs):  # rigs of one size share a rollout call
+        batch = [rig for rig in rigs if rig.n_cars == size]
+        controls = [rig.controls(drive) for rig in batch]
+        states = [rig.initial_state(drive) for rig in batch]
+        rolled = rollout_rigs(batch, controls, states)
+        for rig, (qpos, qvel, diverged) in zip(batch, rolled, strict=True):
+            for car in range(rig.n_cars):
+                if car in diverged:
+                    results.append(CarResult("diverged", diverged[car].reason, diverged[car].time_s))
+                    continue
+                response = rig.response(drive, qpos, qvel, car)
+                series = decimated(response, timeseries) if timeseries else None
+                results.append(CarResult("ok", metrics=metrics(response), timeseries=series))
+    return results
+
+
+# -- one chunk: the unit of work and of resumption ---------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepContext:
+    """What every chunk of a sweep shares: the space, the prepared drive, what to keep."""
+
+    space: SearchSpace
+    drive: Drive
+    timeseries: int | None = None
+    cars_per_model: int = CARS_PER_MODEL
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    """Samples ``ids`` (n,) of the design, with their parameters (n, n_parameters), written as chunk ``index``."""
+
+    index: int
+    ids: np.ndarray
+    parameters: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkResult:
+    """A chunk's rows (and time series), and how many of its setups were simulated."""
+
+    index: int
+    samples: pa.Table
+    timeseries: pa.Table | None
+    simulated_cars: int
+
+
+def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
+    """Build each sample's setup (an infeasible one is recorded, not simulated), simulate, tabulate."""
+    setups, reasons = {}, {}
+    for sample_id, values in zip(chunk.ids, chunk.parameters, strict=True):
+        source = f"sample {sample_id}"
+        try:
+            setups[sample_id] = context.space.setup(values, name=source)
+        except SetupError as err:
+            reasons[sample_id] = str(err).removeprefix(source + ": ")
+    simulated = simulate(
+        list(setups.values()), context.drive, timeseries=context.timeseries, cars_per_model=context.cars_per_model
+    )
+    results = dict(zip(setups, simulated, strict=True))
+    results.update({i: CarResult("infeasible", reason) for i, reason in reasons.items()})
+    rows = [results[i] for i in chunk.ids]
+    nan_metrics = dict.fromkeys(METRIC_COLUMNS, math.nan)
+    columns = {
+        "sample_id": chunk.ids,
+        "status": [r.status for r in rows],
+        "reason": [r.reason for r in rows],
+        "diverged_time_s": [r.diverged_time_s for r in rows],
+        **{name: chunk.parameters[:, k] for k, name in enumerate(NAMES)},
+        **{name: [(r.metrics or nan_metrics)[name] for r in rows] for name in METRIC_COLUMNS},
+    }
+    samples = pa.table(columns, schema=dataset.SAMPLE_SCHEMA)
+    series = None
+    if context.timeseries:
+        kept = [(i, r.timeseries) for i, r in zip(chunk.ids, rows, strict=True) if r.timeseries is not None]
+        series = pa.table(
+            {
+                "sample_id": np.concatenate([np.full(s["time_s"].size, i) for i, s in kept] or [[]]).astype(np.int64),
+                **{c: np.concatenate([s[c] for _, s in kept] or [[]]) for c in ("time_s", *TIMESERIES_CHANNELS)},
+            },
+            schema=dataset.TIMESERIES_SCHEMA,
+        )
+    return ChunkResult(chunk.index, samples, series, len(setups))
+
+
+# -- executors -------------------------------------------------------------------------------------
+
+_WORKER_CONTEXT: SweepContext | None = None
+
+
+def _init_worker(context: SweepContext) -> None:
+    global _WORKER_CONTEXT
+    _WORKER_CONTEXT = context
+    callback.compiled_callback()
+
+
+def _run_in_worker(chunk: Chunk) -> ChunkResult:
+    return run_chunk(_WORKER_CONTEXT, chunk)
+
+
+def run_local(context: SweepContext, chunks: Sequence[Chunk], workers: int) -> Iterator[ChunkResult]:
+    """Chunks in ``workers`` local processes (forked on Linux, where the compiled callback is inherited)."""
+    if workers == 1 or len(chunks) <= 1:
+        yield from (run_chunk(context, chunk) for chunk in chunks)
+        return
+    callback.compiled_callback()
+    method = "fork" if sys.platform == "linux" else "spawn"
+    pool = ProcessPoolExecutor(
+        min(workers, len(chunks)),
+        mp_context=multiprocessing.get_context(method),
+        initializer=_init_worker,
+        initargs=(context,),
+    )
+    try:
+        for future in as_completed([pool.submit(_run_in_worker, chunk) for chunk in chunks]):
+            yield future.result()
+    finally:
+        pool.shutdown(cancel_futures=True)
+
+
+def run_ray(context: SweepContext, chunks: Sequence[Chunk], address: str) -> Iterator[ChunkResult]:
+    """Chunks as Ray tasks (one CPU each, retried up to 3 times if a worker or node dies) on the cluster at
+    ``address`` (``auto``: the one this machine is part of)."""
+    try:
+        import ray
+    except ImportError:
+        raise SweepError(
+            "--ray: ray is not installed; install the optional extra: pip install -e '.[ray]' (ray==2.61.0)"
+        ) from None
+    try:
+        ray.init(address=address, log_to_driver=False, logging_level="warning")
+    except (ConnectionError, ValueError, RuntimeError) as err:
+        raise SweepError(f"--ray {address}: cannot connect to a Ray cluster ({err})") from None
+    try:
+        task = ray.remote(num_cpus=1, max_retries=3)(run_chunk)
+        shared = ray.put(context)
+        pending = [task.remote(shared, chunk) for chunk in chunks]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        ray.shutdown()
+
+
+# -- the sweep -------------------------------------------------------------------------------------
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def drive_record(drive: Drive, source: str) -> dict:
+    """The manifest's description of the prepared drive: a hash of every sample decides whether chunks match."""
+    arrays = (drive.time_s, drive.road_m, drive.ax_mps2, drive.ay_mps2, drive.speed_mps, drive.body_load_correction)
+    return {
+        "name": drive.name,
+        "source": source,
+        "duration_s": drive.duration_s,
+        "n_steps": int(drive.time_s.size),
+        "sha256": dataset.sha256(b"".join(np.ascontiguousarray(a, dtype=np.float64).tobytes() for a in arrays)),
+    }
+
+
+def plan_chunks(parameters: np.ndarray, chunk_size: int) -> list[Chunk]:
+    n = parameters.shape[0]
+    return [
+        Chunk(k, np.arange(start, min(start + chunk_size, n)), parameters[start : start + chunk_size])
+        for k, start in enumerate(range(0, n, chunk_size))
+    ]
+
+
+def summary(statuses: Counter, reasons: Counter) -> str:
+    """``97 ok, 1 diverged, 2 infeasible (front.roll_stiffness_nm_per_deg: 2)``."""
+    text = ", ".join(f"{statuses[s]} {s}" for s in dataset.STATUSES)
+    if reasons:
+        text += " (" + ", ".join(f"{key}: {count}" for key, count in reasons.most_common()) + ")"
+    return text
+
+
+def _tally(table: pa.Table, statuses: Counter, reasons: Counter) -> None:
+    for status, reason in zip(table["status"].to_pylist(), table["reason"].to_pylist(), strict=True):
+        statuses[status] += 1
+        if status == "infeasible":
+            reasons[reason.split(": ", 1)[0]] += 1
+
+
+def sweep(
+    *,
+    samples: int,
+    out: Path,
+    drive: Drive,
+    drive_source: str,
+    space: SearchSpace,
+    seed: int = 0,
+    duration_s: float | None = None,
+    chunk_size: int = CARS_PER_MODEL,
+    timeseries: int | None = None,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    quiet: bool = False,
+) -> tuple[Counter, Counter]:
+    """Run (or resume) a sweep into ``out``. Returns the status counts and the infeasible reasons' counts."""
+    if samples < 1:
+        raise SweepError(f"--samples: expected a positive number of samples, got {samples}")
+    if chunk_size < 1:
+        raise SweepError(f"--chunk-size: expected a positive number of samples per chunk, got {chunk_size}")
+    if timeseries is not None and timeseries < 1:
+        raise SweepError(f"--timeseries: expected a decimation factor >= 1, got {timeseries}")
+    workers = cores() if workers is None else workers
+    if workers < 1:
+        raise SweepError(f"--workers: expected at least 1, got {workers}")
+    prepared = Rig([space.baseline], visuals=False).prepare(drive, duration_s=duration_s)
+    wanted = dataset.manifest(
+        samples=samples,
+        seed=seed,
+        chunk_size=chunk_size,
+        space=space.to_dict(),
+        drive=drive_record(prepared, drive_source),
+        timeseries=timeseries,
+    )
+    dataset.open_folder(out, wanted)
+    dataset.remove_temporary(out)
+    chunks = plan_chunks(space.sample(samples, seed=seed), chunk_size)
+    statuses, reasons = Counter(), Counter()
+    todo = []
+    for chunk in chunks:
+        try:
+            _tally(
+                dataset.read_chunk(out, chunk.index, chunk.ids, chunk.parameters, bool(timeseries)), statuses, reasons
+            )
+            continue
+        except dataset.ChunkError as err:
+            if str(err) != "missing":
+                print(f"{dataset.chunk_path(out, 'samples', chunk.index)}: {err}: redoing it", file=sys.stderr)
+        dataset.remove_chunk(out, chunk.index)
+        todo.append(chunk)
+    context = SweepContext(space, prepared, timeseries)
+    results = run_ray(context, todo, ray_address) if ray_address else run_local(context, todo, workers)
+    _write_all(out, results, todo, statuses, reasons, prepared, drive, quiet=quiet)
+    return statuses, reasons
+
+
+def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, prepared, drive, *, quiet) -> None:
+    lap_fraction = prepared.duration_s / drive.duration_s
+    n_total = sum(statuses.values()) + sum(c.ids.size for c in todo)
+    started = time.perf_counter()
+    car_laps = 0.0
+    with tqdm(total=n_total, initial=sum(statuses.values()), unit="sample", desc="sweep", disable=quiet) as bar:
+        for result in results:
+            dataset.write_chunk(out, result.index, result.samples, result.timeseries)
+            _tally(result.samples, statuses, reasons)
+            car_laps += result.simulated_cars * lap_fraction
+            bar.update(result.samples.num_rows)
+            bar.set_postfix_str(f"{car_laps / (time.perf_counter() - started):.2f} car-laps/s")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m learn.sweep",
+        description=__doc__.split("\n\n")[0],
+        epilog="Example: python -m learn.sweep --samples 100 --out logs/sweep100",
+    )
+    parser.add_argument("--samples", type=int, required=True, help="number of setups in the design")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument(
+        "--lap",
+        type=Path,
+        help="the drive found for a logged lap, <name>.drive.csv as python -m replay.lap --telemetry LOG saves it",
+    )
+    source.add_argument(
+        "--road",
+        type=Path,
+        help="road-profile CSV (as python -m replay.lap --road reads it). Default: the embedded default lap",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the design. Default: %(default)s")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="dataset folder. Default: %(default)s")
+    parser.add_argument("--workers", type=int, help="local worker processes. Default: one per core")
+    parser.add_argument("--ray", metavar="ADDRESS", help="run the chunks as Ray tasks on this cluster ('auto': ours)")
+    parser.add_argument("--space", type=Path, default=DEFAULT_SPACE, help="search-space bounds (TOML)")
+    parser.add_argument("--duration", type=float, help="replay only the first S seconds of the drive (quick runs)")
+    parser.add_argument(
+        "--chunk-size", type=int, default=CARS_PER_MODEL, help="samples per chunk file and task. Default: %(default)s"
+    )
+    parser.add_argument(
+        "--timeseries", type=int, metavar="Q", help="also keep the time series, decimated to every Q-th step"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def load_drive(args: argparse.Namespace) -> tuple[Drive, str]:
+    """The drive the options name, and where it came from."""
+    if args.lap:  # the drive drive-file iteration found for a logged lap: a road-profile CSV with body loads
+        if not args.lap.is_file():
+            raise SweepError(f"{args.lap}: lap drive file not found (python -m replay.lap --telemetry LOG saves one)")
+        return read_road_csv(args.lap), str(args.lap)
+    if args.road:
+        return read_road_csv(args.road), str(args.road)
+    return default_lap(), "default lap (replay/track.py)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    started = time.perf_counter()
+    try:
+        space = SearchSpace.load(args.space)
+        drive, source = load_drive(args)
+        statuses, reasons = sweep(
+            samples=args.samples,
+            out=args.out,
+            drive=drive,
+            drive_source=source,
+            space=space,
+            seed=args.seed,
+            duration_s=args.duration,
+            chunk_size=args.chunk_size,
+            timeseries=args.timeseries,
+            workers=args.workers,
+            ray_address=args.ray,
+            quiet=args.quiet,
+        )
+    except (SweepError, SpaceError, DriveError, SetupError, DatasetError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"{args.samples} samples in {time.perf_counter() - started:.1f} s: {summary(statuses, reasons)}")
+    print(f"dataset: {args.out / 'samples'} (read it with pandas.read_parquet or pyarrow.parquet.read_table)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

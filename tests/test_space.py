@@ -1,0 +1,153 @@
+"""The search space: families that give back the baseline, known shapes, seeded sampling, checked bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError, damper_branches
+from replay.setup import AXLES, SetupError
+
+CURVES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")
+
+
+@pytest.fixture(scope="module")
+def space():
+    return SearchSpace.load()
+
+
+def test_baseline_values_give_back_the_baseline_sheet(space, baseline):
+    rebuilt = space.setup(space.baseline_values(), name="again")
+    assert rebuilt.cog_height_m == baseline.cog_height_m
+    for name in AXLES:
+        axle, original = getattr(rebuilt, name), getattr(baseline, name)
+        assert axle.roll_stiffness_nm_per_rad == pytest.approx(original.roll_stiffness_nm_per_rad, rel=1e-14)
+        for curve in CURVES:
+            a, b = getattr(axle, curve), getattr(original, curve)
+            np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-15, err_msg=f"{name}.{curve}")
+            np.testing.assert_allclose(a.y, b.y, rtol=1e-13, atol=1e-15, err_msg=f"{name}.{curve}")
+
+
+def test_default_bounds_are_the_papers_plus_minus_50_percent(space):
+    base = space.baseline_values()
+    np.testing.assert_allclose(space.lower, np.minimum(0.5 * base, 1.5 * base), rtol=1e-12)
+    np.testing.assert_allclose(space.upper, np.maximum(0.5 * base, 1.5 * base), rtol=1e-12)
+    assert len(NAMES) == 19 and NAMES[0] == "cog_height_m"
+
+
+def values_of(space, **changes):
+    values = dict(zip(NAMES, space.baseline_values(), strict=True))
+    values.update(changes)
+    return values
+
+
+def test_families_have_the_asked_shape(space):
+    values = values_of(
+        space,
+        spring_rate_front_n_per_m=150_000.0,
+        bump_stop_gap_front_m=0.020,
+        damper_low_speed_slope_front_ns_per_m=4000.0,
+        damper_knee_velocity_front_mps=0.07,
+        damper_high_speed_slope_front_ns_per_m=1500.0,
+        damper_rebound_ratio_front=2.0,
+        roll_centre_height_front_m=0.015,
+        roll_centre_slope_front_m_per_m=0.6,
+    )
+    front = space.setup(values).front
+    assert front.spring.slope_at(0.0) == pytest.approx(150_000.0)
+    assert front.bump_stop.x[0] == pytest.approx(0.020) and front.bump_stop.y[0] == 0.0
+    damper = front.damper
+    assert damper.slope_at(0.0) == pytest.approx(4000.0)
+    assert 0.07 in damper.x and -0.07 in damper.x  # the knee is a point of both branches
+    assert damper.slope_at(0.07) == pytest.approx(1500.0)
+    assert -damper(-0.07) / damper(0.07) == pytest.approx(2.0)
+    assert damper(0.0) == 0.0 and damper.is_monotone_increasing()
+    assert front.roll_centre(0.0) == pytest.approx(0.015)
+    assert front.roll_centre.slope_at(0.0) == pytest.approx(0.6)
+    # above the knee the baseline's shape, its slopes scaled alike
+    (v, f), _ = damper_branches(damper)
+    (v0, f0), _ = damper_branches(space.baseline.front.damper)
+    above, above0 = v >= 0.07, v0 >= 0.10
+    scale = 1500.0 / space.baseline.front.damper.slope_at(0.10)
+    np.testing.assert_allclose(
+        np.diff(f[above]) / np.diff(v[above]), scale * np.diff(f0[above0]) / np.diff(v0[above0]), rtol=1e-12
+    )
+
+
+def test_every_sample_is_physical_or_infeasible_for_a_stated_reason(space):
+    corners = np.array([space.lower, space.upper])
+    samples = np.vstack([space.sample(256, seed=3), corners])
+    reasons = set()
+    for k, values in enumerate(samples):
+        try:
+            setup = space.setup(values, name=f"sample {k}")
+        except SetupError as err:
+            reasons.add(str(err).split(": ")[1])
+            continue
+        for axle in setup.axles:  # setup_from_dict checked the shapes; the ARB exists
+            assert axle.damper.is_monotone_increasing() and axle.spring.is_monotone_increasing()
+    assert reasons <= {"front.roll_stiffness_nm_per_deg", "rear.roll_stiffness_nm_per_deg"}
+    assert reasons  # +-50 % on springs and k_phi does reach setups that need a negative ARB
+
+
+@pytest.mark.parametrize("sampler", ["sobol", "latin-hypercube"])
+def test_sampling_is_seeded_and_inside_the_bounds(space, sampler):
+    space = SearchSpace.from_dict({"sampler": sampler})
+    a, b, c = space.sample(50, seed=7), space.sample(50, seed=7), space.sample(50, seed=8)
+    assert a.tobytes() == b.tobytes()
+    assert not np.array_equal(a, c)
+    assert np.all(a >= space.lower) and np.all(a <= space.upper)
+    # space-filling: every parameter covers its range
+    spread = (a.max(axis=0) - a.min(axis=0)) / (space.upper - space.lower)
+    assert spread.min() > 0.8
+
+
+def test_a_larger_sobol_design_starts_with_the_smaller_one(space):
+    np.testing.assert_array_equal(space.sample(40, seed=1), space.sample(100, seed=1)[:40])
+
+
+def test_bounds_in_toml_override_and_fix(tmp_path):
+    path = tmp_path / "space.toml"
+    path.write_text("[bounds]\ncog_height_m = [0.28, 0.28]\nspring_rate_rear_n_per_m = [50000.0, 70000.0]\n")
+    space = SearchSpace.load(path)
+    samples = space.sample(16, seed=0)
+    assert np.all(samples[:, NAMES.index("cog_height_m")] == 0.28)
+    rear = samples[:, NAMES.index("spring_rate_rear_n_per_m")]
+    assert rear.min() >= 50000.0 and rear.max() <= 70000.0
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[bounds]\ncog_height_m = [0.4, 0.2]\n", r"bounds\.cog_height_m: expected lower <= upper"),
+        ("[bounds]\nspring_rate_front_n_per_m = [-1.0, 5.0]\n", r"bounds\.spring_rate_front_n_per_m: expected a low"),
+        ("[bounds]\nwing_angle_deg = [1.0, 2.0]\n", r"bounds\.wing_angle_deg: unknown parameter"),
+        ("[bounds]\ncog_height_m = 0.3\n", r"bounds\.cog_height_m: expected \[lower, upper\]"),
+        ("[bounds]\ncog_height_m = ['a', 0.3]\n", r"bounds\.cog_height_m: expected a finite number"),
+        ("sampler = 'grid'\n", r"sampler: expected one of sobol, latin-hypercube"),
+        ("default_scale = [1.5, 0.5]\n", r"default_scale: expected lower <= upper"),
+        ("baseline_damper_knee_mps = 0.07\n", r"baseline_damper_knee_mps: expected a point of front\.damper"),
+        ("baseline = 'no_such_sheet'\n", r"baseline: no setup sheet 'no_such_sheet'"),
+        ("bounds = [\n", r"not valid TOML"),
+        ("colour = 'red'\n", r"unknown key colour"),
+    ],
+)
+def test_bad_space_files_name_the_key(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SpaceError, match=match):
+        SearchSpace.load(path)
+
+
+def test_missing_space_file(tmp_path):
+    with pytest.raises(SpaceError, match="search-space file not found"):
+        SearchSpace.load(tmp_path / "nope.toml")
+
+
+def test_default_space_file_is_the_documented_one():
+    assert DEFAULT_SPACE.name == "space.toml" and DEFAULT_SPACE.is_file()
+
+
+def test_negative_sample_count(space):
+    with pytest.raises(SpaceError, match="samples: expected a positive number"):
+        space.sample(-3, seed=0)
