@@ -1,0 +1,257 @@
+"""What the inverse setup map reads and predicts, taken from a sweep dataset (:mod:`learn.dataset`).
+
+Features (the map's inputs) are response metrics of :mod:`learn.metrics`, in two modes:
+
+- ``paper``: the paper's four inputs, one scalar each, their **RMS** over the drive (about zero, as
+  :func:`replay.response.summary_metrics` computes it): roll, pitch, heave, total weight transfer.
+- ``rich``: for roll, pitch, heave, weight transfer, the four suspension travels and the four tyre-load
+  variations, every statistic the sweep keeps: RMS, peak, RMS in the body band (0-5 Hz) and in the
+  wheel-hop band (10-30 Hz); 48 numbers. (Total tyre load is left out: its band RMS are the variation's.)
+
+Targets (its outputs), two kinds:
+
+- ``parameters``: the search space's coordinates (:data:`learn.space.NAMES`): the scalars h, k_phi front
+  and rear, and the curve-family parameters of the springs, bump stops, dampers and roll centres.
+- ``table``: the paper's kind of output (its network had 245): the scalars and every varied curve of
+  both axles sampled on fixed grids (:data:`CURVE_GRIDS`), 215 numbers. It is there for comparison:
+  a prediction of it need not be a physical curve, one of the family always is.
+
+The sweep's manifest holds the search space and the drive; :func:`space_from_record` and
+:func:`drive_from_record` rebuild them, so that a trained model can replay its predictions on the
+drive it learnt from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from learn import dataset
+from learn.dataset import DatasetError
+from learn.metrics import METRIC_COLUMNS, STATISTICS
+from learn.space import NAMES, SearchSpace
+from learn.sweep import drive_record
+from replay.drive import CORNERS, Drive, read_road_csv
+from replay.rig import Rig
+from replay.setup import AXLES, Setup, setup_from_dict
+from replay.track import default_lap
+
+PAPER_FEATURES = ("roll_rad_rms", "pitch_rad_rms", "heave_m_rms", "weight_transfer_n_rms")
+RICH_CHANNELS = (
+    "roll_rad",
+    "pitch_rad",
+    "heave_m",
+    "weight_transfer_n",
+    *(f"travel_{c}_m" for c in CORNERS),
+    *(f"tyre_load_variation_{c}_n" for c in CORNERS),
+)
+RICH_FEATURES = tuple(f"{channel}_{statistic}" for channel in RICH_CHANNELS for statistic in STATISTICS)
+FEATURE_MODES = {"paper": PAPER_FEATURES, "rich": RICH_FEATURES}
+TARGET_KINDS = ("parameters", "table")
+SCALARS = ("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg")
+CURVE_GRIDS = {
+    "spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21),
+    "bump_stop_force_n_vs_travel_m": np.linspace(0.01, 0.065, 23),
+    "damper_force_n_vs_velocity_mps": np.linspace(-0.5, 0.5, 41),
+    "roll_centre_height_m_vs_ride_height_change_m": np.linspace(-0.03, 0.03, 21),
+}
+"""Where each varied curve is sampled for the table vector: the baseline tables' spans, the bump stops' over
+every gap of the space (the rebound stops are not varied)."""
+CURVES = tuple(f"{axle}.{curve}" for axle in AXLES for curve in CURVE_GRIDS)
+TABLE_NAMES = SCALARS + tuple(f"{c}@{x:.4g}" for c in CURVES for x in CURVE_GRIDS[c.split(".")[1]])
+DEFAULT_LAP_SOURCE = "default lap (replay/track.py)"
+"""How :func:`learn.sweep.load_drive` names the embedded lap in a manifest."""
+
+
+class FeatureError(ValueError):
+    """Data that cannot feed the inverse map: the message names the file, column or value."""
+
+
+def feature_names(mode: str) -> tuple[str, ...]:
+    if mode not in FEATURE_MODES:
+        raise FeatureError(f"--features: expected one of {', '.join(FEATURE_MODES)}, got {mode!r}")
+    return FEATURE_MODES[mode]
+
+
+def target_names(kind: str) -> tuple[str, ...]:
+    if kind not in TARGET_KINDS:
+        raise FeatureError(f"--targets: expected one of {', '.join(TARGET_KINDS)}, got {kind!r}")
+    return NAMES if kind == "parameters" else TABLE_NAMES
+
+
+# -- curves ----------------------------------------------------------------------------------------
+
+
+def curve_values(setup: Setup) -> dict[str, np.ndarray]:
+    """Every varied curve of a setup on its :data:`CURVE_GRIDS` grid, as the car feels it (a bump stop is zero
+    before contact), keyed ``front.damper_force_n_vs_velocity_mps`` etc."""
+    out = {}
+    for axle_name, axle in zip(AXLES, setup.axles, strict=True):
+        bump = CURVE_GRIDS["bump_stop_force_n_vs_travel_m"]
+        out[f"{axle_name}.spring_force_n_vs_compression_m"] = axle.spring(
+            CURVE_GRIDS["spring_force_n_vs_compression_m"]
+        )
+        out[f"{axle_name}.bump_stop_force_n_vs_travel_m"] = np.where(
+            bump < axle.bump_stop.x[0], 0.0, axle.bump_stop(bump)
+        )
+        out[f"{axle_name}.damper_force_n_vs_velocity_mps"] = axle.damper(CURVE_GRIDS["damper_force_n_vs_velocity_mps"])
+        rc_grid = CURVE_GRIDS["roll_centre_height_m_vs_ride_height_change_m"]
+        out[f"{axle_name}.roll_centre_height_m_vs_ride_height_change_m"] = axle.roll_centre(rc_grid)
+    return out
+
+
+def table_vector(setup: Setup) -> np.ndarray:
+    """(len(TABLE_NAMES),) the scalars, then every curve of :func:`curve_values`."""
+    curves = curve_values(setup)
+    return np.concatenate([list(setup.scalars().values()), *(curves[c] for c in CURVES)])
+
+
+def curves_of_table(vector: np.ndarray) -> dict[str, np.ndarray]:
+    """The curves of a table vector (or of (n, len(TABLE_NAMES)) rows), the inverse of :func:`table_vector`."""
+    out, start = {}, len(SCALARS)
+    for name in CURVES:
+        size = CURVE_GRIDS[name.split(".")[1]].size
+        out[name] = vector[..., start : start + size]
+        start += size
+    return out
+
+
+def curve_errors(predicted: np.ndarray, true: np.ndarray) -> dict[str, np.ndarray]:
+    """Per curve, the RMS over its grid of predicted - true, as a fraction of the true curve's range (max - min);
+    table vectors (n, len(TABLE_NAMES)) in, (n,) per curve out."""
+    p, t = curves_of_table(np.atleast_2d(predicted)), curves_of_table(np.atleast_2d(true))
+    return {name: np.sqrt(np.mean((p[name] - t[name]) ** 2, axis=-1)) / np.ptp(t[name], axis=-1) for name in CURVES}
+
+
+# -- a sweep's rows as arrays -----------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepData:
+    """The ok samples of a sweep.
+
+    Attributes:
+        folder: the sweep folder.
+        manifest: its ``sweep.json``.
+        sample_id: (n,) the ok samples' ids.
+        parameters: (n, len(NAMES)) their setup parameters, in :data:`NAMES` order.
+        metrics: (n, len(METRIC_COLUMNS)) their response metrics.
+        sha256: hash of the manifest's space and drive and of these arrays: what a model was trained on.
+    """
+
+    folder: Path
+    manifest: dict
+    sample_id: np.ndarray
+    parameters: np.ndarray
+    metrics: np.ndarray
+    sha256: str
+
+    def columns(self, names) -> np.ndarray:
+        """(n, len(names)) metric columns by name."""
+        index = {name: k for k, name in enumerate(METRIC_COLUMNS)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise FeatureError(f"{self.folder}: no metric column {missing[0]!r} in the dataset")
+        return self.metrics[:, [index[n] for n in names]]
+
+    def features(self, mode: str) -> np.ndarray:
+        return self.columns(feature_names(mode))
+
+    def targets(self, kind: str) -> np.ndarray:
+        """(n, n_targets) the setup parameters, or the table vector of each sample's setup."""
+        if target_names(kind) == NAMES:
+            return self.parameters
+        space = space_from_record(self.manifest["space"])
+        return np.array([table_vector(space.setup(p)) for p in self.parameters])
+
+
+def read_sweep(folder: Path) -> SweepData:
+    """The ok rows of a sweep folder; raises :class:`FeatureError` for a folder that is not one or has none."""
+    folder = Path(folder)
+    manifest_path = folder / dataset.MANIFEST
+    if not manifest_path.is_file():
+        raise FeatureError(
+            f"{folder}: not a sweep dataset (no {dataset.MANIFEST}); make one with python -m learn.sweep"
+        )
+    try:
+        manifest = json.loads(manifest_path.read_text())
+        table = dataset.read_samples(folder)
+    except (json.JSONDecodeError, UnicodeDecodeError, DatasetError, OSError, ValueError) as err:
+        raise FeatureError(f"{folder}: unreadable sweep dataset ({err})") from None
+    if manifest.get("format") != dataset.FORMAT:
+        raise FeatureError(f"{manifest_path}: format {manifest.get('format')!r}, expected {dataset.FORMAT!r}")
+    ok = np.array(table["status"].to_pylist(), dtype=object) == "ok"
+    if not ok.any():
+        raise FeatureError(f"{folder}: no ok samples ({table.num_rows} rows): nothing to learn from")
+    ids = table["sample_id"].to_numpy()[ok]
+    parameters = np.column_stack([table[n].to_numpy()[ok] for n in NAMES])
+    metrics = np.column_stack([table[n].to_numpy()[ok] for n in METRIC_COLUMNS])
+    digest = dataset.sha256(
+        json.dumps([manifest["space_sha256"], manifest["drive"]["sha256"]]).encode()
+        + b"".join(np.ascontiguousarray(a).tobytes() for a in (ids, parameters, metrics))
+    )
+    return SweepData(folder, manifest, ids, parameters, metrics, digest)
+
+
+def split(n: int, *, seed: int, fractions=(0.70, 0.15, 0.15)) -> dict[str, np.ndarray]:
+    """Indices of a seeded random train / validation / test split (NFTOOL's 70/15/15)."""
+    order = np.random.default_rng(seed).permutation(n)
+    n_train = int(round(fractions[0] * n))
+    n_val = int(round(fractions[1] * n))
+    return {"train": order[:n_train], "validation": order[n_train : n_train + n_val], "test": order[n_train + n_val :]}
+
+
+# -- the space and the drive a sweep was made with ----------------------------------------------------
+
+
+def space_from_record(record: Mapping) -> SearchSpace:
+    """The :class:`SearchSpace` a manifest's ``space`` (``SearchSpace.to_dict()``) describes."""
+    baseline = setup_from_dict(record["baseline"], source="sweep manifest: space.baseline")
+    bounds = record["bounds"]
+    return SearchSpace(
+        baseline,
+        float(record["baseline_damper_knee_mps"]),
+        np.array([bounds[n][0] for n in NAMES], dtype=float),
+        np.array([bounds[n][1] for n in NAMES], dtype=float),
+        record.get("sampler", "sobol"),
+        "sweep manifest",
+    )
+
+
+def drive_from_record(record: Mapping, space: SearchSpace) -> Drive:
+    """The prepared drive a manifest's ``drive`` describes, rebuilt from its source and checked against its hash."""
+    source = record["source"]
+    if source == DEFAULT_LAP_SOURCE:
+        drive = default_lap()
+    elif Path(source).is_file():
+        drive = read_road_csv(Path(source))
+    else:
+        raise FeatureError(f"the sweep's drive {source!r} is not here: cannot replay setups on it")
+    prepared = Rig([space.baseline], visuals=False).prepare(drive, duration_s=record["duration_s"])
+    if drive_record(prepared, source)["sha256"] != record["sha256"]:
+        raise FeatureError(f"the drive {source!r} is not the one the sweep was made with (its samples differ)")
+    return prepared
+
+
+def response_metrics(path: Path) -> dict[str, float]:
+    """Metric columns from a response file: a JSON whose ``metrics`` maps a column to a number (what
+    ``python -m learn.optimize`` writes) or a channel to its statistics (``python -m replay.lap``'s summary)."""
+    path = Path(path)
+    try:
+        metrics = json.loads(path.read_text())["metrics"]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise FeatureError(f"{path}: not a response file with a 'metrics' table ({err!r:.80})") from None
+    out = {}
+    for name, value in metrics.items():
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        for statistic, number in items:
+            column = f"{name}_{statistic}" if statistic else name
+            if isinstance(number, bool) or not isinstance(number, int | float) or not math.isfinite(number):
+                raise FeatureError(f"{path}: metrics.{column}: expected a finite number, got {number!r}")
+            out[column] = float(number)
+    return out

@@ -1,0 +1,201 @@
+"""``python -m learn.optimize``: the optimised setup, found by CMA-ES on the simulator.
+
+    python -m learn.optimize --data DIR [--objective combined|paper|tyre-load] [--evaluations N]
+                             [--seed S] [--out DIR]
+
+The search space and the drive are the sweep's (``DIR/sweep.json``), so that the optimised response is
+one the inverse map trained on that sweep can be asked for. The objective is the mean, over its
+metrics, of each metric's RMS over the drive relative to the baseline setup's (1.0 at the baseline,
+lower is better):
+
+- ``paper``: body motion and weight transfer, as in the paper: roll, pitch, heave, total weight transfer;
+- ``tyre-load``: the tyre-load variation of each corner (grip: a steadier contact patch);
+- ``combined`` (default): all eight, equally weighted, so that a setup cannot buy calm body motion
+  with tyre loads that swing (stiffer everything) or the reverse.
+
+CMA-ES (the ``cma`` package) searches the box of the space with every coordinate scaled to [0, 1],
+from the baseline with a step of ``SIGMA0``; a population is simulated at once, as a sweep's chunks
+(:mod:`learn.evaluate`); an infeasible or diverged setup scores ``PENALTY``. It writes into ``--out``
+(default ``logs/optimise``): ``optimised.toml`` (the setup sheet), ``optimised.json`` (parameters,
+metrics and objective of the baseline and the optimised setup, what ``python -m learn.predict
+--target`` and ``python -m learn.train --exclude`` read) and ``optimisation.png`` (convergence).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cma
+import numpy as np
+
+from learn.evaluate import replay_points
+from learn.features import PAPER_FEATURES, FeatureError, drive_from_record, read_sweep, space_from_record
+from learn.metrics import METRIC_COLUMNS
+from learn.space import NAMES, SearchSpace
+from replay.drive import CORNERS, Drive
+from replay.files import atomic_path
+
+ROOT = Path(__file__).resolve().parent.parent
+TYRE_LOAD = tuple(f"tyre_load_variation_{c}_n_rms" for c in CORNERS)
+OBJECTIVES = {"paper": PAPER_FEATURES, "tyre-load": TYRE_LOAD, "combined": PAPER_FEATURES + TYRE_LOAD}
+SIGMA0 = 0.2
+"""CMA-ES's first step, as a fraction of every coordinate's range."""
+POPULATION = 16
+"""Two models of the sweep's 8 cars: one per core here."""
+PENALTY = 10.0
+"""Objective of a setup that is infeasible or diverged (the baseline scores 1)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Minimum:
+    """What :func:`minimise` found: the point, its value, the evaluations spent, the best value per generation."""
+
+    x: np.ndarray
+    value: float
+    evaluations: int
+    history: list[float]
+
+
+def minimise(
+    objective: Callable[[np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    *,
+    evaluations: int,
+    seed: int,
+    sigma0: float = SIGMA0,
+    population: int = POPULATION,
+) -> Minimum:
+    """CMA-ES over [0, 1]^n from ``x0``; ``objective`` maps a population (m, n) to its values (m,).
+    Deterministic for ``seed`` (cma's own seed is ``seed + 1``: 0 would mean a random one there)."""
+    options = {
+        "bounds": [0.0, 1.0],
+        "popsize": population,
+        "seed": seed + 1,
+        "maxfevals": evaluations,
+        "verbose": -9,
+        "tolfun": 1e-5,
+    }
+    strategy = cma.CMAEvolutionStrategy(np.asarray(x0, dtype=float).tolist(), sigma0, options)
+    best_x, best_value, history = np.asarray(x0, dtype=float), np.inf, []
+    while not strategy.stop():
+        population_x = np.array(strategy.ask())
+        values = np.asarray(objective(population_x), dtype=float)
+        strategy.tell(list(population_x), values.tolist())
+        k = int(np.argmin(values))
+        if values[k] < best_value:
+            best_x, best_value = population_x[k], float(values[k])
+        history.append(best_value)
+    return Minimum(best_x, best_value, strategy.countevals, history)
+
+
+def objective_values(metrics: np.ndarray, baseline: np.ndarray, names) -> np.ndarray:
+    """(n,) mean over ``names`` of metric / baseline metric, for metric rows (n, len(METRIC_COLUMNS))."""
+    columns = [METRIC_COLUMNS.index(name) for name in names]
+    values = np.mean(metrics[:, columns] / baseline[columns], axis=1)
+    return np.where(np.isfinite(values), values, PENALTY)
+
+
+def optimise(space: SearchSpace, drive: Drive, *, objective: str, evaluations: int, seed: int) -> dict:
+    """Run CMA-ES for ``objective`` on ``drive``; the record ``optimised.json`` holds (see the module doc)."""
+    span = space.upper - space.lower
+    base = space.baseline_values()
+    baseline_metrics = replay_points(space, drive, base).metrics[0]
+    names = OBJECTIVES[objective]
+
+    def evaluate(unit: np.ndarray) -> np.ndarray:
+        return objective_values(replay_points(space, drive, space.lower + unit * span).metrics, baseline_metrics, names)
+
+    started = time.perf_counter()
+    found = minimise(evaluate, (base - space.lower) / span, evaluations=evaluations, seed=seed)
+    best = space.lower + found.x * span
+    best_metrics = replay_points(space, drive, best).metrics[0]
+    return {
+        "objective": objective,
+        "definition": f"mean over {', '.join(names)} of metric / baseline metric (RMS over the drive)",
+        "value": float(objective_values(best_metrics[None], baseline_metrics, names)[0]),
+        "baseline_value": 1.0,
+        "evaluations": found.evaluations,
+        "seconds": time.perf_counter() - started,
+        "seed": seed,
+        "history": found.history,
+        "parameters": dict(zip(NAMES, best.tolist(), strict=True)),
+        "baseline_parameters": dict(zip(NAMES, base.tolist(), strict=True)),
+        "metrics": dict(zip(METRIC_COLUMNS, best_metrics.tolist(), strict=True)),
+        "baseline_metrics": dict(zip(METRIC_COLUMNS, baseline_metrics.tolist(), strict=True)),
+        "drive": drive.name,
+    }
+
+
+def write(out: Path, space: SearchSpace, record: dict) -> None:
+    """``optimised.toml``, ``optimised.json`` and ``optimisation.png`` into ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    setup = space.setup(np.array(list(record["parameters"].values())), name="optimised")
+    description = f"optimised by python -m learn.optimize: {record['definition']} = {record['value']:.4f}"
+    dataclasses.replace(setup, description=description).write(out / "optimised.toml")
+    with atomic_path(out / "optimised.json") as tmp:
+        tmp.write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(np.arange(1, len(record["history"]) + 1) * POPULATION, record["history"])
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel(f"best objective ({record['objective']}), baseline = 1")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(out / "optimisation.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def format_record(record: dict) -> str:
+    lines = [f"objective {record['objective']}: {record['definition']}"]
+    lines.append(f"baseline 1.0000 -> optimised {record['value']:.4f} in {record['evaluations']} evaluations")
+    lines.append(f"{'':<42} {'baseline':>12} {'optimised':>12} {'change':>9}")
+    rows = [(n, record["baseline_parameters"][n], record["parameters"][n]) for n in NAMES]
+    rows += [(n, record["baseline_metrics"][n], record["metrics"][n]) for n in OBJECTIVES["combined"]]
+    for name, base, best in rows:
+        lines.append(f"{name:<42} {base:>12.5g} {best:>12.5g} {100 * (best / base - 1):>+8.2f} %")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m learn.optimize", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, required=True, help="sweep folder: its space and drive")
+    parser.add_argument("--objective", default="combined", choices=list(OBJECTIVES), help="Default: %(default)s")
+    parser.add_argument("--evaluations", type=int, default=800, help="simulations at most. Default: %(default)s")
+    parser.add_argument("--seed", type=int, default=0, help="Default: %(default)s")
+    parser.add_argument("--out", type=Path, default=ROOT / "logs" / "optimise", help="Default: logs/optimise")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.evaluations < POPULATION:
+            raise FeatureError(
+                f"--evaluations: expected at least {POPULATION} (one population), got {args.evaluations}"
+            )
+        data = read_sweep(args.data)
+        space = space_from_record(data.manifest["space"])
+        drive = drive_from_record(data.manifest["drive"], space)
+    except FeatureError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    record = optimise(space, drive, objective=args.objective, evaluations=args.evaluations, seed=args.seed)
+    write(args.out, space, record)
+    print(format_record(record))
+    print(f"setup sheet: {args.out / 'optimised.toml'}; record: {args.out / 'optimised.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,228 @@
+"""``python -m learn.predict``: the setup for a wanted response, predicted, replayed, and compared.
+
+    python -m learn.predict --model CKPT --target TARGET [--passes K] [--out DIR]
+
+``CKPT`` is a folder of ``python -m learn.train`` (or its ``model.json``). ``TARGET`` is one of:
+
+- a response file (``.json``): ``optimised.json`` of ``python -m learn.optimize`` (then the optimised
+  setup is known too, and the report compares parameters and curves with it, as the paper's Table 5),
+  or the ``<name>.summary.json`` of ``python -m replay.lap`` (made on the same drive as the sweep);
+- a setup sheet (``.toml``): its response on the sweep's drive is the target;
+- relative goals on the baseline's response, such as ``"roll -10 %, pitch -5 %"``: a name is a metric
+  column (``roll_rad_rms``) or a channel (``roll``, ``weight_transfer``, ``travel_fl``, ...), which moves
+  every metric of that channel the network reads; the metrics not named keep their baseline values.
+
+The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`), and the
+target against what was achieved is printed per metric. It writes into ``--out`` (default
+``logs/predict``): ``predicted.toml``, ``prediction.json`` and the comparison report ``report.md`` with
+``time.png``, ``spectra.png`` and ``curves.png`` (baseline, target setup where known, predicted). Bad
+input exits with status 2 and one line, and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from learn import inverse, report
+from learn.closed_loop import PASSES, close_loop
+from learn.evaluate import replay_points, responses
+from learn.features import (
+    CURVES,
+    SCALARS,
+    FeatureError,
+    curve_errors,
+    drive_from_record,
+    response_metrics,
+    space_from_record,
+    table_vector,
+)
+from learn.inverse import CheckpointError
+from learn.metrics import METRIC_CHANNELS, METRIC_COLUMNS
+from learn.space import NAMES
+from learn.sweep import simulate
+from replay.setup import SetupError, load_setup
+
+ROOT = Path(__file__).resolve().parent.parent
+GOAL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*([+-]\s*\d+(?:\.\d+)?|\d+(?:\.\d+)?)\s*%\s*$")
+
+
+class PredictError(ValueError):
+    """Bad prediction input: the message names the option, file or goal."""
+
+
+def channel_names(column: str) -> tuple[str, str]:
+    """The channel of a metric column and its short name: ``roll_rad_rms`` -> (``roll_rad``, ``roll``)."""
+    channel = max((c for c in METRIC_CHANNELS if column.startswith(c + "_")), key=len)
+    return channel, channel.rsplit("_", 1)[0]
+
+
+def goal_metrics(text: str, inputs, baseline: dict[str, float]) -> dict[str, float]:
+    """The baseline's metrics with every goal of ``text`` (``"roll -10 %, pitch +5 %"``) applied."""
+    target = {name: baseline[name] for name in inputs}
+    known = sorted({n for column in inputs for n in (column, *channel_names(column))})
+    for item in text.split(","):
+        match = GOAL.match(item)
+        if not match:
+            raise PredictError(
+                f"--target: expected a response file (.json), a setup sheet (.toml) or goals like "
+                f"'roll -10 %, pitch -5 %', got {item.strip()!r}"
+            )
+        key, percent = match.group(1), float(match.group(2).replace(" ", ""))
+        hit = [column for column in inputs if key == column or key in channel_names(column)]
+        if not hit:
+            raise PredictError(f"--target: {key!r} is none of the model's metrics or channels: {', '.join(known)}")
+        for column in hit:
+            target[column] = baseline[column] * (1 + percent / 100)
+    return target
+
+
+def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
+    """(target metrics, the target's setup or None, its parameters or None, a description)."""
+    path = Path(text)
+    if path.suffix in (".json", ".toml"):
+        if not path.is_file():
+            raise PredictError(f"--target {path}: file not found")
+        if path.suffix == ".toml":
+            setup = load_setup(path)
+            [result] = simulate([setup], drive)
+            if result.metrics is None:
+                raise PredictError(f"--target {path}: the setup {result.status} on the sweep's drive ({result.reason})")
+            return result.metrics, setup, None, f"the response of {path}"
+        metrics = response_metrics(path)
+        record = json.loads(path.read_text())
+        parameters = record.get("parameters") if isinstance(record, dict) else None
+        if parameters is not None:
+            if sorted(parameters) != sorted(NAMES):
+                raise PredictError(f"--target {path}: its parameters are not those of the model's search space")
+            values = np.array([parameters[name] for name in NAMES])
+            return metrics, space.setup(values, name="optimised"), values, f"the response of the setup in {path}"
+        return metrics, None, None, f"the response in {path}"
+    return goal_metrics(text, inputs, baseline), None, None, f"the baseline's response with {text}"
+
+
+def run(args: argparse.Namespace) -> dict:
+    stem = args.model / "model" if args.model.is_dir() else args.model
+    model = inverse.load(stem)
+    surrogate = inverse.load(Path(stem).with_name("surrogate"))
+    schema = model.schema
+    if schema.get("targets") != "parameters":
+        raise PredictError(f"--model {args.model}: predicts {schema.get('targets')!r}; a parameters model is needed")
+    space = space_from_record(schema["space"])
+    drive = drive_from_record(schema["drive"], space)
+    inputs = schema["inputs"]
+    unknown = [name for name in inputs if name not in METRIC_COLUMNS]
+    if unknown:
+        raise PredictError(f"--model {args.model}: reads {unknown[0]!r}, which is no metric of a sweep")
+    base_values = space.baseline_values()
+    baseline = dict(zip(METRIC_COLUMNS, replay_points(space, drive, base_values).metrics[0], strict=True))
+    wanted, reference, reference_values, described = read_target(args.target, inputs, space, drive, baseline)
+    missing = [name for name in inputs if name not in wanted]
+    if missing:
+        raise PredictError(f"--target {args.target}: no metric {missing[0]!r}, which the model reads")
+    loop = close_loop(model, surrogate, space, drive, np.array([[wanted[name] for name in inputs]]), passes=args.passes)
+    best = loop.best("parameters")[0]
+    if not np.isfinite(loop.best("worst")[0]):
+        raise PredictError(f"--target {args.target}: no pass gave a setup that could be simulated")
+    predicted = space.setup(best, name="predicted")
+    record = {
+        "model": str(args.model),
+        "target": described,
+        "metrics": inputs,
+        "target_metrics": [wanted[name] for name in inputs],
+        "achieved_per_pass": loop.achieved[:, 0].tolist(),
+        "worst_error_per_pass": loop.worst[:, 0].tolist(),
+        "kept_pass": int(loop.best_pass[0]),
+        "parameters": dict(zip(NAMES, best.tolist(), strict=True)),
+    }
+    achieved = dict(zip(inputs, loop.best("achieved")[0], strict=True))
+    setups = {"baseline": space.baseline, **({"optimised": reference} if reference else {}), "predicted": predicted}
+    table_parameters = {"baseline": dict(zip(NAMES, base_values, strict=True))}
+    if reference_values is not None:
+        table_parameters["optimised"] = dict(zip(NAMES, reference_values, strict=True))
+        errors = curve_errors(table_vector(predicted), table_vector(reference))
+        record["curve_error_of_range"] = {name: float(errors[name][0]) for name in CURVES}
+        record["scalar_error"] = {n: best[NAMES.index(n)] / reference_values[NAMES.index(n)] - 1 for n in SCALARS}
+    table_parameters["predicted"] = record["parameters"]
+    metric_table = {"baseline": {n: baseline[n] for n in inputs}, "target": {n: wanted[n] for n in inputs}}
+    metric_table["predicted"] = achieved
+    with tempfile.TemporaryDirectory() as tmp:
+        staging = Path(tmp) / "out"
+        staging.mkdir()
+        predicted.write(staging / "predicted.toml")
+        (staging / "prediction.json").write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
+        report.write_comparison(
+            staging,
+            title="Baseline, target and predicted setup",
+            notes=[
+                f"Target: {described}. Model: `{args.model}` ({schema['features']} features, "
+                f"{len(inputs)} metrics); predicted setup replayed on the sweep's drive ({drive.duration_s:.1f} s of "
+                f"{drive.name}), pass {record['kept_pass']} of {args.passes} kept "
+                f"(worst metric error {100 * loop.best('worst')[0]:.2f} %).",
+                *comparison_lines(record),
+            ],
+            parameters=table_parameters,
+            metrics=metric_table,
+            setups=setups,
+            responses=dict(zip(setups, responses(list(setups.values()), drive), strict=True)),
+            reference="optimised" if reference_values is not None else "baseline",
+        )
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        if args.out.exists():
+            shutil.rmtree(args.out)
+        shutil.move(str(staging), args.out)
+    print(format_prediction(record, wanted, achieved))
+    print(f"setup sheet: {args.out / 'predicted.toml'}; report: {args.out / 'report.md'}")
+    return record
+
+
+def format_prediction(record: dict, wanted: dict, achieved: dict) -> str:
+    lines = [f"target: {record['target']}", f"{'metric':<44} {'target':>12} {'achieved':>12} {'error':>9}"]
+    for name in record["metrics"]:
+        error = 100 * (achieved[name] / wanted[name] - 1)
+        lines.append(f"{name:<44} {wanted[name]:>12.5g} {achieved[name]:>12.5g} {error:>+8.2f} %")
+    worst = record["worst_error_per_pass"]
+    lines.append("worst |error| per pass: " + ", ".join(f"{100 * w:.2f} %" for w in worst))
+    lines += comparison_lines(record)
+    return "\n".join(lines)
+
+
+def comparison_lines(record: dict) -> list[str]:
+    """Where the target's setup is known: the scalars' errors and each curve's RMS error as a fraction of its range."""
+    if "scalar_error" not in record:
+        return []
+    scalars = ", ".join(f"{n} {100 * e:+.2f} %" for n, e in record["scalar_error"].items())
+    curves = ", ".join(f"{n} {100 * e:.2f} %" for n, e in record["curve_error_of_range"].items())
+    return [f"Against the optimised setup: {scalars}.", f"Curves, RMS error / range: {curves}."]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m learn.predict", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", type=Path, required=True, help="a python -m learn.train folder or its model.json")
+    parser.add_argument("--target", required=True, help="response file, setup sheet, or goals like 'roll -10 %%'")
+    parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
+    parser.add_argument("--out", type=Path, default=ROOT / "logs" / "predict", help="Default: logs/predict")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.passes < 1:
+            raise PredictError(f"--passes: expected at least 1, got {args.passes}")
+        run(args)
+    except (PredictError, FeatureError, CheckpointError, SetupError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,221 @@
+"""Plots and tables of the learned setup maps: regression plots, closed-loop errors, and the comparison report.
+
+The comparison report (:func:`write_comparison`) puts setups side by side as the paper's Tables 4-5
+and Figures 20-34 do: baseline, optimised (or whatever setup gave the target) and predicted, their
+parameters and response metrics in a markdown table, and PNGs of roll, pitch, heave and weight
+transfer in time and in frequency (Welch PSD), and of every curve, each overlaid. Every file is
+written under a temporary name and renamed (:func:`replay.files.atomic_path`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
+import numpy as np  # noqa: E402
+
+from learn.closed_loop import ClosedLoop  # noqa: E402
+from learn.features import CURVE_GRIDS, CURVES, curve_values  # noqa: E402
+from learn.inverse import SetupMap, correlation  # noqa: E402
+from replay.files import atomic_path  # noqa: E402
+from replay.response import BODY_BAND_HZ, Response, spectra  # noqa: E402
+from replay.setup import Setup  # noqa: E402
+
+BODY_CHANNELS = {
+    "roll_rad": ("roll", "deg", np.degrees(1.0)),
+    "pitch_rad": ("pitch", "deg", np.degrees(1.0)),
+    "heave_m": ("heave", "mm", 1e3),
+    "weight_transfer_n": ("weight transfer", "N", 1.0),
+}
+"""The paper's four responses: label, plotted unit, factor from SI."""
+STYLES = {
+    "baseline": ("0.45", "-"),
+    "optimised": ("tab:blue", "-"),
+    "target": ("tab:blue", "-"),
+    "predicted": ("tab:red", "--"),
+}
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+# -- training plots --------------------------------------------------------------------------------
+
+
+def _standardised(model: SetupMap, y: np.ndarray) -> np.ndarray:
+    return (y - np.array(model.schema["output_mean"])) / np.array(model.schema["output_std"])
+
+
+def regression_png(path: Path, model: SetupMap, x: dict[str, np.ndarray], y: dict[str, np.ndarray]) -> None:
+    """NFTOOL's regression plot: predicted against true, every output pooled (standardised), per split and all."""
+    panels = {
+        **{name: (x[name], y[name]) for name in ("train", "validation", "test")},
+        "all": (np.concatenate(list(x.values())), np.concatenate(list(y.values()))),
+    }
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.2))
+    for ax, (name, (xs, ys)) in zip(axes, panels.items(), strict=True):
+        true, predicted = _standardised(model, ys).ravel(), _standardised(model, model(xs)).ravel()
+        ax.plot(true, predicted, ".", ms=1.5, alpha=0.4)
+        ax.plot([-3, 3], [-3, 3], "k-", lw=0.8)
+        ax.set_title(f"{name}: R = {correlation(predicted, true):.4f}")
+        ax.set_xlabel("target (standardised)")
+        ax.set_ylabel("output (standardised)")
+        ax.set_xlim(-3, 3)
+        ax.set_ylim(-3, 3)
+        ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def outputs_png(path: Path, model: SetupMap, x: np.ndarray, y: np.ndarray, *, most: int = 25) -> None:
+    """Predicted against true per output on one split (the first ``most`` outputs), R in each title."""
+    names = model.schema["outputs"][:most]
+    predicted = model(x)
+    cols = 5
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), squeeze=False)
+    for k, ax in enumerate(axes.ravel()):
+        if k >= len(names):
+            ax.axis("off")
+            continue
+        lo, hi = y[:, k].min(), y[:, k].max()
+        ax.plot(y[:, k], predicted[:, k], ".", ms=2)
+        ax.plot([lo, hi], [lo, hi], "k-", lw=0.8)
+        ax.set_title(f"{names[k]}\nR = {correlation(predicted[:, k], y[:, k]):.4f}", fontsize=7)
+        ax.tick_params(labelsize=6)
+    _save(fig, path)
+
+
+def closed_loop_png(path: Path, loop: ClosedLoop) -> None:
+    """Per pass, the distribution of each target's worst relative error (log scale), 1 and 2 % marked."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    worst = [np.minimum(w[np.isfinite(w)], 10) * 100 for w in loop.worst] + [loop.best("worst") * 100]
+    labels = [f"pass {k}" for k in range(len(loop.worst))] + ["kept"]
+    ax.boxplot(worst, tick_labels=labels, whis=(0, 100))
+    for k, w in enumerate(worst, start=1):
+        ax.plot(np.full(w.size, k), w, ".", color="tab:red", alpha=0.5)
+    ax.axhline(2, color="k", ls="--", lw=0.8, label="2 %")
+    ax.axhline(1, color="k", ls=":", lw=0.8, label="1 %")
+    ax.set_yscale("log")
+    ax.set_ylabel("worst |achieved / target - 1| over the metrics [%]")
+    ax.set_title(f"closed loop: {loop.target.shape[0]} targets, {len(loop.names)} metrics each")
+    ax.legend()
+    _save(fig, path)
+
+
+def format_closed_loop(loop: ClosedLoop) -> str:
+    lines = [f"closed loop, {loop.target.shape[0]} targets x {len(loop.names)} metrics: worst |error| per target"]
+    for k, worst in enumerate([*loop.worst, loop.best("worst")]):
+        label = f"pass {k}" if k < len(loop.worst) else "kept"
+        finite = worst[np.isfinite(worst)]
+        q = np.percentile(finite, [50, 90, 100]) * 100 if finite.size else [np.nan] * 3
+        lines.append(
+            f"  {label:<7} median {q[0]:6.2f} %  p90 {q[1]:6.2f} %  max {q[2]:6.2f} %  within 2 %: "
+            f"{int(np.sum(worst <= 0.02))}/{worst.size}  not simulated: {int(np.sum(~np.isfinite(worst)))}"
+        )
+    return "\n".join(lines)
+
+
+# -- the comparison report -------------------------------------------------------------------------
+
+
+def time_png(path: Path, responses: dict[str, Response]) -> None:
+    """Roll, pitch, heave and weight transfer against time, every setup overlaid (Figures 20-27 of the paper)."""
+    fig, axes = plt.subplots(len(BODY_CHANNELS), 1, figsize=(11, 10), sharex=True)
+    for ax, (channel, (label, unit, factor)) in zip(axes, BODY_CHANNELS.items(), strict=True):
+        for name, response in responses.items():
+            colour, style = STYLES.get(name, ("tab:green", ":"))
+            ax.plot(response.time_s, response.channels()[channel] * factor, style, color=colour, lw=0.8, label=name)
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    _save(fig, path)
+
+
+def spectra_png(path: Path, responses: dict[str, Response], *, max_hz: float = 30.0) -> None:
+    """Welch PSDs of the same four channels, every setup overlaid, the body band shaded."""
+    fig, axes = plt.subplots(len(BODY_CHANNELS), 1, figsize=(11, 10), sharex=True)
+    psd = {name: spectra(r, list(BODY_CHANNELS)) for name, r in responses.items()}
+    for ax, (channel, (label, unit, factor)) in zip(axes, BODY_CHANNELS.items(), strict=True):
+        for name in responses:
+            freq_hz, power = psd[name][channel]
+            shown = (freq_hz > 0) & (freq_hz <= max_hz)
+            colour, style = STYLES.get(name, ("tab:green", ":"))
+            ax.semilogy(freq_hz[shown], power[shown] * factor**2, style, color=colour, lw=0.9, label=name)
+        ax.axvspan(*BODY_BAND_HZ, color="tab:blue", alpha=0.06)
+        ax.set_ylabel(f"{label} PSD [{unit}^2/Hz]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("frequency [Hz]")
+    _save(fig, path)
+
+
+def curves_png(path: Path, setups: dict[str, Setup]) -> None:
+    """Every varied curve of both axles, every setup overlaid (Figures 28-34 of the paper)."""
+    values = {name: curve_values(s) for name, s in setups.items()}
+    fig, axes = plt.subplots(2, len(CURVE_GRIDS), figsize=(18, 7.5))
+    for ax, curve in zip(axes.ravel(), CURVES, strict=True):
+        grid = CURVE_GRIDS[curve.split(".")[1]]
+        for name in setups:
+            colour, style = STYLES.get(name, ("tab:green", ":"))
+            ax.plot(grid, values[name][curve], style, color=colour, label=name)
+        ax.set_title(curve, fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    _save(fig, path)
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def write_comparison(
+    out: Path,
+    *,
+    title: str,
+    notes: list[str],
+    parameters: dict[str, dict[str, float]],
+    metrics: dict[str, dict[str, float]],
+    setups: dict[str, Setup],
+    responses: dict[str, Response],
+    reference: str,
+) -> None:
+    """``report.md`` with the parameter table (each column's deviation from the ``reference`` column in %) and the
+    metric table (deviations from its ``target`` column), and ``time.png``, ``spectra.png`` and ``curves.png``,
+    into the folder ``out``."""
+    out = Path(out)
+    sections = [f"# {title}", "", *notes, ""]
+    for heading, table, ref_name in (
+        ("Setup parameters", parameters, reference),
+        ("Response metrics", metrics, "target"),
+    ):
+        names = list(next(iter(table.values())))
+        columns = list(table)
+        rows = []
+        for name in names:
+            ref = table.get(ref_name, {}).get(name)
+            row = [f"`{name}`"]
+            for column in columns:
+                value = table[column].get(name)
+                cell = "" if value is None else f"{value:.5g}"
+                if value is not None and ref and column != ref_name:
+                    cell += f" ({100 * (value / ref - 1):+.2f} %)"
+                row.append(cell)
+            rows.append(row)
+        sections += [f"## {heading}", "", f"Deviations in brackets are from the {ref_name}.", ""]
+        sections += [markdown_table(["", *columns], rows), ""]
+    sections += ["## Figures", "", "![time](time.png)", "", "![spectra](spectra.png)", "", "![curves](curves.png)", ""]
+    time_png(out / "time.png", responses)
+    spectra_png(out / "spectra.png", responses)
+    curves_png(out / "curves.png", setups)
+    with atomic_path(out / "report.md") as tmp:
+        tmp.write_text("\n".join(sections))

@@ -1,0 +1,297 @@
+"""``python -m learn.train``: learn the inverse setup map (response metrics -> setup) from a sweep dataset.
+
+    python -m learn.train --data DIR [--features paper|rich] [--targets parameters|table] [--epochs N]
+                          [--seed S] [--hidden 64,64] [--activation silu] [--shared] [--exclude FILE]
+                          [--verify N] [--passes K] [--out DIR]
+
+The ok samples are split 70/15/15 (train / validation / test, seeded, like NFTOOL); a torch MLP
+(:mod:`learn.inverse`) learns on the first, stops early on the second, and is scored on all three:
+MSE and R per output and over all outputs. For setup parameters it also says, per parameter, whether
+the response determines it at all (:mod:`learn.sensitivity`), and how well each curve comes out
+(RMS over its grid as a fraction of its range, :func:`learn.features.curve_errors`). Then it proves
+itself by simulation: ``--verify N`` test-split responses are asked for, the predicted setups replayed
+on the sweep's drive and corrected (:mod:`learn.closed_loop`), and the error distribution reported.
+
+``--exclude FILE`` (what ``python -m learn.optimize`` writes) keeps a setup and its neighbourhood out of the
+data: every sample whose h, k_phi front and k_phi rear all lie within ``EXCLUDE_RADIUS`` of the setup's (as a
+fraction of their ranges), and every sample whose paper metrics all lie within ``EXCLUDE_RESPONSE`` of its
+response. It writes into ``--out`` (default ``logs/inverse_<features>_<targets>``): the checkpoint
+``model.pt`` + ``model.json``, ``regression.png`` (NFTOOL's four panels), ``outputs.png`` (test split per
+output) and ``closed_loop.png``. Bad input exits with status 2 and one line, and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from learn import report
+from learn.closed_loop import PASSES, close_loop
+from learn.evaluate import feasible
+from learn.features import (
+    CURVES,
+    PAPER_FEATURES,
+    SCALARS,
+    TABLE_NAMES,
+    FeatureError,
+    SweepData,
+    curve_errors,
+    drive_from_record,
+    feature_names,
+    read_sweep,
+    space_from_record,
+    split,
+    table_vector,
+    target_names,
+)
+from learn.inverse import SetupMap, scores, train
+from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability
+from learn.space import NAMES, SearchSpace
+from replay.setup import SetupError
+
+ROOT = Path(__file__).resolve().parent.parent
+EXCLUDE_RADIUS = 0.10
+EXCLUDE_RESPONSE = 0.05
+CURVE_TOLERANCE = 0.02
+"""A curve is right when its RMS error is within 2 % of its range (the issue's bar)."""
+
+
+class TrainError(ValueError):
+    """Bad training input: the message names the option or file."""
+
+
+def excluded(data: SweepData, space: SearchSpace, path: Path) -> np.ndarray:
+    """(n,) bool: the samples in the neighbourhood of the setup and response in ``path`` (see the module doc)."""
+    try:
+        record = json.loads(Path(path).read_text())
+        centre = np.array([record["parameters"][name] for name in NAMES])
+        response = np.array([record["metrics"][name] for name in PAPER_FEATURES])
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise TrainError(f"--exclude {path}: not a file of python -m learn.optimize ({err!r:.80})") from None
+    span = space.upper - space.lower
+    scalars = [NAMES.index(name) for name in SCALARS]
+    near_setup = np.all(np.abs(data.parameters - centre)[:, scalars] < EXCLUDE_RADIUS * span[scalars], axis=1)
+    near_response = np.all(np.abs(data.columns(PAPER_FEATURES) / response - 1) < EXCLUDE_RESPONSE, axis=1)
+    return near_setup | near_response
+
+
+def table_vectors(space: SearchSpace, targets: str, predicted: np.ndarray) -> np.ndarray:
+    """Predicted outputs as table vectors (NaN rows for parameter predictions that are not a feasible setup)."""
+    if targets == "table":
+        return predicted
+    rows = []
+    for values in feasible(space, predicted):
+        try:
+            rows.append(table_vector(space.setup(values)))
+        except SetupError:
+            rows.append(np.full(len(TABLE_NAMES), np.nan))
+    return np.array(rows)
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Train, score, verify; write the outputs into ``args.out``. Returns the checkpoint schema."""
+    started = time.perf_counter()
+    data = read_sweep(args.data)
+    space = space_from_record(data.manifest["space"])
+    inputs, outputs = feature_names(args.features), target_names(args.targets)
+    keep = np.ones(data.sample_id.size, dtype=bool)
+    if args.exclude:
+        keep = ~excluded(data, space, args.exclude)
+    x_all, y_all = data.features(args.features)[keep], data.targets(args.targets)[keep]
+    if keep.sum() < 20:
+        raise TrainError(
+            f"--data {args.data}: {keep.sum()} usable samples; at least 20 are needed for a 70/15/15 split"
+        )
+    if not np.all(x_all > 0):
+        raise TrainError(f"--data {args.data}: a feature is zero or negative: metrics must be positive")
+    parts = split(x_all.shape[0], seed=args.seed)
+    x = {name: x_all[index] for name, index in parts.items()}
+    y = {name: y_all[index] for name, index in parts.items()}
+    model = SetupMap.build(
+        inputs, outputs, hidden=args.hidden, activation=args.activation, log_inputs=True, towers=not args.shared
+    )
+    history = train(model, x, y, seed=args.seed, epochs=args.epochs)
+    trained_s = time.perf_counter() - started
+    split_scores = {name: scores(model, x[name], y[name]) for name in parts}
+    test_tables = table_vectors(space, "parameters", y["test"]) if args.targets == "parameters" else y["test"]
+    curve_error = curve_errors(table_vectors(space, args.targets, model(x["test"])), test_tables)
+    schema = model.schema
+    schema.update(
+        features=args.features,
+        targets=args.targets,
+        dataset={
+            "folder": str(args.data),
+            "sha256": data.sha256,
+            "ok_samples": int(data.sample_id.size),
+            "excluded": int((~keep).sum()),
+            "exclude": str(args.exclude) if args.exclude else None,
+        },
+        space=data.manifest["space"],
+        drive=data.manifest["drive"],
+        split={"seed": args.seed, **{name: int(index.size) for name, index in parts.items()}},
+        training={"epochs_run": len(history.train_mse), "best_epoch": history.best_epoch, "seconds": trained_s},
+        scores=split_scores,
+        curves={name: _summary(values) for name, values in curve_error.items()},
+    )
+    surrogate = None
+    if args.targets == "parameters":
+        surrogate = forward_surrogate(NAMES, inputs, y, x, seed=args.seed, epochs=args.epochs)
+        found = identifiability(surrogate, y["test"], space.upper - space.lower)
+        schema["identifiability"] = {key: np.asarray(v).tolist() for key, v in found.items()}
+    if args.verify and surrogate:
+        drive = drive_from_record(data.manifest["drive"], space)
+        loop = close_loop(model, surrogate, space, drive, x["test"][: args.verify], passes=args.passes)
+        schema["closed_loop"] = {
+            "targets": int(loop.target.shape[0]),
+            "worst_error_per_pass": [_summary(w) for w in loop.worst],
+            "worst_error_kept": _summary(loop.best("worst")),
+            "within_2pct": int(np.sum(loop.best("worst") <= 0.02)),
+        }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=args.out.parent) as tmp:  # beside the output: the rename cannot fail
+        staging = Path(tmp) / "out"
+        staging.mkdir()
+        model.schema = _jsonable(schema)
+        model.save(staging / "model")
+        if surrogate:
+            surrogate.schema.update(dataset=schema["dataset"], split=schema["split"])
+            surrogate.save(staging / "surrogate")
+        report.regression_png(staging / "regression.png", model, x, y)
+        report.outputs_png(staging / "outputs.png", model, x["test"], y["test"])
+        if "closed_loop" in schema:
+            report.closed_loop_png(staging / "closed_loop.png", loop)
+        if args.out.exists():
+            shutil.rmtree(args.out)
+        staging.rename(args.out)
+    print(format_scores(schema))
+    if "closed_loop" in schema:
+        print(report.format_closed_loop(loop))
+    print(f"trained in {trained_s:.1f} s ({len(history.train_mse)} epochs); model: {args.out / 'model.pt'}")
+    return schema
+
+
+def _summary(values) -> dict:
+    values = np.asarray(values, dtype=float)
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return {"n": int(values.size), "finite": 0}
+    quantiles = np.percentile(finite, [0, 50, 90, 100])
+    return {
+        "n": int(values.size),
+        "finite": int(finite.size),
+        **dict(zip(("min", "median", "p90", "max"), quantiles, strict=True)),
+    }
+
+
+def _jsonable(value):
+    """NaN and inf as null, numpy numbers as Python ones."""
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def format_scores(schema: dict) -> str:
+    """Per output: MSE and R on each split; for parameters whether the response determines them; per curve its
+    error; overall R."""
+    s = schema["scores"]
+    found = schema.get("identifiability")
+    width = max(map(len, schema["outputs"]))
+    head = f"{'output':<{width}}  {'mse_test':>10}  {'R_train':>8}  {'R_val':>8}  {'R_test':>8}"
+    if found:
+        head += f"  {'effect%':>7}  {'R_bound':>7}  verdict"
+    lines = [head]
+    shown = range(len(schema["outputs"])) if found else []
+    for k in shown:
+        r = [s[name]["r"][k] for name in ("train", "validation", "test")]
+        line = f"{schema['outputs'][k]:<{width}}  {s['test']['mse'][k]:>10.4g}" + "".join(f"  {_r(v):>8}" for v in r)
+        bound = found["r_bound"][k]
+        if bound >= DETERMINED_R:
+            verdict = "determined: " + ("pass" if (r[2] or 0) >= DETERMINED_R else "FAIL (R_test < 0.99)")
+        else:
+            verdict = (
+                f"not determined by the response (moves {found['strongest'][k]} by {found['effect_pct'][k]:.1f} %)"
+            )
+        lines.append(line + f"  {found['effect_pct'][k]:>7.2f}  {bound:>7.4f}  {verdict}")
+    if not found:
+        r_test = np.array([np.nan if v is None else v for v in s["test"]["r"]], dtype=float)
+        lines.append(
+            f"{len(schema['outputs'])} outputs: test R min {np.nanmin(r_test):.4f}, median {np.nanmedian(r_test):.4f}"
+        )
+    for name in ("train", "validation", "test"):
+        lines.append(
+            f"overall {name:<10} n={s[name]['n']:<5} MSE(standardised) {s[name]['mse_standardised']:.4g}  "
+            f"R {_r(s[name]['r_overall'])}"
+        )
+    lines.append("curves on the test split, RMS error / range (median, 90th percentile, max):")
+    for name in CURVES:
+        c = schema["curves"][name]
+        if c.get("finite"):
+            mark = "ok" if c["p90"] <= CURVE_TOLERANCE else "over 2 %"
+            lines.append(
+                f"  {name:<55} {100 * c['median']:6.2f} % {100 * c['p90']:6.2f} % {100 * c['max']:6.2f} %  {mark}"
+            )
+    return "\n".join(lines)
+
+
+def _r(value) -> str:
+    return "   n/a" if value is None or not math.isfinite(value) else f"{value:.4f}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m learn.train", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, required=True, help="sweep folder (python -m learn.sweep --out)")
+    parser.add_argument("--features", default="rich", help="paper (4 RMS) or rich (64 metrics). Default: %(default)s")
+    parser.add_argument("--targets", default="parameters", help="parameters or table. Default: %(default)s")
+    parser.add_argument("--epochs", type=int, default=1500, help="most epochs. Default: %(default)s")
+    parser.add_argument("--seed", type=int, default=0, help="split, initialisation and batch order. Default: 0")
+    parser.add_argument("--hidden", type=_sizes, default=(64, 64), help="hidden layer sizes. Default: 64,64")
+    parser.add_argument("--activation", default="silu", choices=("silu", "tanh", "relu"))
+    parser.add_argument("--shared", action="store_true", help="one network for all outputs (as NFTOOL) not one each")
+    parser.add_argument("--exclude", type=Path, help="keep this optimised setup's neighbourhood out (learn.optimize)")
+    parser.add_argument("--verify", type=int, default=20, help="test targets to replay (0: none). Default: 20")
+    parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
+    parser.add_argument("--out", type=Path, help="output folder. Default: logs/inverse_<features>_<targets>")
+    return parser
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected sizes like 64,64, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive sizes, got {text!r}")
+    return sizes
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        feature_names(args.features)
+        target_names(args.targets)
+        if args.epochs < 1 or args.verify < 0 or args.passes < 1:
+            raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0")
+        args.out = args.out or ROOT / "logs" / f"inverse_{args.features}_{args.targets}"
+        run(args)
+    except (TrainError, FeatureError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

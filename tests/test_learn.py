@@ -1,0 +1,383 @@
+"""The learned setup maps: the MLP against known maps, determinism, checkpoints, the optimiser, sensitivity, the
+target goals, and the commands end to end on a tiny sweep (2 s of the default lap)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from learn import inverse, optimize, predict, sensitivity, sweep, train
+from learn.closed_loop import close_loop
+from learn.evaluate import feasible
+from learn.features import (
+    CURVES,
+    PAPER_FEATURES,
+    RICH_FEATURES,
+    TABLE_NAMES,
+    FeatureError,
+    curve_errors,
+    curves_of_table,
+    drive_from_record,
+    read_sweep,
+    response_metrics,
+    space_from_record,
+    split,
+    table_vector,
+)
+from learn.inverse import CheckpointError, SetupMap
+from learn.space import NAMES, SearchSpace
+from replay.setup import SetupError
+from replay.track import default_lap
+
+
+def linear_data(n: int, seed: int):
+    """Positive inputs (3 metrics) and two outputs linear in their logarithms, split 70/15/15."""
+    rng = np.random.default_rng(seed)
+    x = np.exp(rng.uniform(-1, 1, (n, 3)))
+    y = np.log(x) @ np.array([[1.0, -2.0], [0.5, 0.0], [-1.0, 3.0]]) + [10.0, -4.0]
+    parts = split(n, seed=seed)
+    return {k: x[v] for k, v in parts.items()}, {k: y[v] for k, v in parts.items()}
+
+
+def small_model(**kwargs) -> SetupMap:
+    return SetupMap.build(("a", "b", "c"), ("p", "q"), hidden=(16,), activation="silu", log_inputs=True, **kwargs)
+
+
+@pytest.mark.parametrize("towers", [True, False])
+def test_mlp_learns_a_known_linear_map(towers):
+    x, y = linear_data(300, seed=1)
+    model = small_model(towers=towers)
+    inverse.train(model, x, y, seed=0, epochs=150)
+    found = inverse.scores(model, x["test"], y["test"])
+    assert min(found["r"]) > 0.99 and found["r_overall"] > 0.99
+
+
+def test_training_is_deterministic_for_a_seed():
+    x, y = linear_data(200, seed=2)
+    runs = []
+    for seed in (0, 0, 1):
+        model = small_model()
+        inverse.train(model, x, y, seed=seed, epochs=20)
+        runs.append(model.network.state_dict())
+    assert all(torch.equal(runs[0][k], runs[1][k]) for k in runs[0])
+    assert not all(torch.equal(runs[0][k], runs[2][k]) for k in runs[0])
+
+
+def test_split_is_70_15_15_and_seeded():
+    parts = split(200, seed=3)
+    assert [v.size for v in parts.values()] == [140, 30, 30]
+    assert np.array_equal(np.sort(np.concatenate(list(parts.values()))), np.arange(200))
+    assert np.array_equal(parts["test"], split(200, seed=3)["test"])
+
+
+def test_checkpoint_round_trip_and_schema_errors(tmp_path):
+    x, y = linear_data(100, seed=4)
+    model = small_model()
+    inverse.train(model, x, y, seed=0, epochs=5)
+    model.save(tmp_path / "model")
+    loaded = inverse.load(tmp_path / "model.json")
+    assert np.array_equal(loaded(x["test"]), model(x["test"]))
+    schema = json.loads((tmp_path / "model.json").read_text())
+    (tmp_path / "model.json").write_text(json.dumps({**schema, "hidden": [8]}))
+    with pytest.raises(CheckpointError, match=r"weights do not fit model.json .*hidden \[8\].*expected"):
+        inverse.load(tmp_path / "model")
+    (tmp_path / "model.json").write_text(json.dumps({**schema, "inputs": ["a", "b"]}))
+    with pytest.raises(CheckpointError, match="input_mean has 3 values for 2 inputs"):
+        inverse.load(tmp_path / "model")
+    (tmp_path / "model.json").write_text(json.dumps({**schema, "format": "other/1"}))
+    with pytest.raises(CheckpointError, match="format 'other/1'"):
+        inverse.load(tmp_path / "model")
+    (tmp_path / "model.pt").unlink()
+    with pytest.raises(CheckpointError, match="model.pt: checkpoint file not found"):
+        inverse.load(tmp_path / "model")
+
+
+def test_weights_load_without_executing_code(tmp_path):
+    """A pickle that would run code is refused by torch.load(weights_only=True)."""
+    model = small_model()
+    model.fit_normalisation(np.ones((4, 3)), np.zeros((4, 2)))
+    model.save(tmp_path / "model")
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("executed",))
+
+    torch.save({"x": Evil()}, tmp_path / "model.pt")
+    with pytest.raises(CheckpointError, match="not a weights file"):
+        inverse.load(tmp_path / "model")
+
+
+def test_minimise_finds_the_minimum_of_a_known_function():
+    centre = np.array([0.2, 0.7, 0.5, 0.9, 0.35])
+    found = optimize.minimise(lambda u: np.sum((u - centre) ** 2, axis=1), np.full(5, 0.5), evaluations=2000, seed=0)
+    assert np.max(np.abs(found.x - centre)) < 1e-3
+    again = optimize.minimise(lambda u: np.sum((u - centre) ** 2, axis=1), np.full(5, 0.5), evaluations=2000, seed=0)
+    assert np.array_equal(found.x, again.x)
+
+
+def test_minimise_respects_the_bounds():
+    """The minimum of (u - 1.5)^2 over [0, 1] is on the bound."""
+    found = optimize.minimise(lambda u: np.sum((u - 1.5) ** 2, axis=1), np.full(3, 0.5), evaluations=800, seed=0)
+    assert np.all(found.x <= 1.0) and np.max(np.abs(found.x - 1.0)) < 1e-3
+
+
+def test_identifiability_tells_a_seen_parameter_from_an_unseen_one():
+    """Features that depend on parameter a only: a is determined, b is not."""
+    rng = np.random.default_rng(5)
+    u = rng.uniform(0, 1, (400, 2))
+    features = np.exp(np.column_stack([0.5 * u[:, 0], 0.3 * u[:, 0] ** 2]))
+    parts = split(400, seed=0)
+    model = sensitivity.forward_surrogate(
+        ("a", "b"),
+        ("f", "g"),
+        {k: u[v] for k, v in parts.items()},
+        {k: features[v] for k, v in parts.items()},
+        seed=0,
+        epochs=200,
+    )
+    found = sensitivity.identifiability(model, u[parts["test"]], np.ones(2))
+    assert found["r_bound"][0] > 0.99 > 0.5 > found["r_bound"][1]
+    assert found["effect_pct"][0] > 10 > 1 > found["effect_pct"][1]
+
+
+def test_table_vector_and_curve_errors(baseline):
+    space = SearchSpace.load()
+    vector = table_vector(baseline)
+    assert vector.shape == (len(TABLE_NAMES),)
+    assert vector[0] == baseline.cog_height_m
+    curves = curves_of_table(vector)
+    rc = curves["front.roll_centre_height_m_vs_ride_height_change_m"]
+    assert rc[10] == pytest.approx(0.0105)  # at design ride height
+    assert all(v == 0 for v in curve_errors(vector, vector).values())
+    shifted = vector.copy()
+    start = len(TABLE_NAMES) - rc.size  # the rear roll centre is the last curve
+    rear = curves["rear.roll_centre_height_m_vs_ride_height_change_m"]
+    shifted[start:] += 0.01 * np.ptp(rear)
+    errors = curve_errors(shifted, vector)
+    assert errors["rear.roll_centre_height_m_vs_ride_height_change_m"][0] == pytest.approx(0.01)
+    assert sum(errors[c][0] for c in CURVES) == pytest.approx(0.01)
+    assert np.allclose(table_vector(space.setup(space.baseline_values())), vector)
+
+
+def test_feasible_moves_points_into_bounds_and_feasibility():
+    space = SearchSpace.load()
+    points = space.sample(64, seed=4)
+    points[0] = space.upper * 2
+    moved = feasible(space, points)
+    assert np.all(moved <= space.upper) and np.all(moved >= space.lower)
+    for values in moved:
+        space.setup(values)  # raises SetupError if infeasible
+    with pytest.raises(SetupError):
+        for values in points:
+            space.setup(values)
+
+
+def test_goals_scale_the_named_channels():
+    inputs = RICH_FEATURES
+    base = dict.fromkeys(inputs, 2.0)
+    target = predict.goal_metrics("roll -10 %, weight_transfer_n_rms +5%", inputs, base)
+    assert target["roll_rad_rms"] == target["roll_rad_peak"] == pytest.approx(1.8)
+    assert target["weight_transfer_n_rms"] == pytest.approx(2.1)
+    assert target["weight_transfer_n_peak"] == target["pitch_rad_rms"] == 2.0
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [("roll minus ten", "expected a response file"), ("yaw -10 %", "'yaw' is none of the model's"), ("", "expected")],
+)
+def test_bad_goals_are_refused(text, match):
+    with pytest.raises(predict.PredictError, match=match):
+        predict.goal_metrics(text, PAPER_FEATURES, dict.fromkeys(PAPER_FEATURES, 1.0))
+
+
+def test_response_files_flat_and_nested(tmp_path):
+    (tmp_path / "a.json").write_text(json.dumps({"metrics": {"roll_rad_rms": 0.01}}))
+    (tmp_path / "b.json").write_text(json.dumps({"metrics": {"roll_rad": {"rms": 0.01, "peak": 0.03}}}))
+    (tmp_path / "c.json").write_text(json.dumps({"metrics": {"roll_rad_rms": "x"}}))
+    assert response_metrics(tmp_path / "a.json") == {"roll_rad_rms": 0.01}
+    assert response_metrics(tmp_path / "b.json") == {"roll_rad_rms": 0.01, "roll_rad_peak": 0.03}
+    with pytest.raises(FeatureError, match="metrics.roll_rad_rms: expected a finite number"):
+        response_metrics(tmp_path / "c.json")
+    with pytest.raises(FeatureError, match="not a response file"):
+        response_metrics(tmp_path / "missing.json")
+
+
+# -- the commands on a tiny sweep ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    space = SearchSpace.load()
+    sweep.sweep(
+        samples=64,
+        out=out,
+        drive=default_lap(),
+        drive_source="default lap (replay/track.py)",
+        space=space,
+        duration_s=2.0,
+        workers=1,
+        quiet=True,
+    )
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tiny_sweep, tmp_path_factory):
+    out = tmp_path_factory.mktemp("model") / "inverse"
+    args = ["--data", str(tiny_sweep), "--epochs", "30", "--verify", "3", "--passes", "2", "--out", str(out)]
+    assert train.main(args) == 0
+    return out
+
+
+def test_sweep_data_rebuilds_its_space_and_drive(tiny_sweep):
+    data = read_sweep(tiny_sweep)
+    assert data.parameters.shape == (data.sample_id.size, len(NAMES)) and data.sample_id.size > 20
+    space = space_from_record(data.manifest["space"])
+    assert np.array_equal(space.lower, SearchSpace.load().lower)
+    drive = drive_from_record(data.manifest["drive"], space)
+    assert drive.duration_s == pytest.approx(2.0)
+    with pytest.raises(FeatureError, match="not the one the sweep was made with"):
+        drive_from_record({**data.manifest["drive"], "duration_s": 1.5}, space)
+
+
+def test_train_writes_a_checkpoint_that_loads(tiny_model, capsys):
+    assert {p.name for p in tiny_model.iterdir()} == {
+        "model.pt",
+        "model.json",
+        "surrogate.pt",
+        "surrogate.json",
+        "regression.png",
+        "outputs.png",
+        "closed_loop.png",
+    }
+    model = inverse.load(tiny_model / "model")
+    schema = model.schema
+    assert schema["outputs"] == list(NAMES) and schema["inputs"] == list(RICH_FEATURES)
+    assert sum(schema["split"][k] for k in ("train", "validation", "test")) == schema["dataset"]["ok_samples"]
+    assert len(schema["identifiability"]["r_bound"]) == len(NAMES)
+    assert schema["closed_loop"]["targets"] == 3
+
+
+def test_closed_loop_on_a_tiny_case(tiny_sweep, tiny_model):
+    """Asking for a sample's own response: every pass is simulated, and the kept pass is the best one."""
+    model, surrogate = inverse.load(tiny_model / "model"), inverse.load(tiny_model / "surrogate")
+    data = read_sweep(tiny_sweep)
+    space = space_from_record(data.manifest["space"])
+    drive = drive_from_record(data.manifest["drive"], space)
+    loop = close_loop(model, surrogate, space, drive, data.features("rich")[:2], passes=2)
+    assert loop.achieved.shape == (2, 2, len(RICH_FEATURES))
+    assert np.all(loop.status == "ok")
+    assert np.all(loop.best("worst") == loop.worst.min(axis=0))
+    assert np.all(loop.best("worst") < 0.5)
+
+
+def test_predict_goals_writes_sheet_and_report(tiny_model, tmp_path, capsys):
+    out = tmp_path / "predict"
+    assert predict.main(["--model", str(tiny_model), "--target", "roll -5 %", "--passes", "2", "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == {
+        "predicted.toml",
+        "prediction.json",
+        "report.md",
+        "time.png",
+        "spectra.png",
+        "curves.png",
+    }
+    printed = capsys.readouterr().out
+    assert "roll_rad_rms" in printed and "worst |error| per pass" in printed
+    assert "| `roll_rad_rms` |" in (out / "report.md").read_text()
+
+
+def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, capsys):
+    out = tmp_path / "optimise"
+    assert optimize.main(["--data", str(tiny_sweep), "--evaluations", "32", "--out", str(out)]) == 0
+    record = json.loads((out / "optimised.json").read_text())
+    assert math.isfinite(record["value"]) and record["evaluations"] >= 32
+    assert (out / "optimised.toml").is_file() and (out / "optimisation.png").is_file()
+    capsys.readouterr()
+    assert (
+        predict.main(
+            [
+                "--model",
+                str(tiny_model),
+                "--target",
+                str(out / "optimised.json"),
+                "--passes",
+                "1",
+                "--out",
+                str(tmp_path / "p"),
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "Against the optimised setup: cog_height_m" in printed
+    assert "optimised" in (tmp_path / "p" / "report.md").read_text()
+
+
+def test_exclude_keeps_the_neighbourhood_out(tiny_sweep, tmp_path):
+    data = read_sweep(tiny_sweep)
+    space = space_from_record(data.manifest["space"])
+    record = {
+        "parameters": dict(zip(NAMES, data.parameters[0], strict=True)),
+        "metrics": dict(zip(PAPER_FEATURES, data.columns(PAPER_FEATURES)[0], strict=True)),
+    }
+    (tmp_path / "o.json").write_text(json.dumps(record))
+    near = train.excluded(data, space, tmp_path / "o.json")
+    assert near[0] and near.sum() < near.size
+
+
+@pytest.mark.parametrize(
+    ("argv", "match"),
+    [
+        (["--data", "{missing}"], "not a sweep dataset"),
+        (["--data", "{sweep}", "--features", "many"], "--features: expected one of paper, rich"),
+        (["--data", "{sweep}", "--exclude", "{missing}"], "not a file of python -m learn.optimize"),
+    ],
+)
+def test_train_bad_input_exits_2_and_writes_nothing(argv, match, tiny_sweep, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = [a.format(missing=tmp_path / "nothing", sweep=tiny_sweep) for a in argv] + ["--out", str(out)]
+    assert train.main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_train_refuses_a_dataset_without_ok_rows(tiny_sweep, tmp_path, capsys):
+    impossible = tmp_path / "space.toml"
+    impossible.write_text("[bounds]\nroll_stiffness_front_nm_per_deg = [100.0, 200.0]\n")
+    out = tmp_path / "sweep"
+    sweep.sweep(
+        samples=4,
+        out=out,
+        drive=default_lap(),
+        drive_source="default lap (replay/track.py)",
+        space=SearchSpace.load(impossible),
+        duration_s=0.5,
+        workers=1,
+        quiet=True,
+    )
+    assert train.main(["--data", str(out), "--out", str(tmp_path / "m")]) == 2
+    assert "no ok samples" in capsys.readouterr().err
+
+
+def test_predict_bad_input_exits_2(tiny_model, tmp_path, capsys):
+    out = tmp_path / "p"
+    assert predict.main(["--model", str(tiny_model), "--target", "roll by a lot", "--out", str(out)]) == 2
+    assert "expected a response file" in capsys.readouterr().err and not out.exists()
+    assert predict.main(["--model", str(tmp_path / "none"), "--target", "roll -5 %", "--out", str(out)]) == 2
+    assert "checkpoint file not found" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for name in ("model.pt", "model.json", "surrogate.pt", "surrogate.json"):
+        (broken / name).write_bytes((tiny_model / name).read_bytes())
+    schema = json.loads((broken / "model.json").read_text())
+    schema["inputs"] = schema["inputs"][:-1] + ["yaw_rad_rms"]
+    (broken / "model.json").write_text(json.dumps(schema))
+    assert predict.main(["--model", str(broken), "--target", "roll -5 %", "--out", str(out)]) == 2
+    assert "'yaw_rad_rms'" in capsys.readouterr().err and not out.exists()
