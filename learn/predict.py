@@ -143,7 +143,8 @@ def run(args: argparse.Namespace) -> dict:
         "parameters": dict(zip(NAMES, best.tolist(), strict=True)),
     }
     achieved = dict(zip(inputs, loop.best("achieved")[0], strict=True))
-    setups = {"baseline": space.baseline, **({"optimised": reference} if reference else {}), "predicted": predicted}
+    label = "optimised" if reference_values is not None else "target"
+    setups = {"baseline": space.baseline, **({label: reference} if reference else {}), "predicted": predicted}
     table_parameters = {"baseline": dict(zip(NAMES, base_values, strict=True))}
     if reference_values is not None:
         table_parameters["optimised"] = dict(zip(NAMES, reference_values, strict=True))

@@ -193,7 +193,7 @@ def write_comparison(
     metric table (deviations from its ``target`` column), and ``time.png``, ``spectra.png`` and ``curves.png``,
     into the folder ``out``."""
     out = Path(out)
-    sections = [f"# {title}", "", *notes, ""]
+    sections = [f"# {title}", ""] + [line for note in notes for line in (note, "")]
     for heading, table, ref_name in (
         ("Setup parameters", parameters, reference),
         ("Response metrics", metrics, "target"),
