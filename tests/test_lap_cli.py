@@ -177,6 +177,16 @@ def test_help_exits_zero_and_lists_the_options(capsys):
 # -- bad input ----------------------------------------------------------------------------------
 
 
+def with_cell(path: Path, *, line: int, column: int, text: str) -> Path:
+    """The CSV at ``path`` with one cell (0-based line and column) replaced by ``text``."""
+    lines = path.read_text().splitlines()
+    cells = lines[line].split(",")
+    cells[column] = text
+    lines[line] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def garbled_binary(tmp_path: Path) -> tuple[list[str], str, str]:
     path = tmp_path / "binary.csv"
     path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe\x00")
@@ -184,12 +194,7 @@ def garbled_binary(tmp_path: Path) -> tuple[list[str], str, str]:
 
 
 def non_numeric_cell(tmp_path: Path) -> tuple[list[str], str, str]:
-    path = write_road_csv(tmp_path / "non_numeric.csv")
-    lines = path.read_text().splitlines()
-    cells = lines[2].split(",")
-    cells[2] = "abc"
-    lines[2] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
+    path = with_cell(write_road_csv(tmp_path / "non_numeric.csv"), line=2, column=2, text="abc")
     return ["--road", str(path)], str(path), "line 3, column road_fr_m: expected a number, got 'abc'"
 
 
@@ -202,12 +207,7 @@ def missing_column(tmp_path: Path) -> tuple[list[str], str, str]:
 
 
 def nan_value(tmp_path: Path) -> tuple[list[str], str, str]:
-    path = write_road_csv(tmp_path / "nan_value.csv")
-    lines = path.read_text().splitlines()
-    cells = lines[11].split(",")
-    cells[3] = "nan"
-    lines[11] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
+    path = with_cell(write_road_csv(tmp_path / "nan_value.csv"), line=11, column=3, text="nan")
     return ["--road", str(path)], str(path), "road_m: expected finite values"
 
 
