@@ -133,8 +133,49 @@ def pack_car(
     return block
 
 
-def pack_rig(blocks: list[np.ndarray]) -> np.ndarray:
-    return np.concatenate([[MAGIC, len(blocks), BLOCK_SIZE], *blocks])
+def pack_rig(blocks: list[np.ndarray], magic: float = MAGIC, block_size: int = BLOCK_SIZE) -> np.ndarray:
+    """``rig_parameters``: the header (which kernel, how many cars, block size), then the cars' blocks."""
+    return np.concatenate([[magic, len(blocks), block_size], *blocks])
+
+
+# The quarter car's block (replay/quarter_car.py): its own kernel, chosen by the header's first word.
+QUARTER_CAR_MAGIC = 7.0e7 + 2.0
+QC_QADR = 0  # 3: qpos (= dof) address of heave, travel, post
+QC_ROAD_INPUT = 3
+QC_SPRING_MR = 4
+QC_SPRING_PRELOAD = 5
+QC_DAMPER_MR = 6
+QC_TYRE_K = 7
+QC_TYRE_C = 8
+QC_TYRE_STATIC = 9
+QC_POST_KP = 10
+QC_POST_KV = 11
+QC_POST_MASS = 12
+QC_HELD = 13
+QC_HOLD_FORCE = 14  # 2: heave, travel
+QC_TABLES_AT = 16  # spring, bump stop, rebound stop, damper
+QC_BLOCK_SIZE = QC_TABLES_AT + 4 * TABLE_SIZE
+
+
+def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road_input: bool, hold_force) -> np.ndarray:
+    """One quarter car's block of ``rig_parameters`` (``forces``: :class:`replay.quarter_car.QuarterCarForces`)."""
+    block = np.zeros(QC_BLOCK_SIZE)
+    block[QC_QADR : QC_QADR + 3] = qadr
+    block[QC_ROAD_INPUT] = float(tyre_on_road_input)
+    block[QC_SPRING_MR] = forces.spring.motion_ratio
+    block[QC_SPRING_PRELOAD] = forces.spring.preload_n
+    block[QC_DAMPER_MR] = forces.damper.motion_ratio
+    block[QC_TYRE_K] = forces.tyre.stiffness_n_per_m
+    block[QC_TYRE_C] = forces.tyre.damping_ns_per_m
+    block[QC_TYRE_STATIC] = forces.tyre.static_load_n
+    block[QC_POST_KP] = servo.kp_n_per_m
+    block[QC_POST_KV] = servo.kv_ns_per_m
+    block[QC_POST_MASS] = servo.post_mass_kg
+    block[QC_HOLD_FORCE : QC_HOLD_FORCE + 2] = hold_force
+    tables = (forces.spring.coil, forces.spring.bump_stop, forces.spring.rebound_stop, forces.damper.curve)
+    for k, table in enumerate(tables):
+        _pack_table(block, QC_TABLES_AT + k * TABLE_SIZE, table)
+    return block
 
 
 # ---------------------------------------------------------------------------------------------
@@ -166,6 +207,47 @@ def _table(p, at, x):
             hi = mid
     slope = (p[ys + lo + 1] - p[ys + lo]) / (p[xs + lo + 1] - p[xs + lo])
     return slope * (x - p[xs + lo]) + p[ys + lo]
+
+
+@numba.njit(cache=True)
+def _suspension_force(p, tables_at, spring_mr, spring_preload, damper_mr, s, s_rate):
+    """Spring on its perch, bump and rebound stops, damper (:class:`replay.forces.CoilSpring`, :class:`Damper`):
+    the force at the wheel, > 0 pushing the body up. ``tables_at``: where the corner's spring, bump-stop,
+    rebound-stop and damper tables start, in that order."""
+    coil = max(spring_preload + _table(p, tables_at + T_SPRING * TABLE_SIZE, spring_mr * s), 0.0)
+    force = spring_mr * coil
+    force += max(_table(p, tables_at + T_BUMP_STOP * TABLE_SIZE, s), 0.0)
+    force += min(_table(p, tables_at + T_REBOUND_STOP * TABLE_SIZE, s), 0.0)
+    return force + damper_mr * _table(p, tables_at + T_DAMPER * TABLE_SIZE, damper_mr * s_rate)
+
+
+@numba.njit(cache=True)
+def _road(i, userdata, tau):
+    """Road height and rate under post ``i`` at ``tau`` into the step: the quadratic of :func:`road_over_steps`."""
+    road_accel = userdata[UD_ROAD_ACCEL + i]
+    rate = userdata[UD_ROAD_RATE + i] + road_accel * tau
+    return userdata[UD_ROAD + i] + (userdata[UD_ROAD_RATE + i] + 0.5 * road_accel * tau) * tau, rate
+
+
+@numba.njit(cache=True)
+def _tyre_base(road_input, post, i, qpos, qvel, userdata, tau):
+    """What tyre ``i`` stands on: the post's top face, or the road itself (``road_input``)."""
+    if road_input:
+        return _road(i, userdata, tau)
+    return qpos[post], qvel[post]
+
+
+@numba.njit(cache=True)
+def _tyre_load(static_n, stiffness, damping, deflection, deflection_rate):
+    """Total tyre load (:class:`replay.forces.Tyre`): pushes, never pulls."""
+    return max(static_n + stiffness * deflection + damping * deflection_rate, 0.0)
+
+
+@numba.njit(cache=True)
+def _post_feed_forward(kp, kv, mass, i, userdata, tau):
+    """The post servo's feed-forward (:class:`PostServo`): with ctrl = r_k, kp (r - x) + kv (r' - x') + m r'' in all."""
+    road, rate = _road(i, userdata, tau)
+    return kp * (road - userdata[UD_ROAD + i]) + kv * rate + mass * userdata[UD_ROAD_ACCEL + i]
 
 
 @numba.njit(cache=True)
@@ -211,14 +293,15 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         s_right = s_fr if j == 0 else s_rr
         roll_centre = roll_centre_front if j == 0 else roll_centre_rear
         s_rate = qvel[travel_dof]
-        # spring on its perch, stops, damper (forces at the wheel, > 0 push the body up)
-        mr = p[b + SPRING_MR + i]
-        coil = max(p[b + SPRING_PRELOAD + i] + _table(p, b + table_slot(j, T_SPRING), mr * s), 0.0)
-        force = mr * coil
-        force += max(_table(p, b + table_slot(j, T_BUMP_STOP), s), 0.0)
-        force += min(_table(p, b + table_slot(j, T_REBOUND_STOP), s), 0.0)
-        mr_d = p[b + DAMPER_MR + i]
-        force += mr_d * _table(p, b + table_slot(j, T_DAMPER), mr_d * s_rate)
+        force = _suspension_force(
+            p,
+            b + table_slot(j, 0),
+            p[b + SPRING_MR + i],
+            p[b + SPRING_PRELOAD + i],
+            p[b + DAMPER_MR + i],
+            s,
+            s_rate,
+        )
         arb = p[b + ARB_RATE + j] * (s_left - s_right)
         force += -arb if right else arb
         qfrc[travel_dof] -= force
@@ -232,20 +315,11 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         j_phi = ct * (y * cp - s * sp)
         j_s = ct * cp
         height_rate = qvel[heave] + j_theta * qvel[pitch] + j_phi * qvel[roll] + j_s * s_rate
-        road_accel = userdata[UD_ROAD_ACCEL + i]
-        road_rate_cmd = userdata[UD_ROAD_RATE + i] + road_accel * tau
-        road_cmd = userdata[UD_ROAD + i] + (userdata[UD_ROAD_RATE + i] + 0.5 * road_accel * tau) * tau
-        if road_input:
-            road = road_cmd
-            road_rate = road_rate_cmd
-        else:
-            post = int(p[b + QADR + 7 + i])
-            road = qpos[post]
-            road_rate = qvel[post]
-        tyre = p[b + TYRE_STATIC + i]
-        tyre += p[b + TYRE_K + i] * (road - height)
-        tyre += p[b + TYRE_C + i] * (road_rate - height_rate)
-        tyre = max(tyre, 0.0)
+        post = int(p[b + QADR + 7 + i])
+        road, road_rate = _tyre_base(road_input, post, i, qpos, qvel, userdata, tau)
+        tyre = _tyre_load(
+            p[b + TYRE_STATIC + i], p[b + TYRE_K + i], p[b + TYRE_C + i], road - height, road_rate - height_rate
+        )
 
         # load the links and unsprung masses move onto the tyre (it bypasses the springs)
         lateral_transfer = (
@@ -261,12 +335,33 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
         qfrc[roll] += j_phi * wheel_force
         qfrc[travel_dof] += j_s * wheel_force
 
-        # the post servo's feed-forward: with ctrl = r_k this completes kp (r - x) + kv (r' - x') + m r''
-        qfrc[int(p[b + QADR + 7 + i])] += (
-            p[b + POST_KP] * (road_cmd - userdata[UD_ROAD + i])
-            + p[b + POST_KV] * road_rate_cmd
-            + p[b + POST_MASS] * road_accel
-        )
+        qfrc[post] += _post_feed_forward(p[b + POST_KP], p[b + POST_KV], p[b + POST_MASS], i, userdata, tau)
+
+
+@numba.njit(cache=True)
+def quarter_car_forces(p, b, qpos, qvel, userdata, time, qfrc):
+    """Add one quarter car's spring, stops, damper and tyre forces to ``qfrc`` (see replay.quarter_car).
+
+    Coordinates: heave z of the sprung mass, travel s of the wheel relative to it (the wheel is at z + s);
+    the inerter is the travel joint's armature, in the mass matrix, not here.
+    """
+    heave, travel, post = int(p[b + QC_QADR]), int(p[b + QC_QADR + 1]), int(p[b + QC_QADR + 2])
+    tau = time - userdata[UD_STEP_TIME]
+    s, s_rate = qpos[travel], qvel[travel]
+    qfrc[travel] -= _suspension_force(
+        p, b + QC_TABLES_AT, p[b + QC_SPRING_MR], p[b + QC_SPRING_PRELOAD], p[b + QC_DAMPER_MR], s, s_rate
+    )
+    road, road_rate = _tyre_base(p[b + QC_ROAD_INPUT] > 0.5, post, 0, qpos, qvel, userdata, tau)
+    tyre = _tyre_load(
+        p[b + QC_TYRE_STATIC],
+        p[b + QC_TYRE_K],
+        p[b + QC_TYRE_C],
+        road - qpos[heave] - s,
+        road_rate - qvel[heave] - s_rate,
+    )
+    qfrc[heave] += tyre
+    qfrc[travel] += tyre
+    qfrc[post] += _post_feed_forward(p[b + QC_POST_KP], p[b + QC_POST_KV], p[b + QC_POST_MASS], 0, userdata, tau)
 
 
 PROBE_WORDS = 32768
@@ -368,26 +463,32 @@ def compiled_callback():
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def passive(model, data):
         header = numba.carray(_pointer_at(model, o_numeric), HEADER)
-        if header[0] != MAGIC:
+        if header[0] == MAGIC:
+            n_adr, n_held, held_at, hold_at = 11, 7, HELD, HOLD_FORCE
+        elif header[0] == QUARTER_CAR_MAGIC:
+            n_adr, n_held, held_at, hold_at = 3, 2, QC_HELD, QC_HOLD_FORCE
+        else:
             return
-        n_cars = int(header[1])
-        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * BLOCK_SIZE)
+        n_cars, block_size = int(header[1]), int(header[2])
+        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * block_size)
         n_dof = 0
         for c in range(n_cars):
-            for k in range(11):
-                n_dof = max(n_dof, int(p[HEADER + c * BLOCK_SIZE + QADR + k]) + 1)
+            for k in range(n_adr):
+                n_dof = max(n_dof, int(p[HEADER + c * block_size + k]) + 1)
         qpos = numba.carray(_pointer_at(data, o_qpos), n_dof)
         qvel = numba.carray(_pointer_at(data, o_qvel), n_dof)
         qfrc = numba.carray(_pointer_at(data, o_qfrc), n_dof)
         userdata = numba.carray(_pointer_at(data, o_user), N_USERDATA)
         time = _double_at(data, o_time)
         for c in range(n_cars):
-            b = HEADER + c * BLOCK_SIZE
-            if p[b + HELD] > 0.5:
-                for k in range(7):
-                    qfrc[int(p[b + QADR + k])] += p[b + HOLD_FORCE + k]
-            else:
+            b = HEADER + c * block_size
+            if p[b + held_at] > 0.5:
+                for k in range(n_held):
+                    qfrc[int(p[b + k])] += p[b + hold_at + k]
+            elif header[0] == MAGIC:
                 car_forces(p, b, qpos, qvel, userdata, time, qfrc)
+            else:
+                quarter_car_forces(p, b, qpos, qvel, userdata, time, qfrc)
 
     return ctypes.cast(passive.address, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)), passive
 
@@ -427,21 +528,23 @@ def road_over_steps(road_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.nda
     return chord - 0.5 * accel * dt_s, accel
 
 
-def python_callback(cars: list[tuple[CarForces, np.ndarray, bool]], servo: PostServo):
-    """The plain-Python reference: ``mjcb_passive(m, d)`` evaluating :class:`CarForces` for each car.
+def python_callback(cars: list[tuple], servo: PostServo):
+    """The plain-Python reference: ``mjcb_passive(m, d)`` evaluating each car's force elements in numpy.
 
-    ``cars`` holds (forces, qadr (11,), tyre_on_road_input) per car.
+    ``cars`` holds (forces, car_dofs, posts, tyre_on_road_input) per car: ``forces`` is a
+    :class:`replay.forces.CarForces` or :class:`replay.quarter_car.QuarterCarForces`, ``car_dofs`` and
+    ``posts`` the addresses of its coordinates and of its posts (post i stands under road column i).
     """
 
     def passive(model, data):
         ud = data.userdata
         tau = data.time - ud[UD_STEP_TIME]
-        rate = ud[UD_ROAD_RATE : UD_ROAD_RATE + 4]
-        accel = ud[UD_ROAD_ACCEL : UD_ROAD_ACCEL + 4]
-        for forces, qadr, road_input in cars:
-            car_dofs, posts = qadr[:7], qadr[7:]
+        for forces, car_dofs, posts, road_input in cars:
+            n = len(posts)
+            rate = ud[UD_ROAD_RATE : UD_ROAD_RATE + n]
+            accel = ud[UD_ROAD_ACCEL : UD_ROAD_ACCEL + n]
             if road_input:
-                road = ud[UD_ROAD : UD_ROAD + 4] + (rate + 0.5 * accel * tau) * tau
+                road = ud[UD_ROAD : UD_ROAD + n] + (rate + 0.5 * accel * tau) * tau
                 road_rate = rate + accel * tau
             else:
                 road, road_rate = data.qpos[posts], data.qvel[posts]

@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from replay.car import Car
-from replay.setup import Setup
+from replay.setup import CornerSetup, Setup
 from replay.tables import Table
 
 N_CAR_DOF = 7
@@ -84,6 +84,21 @@ class Tyre:
         )
 
 
+def corner_elements(
+    corner: CornerSetup, static_spring_load_n: float, static_tyre_load_n: float
+) -> tuple[CoilSpring, Damper, Tyre]:
+    """One corner's coil spring (preloaded so that it carries its static load at design position), damper and tyre."""
+    spring = CoilSpring(
+        coil=corner.spring,
+        motion_ratio=corner.spring_motion_ratio,
+        preload_n=static_spring_load_n / corner.spring_motion_ratio,
+        bump_stop=corner.bump_stop,
+        rebound_stop=corner.rebound_stop,
+    )
+    damper = Damper(corner.damper, corner.damper_motion_ratio)
+    return spring, damper, Tyre(corner.tyre_stiffness_n_per_m, corner.tyre_damping_ns_per_m, static_tyre_load_n)
+
+
 def wheel_kinematics(q: np.ndarray, car: Car) -> tuple[np.ndarray, np.ndarray]:
     """Vertical wheel displacement from design, and its Jacobian, exact in the body angles.
 
@@ -127,22 +142,13 @@ class CarForces:
     @classmethod
     def build(cls, car: Car, setup: Setup) -> CarForces:
         setup.check_feasible(car)
-        springs, dampers, tyres = [], [], []
-        for corner in range(4):
-            axle = setup.axles[corner // 2]
-            springs.append(
-                CoilSpring(
-                    coil=axle.spring,
-                    motion_ratio=axle.spring_motion_ratio,
-                    preload_n=car.static_spring_load_n[corner] / axle.spring_motion_ratio,
-                    bump_stop=axle.bump_stop,
-                    rebound_stop=axle.rebound_stop,
-                )
-            )
-            dampers.append(Damper(axle.damper, axle.damper_motion_ratio))
-            tyres.append(Tyre(axle.tyre_stiffness_n_per_m, axle.tyre_damping_ns_per_m, car.static_tyre_load_n[corner]))
+        elements = [
+            corner_elements(setup.axles[i // 2], car.static_spring_load_n[i], car.static_tyre_load_n[i])
+            for i in range(4)
+        ]
+        springs, dampers, tyres = zip(*elements, strict=True)
         arbs = tuple(AntiRollBar(a.arb_wheel_rate_n_per_m(t)) for a, t in zip(setup.axles, car.track_m, strict=True))
-        return cls(car, setup, tuple(springs), tuple(dampers), arbs, tuple(tyres))
+        return cls(car, setup, springs, dampers, arbs, tyres)
 
     def suspension_force_n(self, travel_m: np.ndarray, travel_rate_mps: np.ndarray) -> np.ndarray:
         """(..., 4) force of spring + stops + damper + ARB at each corner, > 0 pushing the body up."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -88,17 +89,24 @@ def car_spec(setup: Setup, *, visuals: bool = True) -> mujoco.MjSpec:
 
 
 def batched_model(
-    specs: Sequence[mujoco.MjSpec], *, timestep_s: float, integrator: int, car_spacing_m: float = 3.0
+    specs: Sequence[mujoco.MjSpec],
+    *,
+    template_xml: Path,
+    block_size: int,
+    timestep_s: float,
+    integrator: int,
+    car_spacing_m: float = 3.0,
 ) -> mujoco.MjModel:
     """One MjModel holding every car spec (names prefixed ``car{k}/``), with the callback's userdata and an empty
-    ``rig_parameters`` numeric sized for them (the compiled callback ignores the model until it is packed)."""
-    template = mujoco.MjSpec.from_file(str(RIG_XML))
+    ``rig_parameters`` numeric of ``block_size`` words per car (the compiled callback ignores the model until it is
+    packed); gravity from ``template_xml``."""
+    template = mujoco.MjSpec.from_file(str(template_xml))
     world = mujoco.MjSpec()
     world.option.timestep = timestep_s
     world.option.integrator = integrator
     world.option.gravity = template.option.gravity
     world.nuserdata = callback.N_USERDATA
-    world.add_numeric(name="rig_parameters", size=callback.HEADER + len(specs) * callback.BLOCK_SIZE)
+    world.add_numeric(name="rig_parameters", size=callback.HEADER + len(specs) * block_size)
     for k, spec in enumerate(specs):
         spec.option.timestep, spec.option.integrator = timestep_s, integrator
         spec.nuserdata = callback.N_USERDATA
@@ -110,7 +118,232 @@ def batched_model(
     return model
 
 
-class Rig:
+class PostRig:
+    """What every rig shares, whatever stands on its posts: the batched model, holding a diverged car, preparing a
+    drive, the initial state, stepping, and checking states. A subclass names its MJCF, joints and callback block,
+    builds one spec per setup, and packs the blocks (:class:`Rig`, :class:`replay.quarter_car.QuarterCarRig`).
+
+    Attributes:
+        qadr: (n_cars, n_car_dof + n_posts) qpos (= dof) addresses of each car's joints, then its posts.
+        post_actuators: (n_cars, n_posts) actuator ids of the post servos.
+        aero_actuators: (n_cars, n_aeroloaders) actuator ids of the aeroloaders (none on a quarter car).
+    """
+
+    XML: Path
+    CAR_JOINTS: tuple[str, ...]
+    POST_JOINTS: tuple[str, ...]
+    AEROLOADERS: tuple[str, ...] = ()
+    SANE_LIMITS: np.ndarray
+    SANE_UNITS: tuple[str, ...]
+    BLOCK_SIZE: int
+    HELD_WORD: int
+    """Where a car's block keeps its held flag (:meth:`hold`)."""
+
+    def __init__(self, specs: Sequence[mujoco.MjSpec], *, timestep_s, integrator, car_spacing_m: float):
+        template = mujoco.MjSpec.from_file(str(self.XML))
+        self.model = batched_model(
+            specs,
+            template_xml=self.XML,
+            block_size=self.BLOCK_SIZE,
+            timestep_s=timestep_s or template.option.timestep,
+            integrator=template.option.integrator if integrator is None else integrator,
+            car_spacing_m=car_spacing_m,
+        )
+        self.prefixes = tuple(f"car{k}/" for k in range(len(specs)))
+        self.qadr = np.array(
+            [
+                [self.model.joint(p + name).qposadr[0] for name in self.CAR_JOINTS + self.POST_JOINTS]
+                for p in self.prefixes
+            ]
+        )
+        self.post_actuators = np.array(
+            [[self.model.actuator(p + name).id for name in self.POST_JOINTS] for p in self.prefixes]
+        )
+        self.aero_actuators = np.array(
+            [[self.model.actuator(p + name).id for name in self.AEROLOADERS] for p in self.prefixes], dtype=int
+        ).reshape(len(specs), len(self.AEROLOADERS))
+        servo = self.model.actuator(self.post_actuators[0, 0])
+        post_body = self.model.joint(self.prefixes[0] + self.POST_JOINTS[0]).bodyid[0]
+        self.servo = callback.PostServo(
+            kp_n_per_m=float(servo.gainprm[0]),
+            kv_ns_per_m=float(-servo.biasprm[2]),
+            post_mass_kg=float(self.model.body_mass[post_body]),
+        )
+
+    def pack(self, blocks: list[np.ndarray], magic: float) -> None:
+        """Put the cars' callback blocks into the model (after this the compiled callback acts on it)."""
+        self.model.numeric_data[: callback.HEADER + self.n_cars * self.BLOCK_SIZE] = callback.pack_rig(
+            blocks, magic, self.BLOCK_SIZE
+        )
+
+    @property
+    def car_qadr(self) -> np.ndarray:
+        """(n_cars, n_car_dof) addresses of each car's own coordinates (not its posts)."""
+        return self.qadr[:, : len(self.CAR_JOINTS)]
+
+    @property
+    def post_qadr(self) -> np.ndarray:
+        """(n_cars, n_posts) addresses of each car's posts."""
+        return self.qadr[:, len(self.CAR_JOINTS) :]
+
+    def _hold_forces(self) -> np.ndarray:
+        """(n_cars, n_car_dof) generalised forces that balance gravity at rest at design position (:meth:`hold`)."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_comPos(self.model, data)
+        mujoco.mj_comVel(self.model, data)
+        bias = np.zeros(self.model.nv)
+        mujoco.mj_rne(self.model, data, 0, bias)
+        return bias[self.car_qadr]
+
+    def _block(self, car: int) -> np.ndarray:
+        start = callback.HEADER + car * self.BLOCK_SIZE
+        return self.model.numeric_data[start : start + self.BLOCK_SIZE]
+
+    def hold(self, car: int) -> None:
+        """Hold car ``car`` still from now on: the compiled callback applies only the forces that keep it at rest at
+        design position. Its state must be put there (:func:`rollout_rigs` does) and its aeroloaders switched off."""
+        self._block(car)[self.HELD_WORD] = 1.0
+
+    def release(self) -> None:
+        """Let every held car go again (its setup's forces act once more)."""
+        for car in range(self.n_cars):
+            self._block(car)[self.HELD_WORD] = 0.0
+
+    @property
+    def held(self) -> np.ndarray:
+        """(n_cars,) bool, which cars are held still."""
+        return np.array([self._block(car)[self.HELD_WORD] > 0.5 for car in range(self.n_cars)])
+
+    @property
+    def n_cars(self) -> int:
+        return len(self.prefixes)
+
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def controls(self, drive: Drive) -> np.ndarray:
+        """(n_steps, nu + nuserdata) for ``mujoco.rollout`` with control_spec CTRL | USERDATA.
+
+        Step k holds its inputs over [t_k, t_k+1): the post command is the road at t_k (the callback adds
+        the servo feed-forward, :class:`replay.callback.PostServo`), a_x and a_y take their mid-step
+        values, and the userdata carry t_k and the road's quadratic over the step. A rig of fewer than
+        four posts takes the drive's first road columns (a quarter car: the front-left road).
+        """
+        road_rate, road_accel = callback.road_over_steps(drive.road_m, self.timestep_s)
+        control = np.zeros((drive.time_s.size, self.model.nu + self.model.nuserdata))
+        for k in range(self.n_cars):
+            control[:, self.post_actuators[k]] = drive.road_m[:, : len(self.POST_JOINTS)]
+        user = control[:, self.model.nu :]
+        user[:, callback.UD_STEP_TIME] = drive.time_s
+        user[:, callback.UD_AX] = _mid_step(drive.ax_mps2)
+        user[:, callback.UD_AY] = _mid_step(drive.ay_mps2)
+        user[:, callback.UD_ROAD : callback.UD_ROAD + 4] = drive.road_m
+        user[:, callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = road_rate
+        user[:, callback.UD_ROAD_ACCEL : callback.UD_ROAD_ACCEL + 4] = road_accel
+        return control
+
+    def prepare(self, drive: Drive, *, duration_s: float | None = None) -> Drive:
+        """The drive as the rig replays it: on the model's step, the road low-passed at the rig's bandwidth.
+
+        A servo-hydraulic post reproduces its command up to a few tens of Hz; content above
+        ``RIG_BANDWIDTH_HZ`` (wavelengths shorter than the tyre's contact patch at speed) is removed
+        with a zero-phase Butterworth filter, so that what the posts are commanded is what they do.
+        """
+        drive = drive.resampled(self.timestep_s, duration_s=duration_s)
+        sos = signal.butter(4, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
+        shortest = 3 * (2 * len(sos) + 1) + 1  # what the zero-phase filter's edge padding needs
+        if drive.time_s.size < shortest:
+            raise DriveError(
+                f"{drive.name}: expected at least {shortest} samples ({shortest * self.timestep_s * 1e3:.0f} ms) "
+                f"at {self.timestep_s} s, got {drive.time_s.size}"
+            )
+        stroke_m = self.model.actuator_ctrlrange[self.post_actuators[0, 0]]
+        if drive.road_m.min() < stroke_m[0] or drive.road_m.max() > stroke_m[1]:
+            raise DriveError(
+                f"{drive.name}: road_m: expected road heights within the posts' stroke {stroke_m[0]:g} to "
+                f"{stroke_m[1]:g} m, got {drive.road_m.min():.3g} to {drive.road_m.max():.3g} m"
+            )
+        road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
+        return dataclasses.replace(drive, road_m=road)
+
+    # -- stepping -------------------------------------------------------------------------------
+
+    def initial_state(self, drive: Drive, *, car_qpos: np.ndarray | None = None) -> np.ndarray:
+        """Full physics state at t = 0: every post at the drive's first road height and rate, the car at
+        design position on it, or at ``car_qpos`` ((n_car_dof,), :attr:`CAR_JOINTS` order) if given."""
+        data = mujoco.MjData(self.model)
+        road_rate, _ = callback.road_over_steps(drive.road_m[:4], self.timestep_s)
+        n_posts = len(self.POST_JOINTS)
+        for car, posts in zip(self.car_qadr, self.post_qadr, strict=True):
+            data.qpos[posts] = drive.road_m[0, :n_posts]
+            data.qvel[posts] = road_rate[0, :n_posts]
+            if car_qpos is not None:
+                data.qpos[car] = car_qpos
+        state = np.empty(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        mujoco.mj_getState(self.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        return state
+
+    def run(
+        self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Replay a drive from design position. Returns qpos and qvel, each (n_steps, nq), row k at time_s[k].
+
+        ``progress(n)`` is called with the number of steps done after each chunk.
+        """
+        self._check_drive(drive)
+        return self.rollout(self.controls(drive), self.initial_state(drive), compiled=compiled, progress=progress)
+
+    def rollout(
+        self,
+        control: np.ndarray,
+        initial_state: np.ndarray,
+        *,
+        compiled: bool = True,
+        progress: Callable[[int], None] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Step the model through ``control`` ((n_steps, nu + nuserdata), see :meth:`controls`).
+
+        Returns qpos and qvel, each (n_steps, nq): row 0 is the initial state, row k the state after k steps
+        (the last control row is not used). Raises :class:`DivergedError` if any car diverges.
+        """
+        [(qpos, qvel, _)] = rollout_rigs(
+            [self], [control], [initial_state], compiled=compiled, hold_diverged=False, progress=progress
+        )
+        return qpos, qvel
+
+    def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> dict[int, tuple[int, str]]:
+        """Cars whose states (n, nq) are not a car's: car -> (first bad row, what is wrong).
+
+        Bad means non-finite positions or velocities, or a car coordinate beyond :attr:`SANE_LIMITS`.
+        """
+        n = len(self.CAR_JOINTS)
+        q, v = qpos[:, self.qadr], qvel[:, self.qadr]  # (n, n_cars, n_car_dof + n_posts)
+        finite = np.isfinite(q).all(axis=2) & np.isfinite(v).all(axis=2)
+        beyond = np.abs(np.where(np.isfinite(q[..., :n]), q[..., :n], 0.0)) > self.SANE_LIMITS
+        bad = ~finite | beyond.any(axis=2)
+        out = {}
+        for car in np.flatnonzero(bad.any(axis=0)):
+            row = int(np.argmax(bad[:, car]))
+            if not finite[row, car]:
+                out[int(car)] = (row, "non-finite state")
+            else:
+                k = int(np.argmax(beyond[row, car]))
+                unit, limit = self.SANE_UNITS[k], self.SANE_LIMITS[k]
+                out[int(car)] = (row, f"{self.CAR_JOINTS[k]} = {q[row, car, k]:.3g} {unit}, beyond ±{limit:g}")
+        return out
+
+    def _check_drive(self, drive: Drive) -> None:
+        steps = np.diff(drive.time_s)
+        if not np.allclose(steps, self.timestep_s, rtol=1e-6, atol=0):
+            raise DriveError(
+                f"{drive.name}: expected samples every {self.timestep_s} s (the model's step), got steps from "
+                f"{steps.min():g} to {steps.max():g} s: resample the drive first"
+            )
+
+
+class Rig(PostRig):
     """Cars on posts. ``setups[k]`` is car k's setup; ``car_spacing_m`` only spreads them out visually.
 
     Args:
@@ -120,6 +353,15 @@ class Rig:
         timestep_s, integrator: override the MJCF's option (1 ms, RK4).
         visuals: keep the drawn-only geoms and lights (see :func:`car_spec`); a headless sweep drops them.
     """
+
+    XML = RIG_XML
+    CAR_JOINTS = CAR_JOINTS
+    POST_JOINTS = POST_JOINTS
+    AEROLOADERS = AEROLOADERS
+    SANE_LIMITS = SANE_LIMITS
+    SANE_UNITS = SANE_UNITS
+    BLOCK_SIZE = callback.BLOCK_SIZE
+    HELD_WORD = callback.HELD
 
     def __init__(
         self,
@@ -133,83 +375,29 @@ class Rig:
     ):
         if not setups:
             raise ValueError("setups: expected at least one setup, got none")
-        template = mujoco.MjSpec.from_file(str(RIG_XML))
-        self.model = batched_model(
-            [car_spec(s, visuals=visuals) for s in setups],
-            timestep_s=timestep_s or template.option.timestep,
-            integrator=template.option.integrator if integrator is None else integrator,
-            car_spacing_m=car_spacing_m,
-        )
+        specs = [car_spec(s, visuals=visuals) for s in setups]
+        super().__init__(specs, timestep_s=timestep_s, integrator=integrator, car_spacing_m=car_spacing_m)
         self.setups = tuple(setups)
-        self.prefixes = tuple(f"car{k}/" for k in range(len(setups)))
         self.car = Car.from_model(self.model, self.prefixes[0])
         self.forces = tuple(
             CarForces.build(Car.from_model(self.model, p), s) for p, s in zip(self.prefixes, setups, strict=True)
         )
-        self.qadr = np.array(
-            [[self.model.joint(p + name).qposadr[0] for name in CAR_JOINTS + POST_JOINTS] for p in self.prefixes]
-        )
-        self.post_actuators = np.array(
-            [[self.model.actuator(p + name).id for name in POST_JOINTS] for p in self.prefixes]
-        )
-        self.aero_actuators = np.array(
-            [[self.model.actuator(p + name).id for name in AEROLOADERS] for p in self.prefixes]
-        )
         self.tyre_on_road_input = tyre_on_road_input
-        servo = self.model.actuator(self.post_actuators[0, 0])
-        self.servo = callback.PostServo(
-            kp_n_per_m=float(servo.gainprm[0]),
-            kv_ns_per_m=float(-servo.biasprm[2]),
-            post_mass_kg=float(self.model.body(self.prefixes[0] + "fl_post").mass[0]),
-        )
         hold = self._hold_forces()
         blocks = [
             callback.pack_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input, hold_force=h)
             for f, q, h in zip(self.forces, self.qadr, hold, strict=True)
         ]
-        self.model.numeric_data[: callback.HEADER + self.n_cars * callback.BLOCK_SIZE] = callback.pack_rig(blocks)
-
-    def _hold_forces(self) -> np.ndarray:
-        """(n_cars, 7) generalised forces that balance gravity at rest at design position (:meth:`hold`)."""
-        data = mujoco.MjData(self.model)
-        mujoco.mj_kinematics(self.model, data)
-        mujoco.mj_comPos(self.model, data)
-        mujoco.mj_comVel(self.model, data)
-        bias = np.zeros(self.model.nv)
-        mujoco.mj_rne(self.model, data, 0, bias)
-        return bias[self.qadr[:, :7]]
-
-    def _block(self, car: int) -> np.ndarray:
-        start = callback.HEADER + car * callback.BLOCK_SIZE
-        return self.model.numeric_data[start : start + callback.BLOCK_SIZE]
-
-    def hold(self, car: int) -> None:
-        """Hold car ``car`` still from now on: the compiled callback applies only the forces that keep it at rest at
-        design position. Its state must be put there (:func:`rollout_rigs` does) and its aeroloaders switched off."""
-        self._block(car)[callback.HELD] = 1.0
-
-    def release(self) -> None:
-        """Let every held car go again (its setup's forces act once more)."""
-        for car in range(self.n_cars):
-            self._block(car)[callback.HELD] = 0.0
-
-    @property
-    def held(self) -> np.ndarray:
-        """(n_cars,) bool, which cars are held still."""
-        return np.array([self._block(car)[callback.HELD] > 0.5 for car in range(self.n_cars)])
-
-    @property
-    def n_cars(self) -> int:
-        return len(self.setups)
-
-    @property
-    def timestep_s(self) -> float:
-        return float(self.model.opt.timestep)
+        self.pack(blocks, callback.MAGIC)
 
     def python_callback(self):
         """The plain-Python reference callback for this rig's cars."""
         return callback.python_callback(
-            [(f, q, self.tyre_on_road_input) for f, q in zip(self.forces, self.qadr, strict=True)], self.servo
+            [
+                (f, q, p, self.tyre_on_road_input)
+                for f, q, p in zip(self.forces, self.car_qadr, self.post_qadr, strict=True)
+            ],
+            self.servo,
         )
 
     # -- inputs ---------------------------------------------------------------------------------
@@ -246,132 +434,18 @@ class Rig:
         return out
 
     def controls(self, drive: Drive) -> np.ndarray:
-        """(n_steps, nu + nuserdata) for ``mujoco.rollout`` with control_spec CTRL | USERDATA.
-
-        Step k holds its inputs over [t_k, t_k+1): the post command is the road at t_k (the callback adds
-        the servo feed-forward, :class:`replay.callback.PostServo`), the aeroloaders and a_x, a_y take
-        their mid-step values, and the userdata carry t_k and the road's quadratic over the step.
-        """
-        dt = self.timestep_s
-        road_rate, road_accel = callback.road_over_steps(drive.road_m, dt)
-
-        def mid_step(values: np.ndarray) -> np.ndarray:
-            return 0.5 * (values + np.append(values[1:], values[-1]))
-
+        """:meth:`PostRig.controls` plus the aeroloaders' forces at their mid-step values."""
+        control = super().controls(drive)
         mid = dataclasses.replace(
-            drive, ax_mps2=mid_step(drive.ax_mps2), ay_mps2=mid_step(drive.ay_mps2), speed_mps=mid_step(drive.speed_mps)
+            drive,
+            ax_mps2=_mid_step(drive.ax_mps2),
+            ay_mps2=_mid_step(drive.ay_mps2),
+            speed_mps=_mid_step(drive.speed_mps),
         )
-        control = np.zeros((drive.time_s.size, self.model.nu + self.model.nuserdata))
         aero = self.aeroloader_forces_n(mid)
         for k in range(self.n_cars):
-            control[:, self.post_actuators[k]] = drive.road_m
             control[:, self.aero_actuators[k]] = aero[:, k]
-        user = control[:, self.model.nu :]
-        user[:, callback.UD_STEP_TIME] = drive.time_s
-        user[:, callback.UD_AX] = mid.ax_mps2
-        user[:, callback.UD_AY] = mid.ay_mps2
-        user[:, callback.UD_ROAD : callback.UD_ROAD + 4] = drive.road_m
-        user[:, callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = road_rate
-        user[:, callback.UD_ROAD_ACCEL : callback.UD_ROAD_ACCEL + 4] = road_accel
         return control
-
-    def prepare(self, drive: Drive, *, duration_s: float | None = None) -> Drive:
-        """The drive as the rig replays it: on the model's step, the road low-passed at the rig's bandwidth.
-
-        A servo-hydraulic post reproduces its command up to a few tens of Hz; content above
-        ``RIG_BANDWIDTH_HZ`` (wavelengths shorter than the tyre's contact patch at speed) is removed
-        with a zero-phase Butterworth filter, so that what the posts are commanded is what they do.
-        """
-        drive = drive.resampled(self.timestep_s, duration_s=duration_s)
-        sos = signal.butter(4, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
-        shortest = 3 * (2 * len(sos) + 1) + 1  # what the zero-phase filter's edge padding needs
-        if drive.time_s.size < shortest:
-            raise DriveError(
-                f"{drive.name}: expected at least {shortest} samples ({shortest * self.timestep_s * 1e3:.0f} ms) "
-                f"at {self.timestep_s} s, got {drive.time_s.size}"
-            )
-        stroke_m = self.model.actuator_ctrlrange[self.post_actuators[0, 0]]
-        if drive.road_m.min() < stroke_m[0] or drive.road_m.max() > stroke_m[1]:
-            raise DriveError(
-                f"{drive.name}: road_m: expected road heights within the posts' stroke {stroke_m[0]:g} to "
-                f"{stroke_m[1]:g} m, got {drive.road_m.min():.3g} to {drive.road_m.max():.3g} m"
-            )
-        road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
-        return dataclasses.replace(drive, road_m=road)
-
-    # -- stepping -------------------------------------------------------------------------------
-
-    def initial_state(self, drive: Drive, *, car_qpos: np.ndarray | None = None) -> np.ndarray:
-        """Full physics state at t = 0: every post at the drive's first road height and rate, the car at
-        design position on it, or at ``car_qpos`` ((7,) heave, pitch, roll, travels) if given."""
-        data = mujoco.MjData(self.model)
-        road_rate, _ = callback.road_over_steps(drive.road_m[:4], self.timestep_s)
-        for q in self.qadr:
-            data.qpos[q[7:]] = drive.road_m[0]
-            data.qvel[q[7:]] = road_rate[0]
-            if car_qpos is not None:
-                data.qpos[q[:7]] = car_qpos
-        state = np.empty(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
-        mujoco.mj_getState(self.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        return state
-
-    def run(
-        self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Replay a drive from design position. Returns qpos and qvel, each (n_steps, nq), row k at time_s[k].
-
-        ``progress(n)`` is called with the number of steps done after each chunk.
-        """
-        self._check_drive(drive)
-        return self.rollout(self.controls(drive), self.initial_state(drive), compiled=compiled, progress=progress)
-
-    def rollout(
-        self,
-        control: np.ndarray,
-        initial_state: np.ndarray,
-        *,
-        compiled: bool = True,
-        progress: Callable[[int], None] | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Step the model through ``control`` ((n_steps, nu + nuserdata), see :meth:`controls`).
-
-        Returns qpos and qvel, each (n_steps, nq): row 0 is the initial state, row k the state after k steps
-        (the last control row is not used). Raises :class:`DivergedError` if any car diverges.
-        """
-        [(qpos, qvel, _)] = rollout_rigs(
-            [self], [control], [initial_state], compiled=compiled, hold_diverged=False, progress=progress
-        )
-        return qpos, qvel
-
-    def check_state(self, qpos: np.ndarray, qvel: np.ndarray) -> dict[int, tuple[int, str]]:
-        """Cars whose states (n, nq) are not a car's: car -> (first bad row, what is wrong).
-
-        Bad means non-finite positions or velocities, or a coordinate beyond :data:`SANE_LIMITS`.
-        """
-        q, v = qpos[:, self.qadr], qvel[:, self.qadr]  # (n, n_cars, 11)
-        finite = np.isfinite(q).all(axis=2) & np.isfinite(v).all(axis=2)
-        beyond = np.abs(np.where(np.isfinite(q[..., :7]), q[..., :7], 0.0)) > SANE_LIMITS
-        bad = ~finite | beyond.any(axis=2)
-        out = {}
-        for car in np.flatnonzero(bad.any(axis=0)):
-            row = int(np.argmax(bad[:, car]))
-            if not finite[row, car]:
-                out[int(car)] = (row, "non-finite state")
-            else:
-                k = int(np.argmax(beyond[row, car]))
-                out[int(car)] = (
-                    row,
-                    f"{CAR_JOINTS[k]} = {q[row, car, k]:.3g} {SANE_UNITS[k]}, beyond ±{SANE_LIMITS[k]:g}",
-                )
-        return out
-
-    def _check_drive(self, drive: Drive) -> None:
-        steps = np.diff(drive.time_s)
-        if not np.allclose(steps, self.timestep_s, rtol=1e-6, atol=0):
-            raise DriveError(
-                f"{drive.name}: expected samples every {self.timestep_s} s (the model's step), got steps from "
-                f"{steps.min():g} to {steps.max():g} s: resample the drive first"
-            )
 
     def responses(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray) -> list[Response]:
         """One :class:`Response` per car from the states of :meth:`run`."""
@@ -389,7 +463,7 @@ class Rig:
 
 
 def rollout_rigs(
-    rigs: Sequence[Rig],
+    rigs: Sequence[PostRig],
     controls: Sequence[np.ndarray],
     initial_states: Sequence[np.ndarray],
     *,
@@ -458,8 +532,8 @@ def rollout_rigs(
                     for car, divergence in found.items():
                         out[b][2][car] = divergence
                         rigs[b].hold(car)
-                        states[b, 1 + rigs[b].qadr[car, :7]] = 0.0
-                        states[b, 1 + nq + rigs[b].qadr[car, :7]] = 0.0
+                        states[b, 1 + rigs[b].car_qadr[car]] = 0.0
+                        states[b, 1 + nq + rigs[b].car_qadr[car]] = 0.0
                     again.append(b)
                 pending = again
             if progress:
@@ -467,7 +541,12 @@ def rollout_rigs(
     return out
 
 
-def _chunk_controls(rig: Rig, control: np.ndarray) -> np.ndarray:
+def _mid_step(values: np.ndarray) -> np.ndarray:
+    """Each step's mean of its two end values (the last step's end held)."""
+    return 0.5 * (values + np.append(values[1:], values[-1]))
+
+
+def _chunk_controls(rig: PostRig, control: np.ndarray) -> np.ndarray:
     """One chunk of a rig's controls, with the aeroloaders of its held cars off."""
     held = np.flatnonzero(rig.held)
     if held.size:
@@ -483,7 +562,7 @@ def _reset_row(states: np.ndarray, start: int, dt_s: float) -> int | None:
     return int(off[0]) if off.size else None
 
 
-def _divergences(rig: Rig, states, start: int, reset: int | None, control, initial_state) -> dict[int, Divergence]:
+def _divergences(rig: PostRig, states, start: int, reset: int | None, control, initial_state) -> dict[int, Divergence]:
     """Cars that diverged in one chunk of a rig's rollout (states (n, nstate)), with when and why.
 
     Rows before a reset are checked against :meth:`Rig.check_state`; a reset is pinned on its car by stepping the

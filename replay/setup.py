@@ -22,6 +22,7 @@ from replay.tables import Table, TableError
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
 BASELINE = SETUPS_DIR / "baseline.toml"
+QUARTER_CAR_BASELINE = SETUPS_DIR / "quarter_car.toml"
 AXLES = ("front", "rear")
 
 
@@ -30,28 +31,24 @@ class SetupError(ValueError):
 
 
 @dataclasses.dataclass(frozen=True)
-class AxleSetup:
-    """One axle's setup (both corners alike).
+class CornerSetup:
+    """One corner's suspension and tyre: what a quarter car has, and what both corners of an axle share.
 
     Attributes:
-        roll_stiffness_nm_per_rad: k_phi of the axle (springs plus anti-roll bar).
         spring_motion_ratio, damper_motion_ratio: component travel / wheel travel.
         spring: coil force change from its static preload vs coil compression from design, at the coil.
         bump_stop: force vs wheel travel, zero below its first point.
         rebound_stop: force vs wheel travel, zero above its last point (negative values).
         damper: force vs shaft velocity, > 0 in bump.
-        roll_centre: roll-centre height above the ground vs axle ride-height change (m vs m).
         tyre_stiffness_n_per_m, tyre_damping_ns_per_m: vertical tyre.
     """
 
-    roll_stiffness_nm_per_rad: float
     spring_motion_ratio: float
     damper_motion_ratio: float
     spring: Table
     bump_stop: Table
     rebound_stop: Table
     damper: Table
-    roll_centre: Table
     tyre_stiffness_n_per_m: float
     tyre_damping_ns_per_m: float
 
@@ -60,9 +57,35 @@ class AxleSetup:
         """Coil rate at design position times MR^2."""
         return self.spring.slope_at(0.0) * self.spring_motion_ratio**2
 
+    def to_dict(self) -> dict:
+        """The corner's keys of a setup sheet (TOML-ready)."""
+        section = {key: getattr(self, field) for key, (field, _) in _CORNER_SCALARS.items()}
+        section.update({key: getattr(self, field).points() for key, (field, _) in _CORNER_TABLES.items()})
+        return section
+
+
+@dataclasses.dataclass(frozen=True)
+class AxleSetup(CornerSetup):
+    """One axle's setup: both corners alike, plus what only an axle has.
+
+    Attributes:
+        roll_stiffness_nm_per_rad: k_phi of the axle (springs plus anti-roll bar).
+        roll_centre: roll-centre height above the ground vs axle ride-height change (m vs m).
+    """
+
+    roll_stiffness_nm_per_rad: float
+    roll_centre: Table
+
     def arb_wheel_rate_n_per_m(self, track_m: float) -> float:
         """Anti-roll-bar wheel rate that realises k_phi: k_phi = (k_w + 2 k_arb) t^2 / 2 (may be negative)."""
         return self.roll_stiffness_nm_per_rad / track_m**2 - self.spring_wheel_rate_n_per_m / 2
+
+    def to_dict(self) -> dict:
+        return {
+            "roll_stiffness_nm_per_deg": math.radians(self.roll_stiffness_nm_per_rad),
+            **super().to_dict(),
+            _ROLL_CENTRE_KEY: self.roll_centre.points(),
+        }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,13 +144,7 @@ class Setup:
             "pitch_centre_height_m": self.pitch_centre_height_m,
         }
         for axle_name, axle in zip(AXLES, self.axles, strict=True):
-            section = {"roll_stiffness_nm_per_deg": math.radians(axle.roll_stiffness_nm_per_rad)}
-            for key, (field, _) in _AXLE_SCALARS.items():
-                if field != "roll_stiffness_nm_per_rad":
-                    section[key] = getattr(axle, field)
-            for key, (field, _) in _AXLE_TABLES.items():
-                section[key] = getattr(axle, field).points()
-            out[axle_name] = section
+            out[axle_name] = axle.to_dict()
         if self.aero is not None:
             out["aero"] = dataclasses.asdict(self.aero)
         return out
@@ -137,22 +154,45 @@ class Setup:
         write_atomically(Path(path), tomli_w.dumps(self.to_dict()))
 
 
-# TOML key -> (AxleSetup field, must be > 0 rather than >= 0); roll stiffness is converted from N m/deg.
-_AXLE_SCALARS = {
-    "roll_stiffness_nm_per_deg": ("roll_stiffness_nm_per_rad", True),
+@dataclasses.dataclass(frozen=True)
+class QuarterCarSetup:
+    """A quarter car's setup sheet: one corner (``[corner]``, the keys of an axle less roll stiffness and roll
+    centre) and the inerter between body and wheel, kg (0: none)."""
+
+    name: str
+    description: str
+    inerter_kg: float
+    corner: CornerSetup
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "inerter_kg": self.inerter_kg,
+            "corner": self.corner.to_dict(),
+        }
+
+    def write(self, path: Path) -> None:
+        """Write the sheet as TOML (temporary name, then rename: never half-written)."""
+        write_atomically(Path(path), tomli_w.dumps(self.to_dict()))
+
+
+# TOML key -> (CornerSetup field, must be > 0 rather than >= 0)
+_CORNER_SCALARS = {
     "spring_motion_ratio": ("spring_motion_ratio", True),
     "damper_motion_ratio": ("damper_motion_ratio", True),
     "tyre_stiffness_n_per_m": ("tyre_stiffness_n_per_m", True),
     "tyre_damping_ns_per_m": ("tyre_damping_ns_per_m", False),
 }
-# TOML key -> (AxleSetup field, extrapolation outside the points)
-_AXLE_TABLES = {
+# TOML key -> (CornerSetup field, extrapolation outside the points)
+_CORNER_TABLES = {
     "spring_force_n_vs_compression_m": ("spring", "linear"),
     "bump_stop_force_n_vs_travel_m": ("bump_stop", "linear"),
     "rebound_stop_force_n_vs_travel_m": ("rebound_stop", "linear"),
     "damper_force_n_vs_velocity_mps": ("damper", "linear"),
-    "roll_centre_height_m_vs_ride_height_change_m": ("roll_centre", "hold"),
 }
+_ROLL_STIFFNESS_KEY = "roll_stiffness_nm_per_deg"  # stored in N m/rad
+_ROLL_CENTRE_KEY = "roll_centre_height_m_vs_ride_height_change_m"  # held constant outside its points
 _TOP_SCALARS = ("cog_height_m", "pitch_centre_height_m")
 _AERO_KEYS = ("cl_a_m2", "front_share", "air_density_kg_per_m3")
 
@@ -186,18 +226,29 @@ def _table(source: str, key: str, points, extrapolate) -> Table:
         raise SetupError(f"{source}: {err}") from None
 
 
-def _axle(source: str, axle_name: str, data) -> AxleSetup:
+def corner_fields(source: str, where: str, data, extra: tuple[str, ...] = ()) -> dict:
+    """The :class:`CornerSetup` fields of a sheet's section ``where`` (validated), leaving its ``extra`` keys to the
+    caller; every error names the file and the key."""
     if not isinstance(data, dict):
-        raise SetupError(f"{source}: {axle_name}: expected a table of keys, got {data!r:.60}")
-    _check_keys(source, axle_name, data, [*_AXLE_SCALARS, *_AXLE_TABLES])
+        raise SetupError(f"{source}: {where}: expected a table of keys, got {data!r:.60}")
+    _check_keys(source, where, data, [*_CORNER_SCALARS, *_CORNER_TABLES, *extra])
     fields = {}
-    for key, (field, positive) in _AXLE_SCALARS.items():
-        fields[field] = _number(source, f"{axle_name}.{key}", data[key], positive=positive)
-    fields["roll_stiffness_nm_per_rad"] = math.degrees(fields["roll_stiffness_nm_per_rad"])
-    for key, (field, extrapolate) in _AXLE_TABLES.items():
-        fields[field] = _table(source, f"{axle_name}.{key}", data[key], extrapolate)
-    _check_curves(source, axle_name, fields)
-    return AxleSetup(**fields)
+    for key, (field, positive) in _CORNER_SCALARS.items():
+        fields[field] = _number(source, f"{where}.{key}", data[key], positive=positive)
+    for key, (field, extrapolate) in _CORNER_TABLES.items():
+        fields[field] = _table(source, f"{where}.{key}", data[key], extrapolate)
+    _check_curves(source, where, fields)
+    return fields
+
+
+def _axle(source: str, axle_name: str, data) -> AxleSetup:
+    fields = corner_fields(source, axle_name, data, (_ROLL_STIFFNESS_KEY, _ROLL_CENTRE_KEY))
+    k_phi = _number(source, f"{axle_name}.{_ROLL_STIFFNESS_KEY}", data[_ROLL_STIFFNESS_KEY])
+    return AxleSetup(
+        **fields,
+        roll_stiffness_nm_per_rad=math.degrees(k_phi),
+        roll_centre=_table(source, f"{axle_name}.{_ROLL_CENTRE_KEY}", data[_ROLL_CENTRE_KEY], "hold"),
+    )
 
 
 def _check_curves(source: str, axle_name: str, fields: dict) -> None:
@@ -264,13 +315,35 @@ def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None
     return setup
 
 
-def load_setup(path: Path = BASELINE, *, car: Car | None = None) -> Setup:
-    """Read and validate a setup sheet (TOML)."""
-    path = Path(path)
+def quarter_car_setup_from_dict(data: dict, *, source: str = "setup") -> QuarterCarSetup:
+    """A validated :class:`QuarterCarSetup` from parsed TOML."""
+    _check_keys(source, "", data, ["name", "description", "inerter_kg", "corner"])
+    if not isinstance(data["name"], str) or not data["name"]:
+        raise SetupError(f"{source}: name: expected a non-empty string, got {data['name']!r}")
+    return QuarterCarSetup(
+        name=data["name"],
+        description=str(data.get("description", "")),
+        inerter_kg=_number(source, "inerter_kg", data["inerter_kg"], positive=False),
+        corner=CornerSetup(**corner_fields(source, "corner", data["corner"])),
+    )
+
+
+def _read_toml(path: Path) -> dict:
     if not path.is_file():
         raise SetupError(f"{path}: setup file not found")
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise SetupError(f"{path}: not valid TOML ({err})") from None
-    return setup_from_dict(data, source=str(path), car=car)
+
+
+def load_setup(path: Path = BASELINE, *, car: Car | None = None) -> Setup:
+    """Read and validate a setup sheet (TOML)."""
+    path = Path(path)
+    return setup_from_dict(_read_toml(path), source=str(path), car=car)
+
+
+def load_quarter_car_setup(path: Path = QUARTER_CAR_BASELINE) -> QuarterCarSetup:
+    """Read and validate a quarter car's setup sheet (TOML)."""
+    path = Path(path)
+    return quarter_car_setup_from_dict(_read_toml(path), source=str(path))

@@ -20,7 +20,6 @@ import pytest
 from learn import dataset, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
 from learn.space import NAMES, SearchSpace
-from replay import rig as rig_module
 from replay.rig import DivergedError, Rig, rollout_rigs
 from replay.setup import SetupError
 from replay.track import default_lap
@@ -95,7 +94,7 @@ def test_a_diverging_car_is_held_and_the_others_go_on_unchanged(baseline, short_
 
 
 def test_a_reset_by_mujoco_is_pinned_on_its_car(baseline, short_drive, monkeypatch):
-    monkeypatch.setattr(rig_module, "SANE_LIMITS", np.full(7, np.inf))  # only MuJoCo's own check is left
+    monkeypatch.setattr(Rig, "SANE_LIMITS", np.full(7, np.inf))  # only MuJoCo's own check is left
     arb = dataclasses.replace(baseline.front, roll_stiffness_nm_per_rad=1e9)  # an anti-roll bar of 3e8 N/m
     rig = Rig([baseline, dataclasses.replace(baseline, front=arb)], visuals=False)
     [(q, _, diverged)] = rollout_rigs([rig], [rig.controls(short_drive)], [rig.initial_state(short_drive)])
