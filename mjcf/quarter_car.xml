@@ -1,0 +1,53 @@
+<!--
+  The quarter car of D'Andrea et al. 2021 (section 2.2, eq. 1-2) on one post of the rig: a sprung mass,
+  an unsprung mass, spring k, damper c and inerter b between them, tyre p under the wheel.
+
+  Masses are the IndyCar's front-left corner (Table 1, mjcf/car.xml): the sprung mass is half the front
+  axle's share of the sprung body, 547.24 kg x a2 / l / 2 = 547.24 x 1.248 / 3.084 / 2 = 110.7256 kg;
+  the unsprung mass is 29.4 kg.
+
+  The body slides along world z (joint "heave", its displacement from design). The wheel is its child
+  on a slide joint (joint "travel"), so the joint coordinate IS the suspension travel, > 0 in bump, and
+  the wheel's height is heave + travel. An inerter b between body and wheel stores 1/2 b travel_rate^2:
+  exactly the travel joint's armature, which replay/quarter_car.py sets from the setup sheet's
+  inerter_kg. Spring, damper, stops and tyre are applied by the callback (replay/callback.py), as on the
+  full car. The post is the rig's (mjcf/rig.xml): a 50 kg pan on a position servo. Units: m, kg.
+-->
+<mujoco model="quarter_car">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
+  <size nuserdata="15"/>
+
+  <default>
+    <default class="quarter_car">
+      <geom contype="0" conaffinity="0" group="2" density="0"/>
+      <joint type="slide" axis="0 0 1"/>
+      <!-- the rig's post servo (mjcf/rig.xml): kp N/m, kv N s/m at 0.7 of critical for 50 kg; stroke, m -->
+      <position kp="3e7" kv="54221" ctrlrange="-0.2 0.2"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true"/>
+    <body name="post" pos="0 0 0" childclass="quarter_car" gravcomp="1">
+      <joint name="post"/>
+      <inertial pos="0 0 -0.02" mass="50" diaginertia="1 1 1"/>
+      <geom name="post" type="box" size="0.3 0.22 0.02" pos="0 0 -0.02" rgba="0.5 0.5 0.5 1"/>
+    </body>
+    <!-- the sprung mass, its COG at the wheel centre's design height plus a drawn-only body above -->
+    <body name="body" pos="0 0 0.33" childclass="quarter_car">
+      <joint name="heave"/>
+      <inertial pos="0 0 0" mass="110.7256" diaginertia="1 1 1"/>
+      <geom name="body" type="box" size="0.3 0.3 0.08" pos="0 0 0.25" rgba="0.1 0.3 0.8 1"/>
+      <body name="wheel" pos="0 0 0">
+        <joint name="travel"/>
+        <inertial pos="0 0 0" mass="29.4" diaginertia="0.01 0.01 0.01"/>
+        <geom name="wheel" type="cylinder" size="0.33 0.19" euler="1.5708 0 0" rgba="0.1 0.1 0.1 1"/>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <position name="post" joint="post" class="quarter_car"/>
+  </actuator>
+</mujoco>

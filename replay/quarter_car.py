@@ -1,0 +1,325 @@
+"""The paper's quarter car (D'Andrea et al. 2021, section 2.2, eq. 1-2) on one post of the rig.
+
+It is a second model of the same machinery, not a copy: its setup sheet has the full car's corner keys
+(:class:`replay.setup.QuarterCarSetup`), its spring, damper and tyre are the full car's force elements
+(:func:`replay.forces.corner_elements`), the compiled callback serves it with its own small kernel over
+the same helpers (:func:`replay.callback.quarter_car_forces`), and :class:`QuarterCarRig` is a
+:class:`replay.rig.PostRig`: the same post servo with feed-forward, drive preparation, batched
+rollout and divergence handling as the seven-post rig. A drive's first road column (front left) is
+the road under its wheel.
+
+Coordinates: heave z of the sprung mass and travel s = wheel - body (> 0 in bump); the wheel is at
+z + s. With road r, spring k, damper c, inerter b, tyre stiffness p and damping c_t, the paper's
+eq. 1-2 (written about the static equilibrium) are
+
+    m_s z'' = k s + c s' + b s''
+    m_u (z + s)'' = -(k s + c s' + b s'') + p (r - z - s) + c_t (r' - z' - s')
+
+and :class:`LinearQuarterCar` gives their closed-form transfer functions from road to every output,
+against which the simulated frequency response is checked (:func:`frequency_response`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from replay import callback
+from replay.car import GRAVITY_MPS2, MJCF_DIR
+from replay.drive import Drive
+from replay.forces import CoilSpring, Damper, Tyre, corner_elements
+from replay.inputs import sine_drive
+from replay.rig import PostRig, rollout_rigs
+from replay.setup import QuarterCarSetup
+
+QUARTER_CAR_XML = MJCF_DIR / "quarter_car.xml"
+
+
+@dataclasses.dataclass(frozen=True)
+class QuarterCar:
+    """The quarter car's fixed data, read from its MJCF."""
+
+    sprung_mass_kg: float
+    unsprung_mass_kg: float
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, prefix: str = "") -> QuarterCar:
+        return cls(float(model.body(prefix + "body").mass[0]), float(model.body(prefix + "wheel").mass[0]))
+
+    @classmethod
+    def default(cls) -> QuarterCar:
+        return cls.from_model(mujoco.MjModel.from_xml_path(str(QUARTER_CAR_XML)))
+
+    @property
+    def static_spring_load_n(self) -> float:
+        return self.sprung_mass_kg * GRAVITY_MPS2
+
+    @property
+    def static_tyre_load_n(self) -> float:
+        return (self.sprung_mass_kg + self.unsprung_mass_kg) * GRAVITY_MPS2
+
+
+@dataclasses.dataclass(frozen=True)
+class QuarterCarForces:
+    """The quarter car's force elements (the full car's), and the generalised forces they produce."""
+
+    car: QuarterCar
+    setup: QuarterCarSetup
+    spring: CoilSpring
+    damper: Damper
+    tyre: Tyre
+
+    @classmethod
+    def build(cls, car: QuarterCar, setup: QuarterCarSetup) -> QuarterCarForces:
+        return cls(car, setup, *corner_elements(setup.corner, car.static_spring_load_n, car.static_tyre_load_n))
+
+    def suspension_force_n(self, travel_m, travel_rate_mps):
+        """Spring + stops + damper at the wheel, > 0 pushing the body up."""
+        return self.spring.force_n(travel_m) + self.damper.force_n(None, travel_rate_mps)
+
+    def generalised_force(self, q, v, road_m, road_rate_mps, ax_mps2=0.0, ay_mps2=0.0):
+        """Generalised forces on (heave, travel) (..., 2) and the tyre load (..., 1), for coordinates ``q``,
+        velocities ``v`` (..., 2) and the road under the wheel (..., 1). The body loads a_x, a_y do not act
+        on a quarter car; they are taken for the rig's common callback signature."""
+        wheel_m, wheel_rate_mps = q[..., 0] + q[..., 1], v[..., 0] + v[..., 1]
+        tyre_n = self.tyre.force_n(road_m[..., 0] - wheel_m, road_rate_mps[..., 0] - wheel_rate_mps)
+        suspension_n = self.suspension_force_n(q[..., 1], v[..., 1])
+        return np.stack([tyre_n, tyre_n - suspension_n], axis=-1), tyre_n[..., None]
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearQuarterCar:
+    """The quarter car linearised about design position: the paper's eq. 1-2 with the sheet's rates at design.
+
+    Attributes: masses m_s, m_u (kg); k, c, b between body and wheel (N/m, N s/m, kg); tyre p, c_t.
+    """
+
+    sprung_mass_kg: float
+    unsprung_mass_kg: float
+    stiffness_n_per_m: float
+    damping_ns_per_m: float
+    inerter_kg: float
+    tyre_stiffness_n_per_m: float
+    tyre_damping_ns_per_m: float
+
+    @classmethod
+    def from_setup(cls, car: QuarterCar, setup: QuarterCarSetup) -> LinearQuarterCar:
+        corner = setup.corner
+        return cls(
+            car.sprung_mass_kg,
+            car.unsprung_mass_kg,
+            corner.spring_wheel_rate_n_per_m,
+            corner.damper.slope_at(0.0) * corner.damper_motion_ratio**2,
+            setup.inerter_kg,
+            corner.tyre_stiffness_n_per_m,
+            corner.tyre_damping_ns_per_m,
+        )
+
+    def transfer(self, freq_hz) -> dict[str, np.ndarray]:
+        """Complex gains per unit road displacement at ``freq_hz``: body, wheel, travel (wheel - body) and tyre
+        deflection (road - wheel), from Cramer's rule on the Laplace transform of eq. 1-2 at s = i 2 pi f."""
+        s = 2j * np.pi * np.asarray(freq_hz, dtype=float)
+        link = self.stiffness_n_per_m + self.damping_ns_per_m * s + self.inerter_kg * s**2
+        tyre = self.tyre_stiffness_n_per_m + self.tyre_damping_ns_per_m * s
+        body_row = self.sprung_mass_kg * s**2 + link
+        det = body_row * (self.unsprung_mass_kg * s**2 + link + tyre) - link**2
+        body = link * tyre / det
+        wheel = body_row * tyre / det
+        return {"body_m": body, "wheel_m": wheel, "travel_m": wheel - body, "tyre_deflection_m": 1.0 - wheel}
+
+    def modes(self) -> list[tuple[float, float]]:
+        """(undamped natural frequency Hz, damping ratio) of the body and wheel-hop modes, lowest first, from the
+        eigenvalues of the free system (road held still)."""
+        b = self.inerter_kg
+        mass = np.array([[self.sprung_mass_kg + b, -b], [-b, self.unsprung_mass_kg + b]])  # body, wheel
+        k, c = self.stiffness_n_per_m, self.damping_ns_per_m
+        stiffness = np.array([[k, -k], [-k, k + self.tyre_stiffness_n_per_m]])
+        damping = np.array([[c, -c], [-c, c + self.tyre_damping_ns_per_m]])
+        inverse = np.linalg.inv(mass)
+        state = np.block([[np.zeros((2, 2)), np.eye(2)], [-inverse @ stiffness, -inverse @ damping]])
+        roots = np.linalg.eigvals(state)
+        roots = roots[roots.imag > 0]
+        if roots.size != 2:
+            raise ValueError(f"{self}: expected two oscillating modes, got {roots.size} (a mode is overdamped)")
+        modes = sorted((abs(r) / (2 * np.pi), -r.real / abs(r)) for r in roots)
+        return [(float(f), float(z)) for f, z in modes]
+
+
+def resonances(linear: LinearQuarterCar, output: str, *, max_hz: float = 40.0) -> list[tuple[float, float]]:
+    """(frequency Hz, |gain|) of each local maximum of ``output``'s gain up to ``max_hz`` (a 0.01 Hz grid)."""
+    freq_hz = np.arange(0.05, max_hz, 0.01)
+    gain = np.abs(linear.transfer(freq_hz)[output])
+    peaks = np.flatnonzero((gain[1:-1] > gain[:-2]) & (gain[1:-1] >= gain[2:])) + 1
+    return [(float(freq_hz[k]), float(gain[k])) for k in peaks]
+
+
+# -- the simulated quarter car -------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class QuarterCarResponse:
+    """Time histories of one quarter car over one drive (n output steps), SI, > 0 up or in bump.
+
+    Attributes:
+        time_s: (n,). road_m: (n,) commanded road. post_m: (n,) the post the tyre stands on.
+        body_m, wheel_m: (n,) displacements from design. travel_m: (n,) wheel - body.
+        damper_velocity_mps: (n,) shaft velocity (motion ratio applied).
+        tyre_deflection_m: (n,) post - wheel, the dynamic deflection (about the static one).
+        tyre_load_n: (n,) total tyre load, never negative. body_accel_mps2: (n,) the sprung mass's acceleration.
+    """
+
+    time_s: np.ndarray
+    road_m: np.ndarray
+    post_m: np.ndarray
+    body_m: np.ndarray
+    wheel_m: np.ndarray
+    travel_m: np.ndarray
+    damper_velocity_mps: np.ndarray
+    tyre_deflection_m: np.ndarray
+    tyre_load_n: np.ndarray
+    body_accel_mps2: np.ndarray
+
+    def channels(self) -> dict[str, np.ndarray]:
+        """Every channel by its name with unit, plus the tyre-load variation about its mean."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["tyre_load_variation_n"] = self.tyre_load_n - self.tyre_load_n.mean()
+        return out
+
+
+def quarter_car_spec(setup: QuarterCarSetup, *, visuals: bool = True) -> mujoco.MjSpec:
+    """The quarter car on its post (``mjcf/quarter_car.xml``), the inerter as the travel joint's armature."""
+    spec = mujoco.MjSpec.from_file(str(QUARTER_CAR_XML))
+    spec.joint("travel").armature = setup.inerter_kg
+    if not visuals:
+        for element in [*spec.geoms, *spec.lights]:
+            spec.delete(element)
+    return spec
+
+
+class QuarterCarRig(PostRig):
+    """Quarter cars on their posts, ``setups[k]`` car k's; the rig's machinery (:class:`replay.rig.PostRig`).
+
+    Args as for :class:`replay.rig.Rig`: ``tyre_on_road_input`` stands the tyre on the road itself.
+    """
+
+    XML = QUARTER_CAR_XML
+    CAR_JOINTS = ("heave", "travel")
+    POST_JOINTS = ("post",)
+    SANE_LIMITS = np.array([0.5, 0.25])
+    SANE_UNITS = ("m", "m")
+    BLOCK_SIZE = callback.QC_BLOCK_SIZE
+    HELD_WORD = callback.QC_HELD
+
+    def __init__(
+        self,
+        setups: Sequence[QuarterCarSetup],
+        *,
+        tyre_on_road_input: bool = False,
+        timestep_s: float | None = None,
+        integrator: int | None = None,
+        car_spacing_m: float = 1.0,
+        visuals: bool = True,
+    ):
+        if not setups:
+            raise ValueError("setups: expected at least one setup, got none")
+        specs = [quarter_car_spec(s, visuals=visuals) for s in setups]
+        super().__init__(specs, timestep_s=timestep_s, integrator=integrator, car_spacing_m=car_spacing_m)
+        self.setups = tuple(setups)
+        self.car = QuarterCar.from_model(self.model, self.prefixes[0])
+        self.forces = tuple(QuarterCarForces.build(self.car, s) for s in setups)
+        self.tyre_on_road_input = tyre_on_road_input
+        blocks = [
+            callback.pack_quarter_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input, hold_force=h)
+            for f, q, h in zip(self.forces, self.qadr, self._hold_forces(), strict=True)
+        ]
+        self.pack(blocks, callback.QUARTER_CAR_MAGIC)
+
+    def python_callback(self):
+        """The plain-Python reference callback for this rig's quarter cars."""
+        return callback.python_callback(
+            [
+                (f, q, p, self.tyre_on_road_input)
+                for f, q, p in zip(self.forces, self.car_qadr, self.post_qadr, strict=True)
+            ],
+            self.servo,
+        )
+
+    def responses(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray) -> list[QuarterCarResponse]:
+        return [self.response(drive, qpos, qvel, k) for k in range(self.n_cars)]
+
+    def response(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray, car: int) -> QuarterCarResponse:
+        """Car ``car``'s response from the states of :meth:`run`."""
+        heave, travel = self.car_qadr[car]
+        road = drive.road_m[:, 0]
+        if self.tyre_on_road_input:
+            post, post_rate = road, np.gradient(road, self.timestep_s)
+        else:
+            post, post_rate = qpos[:, self.post_qadr[car, 0]], qvel[:, self.post_qadr[car, 0]]
+        forces = self.forces[car]
+        q = qpos[:, [heave, travel]]
+        v = qvel[:, [heave, travel]]
+        _, tyre = forces.generalised_force(q, v, post[:, None], post_rate[:, None])
+        wheel = q[:, 0] + q[:, 1]
+        return QuarterCarResponse(
+            time_s=drive.time_s,
+            road_m=road,
+            post_m=post,
+            body_m=q[:, 0],
+            wheel_m=wheel,
+            travel_m=q[:, 1],
+            damper_velocity_mps=v[:, 1] * forces.damper.motion_ratio,
+            tyre_deflection_m=post - wheel,
+            tyre_load_n=tyre[:, 0],
+            body_accel_mps2=np.gradient(v[:, 0], self.timestep_s),
+        )
+
+
+# -- frequency response from simulation ---------------------------------------------------------------
+
+FIT_WINDOW_S = 2.0
+"""Stepped-sine steady state is fitted over the whole cycles in the last this-many seconds."""
+SETTLE_S = 6.0
+"""Before that the start-up transient dies out: the body mode (zeta about 0.15 at 5 Hz) decays by e in 0.2 s."""
+
+
+def phasor(time_s: np.ndarray, values: np.ndarray, frequency_hz: float) -> complex:
+    """Complex amplitude X of values ~ Re(X exp(i 2 pi f t)) + offset, by least squares."""
+    w = 2 * np.pi * frequency_hz * time_s
+    basis = np.column_stack([np.cos(w), np.sin(w), np.ones_like(w)])
+    (a, b, _), *_ = np.linalg.lstsq(basis, values, rcond=None)
+    return complex(a, -b)
+
+
+def frequency_response(
+    setup: QuarterCarSetup, freq_hz: Sequence[float], *, amplitude_m: float = 1e-3
+) -> dict[str, np.ndarray]:
+    """Complex gains of body, wheel, travel and tyre deflection per unit post displacement, measured on the rig:
+    one stepped sine per frequency (one quarter car each, all in one rollout), its steady state fitted over
+    :data:`FIT_WINDOW_S` after :data:`SETTLE_S`. Small ``amplitude_m`` keeps the tyre on the ground."""
+    freq_hz = np.asarray(freq_hz, dtype=float)
+    rigs = [QuarterCarRig([setup], visuals=False) for _ in freq_hz]
+    drives = [
+        rig.prepare(sine_drive(f, amplitude_m, SETTLE_S + FIT_WINDOW_S, dt_s=rig.timestep_s))
+        for rig, f in zip(rigs, freq_hz, strict=True)
+    ]
+    rolled = rollout_rigs(
+        rigs,
+        [rig.controls(d) for rig, d in zip(rigs, drives, strict=True)],
+        [rig.initial_state(d) for rig, d in zip(rigs, drives, strict=True)],
+        hold_diverged=False,
+    )
+    out = {
+        name: np.empty(freq_hz.size, dtype=complex) for name in ("body_m", "wheel_m", "travel_m", "tyre_deflection_m")
+    }
+    for k, (rig, drive, (qpos, qvel, _), f) in enumerate(zip(rigs, drives, rolled, freq_hz, strict=True)):
+        response = rig.response(drive, qpos, qvel, 0)
+        window_s = np.floor(FIT_WINDOW_S * f) / f if FIT_WINDOW_S * f >= 1 else 1.0 / f
+        inside = response.time_s >= response.time_s[-1] - window_s
+        t = response.time_s[inside]
+        post = phasor(t, response.post_m[inside], f)
+        for name in out:
+            out[name][k] = phasor(t, getattr(response, name)[inside], f) / post
+    return out

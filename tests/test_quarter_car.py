@@ -1,0 +1,152 @@
+"""The quarter car: its sheet, its forces, and its simulated frequency response against the closed form."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from replay import callback
+from replay.car import GRAVITY_MPS2
+from replay.inputs import road_drive, sine_drive
+from replay.quarter_car import (
+    LinearQuarterCar,
+    QuarterCar,
+    QuarterCarRig,
+    frequency_response,
+    resonances,
+)
+from replay.rig import rollout_rigs
+from replay.setup import SetupError, load_quarter_car_setup, quarter_car_setup_from_dict
+
+INERTER_KG = 20.0
+"""About 2/3 of the unsprung mass: enough to move the wheel-hop mode well down."""
+
+
+@pytest.fixture(scope="module")
+def sheet():
+    return load_quarter_car_setup()
+
+
+def test_baseline_sheet_is_the_papers_quarter_car(sheet):
+    car = QuarterCar.default()
+    linear = LinearQuarterCar.from_setup(car, sheet)
+    assert linear.stiffness_n_per_m == pytest.approx(210_412.92)
+    assert linear.damping_ns_per_m == pytest.approx(3503.0)
+    assert linear.inerter_kg == 0.0
+    # the IndyCar's front-left corner: half the front axle's share of the sprung mass, and its wheel
+    assert car.sprung_mass_kg == pytest.approx(547.24 * 1.248 / 3.084 / 2, rel=1e-6)
+    assert car.unsprung_mass_kg == pytest.approx(29.4)
+    assert linear.tyre_stiffness_n_per_m == pytest.approx(294_737.0)
+
+
+def test_sheet_round_trips_and_rejects_bad_values(sheet, tmp_path):
+    path = tmp_path / "qc.toml"
+    dataclasses.replace(sheet, inerter_kg=12.5).write(path)
+    assert load_quarter_car_setup(path).inerter_kg == 12.5
+    data = sheet.to_dict()
+    data["inerter_kg"] = -1.0
+    with pytest.raises(SetupError, match="qc-bad: inerter_kg: expected a non-negative number, got -1.0"):
+        quarter_car_setup_from_dict(data, source="qc-bad")
+    data = sheet.to_dict()
+    del data["corner"]["tyre_stiffness_n_per_m"]
+    with pytest.raises(SetupError, match="missing key corner.tyre_stiffness_n_per_m"):
+        quarter_car_setup_from_dict(data, source="qc-bad")
+    data = sheet.to_dict()
+    data["corner"]["roll_stiffness_nm_per_deg"] = 1000.0  # an axle's key: a quarter car has no roll
+    with pytest.raises(SetupError, match="unknown key corner.roll_stiffness_nm_per_deg"):
+        quarter_car_setup_from_dict(data, source="qc-bad")
+
+
+def test_closed_form_against_a_direct_solve_of_the_equations_of_motion(sheet):
+    """Cramer's rule against numpy solving eq. 1-2 written in absolute body and wheel displacements."""
+    linear = LinearQuarterCar.from_setup(QuarterCar.default(), dataclasses.replace(sheet, inerter_kg=INERTER_KG))
+    m_s, m_u, k, c, b = 110.7256, 29.4, 210_412.92, 3503.0, INERTER_KG
+    p, c_t = 294_737.0, 2000.0
+    for f in (0.3, 4.0, 17.0, 45.0):
+        s = 2j * np.pi * f
+        link = k + c * s + b * s**2
+        dynamic = np.array([[m_s * s**2 + link, -link], [-link, m_u * s**2 + link + p + c_t * s]])
+        body, wheel = np.linalg.solve(dynamic, np.array([0.0, p + c_t * s]))
+        gains = linear.transfer(f)
+        assert gains["body_m"] == pytest.approx(body, rel=1e-12)
+        assert gains["travel_m"] == pytest.approx(wheel - body, rel=1e-12)
+        assert gains["tyre_deflection_m"] == pytest.approx(1 - wheel, rel=1e-12)
+
+
+def test_modes_match_the_uncoupled_estimates(sheet):
+    """Body mode near sqrt(k p / (k + p) / m_s), wheel hop near sqrt((k + p) / m_u): the textbook estimates
+    (coupling moves them a few per cent); an inerter lowers the wheel hop as sqrt(m_u / (m_u + b))."""
+    car = QuarterCar.default()
+    (body_hz, _), (hop_hz, _) = LinearQuarterCar.from_setup(car, sheet).modes()
+    k, p = 210_412.92, 294_737.0
+    assert body_hz == pytest.approx(np.sqrt(k * p / (k + p) / car.sprung_mass_kg) / (2 * np.pi), rel=0.05)
+    assert hop_hz == pytest.approx(np.sqrt((k + p) / car.unsprung_mass_kg) / (2 * np.pi), rel=0.05)
+    (_, _), (hop_inerter_hz, _) = LinearQuarterCar.from_setup(car, dataclasses.replace(sheet, inerter_kg=20.0)).modes()
+    assert hop_inerter_hz < hop_hz * 0.85
+    [(peak_hz, peak_gain)] = resonances(LinearQuarterCar.from_setup(car, sheet), "travel_m")
+    assert peak_hz == pytest.approx(body_hz, rel=0.06) and peak_gain > 1
+
+
+def test_rests_at_design_with_the_static_loads(sheet):
+    rig = QuarterCarRig([sheet], visuals=False)
+    drive = rig.prepare(road_drive("flat", np.arange(2001) * 1e-3, np.zeros(2001)))
+    qpos, qvel = rig.run(drive)
+    response = rig.response(drive, qpos, qvel, 0)
+    np.testing.assert_allclose(response.travel_m, 0.0, atol=1e-9)
+    np.testing.assert_allclose(response.body_m, 0.0, atol=1e-9)
+    np.testing.assert_allclose(response.tyre_load_n, (110.7256 + 29.4) * GRAVITY_MPS2, rtol=1e-9)
+
+
+@pytest.mark.parametrize("inerter_kg", [0.0, INERTER_KG])
+def test_frequency_response_matches_the_closed_form_within_1_percent(sheet, inerter_kg):
+    setup = dataclasses.replace(sheet, inerter_kg=inerter_kg)
+    freq_hz = np.array([0.5, 1.0, 2.0, 4.0, 5.3, 7.0, 10.0, 14.0, 17.0, 21.0, 25.0, 30.0])
+    simulated = frequency_response(setup, freq_hz)
+    closed = LinearQuarterCar.from_setup(QuarterCar.default(), setup).transfer(freq_hz)
+    for name in ("travel_m", "tyre_deflection_m", "body_m"):
+        np.testing.assert_allclose(np.abs(simulated[name]), np.abs(closed[name]), rtol=0.01, err_msg=name)
+        np.testing.assert_allclose(np.angle(simulated[name] / closed[name]), 0.0, atol=0.01, err_msg=name)
+
+
+def test_the_inerter_changes_the_response_the_test_above_could_see(sheet):
+    freq_hz = np.array([10.0, 17.0, 25.0])
+    car = QuarterCar.default()
+    without = LinearQuarterCar.from_setup(car, sheet).transfer(freq_hz)["tyre_deflection_m"]
+    with_b = LinearQuarterCar.from_setup(car, dataclasses.replace(sheet, inerter_kg=INERTER_KG)).transfer(freq_hz)
+    assert np.max(np.abs(np.abs(with_b["tyre_deflection_m"]) / np.abs(without) - 1)) > 0.1
+
+
+def test_compiled_callback_matches_the_python_reference(sheet):
+    setups = [sheet, dataclasses.replace(sheet, inerter_kg=INERTER_KG)]
+    rig = QuarterCarRig(setups, visuals=False)
+    drive = rig.prepare(sine_drive(7.0, 0.01, 0.4))
+    control, state = rig.controls(drive), rig.initial_state(drive)
+    compiled = rig.rollout(control, state)
+    [(q_python, v_python, _)] = rollout_rigs([rig], [control], [state], compiled=False, hold_diverged=False)
+    np.testing.assert_allclose(compiled[0], q_python, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compiled[1], v_python, rtol=0, atol=1e-9)
+    assert np.ptp(compiled[0][:, rig.car_qadr[0, 1]]) > 1e-3  # it moved
+
+
+def test_wheel_leaves_the_road_and_lands(sheet):
+    """A 0.1 m sine at 12 Hz throws the wheel off the road: the tyre never pulls, the car stays sane."""
+    rig = QuarterCarRig([sheet], visuals=False)
+    drive = rig.prepare(sine_drive(12.0, 0.02, 2.0))
+    qpos, qvel = rig.run(drive)
+    response = rig.response(drive, qpos, qvel, 0)
+    assert response.tyre_load_n.min() == 0.0
+    assert np.mean(response.tyre_load_n == 0.0) > 0.05
+    assert np.all(np.abs(response.travel_m) < 0.12)
+
+
+def test_the_compiled_callback_leaves_other_models_alone():
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint type='slide'/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    data = mujoco.MjData(model)
+    with callback.installed(callback.compiled_callback()[0]):
+        mujoco.mj_step(model, data)
+    assert data.qfrc_passive[0] == 0.0
