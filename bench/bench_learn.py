@@ -23,10 +23,10 @@ import numpy as np
 
 from learn import inverse
 from learn.closed_loop import PASSES, close_loop
-from learn.features import drive_from_record, feature_names, read_sweep, space_from_record, split
+from learn.features import drive_from_record, feature_names, read_sweep, split
 from learn.inverse import SetupMap
 from learn.sensitivity import forward_surrogate
-from learn.space import NAMES
+from learn.space import NAMES, space_from_record
 
 
 def timed_training(x: np.ndarray, y: np.ndarray, *, epochs: int) -> tuple[float, int, SetupMap, dict]:

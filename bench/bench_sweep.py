@@ -30,7 +30,7 @@ from bench_lap import native_rig
 from mujoco import rollout
 
 from learn import sweep
-from learn.space import SearchSpace
+from learn.space import SearchSpace, load_space
 from replay import callback
 from replay.rig import CONTROL_SPEC, Rig, rollout_rigs
 from replay.setup import SetupError
@@ -107,7 +107,7 @@ def main() -> None:
     parser.add_argument("--lap-samples", type=int, default=100, help="samples of the whole-lap sweep (0: skip)")
     args = parser.parse_args()
     cores = sweep.cores()
-    space = SearchSpace.load()
+    space = load_space()
     lap = default_lap()
     drive = Rig([space.baseline], visuals=False).prepare(lap, duration_s=args.duration)
     setups = feasible_setups(space, args.cars)

@@ -26,11 +26,9 @@ import dataclasses
 
 import numpy as np
 
-from learn.evaluate import feasible, replay_points
+from learn.evaluate import replay_points
 from learn.inverse import SetupMap
-from learn.metrics import METRIC_COLUMNS
 from learn.sensitivity import jacobians
-from learn.space import SearchSpace
 from replay.drive import Drive
 
 PASSES = 6
@@ -84,7 +82,7 @@ class ClosedLoop:
 def close_loop(
     model: SetupMap,
     surrogate: SetupMap,
-    space: SearchSpace,
+    space,
     drive: Drive,
     target: np.ndarray,
     *,
@@ -98,10 +96,10 @@ def close_loop(
     names = tuple(model.schema["inputs"])
     if tuple(surrogate.schema["outputs"]) != names:
         raise ValueError("surrogate: expected outputs that are the model's inputs")
-    columns = [METRIC_COLUMNS.index(name) for name in names]
+    columns = [space.model.metric_columns.index(name) for name in names]
     target = np.atleast_2d(np.asarray(target, dtype=float))
     span = space.upper - space.lower
-    values = predicted = feasible(space, model(target))
+    values = predicted = space.feasible(model(target))
     jac = jacobians(surrogate, values, span)
     last_ok, last_log, step = values.copy(), np.full((target.shape[0], len(names)), np.nan), np.zeros_like(values)
     parameters, achieved, status = [], [], []
@@ -120,7 +118,7 @@ def close_loop(
         step[~ok] *= 0.5
         residual = np.log(target[ok]) - last_log[ok]
         step[ok] = projected_step(space, jac[ok], values[ok], residual, predicted[ok], damping)
-        values = feasible(space, last_ok + step)
+        values = space.feasible(last_ok + step)
     return ClosedLoop(names, target, np.array(parameters), np.array(achieved), np.array(status))
 
 
@@ -135,7 +133,7 @@ def broyden(jac: np.ndarray, du: np.ndarray, dy: np.ndarray) -> np.ndarray:
 
 
 def projected_step(
-    space: SearchSpace,
+    space,
     jac: np.ndarray,
     values: np.ndarray,
     residual: np.ndarray,
@@ -146,7 +144,7 @@ def projected_step(
     """(n, n_parameters) Gauss-Newton steps for ``residual`` (n, n_metrics, log units) from ``values``, through the
     Jacobians ``jac`` (n, n_metrics, n_parameters: parameters as fractions of their ranges), held near ``anchor``.
 
-    A step that the bounds or the feasibility of k_phi (:func:`learn.evaluate.feasible`) would cut short is
+    A step that the bounds or the feasibility of k_phi (``space.feasible``) would cut short is
     cut there, and what it then misses is asked of the parameters still free, up to ``rounds`` times, so that
     a parameter held at a limit does not stall the others."""
     span = space.upper - space.lower
@@ -159,7 +157,7 @@ def projected_step(
             away = ((values[i] + step[i] - anchor[i]) / span)[free[i]]
             rhs = j.T @ missed - damping * away
             step[i, free[i]] += np.linalg.solve(j.T @ j + damping * np.eye(j.shape[1]), rhs) * span[free[i]]
-        landed = feasible(space, values + step) - values
+        landed = space.feasible(values + step) - values
         cut = ~np.isclose(landed, step, rtol=1e-9, atol=1e-12 * span)
         step = landed
         if not cut.any():

@@ -15,12 +15,15 @@ table (:func:`read_samples` also sorts it by ``sample_id``). Columns of ``sample
   e.g. springs stiffer in roll than the asked k_phi: not simulated, metrics NaN).
 - ``reason`` (string): empty when ok; else what was wrong, naming the setup key or the coordinate.
 - ``diverged_time_s`` (float64, s): when the divergence was found; NaN unless diverged.
-- the setup parameters of :mod:`learn.space`, one column each, unit in the name (``cog_height_m``,
-  ``roll_stiffness_front_nm_per_deg``, ``damper_knee_velocity_rear_mps``, ...).
+- the setup parameters of the model's space (:mod:`learn.space`), one column each, unit in the name
+  (``cog_height_m``, ``roll_stiffness_front_nm_per_deg``, ...; ``spring_rate_n_per_m`` for a quarter car).
 - the response metrics of :mod:`learn.metrics`, ``{channel}_{statistic}`` (``roll_rad_rms``,
-  ``weight_transfer_n_peak``, ``tyre_load_variation_fl_n_body_band_rms``, ...), in the channel's unit.
+  ``weight_transfer_n_peak``, ``tyre_load_variation_fl_n_body_band_rms``, ``travel_m_rms``, ...), in the
+  channel's unit.
 
-``timeseries`` rows: ``sample_id``, ``time_s`` and :data:`learn.metrics.TIMESERIES_CHANNELS`, for the ok samples.
+``timeseries`` rows: ``sample_id``, ``time_s`` and the model's time-series channels (:mod:`learn.models`), for
+the ok samples. The columns are the model's: the manifest's ``space.model`` says which (``indycar`` or
+``quarter-car``), and :func:`sample_schema` gives them.
 
 Each chunk is written under a temporary name (``.chunk-000000.parquet.tmp``, hidden from readers) and
 renamed, the time series before the samples, so that a chunk file present is a chunk complete. Every
@@ -40,34 +43,40 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
-from learn.space import NAMES
+from learn.models import VehicleModel
+from learn.space import space_from_record
 
 MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/1"
 STATUSES = ("ok", "diverged", "infeasible")
 ROOT = Path(__file__).resolve().parent.parent
-SOURCES = (
-    *(f"replay/{m}.py" for m in ("callback", "car", "drive", "forces", "response", "rig", "setup", "tables", "track")),
-    "mjcf/car.xml",
-    "mjcf/rig.xml",
-    "learn/space.py",
-    "learn/metrics.py",
-)
-"""The files whose content decides a sweep's numbers: a dataset is resumed only by the same code."""
-SAMPLE_SCHEMA = pa.schema(
-    [
-        ("sample_id", pa.int64()),
-        ("status", pa.string()),
-        ("reason", pa.string()),
-        ("diverged_time_s", pa.float64()),
-        *((name, pa.float64()) for name in NAMES),
-        *((name, pa.float64()) for name in METRIC_COLUMNS),
-    ]
-)
-TIMESERIES_SCHEMA = pa.schema(
-    [("sample_id", pa.int64()), ("time_s", pa.float64()), *((name, pa.float64()) for name in TIMESERIES_CHANNELS)]
-)
+LEARN_SOURCES = ("learn/space.py", "learn/metrics.py", "learn/models.py")
+"""With the model's own (:attr:`learn.models.VehicleModel.sources`): the files whose content decides a sweep's
+numbers, so that a dataset is resumed only by the same code."""
+
+
+def sample_schema(space) -> pa.Schema:
+    """The columns of a sweep's ``samples`` for a space (:mod:`learn.space`): its parameters, its model's metrics."""
+    return pa.schema(
+        [
+            ("sample_id", pa.int64()),
+            ("status", pa.string()),
+            ("reason", pa.string()),
+            ("diverged_time_s", pa.float64()),
+            *((name, pa.float64()) for name in space.names),
+            *((name, pa.float64()) for name in space.model.metric_columns),
+        ]
+    )
+
+
+def timeseries_schema(model: VehicleModel) -> pa.Schema:
+    return pa.schema(
+        [
+            ("sample_id", pa.int64()),
+            ("time_s", pa.float64()),
+            *((name, pa.float64()) for name in model.timeseries_channels),
+        ]
+    )
 
 
 class DatasetError(ValueError):
@@ -78,10 +87,10 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def code_version() -> dict:
-    """The package version and a hash of :data:`SOURCES`."""
+def code_version(model: VehicleModel) -> dict:
+    """The package version and a hash of the model's sources and :data:`LEARN_SOURCES`."""
     digest = hashlib.sha256()
-    for name in SOURCES:
+    for name in (*model.sources, *LEARN_SOURCES):
         digest.update(name.encode() + b"\0" + (ROOT / name).read_bytes())
     try:
         version = metadata.version("sevenpost")
@@ -90,18 +99,19 @@ def code_version() -> dict:
     return {"package": version, "sources_sha256": digest.hexdigest()}
 
 
-def manifest(*, samples: int, seed: int, chunk_size: int, space: dict, drive: dict, timeseries: int | None) -> dict:
+def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, timeseries: int | None) -> dict:
     """What makes a dataset: a rerun into the same folder must agree on every field but ``drive.source``."""
+    record = space.to_dict()
     return {
         "format": FORMAT,
         "samples": samples,
         "seed": seed,
         "chunk_size": chunk_size,
-        "space_sha256": sha256(json.dumps(space, sort_keys=True).encode()),
+        "space_sha256": sha256(json.dumps(record, sort_keys=True).encode()),
         "drive": drive,
         "timeseries_decimation": timeseries,
-        "code": code_version(),
-        "space": space,
+        "code": code_version(space.model),
+        "space": record,
     }
 
 
@@ -166,7 +176,7 @@ class ChunkError(Exception):
     """A chunk file that is missing, unreadable or not the chunk it should be: the message says which."""
 
 
-def read_chunk(out: Path, index: int, ids: np.ndarray, parameters: np.ndarray, timeseries: bool) -> pa.Table:
+def read_chunk(out: Path, index: int, ids: np.ndarray, parameters: np.ndarray, timeseries: bool, space) -> pa.Table:
     """Chunk ``index``'s samples, read back in full and checked; raises :class:`ChunkError` if it is not complete
     and right: page checksums valid, exactly samples ``ids`` with their ``parameters`` (n, n_parameters), known
     statuses, and the time series of its ok samples if the sweep keeps them."""
@@ -177,11 +187,11 @@ def read_chunk(out: Path, index: int, ids: np.ndarray, parameters: np.ndarray, t
         table = pq.read_table(path, page_checksum_verification=True)
     except (OSError, pa.ArrowException) as err:
         raise ChunkError(f"unreadable ({err})") from None
-    if table.schema != SAMPLE_SCHEMA:
+    if table.schema != sample_schema(space):
         raise ChunkError("columns differ from the dataset's")
     if not np.array_equal(table["sample_id"].to_numpy(), ids):
         raise ChunkError(f"holds samples {table['sample_id'].to_pylist()}, expected {ids.tolist()}")
-    stored = np.column_stack([table[name].to_numpy() for name in NAMES])
+    stored = np.column_stack([table[name].to_numpy() for name in space.names])
     if not np.array_equal(stored, parameters):
         raise ChunkError("parameters differ from the design's")
     statuses = set(table["status"].to_pylist())
@@ -193,7 +203,9 @@ def read_chunk(out: Path, index: int, ids: np.ndarray, parameters: np.ndarray, t
         except (OSError, pa.ArrowException) as err:
             raise ChunkError(f"time series unreadable ({err})") from None
         ok = table.filter(pc.equal(table["status"], "ok"))["sample_id"].to_numpy()
-        if series.schema != TIMESERIES_SCHEMA or not np.array_equal(np.unique(series["sample_id"].to_numpy()), ok):
+        if series.schema != timeseries_schema(space.model) or not np.array_equal(
+            np.unique(series["sample_id"].to_numpy()), ok
+        ):
             raise ChunkError("time series do not match the chunk's ok samples")
     return table
 
@@ -203,16 +215,24 @@ def remove_chunk(out: Path, index: int) -> None:
         chunk_path(out, kind, index).unlink(missing_ok=True)
 
 
+def _space(out: Path):
+    path = Path(out) / MANIFEST
+    try:
+        return space_from_record(json.loads(path.read_text())["space"])
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise DatasetError(f"{path}: not a sweep manifest ({err!r:.80})") from None
+
+
 def read_samples(out: Path) -> pa.Table:
     """The whole samples table of a sweep folder, sorted by ``sample_id``."""
     folder = Path(out) / "samples"
     if not folder.is_dir():
         raise DatasetError(f"{out}: no samples/ folder: not a sweep dataset")
-    return pq.read_table(folder, schema=SAMPLE_SCHEMA).sort_by("sample_id")
+    return pq.read_table(folder, schema=sample_schema(_space(out))).sort_by("sample_id")
 
 
 def read_timeseries(out: Path) -> pa.Table:
     """The decimated time series of a sweep folder (empty if it kept none), sorted by sample and time."""
-    return pq.read_table(Path(out) / "timeseries", schema=TIMESERIES_SCHEMA).sort_by(
+    return pq.read_table(Path(out) / "timeseries", schema=timeseries_schema(_space(out).model)).sort_by(
         [("sample_id", "ascending"), ("time_s", "ascending")]
     )

@@ -1,6 +1,7 @@
 """What the inverse setup map reads and predicts, taken from a sweep dataset (:mod:`learn.dataset`).
 
-Features (the map's inputs) are response metrics of :mod:`learn.metrics`, in two modes:
+Features (the map's inputs) are response metrics of :mod:`learn.metrics`, in the model's two modes
+(:mod:`learn.models`). For the car:
 
 - ``paper``: the paper's four inputs, one scalar each, their **RMS** over the drive (about zero, as
   :func:`replay.response.summary_metrics` computes it): roll, pitch, heave, total weight transfer.
@@ -8,15 +9,19 @@ Features (the map's inputs) are response metrics of :mod:`learn.metrics`, in two
   variations, every statistic the sweep keeps: RMS, peak, RMS in the body band (0-5 Hz) and in the
   wheel-hop band (10-30 Hz); 48 numbers. (Total tyre load is left out: its band RMS are the variation's.)
 
+For the quarter car, ``paper`` is the RMS of its two outputs, suspension travel and tyre deflection, and
+``rich`` every statistic of travel, tyre deflection, body acceleration and tyre-load variation.
+
 Targets (its outputs), two kinds:
 
-- ``parameters``: the search space's coordinates (:data:`learn.space.NAMES`): the scalars h, k_phi front
-  and rear, and the curve-family parameters of the springs, bump stops, dampers and roll centres.
-- ``table``: the paper's kind of output (its network had 245): the scalars and every varied curve of
-  both axles sampled on fixed grids (:data:`CURVE_GRIDS`), 215 numbers. It is there for comparison:
-  a prediction of it need not be a physical curve, one of the family always is.
+- ``parameters``: the search space's coordinates (``space.names``): for the car the scalars h, k_phi
+  front and rear, and the curve-family parameters of the springs, bump stops, dampers and roll centres;
+  for the quarter car k and c.
+- ``table`` (the car only): the paper's kind of output (its network had 245): the scalars and every varied
+  curve of both axles sampled on fixed grids (:data:`CURVE_GRIDS`), 215 numbers. It is there for
+  comparison: a prediction of it need not be a physical curve, one of the family always is.
 
-The sweep's manifest holds the search space and the drive; :func:`space_from_record` and
+The sweep's manifest holds the search space and the drive; :func:`learn.space.space_from_record` and
 :func:`drive_from_record` rebuild them, so that a trained model can replay its predictions on the
 drive it learnt from.
 """
@@ -33,25 +38,13 @@ import numpy as np
 
 from learn import dataset
 from learn.dataset import DatasetError
-from learn.metrics import METRIC_COLUMNS, STATISTICS
-from learn.space import NAMES, SearchSpace
-from learn.sweep import drive_record
-from replay.drive import CORNERS, Drive, read_road_csv
-from replay.rig import Rig
-from replay.setup import AXLES, Setup, setup_from_dict
-from replay.track import default_lap
+from learn.models import INDYCAR, PAPER_FEATURES, RICH_CHANNELS, RICH_FEATURES, VehicleModel  # noqa: F401
+from learn.space import NAMES, space_from_record
+from learn.sweep import drive_record, input_source
+from replay.drive import Drive, read_road_csv
+from replay.inputs import INPUTS
+from replay.setup import AXLES, Setup
 
-PAPER_FEATURES = ("roll_rad_rms", "pitch_rad_rms", "heave_m_rms", "weight_transfer_n_rms")
-RICH_CHANNELS = (
-    "roll_rad",
-    "pitch_rad",
-    "heave_m",
-    "weight_transfer_n",
-    *(f"travel_{c}_m" for c in CORNERS),
-    *(f"tyre_load_variation_{c}_n" for c in CORNERS),
-)
-RICH_FEATURES = tuple(f"{channel}_{statistic}" for channel in RICH_CHANNELS for statistic in STATISTICS)
-FEATURE_MODES = {"paper": PAPER_FEATURES, "rich": RICH_FEATURES}
 TARGET_KINDS = ("parameters", "table")
 SCALARS = ("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg")
 CURVE_GRIDS = {
@@ -64,24 +57,26 @@ CURVE_GRIDS = {
 every gap of the space (the rebound stops are not varied)."""
 CURVES = tuple(f"{axle}.{curve}" for axle in AXLES for curve in CURVE_GRIDS)
 TABLE_NAMES = SCALARS + tuple(f"{c}@{x:.4g}" for c in CURVES for x in CURVE_GRIDS[c.split(".")[1]])
-DEFAULT_LAP_SOURCE = "default lap (replay/track.py)"
-"""How :func:`learn.sweep.load_drive` names the embedded lap in a manifest."""
 
 
 class FeatureError(ValueError):
     """Data that cannot feed the inverse map: the message names the file, column or value."""
 
 
-def feature_names(mode: str) -> tuple[str, ...]:
-    if mode not in FEATURE_MODES:
-        raise FeatureError(f"--features: expected one of {', '.join(FEATURE_MODES)}, got {mode!r}")
-    return FEATURE_MODES[mode]
+def feature_names(mode: str, model: VehicleModel = INDYCAR) -> tuple[str, ...]:
+    if mode not in model.feature_modes:
+        raise FeatureError(f"--features: expected one of {', '.join(model.feature_modes)}, got {mode!r}")
+    return model.feature_modes[mode]
 
 
-def target_names(kind: str) -> tuple[str, ...]:
+def target_names(kind: str, space=None) -> tuple[str, ...]:
+    """The outputs of a target kind for a space (default: the car's)."""
     if kind not in TARGET_KINDS:
         raise FeatureError(f"--targets: expected one of {', '.join(TARGET_KINDS)}, got {kind!r}")
-    return NAMES if kind == "parameters" else TABLE_NAMES
+    names = NAMES if space is None else space.names
+    if kind == "table" and names != NAMES:
+        raise FeatureError(f"--targets table: a {space.model.name} has only its parameters; use --targets parameters")
+    return names if kind == "parameters" else TABLE_NAMES
 
 
 # -- curves ----------------------------------------------------------------------------------------
@@ -138,14 +133,16 @@ class SweepData:
     Attributes:
         folder: the sweep folder.
         manifest: its ``sweep.json``.
+        space: the search space it was made with (:mod:`learn.space`; ``space.model`` is the vehicle).
         sample_id: (n,) the ok samples' ids.
-        parameters: (n, len(NAMES)) their setup parameters, in :data:`NAMES` order.
-        metrics: (n, len(METRIC_COLUMNS)) their response metrics.
+        parameters: (n, len(space.names)) their setup parameters.
+        metrics: (n, len(space.model.metric_columns)) their response metrics.
         sha256: hash of the manifest's space and drive and of these arrays: what a model was trained on.
     """
 
     folder: Path
     manifest: dict
+    space: object
     sample_id: np.ndarray
     parameters: np.ndarray
     metrics: np.ndarray
@@ -153,21 +150,20 @@ class SweepData:
 
     def columns(self, names) -> np.ndarray:
         """(n, len(names)) metric columns by name."""
-        index = {name: k for k, name in enumerate(METRIC_COLUMNS)}
+        index = {name: k for k, name in enumerate(self.space.model.metric_columns)}
         missing = [n for n in names if n not in index]
         if missing:
             raise FeatureError(f"{self.folder}: no metric column {missing[0]!r} in the dataset")
         return self.metrics[:, [index[n] for n in names]]
 
     def features(self, mode: str) -> np.ndarray:
-        return self.columns(feature_names(mode))
+        return self.columns(feature_names(mode, self.space.model))
 
     def targets(self, kind: str) -> np.ndarray:
         """(n, n_targets) the setup parameters, or the table vector of each sample's setup."""
-        if target_names(kind) == NAMES:
+        if target_names(kind, self.space) == self.space.names:
             return self.parameters
-        space = space_from_record(self.manifest["space"])
-        return np.array([table_vector(space.setup(p)) for p in self.parameters])
+        return np.array([table_vector(self.space.setup(p)) for p in self.parameters])
 
 
 def read_sweep(folder: Path) -> SweepData:
@@ -185,17 +181,18 @@ def read_sweep(folder: Path) -> SweepData:
         raise FeatureError(f"{folder}: unreadable sweep dataset ({err})") from None
     if manifest.get("format") != dataset.FORMAT:
         raise FeatureError(f"{manifest_path}: format {manifest.get('format')!r}, expected {dataset.FORMAT!r}")
+    space = space_from_record(manifest["space"])
     ok = np.array(table["status"].to_pylist(), dtype=object) == "ok"
     if not ok.any():
         raise FeatureError(f"{folder}: no ok samples ({table.num_rows} rows): nothing to learn from")
     ids = table["sample_id"].to_numpy()[ok]
-    parameters = np.column_stack([table[n].to_numpy()[ok] for n in NAMES])
-    metrics = np.column_stack([table[n].to_numpy()[ok] for n in METRIC_COLUMNS])
+    parameters = np.column_stack([table[n].to_numpy()[ok] for n in space.names])
+    metrics = np.column_stack([table[n].to_numpy()[ok] for n in space.model.metric_columns])
     digest = dataset.sha256(
         json.dumps([manifest["space_sha256"], manifest["drive"]["sha256"]]).encode()
         + b"".join(np.ascontiguousarray(a).tobytes() for a in (ids, parameters, metrics))
     )
-    return SweepData(folder, manifest, ids, parameters, metrics, digest)
+    return SweepData(folder, manifest, space, ids, parameters, metrics, digest)
 
 
 def split(n: int, *, seed: int, fractions=(0.70, 0.15, 0.15)) -> dict[str, np.ndarray]:
@@ -209,30 +206,17 @@ def split(n: int, *, seed: int, fractions=(0.70, 0.15, 0.15)) -> dict[str, np.nd
 # -- the space and the drive a sweep was made with ----------------------------------------------------
 
 
-def space_from_record(record: Mapping) -> SearchSpace:
-    """The :class:`SearchSpace` a manifest's ``space`` (``SearchSpace.to_dict()``) describes."""
-    baseline = setup_from_dict(record["baseline"], source="sweep manifest: space.baseline")
-    bounds = record["bounds"]
-    return SearchSpace(
-        baseline,
-        float(record["baseline_damper_knee_mps"]),
-        np.array([bounds[n][0] for n in NAMES], dtype=float),
-        np.array([bounds[n][1] for n in NAMES], dtype=float),
-        record.get("sampler", "sobol"),
-        "sweep manifest",
-    )
-
-
-def drive_from_record(record: Mapping, space: SearchSpace) -> Drive:
+def drive_from_record(record: Mapping, space) -> Drive:
     """The prepared drive a manifest's ``drive`` describes, rebuilt from its source and checked against its hash."""
     source = record["source"]
-    if source == DEFAULT_LAP_SOURCE:
-        drive = default_lap()
+    inputs = {input_source(name): build for name, build in INPUTS.items()}
+    if source in inputs:
+        drive = inputs[source]()
     elif Path(source).is_file():
         drive = read_road_csv(Path(source))
     else:
         raise FeatureError(f"the sweep's drive {source!r} is not here: cannot replay setups on it")
-    prepared = Rig([space.baseline], visuals=False).prepare(drive, duration_s=record["duration_s"])
+    prepared = space.model.rig([space.baseline], visuals=False).prepare(drive, duration_s=record["duration_s"])
     if drive_record(prepared, source)["sha256"] != record["sha256"]:
         raise FeatureError(f"the drive {source!r} is not the one the sweep was made with (its samples differ)")
     return prepared

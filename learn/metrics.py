@@ -27,25 +27,34 @@ METRIC_CHANNELS = (
 """Body motion (rad, rad, m), total weight transfer dW_1 + dW_2 + dW_long from the tyre loads (N), suspension
 travel (m), total tyre load and its variation about the lap mean per corner (N)."""
 STATISTICS = ("rms", "peak", "body_band_rms", "wheel_hop_band_rms")
-METRIC_COLUMNS = tuple(f"{channel}_{statistic}" for channel in METRIC_CHANNELS for statistic in STATISTICS)
+
+
+def metric_columns(channels) -> tuple[str, ...]:
+    """Every statistic of every channel, ``{channel}_{statistic}``, channel by channel."""
+    return tuple(f"{channel}_{statistic}" for channel in channels for statistic in STATISTICS)
+
+
+METRIC_COLUMNS = metric_columns(METRIC_CHANNELS)
 TIMESERIES_CHANNELS = ("roll_rad", "pitch_rad", "heave_m", "weight_transfer_n") + tuple(
     f"{quantity}_{c}_{unit}" for quantity, unit in (("travel", "m"), ("tyre_load", "n")) for c in CORNERS
 )
 """Channels of the decimated time series (the variation is the load less its mean: not stored twice)."""
 
 
-def metrics(response: Response) -> dict[str, float]:
-    """Every :data:`METRIC_COLUMNS` value of one car's response."""
-    summary = summary_metrics(response, METRIC_CHANNELS)
-    return {f"{c}_{s}": summary[c][s] for c in METRIC_CHANNELS for s in STATISTICS}
+def metrics(response: Response, channels=METRIC_CHANNELS) -> dict[str, float]:
+    """Every statistic of every one of ``channels`` (default: the car's, :data:`METRIC_COLUMNS`) of one response
+    (a :class:`replay.response.Response` or anything with ``time_s`` and ``channels()``, such as a quarter car's)."""
+    summary = summary_metrics(response, channels)
+    return {f"{c}_{s}": summary[c][s] for c in channels for s in STATISTICS}
 
 
-def decimated(response: Response, factor: int) -> dict[str, np.ndarray]:
-    """``time_s`` and :data:`TIMESERIES_CHANNELS` at every ``factor``-th step, low-passed first (zero-phase FIR,
-    scipy.signal.decimate) so that nothing above the new Nyquist frequency aliases into them."""
+def decimated(response: Response, factor: int, names=TIMESERIES_CHANNELS) -> dict[str, np.ndarray]:
+    """``time_s`` and the channels ``names`` (default: the car's :data:`TIMESERIES_CHANNELS`) at every
+    ``factor``-th step, low-passed first (zero-phase FIR, scipy.signal.decimate) so that nothing above the new
+    Nyquist frequency aliases into them."""
     channels = response.channels()
     out = {"time_s": channels["time_s"][::factor]}
-    for name in TIMESERIES_CHANNELS:
+    for name in names:
         values = channels[name]
         out[name] = signal.decimate(values, factor, ftype="fir", zero_phase=True) if factor > 1 else values
     return out

@@ -1,17 +1,22 @@
 """``python -m learn.optimize``: the optimised setup, found by CMA-ES on the simulator.
 
-    python -m learn.optimize --data DIR [--objective combined|paper|tyre-load] [--evaluations N]
-                             [--seed S] [--out DIR]
+    python -m learn.optimize --data DIR [--objective NAME] [--evaluations N] [--seed S] [--out DIR]
 
 The search space and the drive are the sweep's (``DIR/sweep.json``), so that the optimised response is
 one the inverse map trained on that sweep can be asked for. The objective is the mean, over its
 metrics, of each metric's RMS over the drive relative to the baseline setup's (1.0 at the baseline,
-lower is better):
+lower is better). For the car (:data:`learn.models.INDYCAR`):
 
 - ``paper``: body motion and weight transfer, as in the paper: roll, pitch, heave, total weight transfer;
 - ``tyre-load``: the tyre-load variation of each corner (grip: a steadier contact patch);
 - ``combined`` (default): all eight, equally weighted, so that a setup cannot buy calm body motion
   with tyre loads that swing (stiffer everything) or the reverse.
+
+For the quarter car (:data:`learn.models.QUARTER_CAR`):
+
+- ``paper`` (default): its two outputs, suspension travel and tyre deflection;
+- ``comfort-grip``: body acceleration and tyre-load variation;
+- ``combined``: all four.
 
 CMA-ES (the ``cma`` package) searches the box of the space with every coordinate scaled to [0, 1],
 from the baseline with a step of ``SIGMA0``; a population is simulated at once, as a sweep's chunks
@@ -35,15 +40,11 @@ import cma
 import numpy as np
 
 from learn.evaluate import replay_points
-from learn.features import PAPER_FEATURES, FeatureError, drive_from_record, read_sweep, space_from_record
-from learn.metrics import METRIC_COLUMNS
-from learn.space import NAMES, SearchSpace
-from replay.drive import CORNERS, Drive
+from learn.features import FeatureError, drive_from_record, read_sweep
+from replay.drive import Drive
 from replay.files import atomic_path
 
 ROOT = Path(__file__).resolve().parent.parent
-TYRE_LOAD = tuple(f"tyre_load_variation_{c}_n_rms" for c in CORNERS)
-OBJECTIVES = {"paper": PAPER_FEATURES, "tyre-load": TYRE_LOAD, "combined": PAPER_FEATURES + TYRE_LOAD}
 SIGMA0 = 0.2
 """CMA-ES's first step, as a fraction of every coordinate's range."""
 POPULATION = 16
@@ -94,22 +95,23 @@ def minimise(
     return Minimum(best_x, best_value, strategy.countevals, history)
 
 
-def objective_values(metrics: np.ndarray, baseline: np.ndarray, names) -> np.ndarray:
-    """(n,) mean over ``names`` of metric / baseline metric, for metric rows (n, len(METRIC_COLUMNS))."""
-    columns = [METRIC_COLUMNS.index(name) for name in names]
+def objective_values(metrics: np.ndarray, baseline: np.ndarray, names, columns_of) -> np.ndarray:
+    """(n,) mean over ``names`` of metric / baseline metric, for metric rows (n, len(columns_of))."""
+    columns = [columns_of.index(name) for name in names]
     values = np.mean(metrics[:, columns] / baseline[columns], axis=1)
     return np.where(np.isfinite(values), values, PENALTY)
 
 
-def optimise(space: SearchSpace, drive: Drive, *, objective: str, evaluations: int, seed: int) -> dict:
+def optimise(space, drive: Drive, *, objective: str, evaluations: int, seed: int) -> dict:
     """Run CMA-ES for ``objective`` on ``drive``; the record ``optimised.json`` holds (see the module doc)."""
     span = space.upper - space.lower
     base = space.baseline_values()
     baseline_metrics = replay_points(space, drive, base).metrics[0]
-    names = OBJECTIVES[objective]
+    names, columns = space.model.objectives[objective], space.model.metric_columns
 
     def evaluate(unit: np.ndarray) -> np.ndarray:
-        return objective_values(replay_points(space, drive, space.lower + unit * span).metrics, baseline_metrics, names)
+        metrics = replay_points(space, drive, space.lower + unit * span).metrics
+        return objective_values(metrics, baseline_metrics, names, columns)
 
     started = time.perf_counter()
     found = minimise(evaluate, (base - space.lower) / span, evaluations=evaluations, seed=seed)
@@ -118,21 +120,23 @@ def optimise(space: SearchSpace, drive: Drive, *, objective: str, evaluations: i
     return {
         "objective": objective,
         "definition": f"mean over {', '.join(names)} of metric / baseline metric (RMS over the drive)",
-        "value": float(objective_values(best_metrics[None], baseline_metrics, names)[0]),
+        "value": float(objective_values(best_metrics[None], baseline_metrics, names, columns)[0]),
         "baseline_value": 1.0,
         "evaluations": found.evaluations,
         "seconds": time.perf_counter() - started,
         "seed": seed,
         "history": found.history,
-        "parameters": dict(zip(NAMES, best.tolist(), strict=True)),
-        "baseline_parameters": dict(zip(NAMES, base.tolist(), strict=True)),
-        "metrics": dict(zip(METRIC_COLUMNS, best_metrics.tolist(), strict=True)),
-        "baseline_metrics": dict(zip(METRIC_COLUMNS, baseline_metrics.tolist(), strict=True)),
+        "model": space.model.name,
+        "objective_metrics": list(names),
+        "parameters": dict(zip(space.names, best.tolist(), strict=True)),
+        "baseline_parameters": dict(zip(space.names, base.tolist(), strict=True)),
+        "metrics": dict(zip(columns, best_metrics.tolist(), strict=True)),
+        "baseline_metrics": dict(zip(columns, baseline_metrics.tolist(), strict=True)),
         "drive": drive.name,
     }
 
 
-def write(out: Path, space: SearchSpace, record: dict) -> None:
+def write(out: Path, space, record: dict) -> None:
     """``optimised.toml``, ``optimised.json`` and ``optimisation.png`` into ``out``."""
     import matplotlib
 
@@ -160,8 +164,8 @@ def format_record(record: dict) -> str:
     lines = [f"objective {record['objective']}: {record['definition']}"]
     lines.append(f"baseline 1.0000 -> optimised {record['value']:.4f} in {record['evaluations']} evaluations")
     lines.append(f"{'':<42} {'baseline':>12} {'optimised':>12} {'change':>9}")
-    rows = [(n, record["baseline_parameters"][n], record["parameters"][n]) for n in NAMES]
-    rows += [(n, record["baseline_metrics"][n], record["metrics"][n]) for n in OBJECTIVES["combined"]]
+    rows = [(n, base, record["parameters"][n]) for n, base in record["baseline_parameters"].items()]
+    rows += [(n, record["baseline_metrics"][n], record["metrics"][n]) for n in record["objective_metrics"]]
     for name, base, best in rows:
         lines.append(f"{name:<42} {base:>12.5g} {best:>12.5g} {100 * (best / base - 1):>+8.2f} %")
     return "\n".join(lines)
@@ -170,7 +174,10 @@ def format_record(record: dict) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m learn.optimize", description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="sweep folder: its space and drive")
-    parser.add_argument("--objective", default="combined", choices=list(OBJECTIVES), help="Default: %(default)s")
+    parser.add_argument(
+        "--objective",
+        help="car: paper, tyre-load, combined (default); quarter car: paper (default), comfort-grip, combined",
+    )
     parser.add_argument("--evaluations", type=int, default=800, help="simulations at most. Default: %(default)s")
     parser.add_argument("--seed", type=int, default=0, help="Default: %(default)s")
     parser.add_argument("--out", type=Path, default=ROOT / "logs" / "optimise", help="Default: logs/optimise")
@@ -185,7 +192,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"--evaluations: expected at least {POPULATION} (one population), got {args.evaluations}"
             )
         data = read_sweep(args.data)
-        space = space_from_record(data.manifest["space"])
+        space = data.space
+        args.objective = args.objective or space.model.default_objective
+        if args.objective not in space.model.objectives:
+            raise FeatureError(
+                f"--objective: expected one of {', '.join(space.model.objectives)} for a {space.model.name}, "
+                f"got {args.objective!r}"
+            )
         drive = drive_from_record(data.manifest["drive"], space)
     except FeatureError as err:
         print(f"error: {err}", file=sys.stderr)

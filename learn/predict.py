@@ -34,21 +34,11 @@ import numpy as np
 from learn import inverse, report
 from learn.closed_loop import PASSES, close_loop
 from learn.evaluate import replay_points, responses
-from learn.features import (
-    CURVES,
-    SCALARS,
-    FeatureError,
-    curve_errors,
-    drive_from_record,
-    response_metrics,
-    space_from_record,
-    table_vector,
-)
+from learn.features import CURVES, FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
 from learn.inverse import CheckpointError
-from learn.metrics import METRIC_CHANNELS, METRIC_COLUMNS
-from learn.space import NAMES
+from learn.space import space_from_record
 from learn.sweep import simulate
-from replay.setup import SetupError, load_setup
+from replay.setup import SetupError
 
 ROOT = Path(__file__).resolve().parent.parent
 GOAL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*([+-]\s*\d+(?:\.\d+)?|\d+(?:\.\d+)?)\s*%\s*$")
@@ -58,16 +48,17 @@ class PredictError(ValueError):
     """Bad prediction input: the message names the option, file or goal."""
 
 
-def channel_names(column: str) -> tuple[str, str]:
+def channel_names(column: str, channels) -> tuple[str, str]:
     """The channel of a metric column and its short name: ``roll_rad_rms`` -> (``roll_rad``, ``roll``)."""
-    channel = max((c for c in METRIC_CHANNELS if column.startswith(c + "_")), key=len)
+    channel = max((c for c in channels if column.startswith(c + "_")), key=len)
     return channel, channel.rsplit("_", 1)[0]
 
 
-def goal_metrics(text: str, inputs, baseline: dict[str, float]) -> dict[str, float]:
-    """The baseline's metrics with every goal of ``text`` (``"roll -10 %, pitch +5 %"``) applied."""
+def goal_metrics(text: str, inputs, baseline: dict[str, float], channels) -> dict[str, float]:
+    """The baseline's metrics with every goal of ``text`` (``"roll -10 %, pitch +5 %"``) applied; ``channels``
+    are the model's metric channels."""
     target = {name: baseline[name] for name in inputs}
-    known = sorted({n for column in inputs for n in (column, *channel_names(column))})
+    known = sorted({n for column in inputs for n in (column, *channel_names(column, channels))})
     for item in text.split(","):
         match = GOAL.match(item)
         if not match:
@@ -76,7 +67,7 @@ def goal_metrics(text: str, inputs, baseline: dict[str, float]) -> dict[str, flo
                 f"'roll -10 %, pitch -5 %', got {item.strip()!r}"
             )
         key, percent = match.group(1), float(match.group(2).replace(" ", ""))
-        hit = [column for column in inputs if key == column or key in channel_names(column)]
+        hit = [column for column in inputs if key == column or key in channel_names(column, channels)]
         if not hit:
             raise PredictError(f"--target: {key!r} is none of the model's metrics or channels: {', '.join(known)}")
         for column in hit:
@@ -91,8 +82,8 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
         if not path.is_file():
             raise PredictError(f"--target {path}: file not found")
         if path.suffix == ".toml":
-            setup = load_setup(path)
-            [result] = simulate([setup], drive)
+            setup = space.model.load_sheet(path)
+            [result] = simulate([setup], drive, model=space.model)
             if result.metrics is None:
                 raise PredictError(f"--target {path}: the setup {result.status} on the sweep's drive ({result.reason})")
             return result.metrics, setup, None, f"the response of {path}"
@@ -100,12 +91,13 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
         record = json.loads(path.read_text())
         parameters = record.get("parameters") if isinstance(record, dict) else None
         if parameters is not None:
-            if sorted(parameters) != sorted(NAMES):
+            if sorted(parameters) != sorted(space.names):
                 raise PredictError(f"--target {path}: its parameters are not those of the model's search space")
-            values = np.array([parameters[name] for name in NAMES])
+            values = np.array([parameters[name] for name in space.names])
             return metrics, space.setup(values, name="optimised"), values, f"the response of the setup in {path}"
         return metrics, None, None, f"the response in {path}"
-    return goal_metrics(text, inputs, baseline), None, None, f"the baseline's response with {text}"
+    goals = goal_metrics(text, inputs, baseline, space.model.metric_channels)
+    return goals, None, None, f"the baseline's response with {text}"
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -117,12 +109,12 @@ def run(args: argparse.Namespace) -> dict:
         raise PredictError(f"--model {args.model}: predicts {schema.get('targets')!r}; a parameters model is needed")
     space = space_from_record(schema["space"])
     drive = drive_from_record(schema["drive"], space)
-    inputs = schema["inputs"]
-    unknown = [name for name in inputs if name not in METRIC_COLUMNS]
+    inputs, columns, names = schema["inputs"], space.model.metric_columns, space.names
+    unknown = [name for name in inputs if name not in columns]
     if unknown:
         raise PredictError(f"--model {args.model}: reads {unknown[0]!r}, which is no metric of a sweep")
     base_values = space.baseline_values()
-    baseline = dict(zip(METRIC_COLUMNS, replay_points(space, drive, base_values).metrics[0], strict=True))
+    baseline = dict(zip(columns, replay_points(space, drive, base_values).metrics[0], strict=True))
     wanted, reference, reference_values, described = read_target(args.target, inputs, space, drive, baseline)
     missing = [name for name in inputs if name not in wanted]
     if missing:
@@ -140,17 +132,22 @@ def run(args: argparse.Namespace) -> dict:
         "achieved_per_pass": loop.achieved[:, 0].tolist(),
         "worst_error_per_pass": loop.worst[:, 0].tolist(),
         "kept_pass": int(loop.best_pass[0]),
-        "parameters": dict(zip(NAMES, best.tolist(), strict=True)),
+        "parameters": dict(zip(names, best.tolist(), strict=True)),
+        "network_parameters": dict(zip(names, loop.parameters[0, 0].tolist(), strict=True)),
     }
     achieved = dict(zip(inputs, loop.best("achieved")[0], strict=True))
     label = "optimised" if reference_values is not None else "target"
     setups = {"baseline": space.baseline, **({label: reference} if reference else {}), "predicted": predicted}
-    table_parameters = {"baseline": dict(zip(NAMES, base_values, strict=True))}
+    table_parameters = {"baseline": dict(zip(names, base_values, strict=True))}
     if reference_values is not None:
-        table_parameters["optimised"] = dict(zip(NAMES, reference_values, strict=True))
-        errors = curve_errors(table_vector(predicted), table_vector(reference))
-        record["curve_error_of_range"] = {name: float(errors[name][0]) for name in CURVES}
-        record["scalar_error"] = {n: best[NAMES.index(n)] / reference_values[NAMES.index(n)] - 1 for n in SCALARS}
+        table_parameters["optimised"] = dict(zip(names, reference_values, strict=True))
+        main = space.model.exclusion_parameters
+        for key, values in (("scalar_error", best), ("network_error", loop.parameters[0, 0])):
+            record[key] = {n: values[names.index(n)] / reference_values[names.index(n)] - 1 for n in main}
+        if space.model.curve_table:
+            errors = curve_errors(table_vector(predicted), table_vector(reference))
+            record["curve_error_of_range"] = {name: float(errors[name][0]) for name in CURVES}
+    table_parameters["network"] = record["network_parameters"]
     table_parameters["predicted"] = record["parameters"]
     metric_table = {"baseline": {n: baseline[n] for n in inputs}, "target": {n: wanted[n] for n in inputs}}
     metric_table["predicted"] = achieved
@@ -166,13 +163,17 @@ def run(args: argparse.Namespace) -> dict:
                 f"Target: {described}. Model: `{args.model}` ({schema['features']} features, "
                 f"{len(inputs)} metrics); predicted setup replayed on the sweep's drive ({drive.duration_s:.1f} s of "
                 f"{drive.name}), pass {record['kept_pass']} of {args.passes} kept "
-                f"(worst metric error {100 * loop.best('worst')[0]:.2f} %).",
+                f"(worst metric error {100 * loop.best('worst')[0]:.2f} %). The network column is the network's "
+                f"own prediction (pass 0, worst metric error {100 * loop.worst[0, 0]:.2f} %), predicted the setup "
+                "after the closed-loop corrections.",
                 *comparison_lines(record),
+                space.model.paper_result,
             ],
             parameters=table_parameters,
             metrics=metric_table,
             setups=setups,
-            responses=dict(zip(setups, responses(list(setups.values()), drive), strict=True)),
+            responses=dict(zip(setups, responses(list(setups.values()), drive, space.model), strict=True)),
+            model=space.model,
             reference="optimised" if reference_values is not None else "baseline",
         )
         args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -199,9 +200,14 @@ def comparison_lines(record: dict) -> list[str]:
     """Where the target's setup is known: the scalars' errors and each curve's RMS error as a fraction of its range."""
     if "scalar_error" not in record:
         return []
-    scalars = ", ".join(f"{n} {100 * e:+.2f} %" for n, e in record["scalar_error"].items())
-    curves = ", ".join(f"{n} {100 * e:.2f} %" for n, e in record["curve_error_of_range"].items())
-    return [f"Against the optimised setup: {scalars}.", f"Curves, RMS error / range: {curves}."]
+    lines = []
+    for key, who in (("scalar_error", "Predicted"), ("network_error", "The network alone (pass 0)")):
+        scalars = ", ".join(f"{n} {100 * e:+.2f} %" for n, e in record[key].items())
+        lines.append(f"{who}, against the optimised setup: {scalars}.")
+    if "curve_error_of_range" in record:
+        curves = ", ".join(f"{n} {100 * e:.2f} %" for n, e in record["curve_error_of_range"].items())
+        lines.append(f"Curves, RMS error / range: {curves}.")
+    return lines
 
 
 def build_parser() -> argparse.ArgumentParser:

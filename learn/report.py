@@ -1,9 +1,11 @@
 """Plots and tables of the learned setup maps: regression plots, closed-loop errors, and the comparison report.
 
 The comparison report (:func:`write_comparison`) puts setups side by side as the paper's Tables 4-5
-and Figures 20-34 do: baseline, optimised (or whatever setup gave the target) and predicted, their
-parameters and response metrics in a markdown table, and PNGs of roll, pitch, heave and weight
-transfer in time and in frequency (Welch PSD), and of every curve, each overlaid. Every file is
+and Figures 16-18 and 20-34 do: baseline, optimised (or whatever setup gave the target) and
+predicted, their parameters and response metrics in a markdown table, and PNGs of the model's
+response channels in time and in frequency (Welch PSD; for the car roll, pitch, heave and weight
+transfer, for the quarter car suspension travel, tyre deflection and body acceleration), and of
+every curve, each overlaid; for the quarter car also its closed-form frequency responses. Every file is
 written under a temporary name and renamed (:func:`replay.files.atomic_path`).
 """
 
@@ -20,17 +22,15 @@ import numpy as np  # noqa: E402
 from learn.closed_loop import ClosedLoop  # noqa: E402
 from learn.features import CURVE_GRIDS, CURVES, curve_values  # noqa: E402
 from learn.inverse import SetupMap, correlation  # noqa: E402
+from learn.models import VehicleModel  # noqa: E402
 from replay.files import atomic_path  # noqa: E402
-from replay.response import BODY_BAND_HZ, Response, spectra  # noqa: E402
-from replay.setup import Setup  # noqa: E402
+from replay.quarter_car import LinearQuarterCar, QuarterCar  # noqa: E402
+from replay.response import BODY_BAND_HZ, spectra  # noqa: E402
+from replay.setup import QuarterCarSetup  # noqa: E402
 
-BODY_CHANNELS = {
-    "roll_rad": ("roll", "deg", np.degrees(1.0)),
-    "pitch_rad": ("pitch", "deg", np.degrees(1.0)),
-    "heave_m": ("heave", "mm", 1e3),
-    "weight_transfer_n": ("weight transfer", "N", 1.0),
-}
-"""The paper's four responses: label, plotted unit, factor from SI."""
+QUARTER_CAR_CURVE_GRIDS = {"spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21)}
+QUARTER_CAR_CURVE_GRIDS["damper_force_n_vs_velocity_mps"] = np.linspace(-1.0, 1.0, 21)
+FRF_HZ = np.geomspace(0.5, 30.0, 300)
 STYLES = {
     "baseline": ("0.45", "-"),
     "optimised": ("tab:blue", "-"),
@@ -125,10 +125,10 @@ def format_closed_loop(loop: ClosedLoop) -> str:
 # -- the comparison report -------------------------------------------------------------------------
 
 
-def time_png(path: Path, responses: dict[str, Response]) -> None:
-    """Roll, pitch, heave and weight transfer against time, every setup overlaid (Figures 20-27 of the paper)."""
-    fig, axes = plt.subplots(len(BODY_CHANNELS), 1, figsize=(11, 10), sharex=True)
-    for ax, (channel, (label, unit, factor)) in zip(axes, BODY_CHANNELS.items(), strict=True):
+def time_png(path: Path, responses: dict, channels: dict[str, tuple[str, str, float]]) -> None:
+    """The model's response ``channels`` against time, every setup overlaid (Figures 16-17 and 20-27 of the paper)."""
+    fig, axes = plt.subplots(len(channels), 1, figsize=(11, 2.5 * len(channels)), sharex=True)
+    for ax, (channel, (label, unit, factor)) in zip(axes, channels.items(), strict=True):
         for name, response in responses.items():
             colour, style = STYLES.get(name, ("tab:green", ":"))
             ax.plot(response.time_s, response.channels()[channel] * factor, style, color=colour, lw=0.8, label=name)
@@ -139,11 +139,11 @@ def time_png(path: Path, responses: dict[str, Response]) -> None:
     _save(fig, path)
 
 
-def spectra_png(path: Path, responses: dict[str, Response], *, max_hz: float = 30.0) -> None:
-    """Welch PSDs of the same four channels, every setup overlaid, the body band shaded."""
-    fig, axes = plt.subplots(len(BODY_CHANNELS), 1, figsize=(11, 10), sharex=True)
-    psd = {name: spectra(r, list(BODY_CHANNELS)) for name, r in responses.items()}
-    for ax, (channel, (label, unit, factor)) in zip(axes, BODY_CHANNELS.items(), strict=True):
+def spectra_png(path: Path, responses: dict, channels: dict[str, tuple[str, str, float]], *, max_hz=30.0) -> None:
+    """Welch PSDs of the same channels, every setup overlaid, the body band shaded."""
+    fig, axes = plt.subplots(len(channels), 1, figsize=(11, 2.5 * len(channels)), sharex=True)
+    psd = {name: spectra(r, list(channels)) for name, r in responses.items()}
+    for ax, (channel, (label, unit, factor)) in zip(axes, channels.items(), strict=True):
         for name in responses:
             freq_hz, power = psd[name][channel]
             shown = (freq_hz > 0) & (freq_hz <= max_hz)
@@ -157,18 +157,48 @@ def spectra_png(path: Path, responses: dict[str, Response], *, max_hz: float = 3
     _save(fig, path)
 
 
-def curves_png(path: Path, setups: dict[str, Setup]) -> None:
-    """Every varied curve of both axles, every setup overlaid (Figures 28-34 of the paper)."""
-    values = {name: curve_values(s) for name, s in setups.items()}
-    fig, axes = plt.subplots(2, len(CURVE_GRIDS), figsize=(18, 7.5))
-    for ax, curve in zip(axes.ravel(), CURVES, strict=True):
-        grid = CURVE_GRIDS[curve.split(".")[1]]
+def setup_curves(setup) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every varied curve of a setup: name -> (grid, values). The car's as :func:`learn.features.curve_values`;
+    a quarter car's spring and damper."""
+    if isinstance(setup, QuarterCarSetup):
+        corner = setup.corner
+        tables = {"spring_force_n_vs_compression_m": corner.spring, "damper_force_n_vs_velocity_mps": corner.damper}
+        return {name: (grid, tables[name](grid)) for name, grid in QUARTER_CAR_CURVE_GRIDS.items()}
+    values = curve_values(setup)
+    return {curve: (CURVE_GRIDS[curve.split(".")[1]], values[curve]) for curve in CURVES}
+
+
+def curves_png(path: Path, setups: dict) -> None:
+    """Every varied curve, every setup overlaid (Figures 28-34 of the paper)."""
+    values = {name: setup_curves(s) for name, s in setups.items()}
+    names = list(next(iter(values.values())))
+    rows = 2 if len(names) > 4 else 1
+    fig, axes = plt.subplots(rows, -(-len(names) // rows), figsize=(18 if rows > 1 else 10, 3.75 * rows + 0.5))
+    for ax, curve in zip(np.ravel(axes), names, strict=True):
         for name in setups:
             colour, style = STYLES.get(name, ("tab:green", ":"))
-            ax.plot(grid, values[name][curve], style, color=colour, label=name)
+            ax.plot(*values[name][curve], style, color=colour, label=name)
         ax.set_title(curve, fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
+    _save(fig, path)
+
+
+def frequency_response_png(path: Path, setups: dict[str, QuarterCarSetup]) -> None:
+    """Closed-form gains of travel and tyre deflection per unit road, every quarter-car setup overlaid (Figure 18)."""
+    car = QuarterCar.default()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for name, setup in setups.items():
+        gains = LinearQuarterCar.from_setup(car, setup).transfer(FRF_HZ)
+        colour, style = STYLES.get(name, ("tab:green", ":"))
+        for ax, output in zip(axes, ("travel_m", "tyre_deflection_m"), strict=True):
+            ax.loglog(FRF_HZ, np.abs(gains[output]), style, color=colour, label=name)
+            ax.set_title(f"{output} / road", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("frequency [Hz]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("gain [m/m]")
     _save(fig, path)
 
 
@@ -185,13 +215,14 @@ def write_comparison(
     notes: list[str],
     parameters: dict[str, dict[str, float]],
     metrics: dict[str, dict[str, float]],
-    setups: dict[str, Setup],
-    responses: dict[str, Response],
+    setups: dict,
+    responses: dict,
     reference: str,
+    model: VehicleModel,
 ) -> None:
     """``report.md`` with the parameter table (each column's deviation from the ``reference`` column in %) and the
-    metric table (deviations from its ``target`` column), and ``time.png``, ``spectra.png`` and ``curves.png``,
-    into the folder ``out``."""
+    metric table (deviations from its ``target`` column), and ``time.png``, ``spectra.png`` and ``curves.png``
+    (and for a quarter car ``frequency_response.png``), into the folder ``out``."""
     out = Path(out)
     sections = [f"# {title}", ""] + [line for note in notes for line in (note, "")]
     for heading, table, ref_name in (
@@ -213,9 +244,13 @@ def write_comparison(
             rows.append(row)
         sections += [f"## {heading}", "", f"Deviations in brackets are from the {ref_name}.", ""]
         sections += [markdown_table(["", *columns], rows), ""]
-    sections += ["## Figures", "", "![time](time.png)", "", "![spectra](spectra.png)", "", "![curves](curves.png)", ""]
-    time_png(out / "time.png", responses)
-    spectra_png(out / "spectra.png", responses)
+    figures = ["time", "spectra", "curves"]
+    time_png(out / "time.png", responses, model.plot_channels)
+    spectra_png(out / "spectra.png", responses, model.plot_channels)
     curves_png(out / "curves.png", setups)
+    if all(isinstance(s, QuarterCarSetup) for s in setups.values()):
+        frequency_response_png(out / "frequency_response.png", setups)
+        figures.append("frequency_response")
+    sections += ["## Figures", ""] + [line for f in figures for line in (f"![{f}]({f}.png)", "")]
     with atomic_path(out / "report.md") as tmp:
         tmp.write_text("\n".join(sections))

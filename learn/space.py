@@ -43,15 +43,30 @@ import tomllib
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from scipy.stats import qmc
 
+from learn.models import INDYCAR, QUARTER_CAR, VehicleModel
 from replay.car import Car
-from replay.setup import AXLES, SETUPS_DIR, AxleSetup, Setup, SetupError, load_setup, setup_from_dict
+from replay.setup import (
+    AXLES,
+    SETUPS_DIR,
+    AxleSetup,
+    QuarterCarSetup,
+    Setup,
+    SetupError,
+    load_quarter_car_setup,
+    load_setup,
+    quarter_car_setup_from_dict,
+    setup_from_dict,
+)
 from replay.tables import Table
 
 DEFAULT_SPACE = Path(__file__).resolve().parent / "space.toml"
+QUARTER_CAR_SPACE = Path(__file__).resolve().parent / "quarter_car_space.toml"
+DEFAULT_SPACES = {INDYCAR.name: DEFAULT_SPACE, QUARTER_CAR.name: QUARTER_CAR_SPACE}
 SAMPLERS = ("sobol", "latin-hypercube")
 
 
@@ -111,9 +126,9 @@ NAMES = tuple(p.name for p in PARAMETERS)
 # -- curve families --------------------------------------------------------------------------------
 
 
-def spring_curve(baseline: Table, rate_n_per_m: float) -> Table:
-    """The baseline coil table scaled to ``rate_n_per_m`` at design."""
-    return Table(baseline.name, baseline.x, baseline.y * (rate_n_per_m / baseline.slope_at(0.0)), baseline.extrapolate)
+def scaled_curve(baseline: Table, slope: float) -> Table:
+    """The baseline table scaled to the slope ``slope`` at zero: a coil's rate at design, a linear damper's c."""
+    return Table(baseline.name, baseline.x, baseline.y * (slope / baseline.slope_at(0.0)), baseline.extrapolate)
 
 
 def bump_stop_curve(baseline: Table, gap_m: float) -> Table:
@@ -212,59 +227,28 @@ class SearchSpace:
     sampler: str = "sobol"
     source: str = "space"
 
-    @classmethod
-    def load(cls, path: Path = DEFAULT_SPACE) -> SearchSpace:
-        """Read and check a search-space TOML file (see ``learn/space.toml``)."""
-        path = Path(path)
-        if not path.is_file():
-            raise SpaceError(f"{path}: search-space file not found")
-        try:
-            data = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-            raise SpaceError(f"{path}: not valid TOML ({err})") from None
-        return cls.from_dict(data, source=str(path), relative_to=path.parent)
+    model: ClassVar[VehicleModel] = INDYCAR
+    PARAMETERS: ClassVar[tuple[Parameter, ...]] = PARAMETERS
+    KEYS: ClassVar[set[str]] = {"model", "baseline", "baseline_damper_knee_mps", "default_scale", "sampler", "bounds"}
 
     @classmethod
     def from_dict(cls, data: Mapping, *, source: str = "space", relative_to: Path | None = None) -> SearchSpace:
-        allowed = {"baseline", "baseline_damper_knee_mps", "default_scale", "sampler", "bounds"}
-        unknown = sorted(set(data) - allowed)
-        if unknown:
-            raise SpaceError(f"{source}: unknown key {unknown[0]}; expected one of {', '.join(sorted(allowed))}")
-        baseline = _baseline_setup(source, data.get("baseline", "baseline"), relative_to)
+        _check_space_keys(source, data, cls.KEYS)
+        baseline = _baseline_setup(source, data.get("baseline", "baseline"), relative_to, load_setup)
         knee0 = _number(source, "baseline_damper_knee_mps", data.get("baseline_damper_knee_mps", 0.10))
         for axle_name, axle in zip(AXLES, baseline.axles, strict=True):
             _check_family_baseline(source, axle_name, axle, knee0)
-        scale = data.get("default_scale", [0.5, 1.5])
-        if not (isinstance(scale, list) and len(scale) == 2):
-            raise SpaceError(f"{source}: default_scale: expected [lower, upper] factors, got {scale!r}")
-        scale = [_number(source, "default_scale", s) for s in scale]
-        if scale[0] > scale[1]:
-            raise SpaceError(f"{source}: default_scale: expected lower <= upper, got {scale}")
-        sampler = data.get("sampler", "sobol")
-        if sampler not in SAMPLERS:
-            raise SpaceError(f"{source}: sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}")
-        bounds = data.get("bounds", {})
-        if not isinstance(bounds, dict):
-            raise SpaceError(f"{source}: bounds: expected a table of parameter = [lower, upper], got {bounds!r:.60}")
-        unknown = sorted(set(bounds) - set(NAMES))
-        if unknown:
-            raise SpaceError(f"{source}: bounds.{unknown[0]}: unknown parameter; expected one of {', '.join(NAMES)}")
-        base = baseline_values(baseline, knee0)
-        lower, upper = [], []
-        for parameter in PARAMETERS:
-            if parameter.name in bounds:
-                pair = bounds[parameter.name]
-                if not (isinstance(pair, list) and len(pair) == 2):
-                    raise SpaceError(f"{source}: bounds.{parameter.name}: expected [lower, upper], got {pair!r}")
-                lo, hi = (_number(source, f"bounds.{parameter.name}", v, signed=True) for v in pair)
-            else:
-                lo, hi = sorted(base[parameter.name] * s for s in scale)
-            if lo > hi:
-                raise SpaceError(f"{source}: bounds.{parameter.name}: expected lower <= upper, got [{lo:g}, {hi:g}]")
-            parameter.check(source, lo, "lower bound")
-            lower.append(lo)
-            upper.append(hi)
-        return cls(baseline, knee0, np.array(lower), np.array(upper), sampler, source)
+        lower, upper, sampler = _bounds(source, data, cls.PARAMETERS, baseline_values(baseline, knee0))
+        return cls(baseline, knee0, lower, upper, sampler, source)
+
+    @classmethod
+    def from_record(cls, record: Mapping) -> SearchSpace:
+        """The space a sweep manifest's ``space`` (:meth:`to_dict`) describes."""
+        return cls(
+            setup_from_dict(record["baseline"], source="sweep manifest: space.baseline"),
+            float(record["baseline_damper_knee_mps"]),
+            *_record_bounds(record, NAMES),
+        )
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -278,6 +262,7 @@ class SearchSpace:
     def to_dict(self) -> dict:
         """What defines the space, as plain data (a sweep's manifest stores it and compares it on resume)."""
         return {
+            "model": self.model.name,
             "baseline": self.baseline.to_dict(),
             "baseline_damper_knee_mps": self.knee0_mps,
             "sampler": self.sampler,
@@ -286,15 +271,19 @@ class SearchSpace:
 
     def sample(self, n: int, *, seed: int) -> np.ndarray:
         """(n, n_parameters) samples, deterministic for (seed, n, bounds)."""
-        if n < 1:
-            raise SpaceError(f"samples: expected a positive number of samples, got {n}")
-        if self.sampler == "sobol":
-            with warnings.catch_warnings():  # n need not be a power of two: the first n points are still a design
-                warnings.filterwarnings("ignore", message=".*balance properties.*", category=UserWarning)
-                unit = qmc.Sobol(len(NAMES), scramble=True, seed=seed).random(n)
-        else:
-            unit = qmc.LatinHypercube(len(NAMES), seed=seed).random(n)
-        return self.lower + unit * (self.upper - self.lower)
+        return sample(self.lower, self.upper, self.sampler, n, seed=seed)
+
+    def feasible(self, values: np.ndarray, *, margin: float = 0.01) -> np.ndarray:
+        """Points moved into the bounds (a network may step outside them), and each axle's k_phi raised to at
+        least ``1 + margin`` times what its springs alone give (where the bounds allow): the nearest setup that
+        needs no negative anti-roll bar (:meth:`replay.setup.Setup.check_feasible`)."""
+        values = np.clip(np.atleast_2d(np.asarray(values, dtype=float)), self.lower, self.upper)
+        for axle_name, axle, t_m in zip(AXLES, self.baseline.axles, _car().track_m, strict=True):
+            k_phi = NAMES.index(f"roll_stiffness_{axle_name}_nm_per_deg")
+            rate = NAMES.index(f"spring_rate_{axle_name}_n_per_m")
+            springs_only = values[:, rate] * axle.spring_motion_ratio**2 * t_m**2 / 2 * math.pi / 180  # N m/deg
+            values[:, k_phi] = np.minimum(np.maximum(values[:, k_phi], (1 + margin) * springs_only), self.upper[k_phi])
+        return values
 
     def setup(self, values: np.ndarray | Mapping[str, float], *, name: str = "sample") -> Setup:
         """The setup at one point of the space, validated as a setup sheet is; raises SetupError naming the key."""
@@ -314,7 +303,7 @@ class SearchSpace:
         return dataclasses.replace(
             axle,
             roll_stiffness_nm_per_rad=math.degrees(v("roll_stiffness_{axle}_nm_per_deg")),
-            spring=spring_curve(axle.spring, v("spring_rate_{axle}_n_per_m")),
+            spring=scaled_curve(axle.spring, v("spring_rate_{axle}_n_per_m")),
             bump_stop=bump_stop_curve(axle.bump_stop, v("bump_stop_gap_{axle}_m")),
             damper=damper_curve(
                 axle.damper,
@@ -343,7 +332,8 @@ def _number(source: str, key: str, value, *, signed: bool = False) -> float:
     return float(value)
 
 
-def _baseline_setup(source: str, value, relative_to: Path | None) -> Setup:
+def _baseline_setup(source: str, value, relative_to: Path | None, loader):
+    """The baseline sheet a space names (a name in replay/setups or a path), read with ``loader``."""
     if not isinstance(value, str) or not value:
         raise SpaceError(f"{source}: baseline: expected a setup sheet path or name, got {value!r}")
     path = Path(value)
@@ -352,10 +342,74 @@ def _baseline_setup(source: str, value, relative_to: Path | None) -> Setup:
     for candidate in candidates:
         if candidate.is_file():
             try:
-                return load_setup(candidate)
+                return loader(candidate)
             except SetupError as err:
                 raise SpaceError(f"{source}: baseline: {err}") from None
     raise SpaceError(f"{source}: baseline: no setup sheet {value!r} (looked for {', '.join(map(str, candidates))})")
+
+
+def _check_space_keys(source: str, data: Mapping, allowed: set[str]) -> None:
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise SpaceError(f"{source}: unknown key {unknown[0]}; expected one of {', '.join(sorted(allowed))}")
+
+
+def _bounds(
+    source: str, data: Mapping, parameters: tuple[Parameter, ...], base: Mapping[str, float]
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """Lower and upper bounds of ``parameters`` (``[bounds]``, else ``default_scale`` times the ``base`` value),
+    and the sampler, from a space file's data."""
+    scale = data.get("default_scale", [0.5, 1.5])
+    if not (isinstance(scale, list) and len(scale) == 2):
+        raise SpaceError(f"{source}: default_scale: expected [lower, upper] factors, got {scale!r}")
+    scale = [_number(source, "default_scale", s) for s in scale]
+    if scale[0] > scale[1]:
+        raise SpaceError(f"{source}: default_scale: expected lower <= upper, got {scale}")
+    sampler = data.get("sampler", "sobol")
+    if sampler not in SAMPLERS:
+        raise SpaceError(f"{source}: sampler: expected one of {', '.join(SAMPLERS)}, got {sampler!r}")
+    bounds = data.get("bounds", {})
+    if not isinstance(bounds, dict):
+        raise SpaceError(f"{source}: bounds: expected a table of parameter = [lower, upper], got {bounds!r:.60}")
+    names = [p.name for p in parameters]
+    unknown = sorted(set(bounds) - set(names))
+    if unknown:
+        raise SpaceError(f"{source}: bounds.{unknown[0]}: unknown parameter; expected one of {', '.join(names)}")
+    lower, upper = [], []
+    for parameter in parameters:
+        if parameter.name in bounds:
+            pair = bounds[parameter.name]
+            if not (isinstance(pair, list) and len(pair) == 2):
+                raise SpaceError(f"{source}: bounds.{parameter.name}: expected [lower, upper], got {pair!r}")
+            lo, hi = (_number(source, f"bounds.{parameter.name}", v, signed=True) for v in pair)
+        else:
+            lo, hi = sorted(base[parameter.name] * s for s in scale)
+        if lo > hi:
+            raise SpaceError(f"{source}: bounds.{parameter.name}: expected lower <= upper, got [{lo:g}, {hi:g}]")
+        parameter.check(source, lo, "lower bound")
+        lower.append(lo)
+        upper.append(hi)
+    return np.array(lower), np.array(upper), sampler
+
+
+def _record_bounds(record: Mapping, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, str, str]:
+    bounds = record["bounds"]
+    lower = np.array([bounds[n][0] for n in names], dtype=float)
+    upper = np.array([bounds[n][1] for n in names], dtype=float)
+    return lower, upper, record.get("sampler", "sobol"), "sweep manifest"
+
+
+def sample(lower: np.ndarray, upper: np.ndarray, sampler: str, n: int, *, seed: int) -> np.ndarray:
+    """(n, n_parameters) points between the bounds, deterministic for (seed, n, bounds)."""
+    if n < 1:
+        raise SpaceError(f"samples: expected a positive number of samples, got {n}")
+    if sampler == "sobol":
+        with warnings.catch_warnings():  # n need not be a power of two: the first n points are still a design
+            warnings.filterwarnings("ignore", message=".*balance properties.*", category=UserWarning)
+            unit = qmc.Sobol(lower.size, scramble=True, seed=seed).random(n)
+    else:
+        unit = qmc.LatinHypercube(lower.size, seed=seed).random(n)
+    return lower + unit * (upper - lower)
 
 
 def _check_family_baseline(source: str, axle_name: str, axle: AxleSetup, knee0: float) -> None:
@@ -376,3 +430,116 @@ def _check_family_baseline(source: str, axle_name: str, axle: AxleSetup, knee0: 
     ):
         if not slope > 0:
             raise SpaceError(f"{source}: baseline: {axle_name}.{what}: expected a rising curve to scale, got {slope:g}")
+
+
+# -- the quarter car's space -------------------------------------------------------------------------
+
+QUARTER_CAR_PARAMETERS = (
+    Parameter("spring_rate_n_per_m", "spring rate k at design, at the spring (motion ratio 1: at the wheel), N/m"),
+    Parameter("damper_rate_ns_per_m", "damping coefficient c at zero velocity, at the damper, N s/m"),
+)
+QUARTER_CAR_NAMES = tuple(p.name for p in QUARTER_CAR_PARAMETERS)
+
+
+@dataclasses.dataclass(frozen=True)
+class QuarterCarSpace:
+    """The paper's quarter-car search: spring rate k and damping c around the baseline sheet's (default +-50 %).
+
+    The same file format as the car's space (``learn/quarter_car_space.toml``, ``model = "quarter-car"``); the
+    inerter and the tyre stay the baseline sheet's. The spring and damper tables are scaled to the new slope
+    at zero (:func:`scaled_curve`), so a non-linear baseline keeps its shape.
+    """
+
+    baseline: QuarterCarSetup
+    lower: np.ndarray
+    upper: np.ndarray
+    sampler: str = "sobol"
+    source: str = "space"
+
+    model: ClassVar[VehicleModel] = QUARTER_CAR
+    PARAMETERS: ClassVar[tuple[Parameter, ...]] = QUARTER_CAR_PARAMETERS
+    KEYS: ClassVar[set[str]] = {"model", "baseline", "default_scale", "sampler", "bounds"}
+
+    @classmethod
+    def from_dict(cls, data: Mapping, *, source: str = "space", relative_to: Path | None = None) -> QuarterCarSpace:
+        _check_space_keys(source, data, cls.KEYS)
+        baseline = _baseline_setup(source, data.get("baseline", "quarter_car"), relative_to, load_quarter_car_setup)
+        corner = baseline.corner
+        for key, table in (
+            ("spring_force_n_vs_compression_m", corner.spring),
+            ("damper_force_n_vs_velocity_mps", corner.damper),
+        ):
+            if not table.slope_at(0.0) > 0:
+                raise SpaceError(f"{source}: baseline: corner.{key}: expected a rising curve to scale")
+        base = dict(zip(QUARTER_CAR_NAMES, cls._values(baseline), strict=True))
+        return cls(baseline, *_bounds(source, data, cls.PARAMETERS, base), source)
+
+    @classmethod
+    def from_record(cls, record: Mapping) -> QuarterCarSpace:
+        baseline = quarter_car_setup_from_dict(record["baseline"], source="sweep manifest: space.baseline")
+        return cls(baseline, *_record_bounds(record, QUARTER_CAR_NAMES))
+
+    @staticmethod
+    def _values(setup: QuarterCarSetup) -> np.ndarray:
+        return np.array([setup.corner.spring.slope_at(0.0), setup.corner.damper.slope_at(0.0)])
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return QUARTER_CAR_NAMES
+
+    def baseline_values(self) -> np.ndarray:
+        return self._values(self.baseline)
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model.name,
+            "baseline": self.baseline.to_dict(),
+            "sampler": self.sampler,
+            "bounds": {n: [float(lo), float(hi)] for n, lo, hi in zip(self.names, self.lower, self.upper, strict=True)},
+        }
+
+    def sample(self, n: int, *, seed: int) -> np.ndarray:
+        return sample(self.lower, self.upper, self.sampler, n, seed=seed)
+
+    def feasible(self, values: np.ndarray) -> np.ndarray:
+        """Points moved into the bounds: every point inside them is a physical quarter car."""
+        return np.clip(np.atleast_2d(np.asarray(values, dtype=float)), self.lower, self.upper)
+
+    def setup(self, values: np.ndarray | Mapping[str, float], *, name: str = "sample") -> QuarterCarSetup:
+        """The quarter car at one point of the space, validated as a sheet is."""
+        if not isinstance(values, Mapping):
+            values = dict(zip(self.names, np.asarray(values, dtype=float).tolist(), strict=True))
+        corner = dataclasses.replace(
+            self.baseline.corner,
+            spring=scaled_curve(self.baseline.corner.spring, values["spring_rate_n_per_m"]),
+            damper=scaled_curve(self.baseline.corner.damper, values["damper_rate_ns_per_m"]),
+        )
+        candidate = dataclasses.replace(self.baseline, name=name, corner=corner)
+        return quarter_car_setup_from_dict(candidate.to_dict(), source=name)
+
+
+SPACES = {SearchSpace.model.name: SearchSpace, QuarterCarSpace.model.name: QuarterCarSpace}
+
+
+def _model_class(source: str, data: Mapping):
+    name = data.get("model", INDYCAR.name)
+    if name not in SPACES:
+        raise SpaceError(f"{source}: model: expected one of {', '.join(SPACES)}, got {name!r}")
+    return SPACES[name]
+
+
+def load_space(path: Path = DEFAULT_SPACE) -> SearchSpace | QuarterCarSpace:
+    """Read and check a search-space TOML file; its ``model`` key (default ``indycar``) says whose space it is."""
+    path = Path(path)
+    if not path.is_file():
+        raise SpaceError(f"{path}: search-space file not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise SpaceError(f"{path}: not valid TOML ({err})") from None
+    return _model_class(str(path), data).from_dict(data, source=str(path), relative_to=path.parent)
+
+
+def space_from_record(record: Mapping) -> SearchSpace | QuarterCarSpace:
+    """The space a sweep manifest's ``space`` (``to_dict()`` of a space) describes."""
+    return _model_class("sweep manifest", record).from_record(record)

@@ -1,11 +1,17 @@
 """``python -m learn.sweep``: simulate many setups over one drive, headless, into a resumable dataset.
 
-    python -m learn.sweep --samples N [--lap FILE | --road FILE] [--seed S] [--out DIR] [--workers K]
-                          [--ray ADDRESS] [--space FILE] [--duration S] [--chunk-size C] [--timeseries Q]
+    python -m learn.sweep --samples N [--model indycar|quarter-car] [--input NAME | --lap FILE | --road FILE]
+                          [--seed S] [--out DIR] [--workers K] [--ray ADDRESS] [--space FILE] [--duration S]
+                          [--chunk-size C] [--timeseries Q]
 
-The drive is the embedded default lap, a road-profile CSV (``--road``), or the drive that drive-file
-iteration found for a logged lap (``--lap``: the ``<name>.drive.csv`` that ``python -m replay.lap
---telemetry LOG`` saves, road plus body-load correction); it is the track for every setup.
+``--model`` picks the vehicle (:mod:`learn.models`): the IndyCar on the seven-post rig (default) or the
+paper's quarter car on one post; its search space is ``learn/space.toml`` or
+``learn/quarter_car_space.toml`` unless ``--space`` names another (whose ``model`` key must agree).
+The drive is a built-in input (``--input``, :data:`replay.inputs.INPUTS`: the embedded default lap for the
+car, the swept sine for the quarter car unless told), a road-profile CSV (``--road``), or the drive that
+drive-file iteration found for a logged lap (``--lap``: the ``<name>.drive.csv`` that ``python -m replay.lap
+--telemetry LOG`` saves, road plus body-load correction); it is the track for every setup. A quarter car
+stands on the drive's front-left road.
 The samples are a seeded design over the search space (:mod:`learn.space`), fixed by (seed, N,
 bounds), split into chunks of ``--chunk-size`` consecutive samples. A chunk is one task: its
 feasible setups are simulated as cars of one MjModel (``CARS_PER_MODEL`` at most, the fastest batch
@@ -41,13 +47,14 @@ from tqdm import tqdm
 
 from learn import dataset
 from learn.dataset import DatasetError
-from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS, decimated, metrics
-from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError
+from learn.models import INDYCAR, MODELS, VehicleModel
+from learn.space import DEFAULT_SPACES, SpaceError, load_space
 from replay import callback
+from replay.crg import CrgError
 from replay.drive import Drive, DriveError, read_road_csv
-from replay.rig import Rig, rollout_rigs
-from replay.setup import Setup, SetupError
-from replay.track import default_lap
+from replay.inputs import INPUTS
+from replay.rig import rollout_rigs
+from replay.setup import SetupError
 
 CARS_PER_MODEL = 8
 """Cars per MjModel: MuJoCo's site transmissions (the aeroloaders) cost O(model size) each, so beyond about
@@ -71,18 +78,20 @@ class CarResult:
 
 
 def simulate(
-    setups: Sequence[Setup],
+    setups: Sequence,
     drive: Drive,
     *,
+    model: VehicleModel = INDYCAR,
     timeseries: int | None = None,
     cars_per_model: int = CARS_PER_MODEL,
 ) -> list[CarResult]:
-    """Replay one prepared drive (:meth:`Rig.prepare`) on every setup, ``cars_per_model`` cars to a model.
+    """Replay one prepared drive (:meth:`replay.rig.PostRig.prepare`) on every setup of ``model``,
+    ``cars_per_model`` cars to an MjModel.
 
     A car that diverges is held still and recorded (:func:`replay.rig.rollout_rigs`); the others go on
     unchanged. ``timeseries``: also keep the decimated time series, every ``timeseries``-th step.
     """
-    rigs = [Rig(setups[i : i + cars_per_model], visuals=False) for i in range(0, len(setups), cars_per_model)]
+    rigs = [model.rig(setups[i : i + cars_per_model], visuals=False) for i in range(0, len(setups), cars_per_model)]
     results: list[CarResult] = []
     for size in dict.fromkeys(rig.n_cars for rig in rigs):  # rigs of one size share a rollout call
         batch = [rig for rig in rigs if rig.n_cars == size]
@@ -95,8 +104,8 @@ def simulate(
                     results.append(CarResult("diverged", diverged[car].reason, diverged[car].time_s))
                     continue
                 response = rig.response(drive, qpos, qvel, car)
-                series = decimated(response, timeseries) if timeseries else None
-                results.append(CarResult("ok", metrics=metrics(response), timeseries=series))
+                series = model.decimated(response, timeseries) if timeseries else None
+                results.append(CarResult("ok", metrics=model.metrics(response), timeseries=series))
     return results
 
 
@@ -105,9 +114,10 @@ def simulate(
 
 @dataclasses.dataclass(frozen=True)
 class SweepContext:
-    """What every chunk of a sweep shares: the space, the prepared drive, what to keep."""
+    """What every chunk of a sweep shares: the space (:mod:`learn.space`, it knows its model), the prepared
+    drive, what to keep."""
 
-    space: SearchSpace
+    space: object
     drive: Drive
     timeseries: int | None = None
     cars_per_model: int = CARS_PER_MODEL
@@ -141,31 +151,36 @@ def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
             setups[sample_id] = context.space.setup(values, name=source)
         except SetupError as err:
             reasons[sample_id] = str(err).removeprefix(source + ": ")
+    model = context.space.model
     simulated = simulate(
-        list(setups.values()), context.drive, timeseries=context.timeseries, cars_per_model=context.cars_per_model
+        list(setups.values()),
+        context.drive,
+        model=model,
+        timeseries=context.timeseries,
+        cars_per_model=context.cars_per_model,
     )
     results = dict(zip(setups, simulated, strict=True))
     results.update({i: CarResult("infeasible", reason) for i, reason in reasons.items()})
     rows = [results[i] for i in chunk.ids]
-    nan_metrics = dict.fromkeys(METRIC_COLUMNS, math.nan)
+    nan_metrics = dict.fromkeys(model.metric_columns, math.nan)
     columns = {
         "sample_id": chunk.ids,
         "status": [r.status for r in rows],
         "reason": [r.reason for r in rows],
         "diverged_time_s": [r.diverged_time_s for r in rows],
-        **{name: chunk.parameters[:, k] for k, name in enumerate(NAMES)},
-        **{name: [(r.metrics or nan_metrics)[name] for r in rows] for name in METRIC_COLUMNS},
+        **{name: chunk.parameters[:, k] for k, name in enumerate(context.space.names)},
+        **{name: [(r.metrics or nan_metrics)[name] for r in rows] for name in model.metric_columns},
     }
-    samples = pa.table(columns, schema=dataset.SAMPLE_SCHEMA)
+    samples = pa.table(columns, schema=dataset.sample_schema(context.space))
     series = None
     if context.timeseries:
         kept = [(i, r.timeseries) for i, r in zip(chunk.ids, rows, strict=True) if r.timeseries is not None]
         series = pa.table(
             {
                 "sample_id": np.concatenate([np.full(s["time_s"].size, i) for i, s in kept] or [[]]).astype(np.int64),
-                **{c: np.concatenate([s[c] for _, s in kept] or [[]]) for c in ("time_s", *TIMESERIES_CHANNELS)},
+                **{c: np.concatenate([s[c] for _, s in kept] or [[]]) for c in ("time_s", *model.timeseries_channels)},
             },
-            schema=dataset.TIMESERIES_SCHEMA,
+            schema=dataset.timeseries_schema(model),
         )
     return ChunkResult(chunk.index, samples, series, len(setups))
 
@@ -278,7 +293,7 @@ def sweep(
     out: Path,
     drive: Drive,
     drive_source: str,
-    space: SearchSpace,
+    space,
     seed: int = 0,
     duration_s: float | None = None,
     chunk_size: int = CARS_PER_MODEL,
@@ -297,12 +312,12 @@ def sweep(
     workers = cores() if workers is None else workers
     if workers < 1:
         raise SweepError(f"--workers: expected at least 1, got {workers}")
-    prepared = Rig([space.baseline], visuals=False).prepare(drive, duration_s=duration_s)
+    prepared = space.model.rig([space.baseline], visuals=False).prepare(drive, duration_s=duration_s)
     wanted = dataset.manifest(
         samples=samples,
         seed=seed,
         chunk_size=chunk_size,
-        space=space.to_dict(),
+        space=space,
         drive=drive_record(prepared, drive_source),
         timeseries=timeseries,
     )
@@ -314,7 +329,9 @@ def sweep(
     for chunk in chunks:
         try:
             _tally(
-                dataset.read_chunk(out, chunk.index, chunk.ids, chunk.parameters, bool(timeseries)), statuses, reasons
+                dataset.read_chunk(out, chunk.index, chunk.ids, chunk.parameters, bool(timeseries), space),
+                statuses,
+                reasons,
             )
             continue
         except dataset.ChunkError as err:
@@ -349,22 +366,30 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Example: python -m learn.sweep --samples 100 --out logs/sweep100",
     )
     parser.add_argument("--samples", type=int, required=True, help="number of setups in the design")
+    parser.add_argument(
+        "--model", choices=list(MODELS), help="the vehicle: indycar (the default) or the paper's quarter car"
+    )
     source = parser.add_mutually_exclusive_group()
+    source.add_argument(
+        "--input",
+        choices=list(INPUTS),
+        help="a built-in drive (replay/inputs.py). Default: default-lap for the car, swept-sine for the quarter car",
+    )
     source.add_argument(
         "--lap",
         type=Path,
         help="the drive found for a logged lap, <name>.drive.csv as python -m replay.lap --telemetry LOG saves it",
     )
-    source.add_argument(
-        "--road",
-        type=Path,
-        help="road-profile CSV (as python -m replay.lap --road reads it). Default: the embedded default lap",
-    )
+    source.add_argument("--road", type=Path, help="road-profile CSV (as python -m replay.lap --road reads it)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the design. Default: %(default)s")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="dataset folder. Default: %(default)s")
     parser.add_argument("--workers", type=int, help="local worker processes. Default: one per core")
     parser.add_argument("--ray", metavar="ADDRESS", help="run the chunks as Ray tasks on this cluster ('auto': ours)")
-    parser.add_argument("--space", type=Path, default=DEFAULT_SPACE, help="search-space bounds (TOML)")
+    parser.add_argument(
+        "--space",
+        type=Path,
+        help="search-space bounds (TOML). Default: the model's, learn/space.toml or learn/quarter_car_space.toml",
+    )
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the drive (quick runs)")
     parser.add_argument(
         "--chunk-size", type=int, default=CARS_PER_MODEL, help="samples per chunk file and task. Default: %(default)s"
@@ -376,7 +401,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def load_drive(args: argparse.Namespace) -> tuple[Drive, str]:
+def input_source(name: str) -> str:
+    """How a manifest names the built-in input ``name`` (:func:`learn.features.drive_from_record` reads it back)."""
+    return f"{name} (replay/inputs.py)"
+
+
+def load_space_for(args: argparse.Namespace):
+    """The search space the options name: ``--space``, else the ``--model``'s own; they must agree."""
+    space = load_space(args.space or DEFAULT_SPACES[args.model or INDYCAR.name])
+    if args.model and space.model.name != args.model:
+        raise SweepError(f"--space {args.space}: a {space.model.name} space, but --model is {args.model}")
+    return space
+
+
+def load_drive(args: argparse.Namespace, model: VehicleModel) -> tuple[Drive, str]:
     """The drive the options name, and where it came from."""
     if args.lap:  # the drive drive-file iteration found for a logged lap: a road-profile CSV with body loads
         if not args.lap.is_file():
@@ -384,15 +422,16 @@ def load_drive(args: argparse.Namespace) -> tuple[Drive, str]:
         return read_road_csv(args.lap), str(args.lap)
     if args.road:
         return read_road_csv(args.road), str(args.road)
-    return default_lap(), "default lap (replay/track.py)"
+    name = args.input or model.default_input
+    return INPUTS[name](), input_source(name)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     started = time.perf_counter()
     try:
-        space = SearchSpace.load(args.space)
-        drive, source = load_drive(args)
+        space = load_space_for(args)
+        drive, source = load_drive(args, space.model)
         statuses, reasons = sweep(
             samples=args.samples,
             out=args.out,
@@ -407,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
             ray_address=args.ray,
             quiet=args.quiet,
         )
-    except (SweepError, SpaceError, DriveError, SetupError, DatasetError) as err:
+    except (SweepError, SpaceError, DriveError, SetupError, DatasetError, CrgError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{args.samples} samples in {time.perf_counter() - started:.1f} s: {summary(statuses, reasons)}")

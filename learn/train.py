@@ -12,12 +12,16 @@ the response determines it at all (:mod:`learn.sensitivity`), and how well each 
 itself by simulation: ``--verify N`` test-split responses are asked for, the predicted setups replayed
 on the sweep's drive and corrected (:mod:`learn.closed_loop`), and the error distribution reported.
 
+The sweep's manifest says which vehicle it holds (the car or the quarter car, :mod:`learn.models`): its
+features, targets and space follow; the curve table is the car's only.
+
 ``--exclude FILE`` (what ``python -m learn.optimize`` writes) keeps a setup and its neighbourhood out of the
-data: every sample whose h, k_phi front and k_phi rear all lie within ``EXCLUDE_RADIUS`` of the setup's (as a
-fraction of their ranges), and every sample whose paper metrics all lie within ``EXCLUDE_RESPONSE`` of its
-response. It writes into ``--out`` (default ``logs/inverse_<features>_<targets>``): the checkpoint
-``model.pt`` + ``model.json``, ``regression.png`` (NFTOOL's four panels), ``outputs.png`` (test split per
-output) and ``closed_loop.png``. Bad input exits with status 2 and one line, and writes nothing.
+data: every sample whose main parameters (the car's h, k_phi front and k_phi rear; the quarter car's k and c)
+all lie within ``EXCLUDE_RADIUS`` of the setup's (as a fraction of their ranges), and every sample whose paper
+metrics all lie within ``EXCLUDE_RESPONSE`` of its response. It writes into ``--out`` (default
+``logs/inverse_<features>_<targets>``): the checkpoint ``model.pt`` + ``model.json``, ``regression.png``
+(NFTOOL's four panels), ``outputs.png`` (test split per output) and ``closed_loop.png``. Bad input exits
+with status 2 and one line, and writes nothing.
 """
 
 from __future__ import annotations
@@ -35,11 +39,7 @@ import numpy as np
 
 from learn import report
 from learn.closed_loop import PASSES, close_loop
-from learn.evaluate import feasible
 from learn.features import (
-    CURVES,
-    PAPER_FEATURES,
-    SCALARS,
     TABLE_NAMES,
     FeatureError,
     SweepData,
@@ -47,14 +47,12 @@ from learn.features import (
     drive_from_record,
     feature_names,
     read_sweep,
-    space_from_record,
     split,
     table_vector,
     target_names,
 )
 from learn.inverse import SetupMap, scores, train
 from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability
-from learn.space import NAMES, SearchSpace
 from replay.setup import SetupError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -68,27 +66,29 @@ class TrainError(ValueError):
     """Bad training input: the message names the option or file."""
 
 
-def excluded(data: SweepData, space: SearchSpace, path: Path) -> np.ndarray:
+def excluded(data: SweepData, path: Path) -> np.ndarray:
     """(n,) bool: the samples in the neighbourhood of the setup and response in ``path`` (see the module doc)."""
+    space = data.space
+    paper = space.model.feature_modes["paper"]
     try:
         record = json.loads(Path(path).read_text())
-        centre = np.array([record["parameters"][name] for name in NAMES])
-        response = np.array([record["metrics"][name] for name in PAPER_FEATURES])
+        centre = np.array([record["parameters"][name] for name in space.names])
+        response = np.array([record["metrics"][name] for name in paper])
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise TrainError(f"--exclude {path}: not a file of python -m learn.optimize ({err!r:.80})") from None
     span = space.upper - space.lower
-    scalars = [NAMES.index(name) for name in SCALARS]
-    near_setup = np.all(np.abs(data.parameters - centre)[:, scalars] < EXCLUDE_RADIUS * span[scalars], axis=1)
-    near_response = np.all(np.abs(data.columns(PAPER_FEATURES) / response - 1) < EXCLUDE_RESPONSE, axis=1)
+    main = [space.names.index(name) for name in space.model.exclusion_parameters]
+    near_setup = np.all(np.abs(data.parameters - centre)[:, main] < EXCLUDE_RADIUS * span[main], axis=1)
+    near_response = np.all(np.abs(data.columns(paper) / response - 1) < EXCLUDE_RESPONSE, axis=1)
     return near_setup | near_response
 
 
-def table_vectors(space: SearchSpace, targets: str, predicted: np.ndarray) -> np.ndarray:
+def table_vectors(space, targets: str, predicted: np.ndarray) -> np.ndarray:
     """Predicted outputs as table vectors (NaN rows for parameter predictions that are not a feasible setup)."""
     if targets == "table":
         return predicted
     rows = []
-    for values in feasible(space, predicted):
+    for values in space.feasible(predicted):
         try:
             rows.append(table_vector(space.setup(values)))
         except SetupError:
@@ -100,11 +100,11 @@ def run(args: argparse.Namespace) -> dict:
     """Train, score, verify; write the outputs into ``args.out``. Returns the checkpoint schema."""
     started = time.perf_counter()
     data = read_sweep(args.data)
-    space = space_from_record(data.manifest["space"])
-    inputs, outputs = feature_names(args.features), target_names(args.targets)
+    space = data.space
+    inputs, outputs = feature_names(args.features, space.model), target_names(args.targets, space)
     keep = np.ones(data.sample_id.size, dtype=bool)
     if args.exclude:
-        keep = ~excluded(data, space, args.exclude)
+        keep = ~excluded(data, args.exclude)
     x_all, y_all = data.features(args.features)[keep], data.targets(args.targets)[keep]
     if keep.sum() < 20:
         raise TrainError(
@@ -121,8 +121,10 @@ def run(args: argparse.Namespace) -> dict:
     history = train(model, x, y, seed=args.seed, epochs=args.epochs)
     trained_s = time.perf_counter() - started
     split_scores = {name: scores(model, x[name], y[name]) for name in parts}
-    test_tables = table_vectors(space, "parameters", y["test"]) if args.targets == "parameters" else y["test"]
-    curve_error = curve_errors(table_vectors(space, args.targets, model(x["test"])), test_tables)
+    curve_error = {}
+    if space.model.curve_table:
+        test_tables = table_vectors(space, "parameters", y["test"]) if args.targets == "parameters" else y["test"]
+        curve_error = curve_errors(table_vectors(space, args.targets, model(x["test"])), test_tables)
     schema = model.schema
     schema.update(
         features=args.features,
@@ -143,7 +145,7 @@ def run(args: argparse.Namespace) -> dict:
     )
     surrogate = None
     if args.targets == "parameters":
-        surrogate = forward_surrogate(NAMES, inputs, y, x, seed=args.seed, epochs=args.epochs)
+        surrogate = forward_surrogate(space.names, inputs, y, x, seed=args.seed, epochs=args.epochs)
         found = identifiability(surrogate, y["test"], space.upper - space.lower)
         schema["identifiability"] = {key: np.asarray(v).tolist() for key, v in found.items()}
     if args.verify and surrogate:
@@ -236,8 +238,9 @@ def format_scores(schema: dict) -> str:
             f"overall {name:<10} n={s[name]['n']:<5} MSE(standardised) {s[name]['mse_standardised']:.4g}  "
             f"R {_r(s[name]['r_overall'])}"
         )
-    lines.append("curves on the test split, RMS error / range (median, 90th percentile, max):")
-    for name in CURVES:
+    if schema["curves"]:
+        lines.append("curves on the test split, RMS error / range (median, 90th percentile, max):")
+    for name in schema["curves"]:
         c = schema["curves"][name]
         if c.get("finite"):
             mark = "ok" if c["p90"] <= CURVE_TOLERANCE else "over 2 %"
@@ -254,7 +257,9 @@ def _r(value) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m learn.train", description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="sweep folder (python -m learn.sweep --out)")
-    parser.add_argument("--features", default="rich", help="paper (4 RMS) or rich (64 metrics). Default: %(default)s")
+    parser.add_argument(
+        "--features", default="rich", help="paper (the paper's RMS) or rich (every band). Default: %(default)s"
+    )
     parser.add_argument("--targets", default="parameters", help="parameters or table. Default: %(default)s")
     parser.add_argument("--epochs", type=int, default=1500, help="most epochs. Default: %(default)s")
     parser.add_argument("--seed", type=int, default=0, help="split, initialisation and batch order. Default: 0")
@@ -281,8 +286,6 @@ def _sizes(text: str) -> tuple[int, ...]:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        feature_names(args.features)
-        target_names(args.targets)
         if args.epochs < 1 or args.verify < 0 or args.passes < 1:
             raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0")
         args.out = args.out or ROOT / "logs" / f"inverse_{args.features}_{args.targets}"

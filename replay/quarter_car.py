@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -323,3 +324,176 @@ def frequency_response(
         for name in out:
             out[name][k] = phasor(t, getattr(response, name)[inside], f) / post
     return out
+
+
+# -- python -m replay.quarter_car ------------------------------------------------------------------------
+
+FRF_CHECK_HZ = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0, 25.0, 30.0)
+"""Where the CLI measures the simulated frequency response against the closed form."""
+TIME_CHANNELS = {
+    "road_m": ("road", "mm", 1e3),
+    "travel_m": ("suspension travel", "mm", 1e3),
+    "tyre_deflection_m": ("tyre deflection", "mm", 1e3),
+    "body_accel_mps2": ("body acceleration", "m/s^2", 1.0),
+}
+
+
+def frequency_response_png(path, setup: QuarterCarSetup, measured_hz, measured: dict[str, np.ndarray]) -> None:
+    """Closed-form gain and phase of travel and tyre deflection (lines) and the simulated stepped sines (dots)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from replay.files import atomic_path
+
+    linear = LinearQuarterCar.from_setup(QuarterCar.from_model(quarter_car_spec(setup).compile()), setup)
+    freq_hz = np.geomspace(0.3, 40.0, 400)
+    closed = linear.transfer(freq_hz)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for column, output in enumerate(("travel_m", "tyre_deflection_m")):
+        gain, phase = axes[0, column], axes[1, column]
+        gain.loglog(freq_hz, np.abs(closed[output]), color="0.3", label="closed form (eq. 1-2)")
+        gain.loglog(measured_hz, np.abs(measured[output]), "o", color="tab:red", ms=4, label="simulated on the rig")
+        phase.semilogx(freq_hz, np.degrees(np.angle(closed[output])), color="0.3")
+        phase.semilogx(measured_hz, np.degrees(np.angle(measured[output])), "o", color="tab:red", ms=4)
+        for f_hz, zeta in linear.modes():
+            for ax in (gain, phase):
+                ax.axvline(f_hz, color="tab:blue", alpha=0.4, lw=0.8)
+            gain.text(f_hz, gain.get_ylim()[0] * 1.5, f" {f_hz:.1f} Hz, zeta {zeta:.2f}", fontsize=7, rotation=90)
+        gain.set_title(f"{output} / road displacement", fontsize=9)
+        gain.set_ylabel("gain [m/m]")
+        phase.set_ylabel("phase [deg]")
+        phase.set_xlabel("frequency [Hz]")
+        gain.legend(fontsize=7)
+        for ax in (gain, phase):
+            ax.grid(alpha=0.3, which="both")
+    fig.suptitle(
+        f"{setup.name}: k {linear.stiffness_n_per_m:.0f} N/m, c {linear.damping_ns_per_m:.0f} N s/m, "
+        f"b {linear.inerter_kg:g} kg"
+    )
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def time_png(path, response: QuarterCarResponse, title: str) -> None:
+    """Road, travel, tyre deflection and body acceleration against time (the paper's Figures 16-17)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from replay.files import atomic_path
+
+    channels = response.channels()
+    fig, axes = plt.subplots(len(TIME_CHANNELS), 1, figsize=(11, 9), sharex=True)
+    for ax, (name, (label, unit, factor)) in zip(axes, TIME_CHANNELS.items(), strict=True):
+        ax.plot(response.time_s, channels[name] * factor, lw=0.8)
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def build_parser():
+    import argparse
+
+    from replay.inputs import BELGIAN_BLOCK_SPEED_MPS, INPUTS, PAPER_SINE_HZ
+
+    parser = argparse.ArgumentParser(
+        prog="python -m replay.quarter_car",
+        description="Replay the paper's quarter car on one post over a road input, and check its frequency "
+        "response against the closed form.",
+    )
+    choices = [name for name in INPUTS if name != "default-lap"] + ["belgian-block"]
+    parser.add_argument("--input", choices=choices, default="sine", help="road input. Default: %(default)s")
+    parser.add_argument("--frequency", type=float, default=PAPER_SINE_HZ, help="sine frequency, Hz. Default: 1")
+    parser.add_argument("--crg", type=Path, help="OpenCRG road file for --input belgian-block")
+    parser.add_argument(
+        "--speed", type=float, default=BELGIAN_BLOCK_SPEED_MPS, help="speed over the CRG road, m/s. Default: 8.33"
+    )
+    parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
+    parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
+    parser.add_argument("--out", type=Path, default=MJCF_DIR.parent / "logs" / "quarter_car", help="output folder")
+    return parser
+
+
+def main(argv=None) -> int:
+    import json
+    import sys
+
+    from replay.crg import CrgError
+    from replay.drive import DriveError
+    from replay.files import atomic_path
+    from replay.inputs import INPUTS, belgian_block_drive, sine_drive
+    from replay.record import format_summary_table, write_parquet
+    from replay.response import summary_metrics
+    from replay.setup import QUARTER_CAR_BASELINE, SetupError, load_quarter_car_setup
+
+    args = build_parser().parse_args(argv)
+    try:
+        setup = load_quarter_car_setup(args.setup or QUARTER_CAR_BASELINE)
+        if args.inerter is not None:
+            if not args.inerter >= 0:
+                raise SetupError(f"--inerter: expected a non-negative inerter, kg, got {args.inerter}")
+            setup = dataclasses.replace(setup, name=f"{setup.name}_inerter_{args.inerter:g}kg", inerter_kg=args.inerter)
+        if args.input == "belgian-block":
+            if args.crg is None:
+                raise CrgError(
+                    "--crg: --input belgian-block needs the road file (e.g. ../shared/data/belgian_block.crg)"
+                )
+            drive = belgian_block_drive(args.crg, speed_mps=args.speed)
+        elif args.input == "sine":
+            drive = sine_drive(args.frequency)
+        else:
+            drive = INPUTS[args.input]()
+        rig = QuarterCarRig([setup])
+        drive = rig.prepare(drive)
+    except (SetupError, CrgError, DriveError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    qpos, qvel = rig.run(drive)
+    response = rig.response(drive, qpos, qvel, 0)
+    measured = frequency_response(setup, FRF_CHECK_HZ)
+    linear = LinearQuarterCar.from_setup(rig.car, setup)
+    closed = linear.transfer(np.array(FRF_CHECK_HZ))
+    error = {name: float(np.max(np.abs(np.abs(measured[name]) / np.abs(closed[name]) - 1))) for name in closed}
+    metrics = summary_metrics(response)
+    record = {
+        "setup_name": setup.name,
+        "input": drive.name,
+        "linear": dataclasses.asdict(linear),
+        "modes": [{"frequency_hz": f, "damping_ratio": z} for f, z in linear.modes()],
+        "resonances": {o: [{"frequency_hz": f, "gain": g} for f, g in resonances(linear, o)] for o in closed},
+        "frequency_response_max_error": error,
+        "metrics": metrics,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = args.out / f"{setup.name}_{drive.name}"
+    write_parquet(stem.with_suffix(".response.parquet"), response)
+    with atomic_path(stem.with_suffix(".summary.json")) as tmp:
+        tmp.write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
+    time_png(stem.with_suffix(".time.png"), response, f"{setup.name} over {drive.name}")
+    frequency_response_png(args.out / f"{setup.name}.frequency_response.png", setup, np.array(FRF_CHECK_HZ), measured)
+    print(format_summary_table({k: metrics[k] for k in ("travel_m", "tyre_deflection_m", "body_accel_mps2")}))
+    for (f_hz, zeta), mode in zip(linear.modes(), ("body", "wheel hop"), strict=True):
+        print(f"{mode} mode: {f_hz:.2f} Hz, damping ratio {zeta:.3f}")
+    for output in closed:
+        peaks = ", ".join(f"peak {g:.3f} at {f:.2f} Hz" for f, g in resonances(linear, output))
+        print(f"{output} / road: {peaks or 'no peak'}")
+    print(
+        "simulated vs closed-form gain, 0.5-30 Hz, worst: "
+        + ", ".join(f"{k} {100 * v:.3f} %" for k, v in error.items())
+    )
+    print(f"wrote {stem}.summary.json, .time.png, .response.parquet and {args.out / setup.name}.frequency_response.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

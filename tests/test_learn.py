@@ -12,7 +12,6 @@ import torch
 
 from learn import inverse, optimize, predict, sensitivity, sweep, train
 from learn.closed_loop import close_loop
-from learn.evaluate import feasible
 from learn.features import (
     CURVES,
     PAPER_FEATURES,
@@ -24,12 +23,12 @@ from learn.features import (
     drive_from_record,
     read_sweep,
     response_metrics,
-    space_from_record,
     split,
     table_vector,
 )
 from learn.inverse import CheckpointError, SetupMap
-from learn.space import NAMES, SearchSpace
+from learn.metrics import METRIC_CHANNELS
+from learn.space import NAMES, load_space, space_from_record
 from replay.setup import SetupError
 from replay.track import default_lap
 
@@ -145,7 +144,7 @@ def test_identifiability_tells_a_seen_parameter_from_an_unseen_one():
 
 
 def test_table_vector_and_curve_errors(baseline):
-    space = SearchSpace.load()
+    space = load_space()
     vector = table_vector(baseline)
     assert vector.shape == (len(TABLE_NAMES),)
     assert vector[0] == baseline.cog_height_m
@@ -164,10 +163,10 @@ def test_table_vector_and_curve_errors(baseline):
 
 
 def test_feasible_moves_points_into_bounds_and_feasibility():
-    space = SearchSpace.load()
+    space = load_space()
     points = space.sample(64, seed=4)
     points[0] = space.upper * 2
-    moved = feasible(space, points)
+    moved = space.feasible(points)
     assert np.all(moved <= space.upper) and np.all(moved >= space.lower)
     for values in moved:
         space.setup(values)  # raises SetupError if infeasible
@@ -179,7 +178,7 @@ def test_feasible_moves_points_into_bounds_and_feasibility():
 def test_goals_scale_the_named_channels():
     inputs = RICH_FEATURES
     base = dict.fromkeys(inputs, 2.0)
-    target = predict.goal_metrics("roll -10 %, weight_transfer_n_rms +5%", inputs, base)
+    target = predict.goal_metrics("roll -10 %, weight_transfer_n_rms +5%", inputs, base, METRIC_CHANNELS)
     assert target["roll_rad_rms"] == target["roll_rad_peak"] == pytest.approx(1.8)
     assert target["weight_transfer_n_rms"] == pytest.approx(2.1)
     assert target["weight_transfer_n_peak"] == target["pitch_rad_rms"] == 2.0
@@ -191,7 +190,7 @@ def test_goals_scale_the_named_channels():
 )
 def test_bad_goals_are_refused(text, match):
     with pytest.raises(predict.PredictError, match=match):
-        predict.goal_metrics(text, PAPER_FEATURES, dict.fromkeys(PAPER_FEATURES, 1.0))
+        predict.goal_metrics(text, PAPER_FEATURES, dict.fromkeys(PAPER_FEATURES, 1.0), METRIC_CHANNELS)
 
 
 def test_response_files_flat_and_nested(tmp_path):
@@ -212,12 +211,12 @@ def test_response_files_flat_and_nested(tmp_path):
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep")
-    space = SearchSpace.load()
+    space = load_space()
     sweep.sweep(
         samples=64,
         out=out,
         drive=default_lap(),
-        drive_source="default lap (replay/track.py)",
+        drive_source=sweep.input_source("default-lap"),
         space=space,
         duration_s=2.0,
         workers=1,
@@ -238,7 +237,7 @@ def test_sweep_data_rebuilds_its_space_and_drive(tiny_sweep):
     data = read_sweep(tiny_sweep)
     assert data.parameters.shape == (data.sample_id.size, len(NAMES)) and data.sample_id.size > 20
     space = space_from_record(data.manifest["space"])
-    assert np.array_equal(space.lower, SearchSpace.load().lower)
+    assert np.array_equal(space.lower, load_space().lower)
     drive = drive_from_record(data.manifest["drive"], space)
     assert drive.duration_s == pytest.approx(2.0)
     with pytest.raises(FeatureError, match="not the one the sweep was made with"):
@@ -315,19 +314,19 @@ def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, ca
         == 0
     )
     printed = capsys.readouterr().out
-    assert "Against the optimised setup: cog_height_m" in printed
+    assert "Predicted, against the optimised setup: cog_height_m" in printed
+    assert "The network alone (pass 0), against the optimised setup: cog_height_m" in printed
     assert "optimised" in (tmp_path / "p" / "report.md").read_text()
 
 
 def test_exclude_keeps_the_neighbourhood_out(tiny_sweep, tmp_path):
     data = read_sweep(tiny_sweep)
-    space = space_from_record(data.manifest["space"])
     record = {
         "parameters": dict(zip(NAMES, data.parameters[0], strict=True)),
         "metrics": dict(zip(PAPER_FEATURES, data.columns(PAPER_FEATURES)[0], strict=True)),
     }
     (tmp_path / "o.json").write_text(json.dumps(record))
-    near = train.excluded(data, space, tmp_path / "o.json")
+    near = train.excluded(data, tmp_path / "o.json")
     assert near[0] and near.sum() < near.size
 
 
@@ -356,8 +355,8 @@ def test_train_refuses_a_dataset_without_ok_rows(tiny_sweep, tmp_path, capsys):
         samples=4,
         out=out,
         drive=default_lap(),
-        drive_source="default lap (replay/track.py)",
-        space=SearchSpace.load(impossible),
+        drive_source=sweep.input_source("default-lap"),
+        space=load_space(impossible),
         duration_s=0.5,
         workers=1,
         quiet=True,

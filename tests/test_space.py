@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError, damper_branches
+from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError, damper_branches, load_space
 from replay.setup import AXLES, SetupError
 
 CURVES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")
@@ -13,7 +13,7 @@ CURVES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")
 
 @pytest.fixture(scope="module")
 def space():
-    return SearchSpace.load()
+    return load_space()
 
 
 def test_baseline_values_give_back_the_baseline_sheet(space, baseline):
@@ -109,7 +109,7 @@ def test_a_larger_sobol_design_starts_with_the_smaller_one(space):
 def test_bounds_in_toml_override_and_fix(tmp_path):
     path = tmp_path / "space.toml"
     path.write_text("[bounds]\ncog_height_m = [0.28, 0.28]\nspring_rate_rear_n_per_m = [50000.0, 70000.0]\n")
-    space = SearchSpace.load(path)
+    space = load_space(path)
     samples = space.sample(16, seed=0)
     assert np.all(samples[:, NAMES.index("cog_height_m")] == 0.28)
     rear = samples[:, NAMES.index("spring_rate_rear_n_per_m")]
@@ -136,12 +136,12 @@ def test_bad_space_files_name_the_key(tmp_path, text, match):
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(SpaceError, match=match):
-        SearchSpace.load(path)
+        load_space(path)
 
 
 def test_missing_space_file(tmp_path):
     with pytest.raises(SpaceError, match="search-space file not found"):
-        SearchSpace.load(tmp_path / "nope.toml")
+        load_space(tmp_path / "nope.toml")
 
 
 def test_default_space_file_is_the_documented_one():

@@ -19,7 +19,7 @@ import pytest
 
 from learn import dataset, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
-from learn.space import NAMES, SearchSpace
+from learn.space import NAMES, load_space
 from replay.rig import DivergedError, Rig, rollout_rigs
 from replay.setup import SetupError
 from replay.track import default_lap
@@ -31,7 +31,7 @@ UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.2e7]\n"
 
 @pytest.fixture(scope="module")
 def space():
-    return SearchSpace.load()
+    return load_space()
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +170,7 @@ def test_same_seed_same_dataset(tmp_path, space, lap):
 def test_the_dataset_is_plain_parquet(tmp_path, space, lap):
     run_sweep(tmp_path / "d", space, lap, samples=4, timeseries=10)
     table = pq.read_table(tmp_path / "d" / "samples")  # pyarrow alone, the folder as one table
-    assert table.num_rows == 4 and table.schema == dataset.SAMPLE_SCHEMA
+    assert table.num_rows == 4 and table.schema == dataset.sample_schema(space)
     series = pq.read_table(tmp_path / "d" / "timeseries")
     ok = [i for i, s in zip(table["sample_id"].to_pylist(), table["status"].to_pylist(), strict=True) if s == "ok"]
     assert sorted(set(series["sample_id"].to_pylist())) == sorted(ok)
@@ -236,7 +236,7 @@ def test_a_corrupted_last_chunk_is_found_and_redone(tmp_path, space, lap, capsys
 def test_an_unstable_setup_is_recorded_as_diverged_and_the_sweep_goes_on(tmp_path, lap):
     space_file = tmp_path / "unstable.toml"
     space_file.write_text(UNSTABLE_SPACE)
-    space = SearchSpace.load(space_file)
+    space = load_space(space_file)
     statuses, _ = run_sweep(tmp_path / "unstable", space, lap, samples=8, chunk_size=8, duration_s=0.5, seed=0)
     assert statuses["diverged"] >= 2 and statuses["ok"] >= 2
     table = dataset.read_samples(tmp_path / "unstable")

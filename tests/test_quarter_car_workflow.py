@@ -1,0 +1,131 @@
+"""The paper's quarter-car workflow on the learning machinery: sweep, optimise, train, predict, and its inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from learn import optimize, predict, sweep, train
+from learn.features import read_sweep
+from learn.space import QUARTER_CAR_SPACE, load_space
+from replay import quarter_car
+from replay.inputs import belgian_block_drive, swept_sine_drive
+from replay.quarter_car import LinearQuarterCar, QuarterCar
+
+
+@pytest.fixture(scope="module")
+def workflow(tmp_path_factory):
+    root = tmp_path_factory.mktemp("quarter_car")
+    common = ["--model", "quarter-car", "--samples", "40", "--duration", "20", "--quiet", "--workers", "1"]
+    assert sweep.main([*common, "--out", str(root / "sweep")]) == 0
+    assert optimize.main(["--data", str(root / "sweep"), "--evaluations", "160", "--out", str(root / "opt")]) == 0
+    argv = ["--data", str(root / "sweep"), "--exclude", str(root / "opt" / "optimised.json"), "--verify", "4"]
+    assert train.main([*argv, "--epochs", "800", "--out", str(root / "model")]) == 0
+    target = str(root / "opt" / "optimised.json")
+    assert predict.main(["--model", str(root / "model"), "--target", target, "--out", str(root / "predict")]) == 0
+    return root
+
+
+def test_the_sweep_holds_the_quarter_cars_columns(workflow):
+    data = read_sweep(workflow / "sweep")
+    assert data.space.names == ("spring_rate_n_per_m", "damper_rate_ns_per_m")
+    assert data.sample_id.size == 40
+    k, c = data.parameters.T
+    assert k.min() >= 0.5 * 210_412.92 - 1e-6 and k.max() <= 1.5 * 210_412.92 + 1e-6
+    assert c.min() >= 0.5 * 3503 - 1e-9 and c.max() <= 1.5 * 3503 + 1e-9
+    assert np.all(data.columns(["travel_m_rms", "tyre_deflection_m_rms"]) > 0)
+
+
+def test_the_sweep_resumes_without_redoing_chunks(workflow, capsys):
+    chunks = sorted((workflow / "sweep" / "samples").glob("chunk-*.parquet"))
+    written = [c.stat().st_mtime_ns for c in chunks]
+    argv = ["--model", "quarter-car", "--samples", "40", "--duration", "20", "--quiet", "--workers", "1"]
+    assert sweep.main([*argv, "--out", str(workflow / "sweep")]) == 0
+    assert "40 ok" in capsys.readouterr().out
+    assert [c.stat().st_mtime_ns for c in chunks] == written and len(chunks) == 5
+
+
+def test_the_optimum_agrees_with_the_closed_form(workflow):
+    """On the swept sine the paper's objective (travel + tyre deflection RMS) is lowest at soft springs and firm
+    damping: the closed-form response over the same sweep puts the optimum at the same corner of the box."""
+    record = json.loads((workflow / "opt" / "optimised.json").read_text())
+    k, c = record["parameters"]["spring_rate_n_per_m"], record["parameters"]["damper_rate_ns_per_m"]
+    car = QuarterCar.default()
+    base = LinearQuarterCar.from_setup(car, load_space(QUARTER_CAR_SPACE).baseline)
+    f = np.geomspace(0.5, 30.0, 400)
+    weight = (0.1 / (2 * np.pi * f)) ** 2  # the sweep's constant road velocity, equal time per octave
+
+    def objective(k_scale, c_scale):
+        linear = dataclasses.replace(
+            base, stiffness_n_per_m=base.stiffness_n_per_m * k_scale, damping_ns_per_m=base.damping_ns_per_m * c_scale
+        )
+        rms = [np.sqrt(np.sum(np.abs(linear.transfer(f)[o]) ** 2 * weight)) for o in ("travel_m", "tyre_deflection_m")]
+        return rms
+
+    base_rms = objective(1.0, 1.0)
+    grid = [(ks, cs) for ks in np.linspace(0.5, 1.5, 21) for cs in np.linspace(0.5, 1.5, 21)]
+    best = min(grid, key=lambda p: np.mean(np.array(objective(*p)) / base_rms))
+    assert k / 210_412.92 == pytest.approx(best[0], abs=0.03)
+    assert c / 3503 == pytest.approx(best[1], abs=0.03)
+    assert record["value"] < 0.95
+
+
+def test_the_network_and_the_closed_loop_find_the_optimised_setup(workflow):
+    model = json.loads((workflow / "model" / "model.json").read_text())
+    assert model["dataset"]["excluded"] >= 1  # the optimised setup's neighbourhood was kept out
+    r_test = model["scores"]["test"]["r"]
+    assert min(r_test) >= 0.99
+    record = json.loads((workflow / "predict" / "prediction.json").read_text())
+    assert max(abs(e) for e in record["scalar_error"].values()) < 0.005
+    achieved = np.array(record["achieved_per_pass"][record["kept_pass"]])
+    assert np.max(np.abs(achieved / np.array(record["target_metrics"]) - 1)) < 0.01
+    report = (workflow / "predict" / "report.md").read_text()
+    assert "frequency_response.png" in report and "Table 4" in report
+    assert (workflow / "predict" / "frequency_response.png").stat().st_size > 10_000
+
+
+def test_a_space_of_the_other_model_is_refused(tmp_path, capsys):
+    argv = ["--model", "indycar", "--space", str(QUARTER_CAR_SPACE), "--samples", "2", "--out", str(tmp_path / "x")]
+    assert sweep.main(argv) == 2
+    assert "a quarter-car space, but --model is indycar" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_table_targets_are_the_cars_only(workflow, tmp_path, capsys):
+    argv = ["--data", str(workflow / "sweep"), "--targets", "table", "--out", str(tmp_path / "m")]
+    assert train.main(argv) == 2
+    assert "a quarter-car has only its parameters" in capsys.readouterr().err
+
+
+def test_swept_sine_holds_constant_road_velocity():
+    drive = swept_sine_drive()
+    velocity = np.gradient(drive.road_m[:, 0], drive.time_s)
+    for start_s in (1.0, 10.0, 18.0):
+        inside = (drive.time_s > start_s) & (drive.time_s < start_s + 1.0)
+        assert np.max(np.abs(velocity[inside])) == pytest.approx(0.1, rel=0.03)
+
+
+def test_belgian_block_drive_from_the_real_file(shared_data):
+    drive = belgian_block_drive(shared_data / "belgian_block.crg")
+    assert drive.duration_s == pytest.approx(10.0 / (30 / 3.6) + 1.0, abs=2e-3)
+    assert drive.road_m[0, 0] == 0.0 and drive.road_m[-1, 0] == 0.0
+    assert 0.010 < np.std(drive.road_m[:, 0]) < 0.030
+
+
+def test_the_cli_replays_and_checks_the_frequency_response(tmp_path, capsys):
+    assert quarter_car.main(["--input", "sine", "--out", str(tmp_path)]) == 0
+    record = json.loads((tmp_path / "quarter_car_sine_1hz.summary.json").read_text())
+    assert max(record["frequency_response_max_error"].values()) < 0.01
+    assert [m["frequency_hz"] for m in record["modes"]][0] == pytest.approx(5.25, abs=0.05)
+    assert (tmp_path / "quarter_car.frequency_response.png").is_file()
+
+
+def test_the_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
+    assert quarter_car.main(["--input", "belgian-block", "--out", str(tmp_path)]) == 2
+    assert quarter_car.main(["--inerter", "-3", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0].startswith("error: --crg:") and err[1].startswith("error: --inerter: expected a non-negative")
+    assert not list(tmp_path.iterdir())
