@@ -6,8 +6,9 @@ heave), with no body loads, so that one input serves both models.
 
 - ``sine``: the paper's quarter-car input (section 6.1): 0.1 m amplitude for 10 s. The paper does not
   state its frequency; :data:`PAPER_SINE_HZ` = 1 Hz is ours, well below the body mode (5.2 Hz), where
-  0.1 m keeps the tyre on the road (road acceleration 0.4 g). There the response barely depends on the
-  damper (travel changes 1 % for 100 % more damping): it cannot tell c, and the sweep says so.
+  0.1 m keeps the tyre on the road (road acceleration 0.4 g). There the steady response barely depends
+  on the damper: the paper's two RMS numbers do not determine c (a 40-sample sweep's sensitivity: R
+  bound 0.83), while the start-up transient's peak and band content do (the ``rich`` features).
 - ``swept-sine``: a logarithmic sweep from 0.5 to 30 Hz in 20 s at a constant peak road velocity of
   0.1 m/s (32 mm at 0.5 Hz, 0.5 mm at 30 Hz), like an ISO 8608 road, whose velocity spectrum is flat;
   a logarithmic sweep spends equal time per octave, so body and wheel-hop modes are both excited.
