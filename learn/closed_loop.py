@@ -31,9 +31,10 @@ from learn.inverse import SetupMap
 from learn.sensitivity import jacobians
 from replay.drive import Drive
 
-PASSES = 6
-"""The network and five corrections: on 20 held-out targets of the 20 s drive, every one then lands within 2 %
-of all 48 rich metrics (within 1 % after three corrections for most)."""
+PASSES = 10
+"""The network and nine corrections: on 20 held-out targets of the 20 s drive, every one then lands within 2 %
+of all 80 rich metrics (within 1 % after three corrections for most; the last few are peaks at bump-stop
+contact, which take the longest)."""
 DAMPING = 1e-3
 """Weight of the network's answer against the metric errors: a prior of the sweep's spread (range / sqrt 12)
 against 1 % metric errors."""

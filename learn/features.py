@@ -5,9 +5,10 @@ Features (the map's inputs) are response metrics of :mod:`learn.metrics`, in the
 
 - ``paper``: the paper's four inputs, one scalar each, their **RMS** over the drive (about zero, as
   :func:`replay.response.summary_metrics` computes it): roll, pitch, heave, total weight transfer.
-- ``rich``: for roll, pitch, heave, weight transfer, the four suspension travels and the four tyre-load
-  variations, every statistic the sweep keeps: RMS, peak, RMS in the body band (0-5 Hz) and in the
-  wheel-hop band (10-30 Hz); 48 numbers. (Total tyre load is left out: its band RMS are the variation's.)
+- ``rich``: for roll, pitch, heave, weight transfer, the four suspension travels, damper velocities and
+  tyre-load variations, every statistic the sweep keeps: RMS, peak, RMS in the body band (0-5 Hz), the
+  mid band (5-10 Hz, the roll mode) and the wheel-hop band (10-30 Hz); 80 numbers. (Total tyre load is
+  left out: its band RMS are the variation's.)
 
 For the quarter car, ``paper`` is the RMS of its two outputs, suspension travel and tyre deflection, and
 ``rich`` every statistic of travel, tyre deflection, body acceleration and tyre-load variation.

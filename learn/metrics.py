@@ -2,9 +2,10 @@
 
 Metrics are :func:`replay.response.summary_metrics` of a documented subset of the response
 channels, the same numbers ``python -m replay.lap`` writes into its summary: per channel its RMS
-(about zero), peak (largest magnitude), and RMS in the body band (0-5 Hz) and in the wheel-hop band
-(10-30 Hz) from the Welch PSD. A column is named ``{channel}_{statistic}``, the channel carrying
-its unit: ``roll_rad_rms``, ``weight_transfer_n_peak``, ``tyre_load_variation_fl_n_body_band_rms``.
+(about zero), peak (largest magnitude), and RMS in the body band (0-5 Hz), the mid band (5-10 Hz:
+this car's roll mode) and the wheel-hop band (10-30 Hz) from the Welch PSD. A column is named
+``{channel}_{statistic}``, the channel carrying its unit: ``roll_rad_rms``, ``weight_transfer_n_peak``,
+``tyre_load_variation_fl_n_body_band_rms``.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ METRIC_CHANNELS = (
     "heave_m",
     "weight_transfer_n",
     *(f"travel_{c}_m" for c in CORNERS),
+    *(f"damper_velocity_{c}_mps" for c in CORNERS),
     *(f"tyre_load_{c}_n" for c in CORNERS),
     *(f"tyre_load_variation_{c}_n" for c in CORNERS),
 )
 """Body motion (rad, rad, m), total weight transfer dW_1 + dW_2 + dW_long from the tyre loads (N), suspension
-travel (m), total tyre load and its variation about the lap mean per corner (N)."""
-STATISTICS = ("rms", "peak", "body_band_rms", "wheel_hop_band_rms")
+travel (m) and damper velocity (m/s), total tyre load and its variation about the lap mean per corner (N)."""
+STATISTICS = ("rms", "peak", "body_band_rms", "mid_band_rms", "wheel_hop_band_rms")
 
 
 def metric_columns(channels) -> tuple[str, ...]:

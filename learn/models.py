@@ -7,10 +7,11 @@ prediction code:
 
 - :data:`INDYCAR`: the 7-DOF car on the seven-post rig (:class:`replay.rig.Rig`). Features ``paper``
   (the paper's four inputs: RMS of roll, pitch, heave and total weight transfer) and ``rich`` (RMS, peak
-  and both band RMS of those, the four travels and the four tyre-load variations; 48 numbers).
+  and the three band RMS of those, the four travels, damper velocities and tyre-load variations; 80
+  numbers).
 - :data:`QUARTER_CAR`: the paper's quarter car on one post (:class:`replay.quarter_car.QuarterCarRig`).
   Features ``paper`` (its two outputs: RMS suspension travel and tyre deflection) and ``rich`` (every
-  statistic of travel, tyre deflection, body acceleration and tyre-load variation; 16 numbers).
+  statistic of travel, tyre deflection, body acceleration and tyre-load variation; 20 numbers).
 
 Every objective is the mean over its metrics of metric / baseline metric (:mod:`learn.optimize`).
 """
@@ -85,6 +86,7 @@ RICH_CHANNELS = (
     "heave_m",
     "weight_transfer_n",
     *(f"travel_{c}_m" for c in CORNERS),
+    *(f"damper_velocity_{c}_mps" for c in CORNERS),
     *(f"tyre_load_variation_{c}_n" for c in CORNERS),
 )
 RICH_FEATURES = metrics.metric_columns(RICH_CHANNELS)

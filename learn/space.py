@@ -29,6 +29,11 @@ sheet). Bounds come from a TOML file (``learn/space.toml`` by default): every pa
 than the asked k_phi, which would need a negative anti-roll bar): :meth:`SearchSpace.setup` raises
 :class:`replay.setup.SetupError` naming the key, and a sweep records it.
 
+The quarter car's space (:class:`QuarterCarSpace`, ``learn/quarter_car_space.toml``, ``model =
+"quarter-car"``) is the paper's: spring rate ``spring_rate_n_per_m`` and damping
+``damper_rate_ns_per_m`` around the quarter-car sheet's, in the same file format; :func:`load_space`
+reads either, by the file's ``model`` key (default ``indycar``).
+
 Sampling is seeded: scrambled Sobol (``sampler = "sobol"``, the first n points of the sequence, so a
 larger sweep with the same seed starts with the smaller one) or a Latin hypercube
 (``"latin-hypercube"``), from ``scipy.stats.qmc``.

@@ -111,7 +111,13 @@ def write_summary_json(
 
 def format_summary_table(metrics: dict[str, dict[str, float]]) -> str:
     """Render :func:`replay.response.summary_metrics` as an aligned plain-text table."""
-    columns = {"rms": "rms", "peak": "peak", "body_band_rms": "rms_0-5Hz", "wheel_hop_band_rms": "rms_10-30Hz"}
+    columns = {
+        "rms": "rms",
+        "peak": "peak",
+        "body_band_rms": "rms_0-5Hz",
+        "mid_band_rms": "rms_5-10Hz",
+        "wheel_hop_band_rms": "rms_10-30Hz",
+    }
     width = max([len("channel"), *map(len, metrics)])
     lines = [f"{'channel':<{width}}  {'unit':<5}" + "".join(f"  {label:>12}" for label in columns.values())]
     for name, m in metrics.items():

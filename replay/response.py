@@ -18,6 +18,8 @@ from replay.drive import CORNERS
 
 BODY_BAND_HZ = (0.0, 5.0)
 """Body modes (heave, pitch, roll) of a race car live here."""
+MID_BAND_HZ = (5.0, 10.0)
+"""Between body and wheel hop: this car's roll mode (6.7 Hz, Table 1's J_x = 120 kg m^2) sits here."""
 WHEEL_HOP_BAND_HZ = (10.0, 30.0)
 """Wheel hop (unsprung mass between spring and tyre) of this car: about 16-18 Hz."""
 
@@ -115,7 +117,8 @@ class Response:
 
 def summary_metrics(response: Response, channels: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
     """Per channel but time (or per one of ``channels``): RMS (about zero, not the mean), peak (largest magnitude),
-    and the RMS of its fluctuation in the body band (0-5 Hz) and the wheel-hop band (10-30 Hz), from the Welch PSD."""
+    and the RMS of its fluctuation in the body band (0-5 Hz), the mid band (5-10 Hz) and the wheel-hop band
+    (10-30 Hz), from the Welch PSD."""
     psd = spectra(response, channels)
     metrics = {}
     for name, values in _selected(response, channels).items():
@@ -124,6 +127,7 @@ def summary_metrics(response: Response, channels: Sequence[str] | None = None) -
             "rms": float(np.sqrt(np.mean(values**2))),
             "peak": float(np.max(np.abs(values))),
             "body_band_rms": band_rms(freq_hz, power, BODY_BAND_HZ),
+            "mid_band_rms": band_rms(freq_hz, power, MID_BAND_HZ),
             "wheel_hop_band_rms": band_rms(freq_hz, power, WHEEL_HOP_BAND_HZ),
         }
     return metrics

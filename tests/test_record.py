@@ -103,7 +103,7 @@ def test_summary_json_has_known_rms_and_peak(tmp_path):
 def test_summary_table_is_aligned_with_units():
     table = record.format_summary_table(summary_metrics(make_response()))
     lines = table.splitlines()
-    assert lines[0].split() == ["channel", "unit", "rms", "peak", "rms_0-5Hz", "rms_10-30Hz"]
+    assert lines[0].split() == ["channel", "unit", "rms", "peak", "rms_0-5Hz", "rms_5-10Hz", "rms_10-30Hz"]
     assert len(lines) == len(make_response().channels())
     assert len({len(line) for line in lines}) == 1
     units = {line.split()[0]: line.split()[1] for line in lines[1:]}
@@ -221,3 +221,21 @@ def test_bad_decimation_is_rejected(tmp_path, every):
     with pytest.raises(ValueError, match="every: expected an integer >= 1"):
         record.write_mcap(tmp_path / "lap.mcap", make_response(), every=every)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("frequency_hz", "band"), [(2.0, "body_band_rms"), (7.0, "mid_band_rms"), (17.0, "wheel_hop_band_rms")]
+)
+def test_a_sine_lands_in_its_band(frequency_hz, band):
+    """A sine of amplitude A has RMS A / sqrt(2), all of it in the band that holds its frequency."""
+
+    class Sine:
+        time_s = np.arange(20_001) * 1e-3
+
+        def channels(self):
+            return {"time_s": self.time_s, "x_m": 0.01 * np.sin(2 * np.pi * frequency_hz * self.time_s)}
+
+    metrics = summary_metrics(Sine())["x_m"]
+    for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms"):
+        expected = 0.01 / np.sqrt(2) if name == band else 0.0
+        assert metrics[name] == pytest.approx(expected, rel=0.03, abs=2e-4)
