@@ -7,7 +7,8 @@ project's signs: travel > 0 in bump, a_x > 0 accelerating, a_y > 0 turning left 
 
 1. Format, by the file's first bytes: the MCAP magic, the MoTeC ``.ld`` marker 0x40, the iRacing
    ``.ibt`` header version 2, or a CSV header row (``time_s,...``: canonical; a row starting with
-   ``Time``: a MoTeC i2 CSV export). Only where the bytes say nothing does the extension decide.
+   ``Time``: a MoTeC i2 CSV export). Only where the bytes say nothing does the extension decide. The
+   vendors' formats are read into raw channels by :mod:`replay.log_formats`; the canonical ones here.
 2. Channel map (TOML, shipped in ``replay/channel_maps/``, overridable entry by entry and key by key):
    per project quantity, the source channel names to try in order, the source unit (converted to
    SI; where the file states a unit too, the two must agree), a sign, and a zero reference
@@ -36,7 +37,6 @@ import csv
 import dataclasses
 import difflib
 import json
-import re
 import struct
 import tomllib
 import warnings
@@ -50,6 +50,16 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from replay.drive import CORNERS, time_axis_problem
+from replay.log_formats import (
+    Channel,
+    TelemetryError,
+    csv_rows,
+    detect_format,
+    parse_numbers,
+    read_ibt,
+    read_ld,
+    read_motec_csv,
+)
 
 MAX_TRAVEL_M = 0.25
 """A suspension travel beyond this is not a race car's: most likely a unit mix-up (mm read as m)."""
@@ -59,6 +69,7 @@ MAX_GAP_S = 0.05
 """NaN runs up to this long (s) are bridged linearly, with a warning; longer ones are an error."""
 CHANNEL_MAPS = Path(__file__).resolve().parent / "channel_maps"
 """The shipped channel maps: motec.toml, iracing.toml, and per-car overrides to layer on top."""
+DEFAULT_MAPS = {"ld": "motec.toml", "motec_csv": "motec.toml", "ibt": "iracing.toml"}
 
 TRAVEL = tuple(f"travel_{c}_m" for c in CORNERS)
 RIDE_HEIGHT = tuple(f"ride_height_{c}_m" for c in CORNERS)
@@ -96,27 +107,6 @@ UNITS = {
 }
 """Source unit (case-insensitive) -> (dimension, factor to SI)."""
 SI_UNIT = {"acceleration": "m/s^2", "speed": "m/s", "length": "m", "time": "s", "count": ""}
-
-SUPPORTED = "MoTeC i2 .ld, MoTeC i2 CSV export, iRacing .ibt, canonical lap CSV (time_s,...), canonical lap MCAP"
-DEFAULT_MAPS = {"ld": "motec.toml", "motec_csv": "motec.toml", "ibt": "iracing.toml"}
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-LD_MARKER = 0x40
-LD_CHANNEL = struct.Struct("<4I4H4h32s8s12s")
-"""A MoTeC .ld channel header (as far as it is read): previous, next, data pointer, sample count, ?, data
-type (7: float, else integer), sample size (bytes), rate (Hz), shift, multiplier, scale, decimal places, name,
-short name, unit. value = (raw / scale * 10**-dec + shift) * mul (after afonso360/motec-i2, gotzl/ldparser)."""
-IBT_VERSION = 2
-IBT_HEADER = struct.Struct("<10i")
-"""iRacing header: version, status, tick rate, session-info update/length/offset, variable count, variable-header
-offset, buffer count, row size; the first buffer's offset is at byte 52, the disk header's row count at 140."""
-IBT_VAR = struct.Struct("<3i4x32s64s32s")
-"""iRacing variable header (144 bytes): type, offset in the row, count, (count-as-time, padding), name, desc, unit."""
-IBT_TYPES = {1: "u1", 2: "<i4", 3: "<u4", 4: "<f4", 5: "<f8"}
-"""iRacing variable types read (0, char, is not): bool, int, bitfield, float, double."""
-
-
-class TelemetryError(ValueError):
-    """Bad telemetry: the message names the file and the channel, what was expected and what came in."""
 
 
 def _as_array(source: str, name: str, values, shape_tail=()) -> np.ndarray:
@@ -218,27 +208,17 @@ def read_telemetry(path: Path | str, *, channel_map: Path | str | dict | None = 
         raise TelemetryError(f"{path}: telemetry file not found")
     if not dt_s > 0:
         raise TelemetryError(f"{path}: dt_s: expected a positive step, got {dt_s}")
-    kind = _format(path)
+    kind = detect_format(path)
     if kind in ("csv", "mcap"):
         columns = _columns(read_lap_csv(path) if kind == "csv" else read_lap_mcap(path))
         time_s = columns.pop("time_s")
-        channels = {q: _Channel(q, SI_UNIT[DIMENSION[q]], time_s, v) for q, v in columns.items()}
+        channels = {q: Channel(q, SI_UNIT[DIMENSION[q]], time_s, v) for q, v in columns.items()}
         default = {q: {"channels": [q], "unit": SI_UNIT[DIMENSION[q]], "zero": "none"} for q in columns}
         crossings = None
     else:
-        channels, crossings = {"ld": _read_ld, "ibt": _read_ibt, "motec_csv": _read_motec_csv}[kind](path)
+        channels, crossings = {"ld": read_ld, "ibt": read_ibt, "motec_csv": read_motec_csv}[kind](path)
         default = tomllib.loads((CHANNEL_MAPS / DEFAULT_MAPS[kind]).read_text())
     return _to_lap(path, channels, crossings, _channel_map(path, default, channel_map), dt_s)
-
-
-@dataclasses.dataclass(frozen=True)
-class _Channel:
-    """One source channel: its own time base (s) and values in the source unit."""
-
-    name: str
-    unit: str
-    time_s: np.ndarray
-    values: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,28 +229,6 @@ class _Entry:
     unit: str
     sign: float
     zero: str | float
-
-
-def _format(path: Path) -> str:
-    with path.open("rb") as f:
-        head = f.read(4096)
-    if head.startswith(MCAP_MAGIC):
-        return "mcap"
-    magic = struct.unpack_from("<I", head)[0] if len(head) >= 4 else None
-    if magic == LD_MARKER:
-        return "ld"
-    if magic == IBT_VERSION:
-        return "ibt"
-    if head and b"\0" not in head:
-        rows = [r for r in csv.reader(head.decode("utf-8", "replace").lstrip("\ufeff").splitlines()[:50]) if r]
-        if rows and rows[0][0].strip() == "time_s":
-            return "csv"
-        if any(_split_unit(r[0])[0].lower() == "time" for r in rows):
-            return "motec_csv"
-    by_extension = {".ld": "ld", ".ibt": "ibt", ".mcap": "mcap", ".csv": "motec_csv"}
-    if path.suffix.lower() in by_extension:
-        return by_extension[path.suffix.lower()]
-    raise TelemetryError(f"{path}: unknown telemetry format (first bytes {head[:8]!r}); supported: {SUPPORTED}")
 
 
 def _channel_map(source: Path, default: dict, override: Path | str | dict | None) -> dict[str, _Entry]:
@@ -337,7 +295,7 @@ def _to_lap(source: Path, channels: dict, crossings, cmap: dict[str, _Entry], dt
     end = min(ch.time_s[-1] for ch in used.values())
     grid = start + np.arange(int(np.floor((end - start) / dt_s + 1e-9)) + 1) * dt_s
     si = {q: _on_grid(ch.time_s, _si(source, q, ch, cmap[q]), grid, dt_s) for q, ch in used.items()}
-    lap_number, marker = _lap_numbers(source, channels, crossings, cmap, grid, dt_s)
+    lap_number, marker = _lapparse_numbers(source, channels, crossings, cmap, grid, dt_s)
 
     def corners(group):
         return np.column_stack([si[q] for q in group]) if group[0] in si else None
@@ -374,7 +332,7 @@ def _missing_message(source: Path, channels: dict, cmap: dict[str, _Entry], miss
     )
 
 
-def _si(source: Path, q: str, ch: _Channel, entry: _Entry) -> np.ndarray:
+def _si(source: Path, q: str, ch: Channel, entry: _Entry) -> np.ndarray:
     unit = UNITS[entry.unit.lower()]
     stated = UNITS.get(ch.unit.strip().lower())
     if ch.unit.strip() and stated is not None and stated != unit:
@@ -386,7 +344,7 @@ def _si(source: Path, q: str, ch: _Channel, entry: _Entry) -> np.ndarray:
     return entry.sign * unit[1] * (values - zero)
 
 
-def _bridge_gaps(source: Path, ch: _Channel) -> np.ndarray:
+def _bridge_gaps(source: Path, ch: Channel) -> np.ndarray:
     bad = ~np.isfinite(ch.values)
     if not bad.any():
         return ch.values
@@ -419,7 +377,7 @@ def _on_grid(time_s: np.ndarray, values: np.ndarray, grid: np.ndarray, dt_s: flo
     return CubicSpline(time_s, values)(grid)
 
 
-def _lap_numbers(source, channels, crossings, cmap, grid, dt_s) -> tuple[np.ndarray | None, str | None]:
+def _lapparse_numbers(source, channels, crossings, cmap, grid, dt_s) -> tuple[np.ndarray | None, str | None]:
     for q in MARKERS:
         if q == "beacon" and crossings is not None:
             return np.searchsorted(crossings, grid, side="right").astype(float), "Beacon Markers"
@@ -442,163 +400,6 @@ def _lap_numbers(source, channels, crossings, cmap, grid, dt_s) -> tuple[np.ndar
                 at = t[i] - np.where(v[j] > v[i], v[i] * (t[j] - t[i]) / (v[j] - v[i]), 0.0)
         return np.searchsorted(np.sort(at), grid, side="right").astype(float), ch.name
     return None, None
-
-
-def _check_time(source: Path, name: str, time_s: np.ndarray) -> None:
-    if time_s.size < 2:
-        raise TelemetryError(f"{source}: {name}: expected at least 2 samples, got {time_s.size}")
-    bad = np.flatnonzero(~(np.diff(time_s) > 0))
-    if bad.size:
-        i = int(bad[0])
-        raise TelemetryError(
-            f"{source}: {name}: expected strictly increasing time, got {time_s[i]:g} then {time_s[i + 1]:g} s "
-            f"at samples {i}-{i + 1}"
-        )
-
-
-def _text(raw: bytes) -> str:
-    return raw.split(b"\0")[0].decode("latin-1").strip()
-
-
-def _read_ld(path: Path) -> tuple[dict[str, _Channel], None]:
-    """MoTeC i2 .ld: a header with the pointer (byte 8) to a linked list of channel headers, then samples."""
-    data = path.read_bytes()
-    if len(data) < 16 or struct.unpack_from("<I", data)[0] != LD_MARKER:
-        raise TelemetryError(f"{path}: not a MoTeC .ld file: expected the marker 0x40 in its first 4 bytes")
-    channels: dict[str, _Channel] = {}
-    pointer, seen = struct.unpack_from("<I", data, 8)[0], set()
-    while pointer:
-        if pointer in seen or pointer + LD_CHANNEL.size > len(data):
-            why = (
-                "points back into the list" if pointer in seen else f"runs past the end of the file ({len(data)} bytes)"
-            )
-            raise TelemetryError(f"{path}: truncated or corrupted .ld: the channel header at 0x{pointer:x} {why}")
-        seen.add(pointer)
-        _, nxt, at, count, _, kind, size, rate, shift, mul, scale, dec, name, _, unit = LD_CHANNEL.unpack_from(
-            data, pointer
-        )
-        name = _text(name)
-        if size not in (2, 4) or scale == 0:
-            raise TelemetryError(
-                f"{path}: {name}: corrupted .ld channel header: sample size {size} bytes, scale {scale}"
-            )
-        if at + count * size > len(data):
-            raise TelemetryError(
-                f"{path}: {name}: truncated or corrupted .ld: {count} samples of {size} bytes at 0x{at:x} "
-                f"run past the end of the file ({len(data)} bytes)"
-            )
-        if count and rate and name not in channels:
-            raw = np.frombuffer(data, f"<{'f' if kind == 7 else 'i'}{size}", count, at).astype(float)
-            channels[name] = _Channel(
-                name, _text(unit), np.arange(count) / rate, (raw / scale * 10.0**-dec + shift) * mul
-            )
-        pointer = nxt
-    return channels, None
-
-
-def _read_ibt(path: Path) -> tuple[dict[str, _Channel], None]:
-    """iRacing .ibt: header, variable headers, session-info YAML, then fixed-size rows at the tick rate."""
-    data = path.read_bytes()
-    if len(data) < 144:
-        raise TelemetryError(f"{path}: truncated .ibt: {len(data)} bytes, shorter than its 144-byte header")
-    _, _, tick_hz, _, _, _, n_vars, var_at, _, row_size = IBT_HEADER.unpack_from(data)
-    rows_at, n_rows = struct.unpack_from("<i", data, 52)[0], struct.unpack_from("<i", data, 140)[0]
-    if min(n_vars, var_at) < 0 or var_at + n_vars * IBT_VAR.size > len(data):
-        raise TelemetryError(
-            f"{path}: truncated or corrupted .ibt: {n_vars} variable headers at 0x{var_at:x} "
-            f"run past the end of the file ({len(data)} bytes)"
-        )
-    if row_size <= 0 or min(rows_at, n_rows) < 0 or rows_at + n_rows * row_size > len(data):
-        raise TelemetryError(
-            f"{path}: truncated or corrupted .ibt: {n_rows} rows of {row_size} bytes at 0x{rows_at:x} "
-            f"run past the end of the file ({len(data)} bytes)"
-        )
-    fields: dict[str, tuple[str, int, str]] = {}
-    for k in range(n_vars):
-        kind, offset, count, name, _, unit = IBT_VAR.unpack_from(data, var_at + k * IBT_VAR.size)
-        name = _text(name)
-        if kind in IBT_TYPES and count == 1 and name not in fields:
-            if not 0 <= offset <= row_size - np.dtype(IBT_TYPES[kind]).itemsize:
-                raise TelemetryError(f"{path}: {name}: corrupted .ibt: offset {offset} outside the {row_size}-byte row")
-            fields[name] = (IBT_TYPES[kind], offset, _text(unit))
-    layout = {
-        "names": list(fields),
-        "formats": [f for f, _, _ in fields.values()],
-        "offsets": [o for _, o, _ in fields.values()],
-        "itemsize": row_size,
-    }
-    table = np.frombuffer(data, np.dtype(layout), n_rows, rows_at)
-    time_s = table["SessionTime"].astype(float) if "SessionTime" in fields else np.arange(n_rows) / tick_hz
-    _check_time(path, "SessionTime", time_s)
-    return {
-        name: _Channel(name, unit, time_s, table[name].astype(float)) for name, (_, _, unit) in fields.items()
-    }, None
-
-
-def _split_unit(cell: str) -> tuple[str, str]:
-    """``"Susp Pos FL [mm]"`` -> ``("Susp Pos FL", "mm")``; no brackets: no unit."""
-    match = re.fullmatch(r"\s*(.*?)\s*\[(.*)\]\s*", cell)
-    return (match[1], match[2].strip()) if match else (cell.strip(), "")
-
-
-def _csv_rows(path: Path) -> list[list[str]]:
-    try:
-        with path.open(newline="", encoding="utf-8-sig", errors="replace") as f:
-            return list(csv.reader(f))
-    except (OSError, csv.Error) as err:
-        raise TelemetryError(f"{path}: cannot read as CSV text ({err})") from None
-
-
-def _numbers(path: Path, rows: list[list[str]], first_line: int, width: int, header: list[str]) -> np.ndarray:
-    """Parse rows of numbers (blank rows skipped, empty cells NaN); errors name the line and column."""
-    values = []
-    for line, row in enumerate(rows, start=first_line):
-        if not any(cell.strip() for cell in row):
-            continue
-        if len(row) != width:
-            raise TelemetryError(f"{path}: line {line}: expected {width} values, got {len(row)}")
-        try:
-            values.append([float(cell) if cell.strip() else np.nan for cell in row])
-        except ValueError:
-            col = next(i for i, cell in enumerate(row) if cell.strip() and not _is_number(cell))
-            raise TelemetryError(
-                f"{path}: line {line}, column {header[col]}: expected a number, got {row[col]!r}"
-            ) from None
-    return np.array(values, dtype=float).reshape(-1, width)
-
-
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
-
-
-def _read_motec_csv(path: Path) -> tuple[dict[str, _Channel], np.ndarray | None]:
-    """MoTeC i2 CSV export: metadata rows, a header row starting with Time, units (a row, or "Name [unit]")."""
-    rows = _csv_rows(path)
-    head = next((i for i, r in enumerate(rows) if r and _split_unit(r[0])[0].lower() == "time"), None)
-    if head is None:
-        raise TelemetryError(
-            f"{path}: not a MoTeC CSV export (no header row starting with Time) nor a canonical lap CSV (time_s,...)"
-        )
-    names, units = (list(x) for x in zip(*(_split_unit(c) for c in rows[head]), strict=True))
-    body = rows[head + 1 :]
-    if body and body[0] and not _is_number(body[0][0]):  # a units row: "s", "mm", ...
-        units = [c.strip() for c in body[0]] + [""] * (len(names) - len(body[0]))
-        body, head = body[1:], head + 1
-    values = _numbers(path, body, head + 2, len(names), names)
-    _check_time(path, names[0], values[:, 0])
-    markers = next((r[1:] for r in rows[:head] if r and r[0].strip() == "Beacon Markers"), [])
-    try:
-        crossings = np.array([float(x) for cell in markers for x in cell.split()])
-    except ValueError:
-        raise TelemetryError(f"{path}: Beacon Markers: expected times in s, got {' '.join(markers)!r}") from None
-    channels = {}
-    for k in range(len(names) - 1, 0, -1):  # backwards: the first of duplicate names wins
-        channels[names[k]] = _Channel(names[k], units[k], values[:, 0], values[:, k])
-    return channels, crossings if crossings.size else None
 
 
 # --- canonical files ---------------------------------------------------------------------------------------
@@ -663,11 +464,11 @@ def write_lap_csv(lap: Lap, path: Path | str) -> None:
 def read_lap_csv(path: Path | str) -> Lap:
     """Read a canonical lap CSV as written: no resampling, the floats as stored."""
     path = Path(path)
-    rows = _csv_rows(path)
+    rows = csv_rows(path)
     header = [c.strip() for c in rows[0]] if rows else []
     if not header or header[0] != "time_s":
         raise TelemetryError(f"{path}: not a canonical lap CSV: expected a header row starting with time_s")
-    values = _numbers(path, rows[1:], 2, len(header), header)
+    values = parse_numbers(path, rows[1:], 2, len(header), header)
     return _lap_from_columns(path, {name: values[:, k] for k, name in enumerate(header)})
 
 
