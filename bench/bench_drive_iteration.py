@@ -1,7 +1,9 @@
 """Drive-file identification: from a lap's travels alone, find the drive (issue 3).
 
 First the default lap, whose true road is known, so the identified road can be compared with it;
-then the fastest lap of the real MoTeC log in ../shared/data (another car), when it is there.
+then the fastest lap of the real MoTeC log in ../shared/data (another car), when it is there. Wall
+times are also given as a ratio to one replay of the lap by the bare MuJoCo engine (native linear
+elements, bench_lap.py) measured in the same run: the identification costs about that many laps.
 
     python bench/bench_drive_iteration.py
 """
@@ -12,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_lap import native_rig, time_rollout
 
 from replay import drive_iteration
 from replay.drive import Drive
@@ -29,6 +32,9 @@ def main() -> None:
     lap = rig.prepare(default_lap())
     qpos, _ = rig.run(lap)
     target = qpos[:, rig.qadr[0, 3:7]]
+    native = native_rig(rig, visuals=False)
+    control = rig.controls(lap)
+    bare_s = time_rollout(native, control[:, : native.nu + native.nuserdata], rig.initial_state(lap), 3)
     started = time.perf_counter()
     result = drive_iteration.identify_drive(
         rig, lap, target, progress=lambda it: print(drive_iteration.format_iteration(it), flush=True)
@@ -44,7 +50,10 @@ def main() -> None:
     fluctuation = target - target.mean(axis=0)
     simulated = result.simulated_travel_m - result.simulated_travel_m.mean(axis=0)
     full_pct = 100 * np.std(simulated - fluctuation, axis=0) / np.std(fluctuation, axis=0)
-    print(f"{lap.duration_s:.1f} s lap, {len(result.history) - 1} passes in {wall_s:.1f} s wall")
+    print(
+        f"{lap.duration_s:.1f} s lap, {len(result.history) - 1} passes in {wall_s:.1f} s wall = "
+        f"{wall_s / bare_s:.1f}x one bare-engine replay of the lap ({bare_s:.2f} s)"
+    )
     print(f"  best pass: {drive_iteration.format_iteration(result.best)}")
     for band_hz in ((0.5, 20.0), (2.0, 20.0), (5.0, 20.0)):
         print(f"  road error in {band_hz[0]:g}-{band_hz[1]:g} Hz, % of its RMS: {road_error_pct(band_hz)}")
@@ -62,9 +71,10 @@ def main() -> None:
     measured = np.column_stack([np.interp(loads.time_s, log.time_s, log.travel_m[:, i]) for i in range(4)])
     started = time.perf_counter()
     result = drive_iteration.identify_drive(rig, loads, measured)
+    wall_s = time.perf_counter() - started
     print(
         f"real MoTeC log, fastest lap ({log.duration_s:.2f} s): {len(result.history) - 1} passes in "
-        f"{time.perf_counter() - started:.1f} s; first {drive_iteration.format_iteration(result.history[0])}"
+        f"{wall_s:.1f} s ({wall_s / bare_s:.1f}x); first {drive_iteration.format_iteration(result.history[0])}"
     )
     print(f"  best {drive_iteration.format_iteration(result.best)}")
 

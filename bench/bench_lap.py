@@ -17,6 +17,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from replay import callback
+from replay.car import RIG_XML
 from replay.drive import CORNERS
 from replay.forces import CarForces
 from replay.rig import Rig, batched_model, car_spec
@@ -54,7 +56,13 @@ def native_car_spec(forces: CarForces, *, visuals: bool = True) -> mujoco.MjSpec
 def native_rig(rig: Rig, *, visuals: bool = True) -> mujoco.MjModel:
     """The rig's batched model with every car's callback replaced by native linear elements (same controls)."""
     specs = [native_car_spec(forces, visuals=visuals) for forces in rig.forces]
-    return batched_model(specs, timestep_s=rig.timestep_s, integrator=int(rig.model.opt.integrator))
+    return batched_model(
+        specs,
+        template_xml=RIG_XML,
+        block_size=callback.BLOCK_SIZE,
+        timestep_s=rig.timestep_s,
+        integrator=int(rig.model.opt.integrator),
+    )
 
 
 def time_rollout(model, control, state, repeat):

@@ -19,12 +19,12 @@ so that the road does what it can and the loads only what it cannot (``LOAD_PENA
 The found drive is the road plus a ``body_load_correction``: both replay for any other setup.
 
 Measured (bench/bench_drive_iteration.py): on the default lap, from its travels alone, the band
-travel error per corner falls from 63-71 % (loads alone) to 1.5-2.3 % in 8 passes, 15 s in all. The
-road that does it is not the true road (20-47 % off in 2-20 Hz): travels alone do not pin a road
-down, airborne wheels (3-5 % of this lap) see none of it, and part of its slow content is replaced
-by body loads. On the real Calder log (another car) 24-29 %: its low-frequency travels are far larger
-than this car's response to the same accelerations, and the loads that would force them reach the
-stops.
+travel error per corner falls from 63-71 % (loads alone) to 1.5-2.3 % in 8 passes, 9 s in all (11
+replays of the lap by the bare engine). The road that does it is not the true road (17-46 % off in
+2-20 Hz): travels alone do not pin a road down, airborne wheels (3-5 % of this lap) see none of it,
+and part of its slow content is replaced by body loads. On the real Calder log (another car) 24-29 %:
+its low-frequency travels are far larger than this car's response to the same accelerations, and the
+loads that would force them reach the stops.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from scipy import signal
 
 from replay.car import GRAVITY_MPS2
 from replay.drive import CORNERS, Drive
-from replay.rig import DivergedError, Rig
+from replay.rig import DivergedError, Rig, rollout_rigs
 
 IDENTIFICATION_RMS_M = 0.001
 """Random road added for identification: small enough that the car stays near its operating points."""
@@ -135,13 +135,15 @@ def band_passed(values: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -
     return signal.sosfiltfilt(sos, values, axis=0)
 
 
-def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> FrequencyResponse:
+def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> tuple[FrequencyResponse, np.ndarray]:
     """F about a drive's own operating points: band-limited random road under the four posts and random
     heave, pitch and roll loads from the aeroloaders, added to ``about`` (the lap's loads and its drive
     so far); H1 = S_yx S_xx^-1 from those inputs to the travel they add. At speed the car sits lower, on
     its stops and its dampers' other slopes: an F identified at rest would miss that. A drive shorter
-    than IDENTIFICATION_MIN_S is repeated to that length."""
+    than IDENTIFICATION_MIN_S is repeated to that length. The shaken and the plain run go side by side in
+    ``mujoco.rollout``'s threads; the plain run's travels (n, 4) over ``about`` are returned with F."""
     dt = rig.timestep_s
+    n_about = about.time_s.size
     repeats = int(np.ceil(IDENTIFICATION_MIN_S / about.duration_s))
     n = repeats * about.time_s.size
     fields = ("road_m", "ax_mps2", "ay_mps2", "speed_mps", "body_load_correction")
@@ -156,7 +158,15 @@ def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> Fre
     shaken = dataclasses.replace(
         about, road_m=about.road_m + inputs[:, :4], body_load_correction=about.body_load_correction + inputs[:, 4:]
     )
-    added = np.subtract(*(rig.run(d)[0][:, rig.qadr[0, 3:7]] for d in (shaken, about)))
+    runs = rollout_rigs(
+        [rig, rig],
+        [rig.controls(d) for d in (shaken, about)],
+        [rig.initial_state(d) for d in (shaken, about)],
+        threads=2,
+        hold_diverged=False,
+    )
+    travel_shaken, travel_about = (qpos[:, rig.qadr[0, 3:7]] for qpos, _, _ in runs)
+    added = travel_shaken - travel_about
     kw = {"fs": 1.0 / dt, "nperseg": int(SEGMENT_S / dt), "detrend": "constant"}
     freq, _ = signal.csd(inputs[:, 0], inputs[:, 0], **kw)
     s_xx = np.empty((freq.size, 7, 7), complex)
@@ -166,7 +176,7 @@ def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> Fre
             s_xx[:, j, k] = signal.csd(inputs[:, k], inputs[:, j], **kw)[1]  # E[X_j conj(X_k)]
         for j in range(4):
             s_yx[:, j, k] = signal.csd(inputs[:, k], added[:, j], **kw)[1]  # E[Y_j conj(X_k)]
-    return FrequencyResponse(freq, s_yx @ np.linalg.inv(s_xx))
+    return FrequencyResponse(freq, s_yx @ np.linalg.inv(s_xx)), travel_about[:n_about]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,15 +223,16 @@ def identify_drive(
     target_rms = np.sqrt(np.sum((target * window[:, None]) ** 2, axis=0) / np.sum(window**2))
     stroke = 0.95 * rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
 
-    def simulate(number: int, drive: Drive):
-        try:
-            qpos, _ = rig.run(drive)
-        except DivergedError:  # a step too far for this car: report it as no better than anything
-            iteration = Iteration(number, np.full(4, np.inf), np.full(4, np.inf))
-            if progress:
-                progress(iteration)
-            return iteration, None, None
-        travel = qpos[:, rig.qadr[0, 3:7]]
+    def simulate(number: int, drive: Drive, travel: np.ndarray | None = None):
+        """The pass's error; ``travel`` where the drive has already been run."""
+        if travel is None:
+            try:
+                travel = rig.run(drive)[0][:, rig.qadr[0, 3:7]]
+            except DivergedError:  # a step too far for this car: report it as no better than anything
+                iteration = Iteration(number, np.full(4, np.inf), np.full(4, np.inf))
+                if progress:
+                    progress(iteration)
+                return iteration, None, None
         error = (target - band_passed(travel, dt, band_hz)) * window[:, None]
         rms = np.sqrt(np.sum(error**2, axis=0) / np.sum(window**2))
         iteration = Iteration(number, rms, 100 * rms / target_rms)
@@ -241,8 +252,8 @@ def identify_drive(
         correction = np.clip(loads.body_load_correction + inputs[:, 4:], -load_limit, load_limit)
         return dataclasses.replace(loads, road_m=road, body_load_correction=correction)
 
-    best, travel, error = simulate(0, drive_of(inputs))
-    response = identify_frequency_response(rig, drive_of(inputs))
+    response, loads_travel = identify_frequency_response(rig, drive_of(inputs))
+    best, travel, error = simulate(0, drive_of(inputs), loads_travel)
     history, step, gain = [best], response.inverse_applied(error, dt, band_hz), 1.0
     for number in range(1, max_iterations + 1):
         candidate = inputs + gain * step

@@ -67,7 +67,8 @@ def linear_lap(linear_setup):
 def test_identified_frequency_response_matches_the_linearised_model(linear_setup, linear_lap):
     rig, lap = linear_lap
     flat = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))
-    identified = drive_iteration.identify_frequency_response(rig, flat)
+    identified, plain_travel = drive_iteration.identify_frequency_response(rig, flat)
+    np.testing.assert_array_equal(plain_travel, rig.run(flat)[0][:, rig.qadr[0, 3:7]])  # the run beside the shaken one
     inside = (identified.freq_hz >= BAND_HZ[0]) & (identified.freq_hz <= BAND_HZ[1])
     exact = linearised_frequency_response(linear_setup, identified.freq_hz[inside])
     road_part = identified.matrix[inside][:, :, :4]
