@@ -150,3 +150,17 @@ def test_the_compiled_callback_leaves_other_models_alone():
     with callback.installed(callback.compiled_callback()[0]):
         mujoco.mj_step(model, data)
     assert data.qfrc_passive[0] == 0.0
+
+
+def test_a_diverging_quarter_car_is_held_and_its_neighbours_are_untouched(sheet):
+    """The rig machinery's divergence handling serves the quarter car too: a tyre of 1e12 N/m is unstable at
+    1 ms RK4, so that car is held still and recorded, and the other comes out bit for bit as alone."""
+    stiff = dataclasses.replace(sheet, corner=dataclasses.replace(sheet.corner, tyre_stiffness_n_per_m=1e12))
+    rig = QuarterCarRig([sheet, stiff], visuals=False)
+    drive = rig.prepare(sine_drive(3.0, 0.01, 1.0))
+    [(qpos, _, diverged)] = rollout_rigs([rig], [rig.controls(drive)], [rig.initial_state(drive)])
+    assert list(diverged) == [1] and diverged[1].reason and diverged[1].time_s < 1.0
+    alone = QuarterCarRig([sheet], visuals=False)
+    q_alone, _ = alone.run(drive)
+    np.testing.assert_array_equal(qpos[:, rig.qadr[0]], q_alone[:, alone.qadr[0]])
+    assert np.all(qpos[-10:, rig.car_qadr[1]] == 0.0)  # held at design position
