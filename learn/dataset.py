@@ -47,7 +47,8 @@ from learn.models import VehicleModel
 from learn.space import space_from_record
 
 MANIFEST = "sweep.json"
-FORMAT = "sevenpost-sweep/1"
+FORMAT = "sevenpost-sweep/2"
+"""/2: the model in the manifest, the mid band and the damper velocities in the car's metrics."""
 STATUSES = ("ok", "diverged", "infeasible")
 ROOT = Path(__file__).resolve().parent.parent
 LEARN_SOURCES = ("learn/space.py", "learn/metrics.py", "learn/models.py")
@@ -104,6 +105,7 @@ def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, ti
     record = space.to_dict()
     return {
         "format": FORMAT,
+        "model": space.model.name,
         "samples": samples,
         "seed": seed,
         "chunk_size": chunk_size,
@@ -135,6 +137,11 @@ def open_folder(out: Path, wanted: dict) -> None:
             found = json.loads(path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise DatasetError(f"{path}: not a sweep manifest ({err})") from None
+        for key in ("format", "model"):
+            if found.get(key) != wanted[key]:
+                raise DatasetError(
+                    f"{out}: holds a sweep of {key} {found.get(key)!r}, this one is {wanted[key]!r}: give another --out"
+                )
         for key, old, new in _differences(found, wanted):
             raise DatasetError(
                 f"{out}: holds a sweep made with {key} = {old!r}, this one has {new!r}: "

@@ -29,7 +29,9 @@ from replay.quarter_car import QuarterCarRig
 from replay.rig import PostRig, Rig
 from replay.setup import load_quarter_car_setup, load_setup
 
-REPLAY_SOURCES = tuple(f"replay/{m}.py" for m in ("callback", "drive", "forces", "rig", "setup", "tables", "track"))
+REPLAY_SOURCES = tuple(
+    f"replay/{m}.py" for m in ("callback", "car", "drive", "forces", "response", "rig", "setup", "tables", "track")
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +106,7 @@ INDYCAR = VehicleModel(
     exclusion_parameters=("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg"),
     default_input="default-lap",
     curve_table=True,
-    sources=(*REPLAY_SOURCES, "replay/car.py", "replay/response.py", "mjcf/car.xml", "mjcf/rig.xml"),
+    sources=(*REPLAY_SOURCES, "mjcf/car.xml", "mjcf/rig.xml"),
     plot_channels={
         "roll_rad": ("roll", "deg", np.degrees(1.0)),
         "pitch_rad": ("pitch", "deg", np.degrees(1.0)),

@@ -410,7 +410,7 @@ def load_space_for(args: argparse.Namespace):
     """The search space the options name: ``--space``, else the ``--model``'s own; they must agree."""
     space = load_space(args.space or DEFAULT_SPACES[args.model or INDYCAR.name])
     if args.model and space.model.name != args.model:
-        raise SweepError(f"--space {args.space}: a {space.model.name} space, but --model is {args.model}")
+        raise SweepError(f"--space {args.space}: a space of the {space.model.name} model, but --model is {args.model}")
     return space
 
 

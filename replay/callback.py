@@ -6,8 +6,11 @@ speed and inside ``mujoco.rollout``'s threads. It reads ``qpos``, ``qvel``, ``us
 and writes ``qfrc_passive`` through the ``mjData*`` it is given (the pointer fields' byte offsets
 are found once, by matching known arrays against the struct's words, and checked), and it reads the
 setups from the model's ``rig_parameters`` custom numeric, so one compiled function serves every
-setup, every car and every thread. The plain-Python route (:func:`python_callback`) evaluates
-:class:`replay.forces.CarForces` and is the reference the compiled one must match to round-off.
+setup, every car and every thread. The header's first word says whose blocks follow: the 7-DOF car's
+(:func:`car_forces`) or the quarter car's (:func:`quarter_car_forces`), both built on the same per-corner
+helpers (spring on its perch with stops and damper, tyre, post feed-forward). The plain-Python route
+(:func:`python_callback`) evaluates :class:`replay.forces.CarForces` or
+:class:`replay.quarter_car.QuarterCarForces` and is the reference the compiled one must match to round-off.
 
 Callbacks are global: install them only through :func:`installed`, which restores the previous one.
 A car block's :data:`HELD` flag makes the compiled callback hold that car still instead (a sweep's

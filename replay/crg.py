@@ -167,7 +167,10 @@ def read_crg(path) -> CrgSurface:
     """Read an OpenCRG file (``KRBI``, ``KDBI``, ``LRFI`` or ``LDFI`` data): see the module docstring."""
     path = Path(path)
     name = path.name
-    blob = path.read_bytes()
+    try:
+        blob = path.read_bytes()
+    except OSError as err:
+        raise CrgError(f"{path}: cannot read the road file ({err.strerror or err})") from None
     blocks, data_start = _split_header(blob, name)
     missing = [block for block in ("ROAD_CRG", "KD_DEFINITION") if block not in blocks]
     if missing:

@@ -6,9 +6,11 @@ heave), with no body loads, so that one input serves both models.
 
 - ``sine``: the paper's quarter-car input (section 6.1): 0.1 m amplitude for 10 s. The paper does not
   state its frequency; :data:`PAPER_SINE_HZ` = 1 Hz is ours, well below the body mode (5.2 Hz), where
-  0.1 m keeps the tyre on the road (road acceleration 0.4 g). There the steady response barely depends
+  0.1 m keeps the tyre on the road (road acceleration 0.4 g). Its amplitude fades in over the first
+  :data:`SINE_FADE_S` (half a cosine): started at full road velocity (0.63 m/s) under a car at rest,
+  the wheel would leave the road for 65 ms. There the steady response barely depends
   on the damper: the paper's two RMS numbers do not determine c (a 40-sample sweep's sensitivity: R
-  bound 0.83), while the start-up transient's peak and band content do (the ``rich`` features).
+  bound 0.02), while the band content of the ``rich`` features does (0.998).
 - ``swept-sine``: a logarithmic sweep from 0.5 to 30 Hz in 20 s at a constant peak road velocity of
   0.1 m/s (32 mm at 0.5 Hz, 0.5 mm at 30 Hz), like an ISO 8608 road, whose velocity spectrum is flat;
   a logarithmic sweep spends equal time per octave, so body and wheel-hop modes are both excited.
@@ -33,6 +35,7 @@ DT_S = 1e-3
 PAPER_SINE_HZ = 1.0
 PAPER_SINE_AMPLITUDE_M = 0.1
 PAPER_SINE_DURATION_S = 10.0
+SINE_FADE_S = 1.0
 SWEEP_HZ = (0.5, 30.0)
 SWEEP_DURATION_S = 20.0
 SWEEP_VELOCITY_MPS = 0.1
@@ -57,11 +60,15 @@ def sine_drive(
     amplitude_m: float = PAPER_SINE_AMPLITUDE_M,
     duration_s: float = PAPER_SINE_DURATION_S,
     *,
+    fade_s: float = SINE_FADE_S,
     dt_s: float = DT_S,
 ) -> Drive:
-    """A sine road r = A sin(2 pi f t) (the paper's input by default)."""
+    """A sine road r = A(t) sin(2 pi f t) (the paper's input by default), A rising from 0 to ``amplitude_m`` as
+    half a cosine over ``fade_s``."""
     time_s = _time_s(duration_s, dt_s)
-    return road_drive(f"sine_{frequency_hz:g}hz", time_s, amplitude_m * np.sin(2 * np.pi * frequency_hz * time_s))
+    fade = 0.5 * (1 - np.cos(np.pi * np.clip(time_s / fade_s, 0.0, 1.0))) if fade_s > 0 else 1.0
+    road = amplitude_m * fade * np.sin(2 * np.pi * frequency_hz * time_s)
+    return road_drive(f"sine_{frequency_hz:g}hz", time_s, road)
 
 
 def swept_sine_drive(

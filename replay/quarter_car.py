@@ -33,7 +33,7 @@ from replay.car import GRAVITY_MPS2, MJCF_DIR
 from replay.drive import Drive
 from replay.forces import CoilSpring, Damper, Tyre, corner_elements
 from replay.inputs import sine_drive
-from replay.rig import PostRig, rollout_rigs
+from replay.rig import RIG_BANDWIDTH_HZ, DivergedError, PostRig, rollout_rigs
 from replay.setup import QuarterCarSetup
 
 QUARTER_CAR_XML = MJCF_DIR / "quarter_car.xml"
@@ -133,7 +133,9 @@ class LinearQuarterCar:
 
     def modes(self) -> list[tuple[float, float]]:
         """(undamped natural frequency Hz, damping ratio) of the body and wheel-hop modes, lowest first, from the
-        eigenvalues of the free system (road held still)."""
+        eigenvalues of the free system (road held still). An oscillating mode is a complex pair r, conj(r):
+        omega_n = |r|, zeta = -Re r / |r|; an overdamped one (zeta > 1) is a pair of real roots r1, r2 < 0:
+        omega_n = sqrt(r1 r2), zeta = -(r1 + r2) / (2 sqrt(r1 r2))."""
         b = self.inerter_kg
         mass = np.array([[self.sprung_mass_kg + b, -b], [-b, self.unsprung_mass_kg + b]])  # body, wheel
         k, c = self.stiffness_n_per_m, self.damping_ns_per_m
@@ -142,11 +144,11 @@ class LinearQuarterCar:
         inverse = np.linalg.inv(mass)
         state = np.block([[np.zeros((2, 2)), np.eye(2)], [-inverse @ stiffness, -inverse @ damping]])
         roots = np.linalg.eigvals(state)
-        roots = roots[roots.imag > 0]
-        if roots.size != 2:
-            raise ValueError(f"{self}: expected two oscillating modes, got {roots.size} (a mode is overdamped)")
-        modes = sorted((abs(r) / (2 * np.pi), -r.real / abs(r)) for r in roots)
-        return [(float(f), float(z)) for f, z in modes]
+        tolerance = 1e-9 * np.abs(roots).max()
+        modes = [(abs(r), -r.real / abs(r)) for r in roots if r.imag > tolerance]
+        real = np.sort(roots[np.abs(roots.imag) <= tolerance].real)
+        modes += [(np.sqrt(r1 * r2), -(r1 + r2) / (2 * np.sqrt(r1 * r2))) for r1, r2 in real.reshape(-1, 2)]
+        return sorted((float(w / (2 * np.pi)), float(z)) for w, z in modes)
 
 
 def resonances(linear: LinearQuarterCar, output: str, *, max_hz: float = 40.0) -> list[tuple[float, float]]:
@@ -238,19 +240,6 @@ class QuarterCarRig(PostRig):
         ]
         self.pack(blocks, callback.QUARTER_CAR_MAGIC)
 
-    def python_callback(self):
-        """The plain-Python reference callback for this rig's quarter cars."""
-        return callback.python_callback(
-            [
-                (f, q, p, self.tyre_on_road_input)
-                for f, q, p in zip(self.forces, self.car_qadr, self.post_qadr, strict=True)
-            ],
-            self.servo,
-        )
-
-    def responses(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray) -> list[QuarterCarResponse]:
-        return [self.response(drive, qpos, qvel, k) for k in range(self.n_cars)]
-
     def response(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray, car: int) -> QuarterCarResponse:
         """Car ``car``'s response from the states of :meth:`run`."""
         heave, travel = self.car_qadr[car]
@@ -283,7 +272,7 @@ class QuarterCarRig(PostRig):
 FIT_WINDOW_S = 2.0
 """Stepped-sine steady state is fitted over the whole cycles in the last this-many seconds."""
 SETTLE_S = 6.0
-"""Before that the start-up transient dies out: the body mode (zeta about 0.15 at 5 Hz) decays by e in 0.2 s."""
+"""Before that the start-up transient dies out: the body mode (zeta 0.19 at 5.25 Hz) decays by e in 0.16 s."""
 
 
 def phasor(time_s: np.ndarray, values: np.ndarray, frequency_hz: float) -> complex:
@@ -443,6 +432,11 @@ def main(argv=None) -> int:
             if not args.inerter >= 0:
                 raise SetupError(f"--inerter: expected a non-negative inerter, kg, got {args.inerter}")
             setup = dataclasses.replace(setup, name=f"{setup.name}_inerter_{args.inerter:g}kg", inerter_kg=args.inerter)
+        if args.input == "sine" and not 0 < args.frequency <= RIG_BANDWIDTH_HZ:
+            raise ValueError(
+                f"--frequency: expected a sine frequency in (0, {RIG_BANDWIDTH_HZ:g}] Hz (the rig's bandwidth), "
+                f"got {args.frequency:g}"
+            )
         if args.input == "belgian-block":
             if args.crg is None:
                 raise CrgError(
@@ -455,12 +449,12 @@ def main(argv=None) -> int:
             drive = INPUTS[args.input]()
         rig = QuarterCarRig([setup])
         drive = rig.prepare(drive)
-    except (SetupError, CrgError, DriveError, ValueError) as err:
+        qpos, qvel = rig.run(drive)
+        measured = frequency_response(setup, FRF_CHECK_HZ)
+    except (SetupError, CrgError, DriveError, DivergedError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    qpos, qvel = rig.run(drive)
     response = rig.response(drive, qpos, qvel, 0)
-    measured = frequency_response(setup, FRF_CHECK_HZ)
     linear = LinearQuarterCar.from_setup(rig.car, setup)
     closed = linear.transfer(np.array(FRF_CHECK_HZ))
     error = {name: float(np.max(np.abs(np.abs(measured[name]) / np.abs(closed[name]) - 1))) for name in closed}

@@ -30,7 +30,7 @@ from mcap.writer import CompressionType, Writer
 from replay.car import Car
 from replay.drive import CORNERS
 from replay.files import atomic_path
-from replay.response import BODY_BAND_HZ, WHEEL_HOP_BAND_HZ, Response, spectra, summary_metrics
+from replay.response import BODY_BAND_HZ, MID_BAND_HZ, WHEEL_HOP_BAND_HZ, Response, spectra, summary_metrics
 
 APP_ID = "sevenpost"
 TIMELINE = "sim_time"
@@ -126,7 +126,7 @@ def format_summary_table(metrics: dict[str, dict[str, float]]) -> str:
 
 
 def write_spectra_png(path: str | Path, response: Response, *, title: str = "power spectra") -> None:
-    """PNG of the Welch PSDs of body motion, travels, tyre loads and weight transfer, bands shaded."""
+    """PNG of the Welch PSDs of body motion, travels, tyre loads and weight transfer, the three bands shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -140,6 +140,7 @@ def write_spectra_png(path: str | Path, response: Response, *, title: str = "pow
             shown = (freq_hz > 0) & (freq_hz <= SPECTRA_MAX_HZ)
             ax.semilogy(freq_hz[shown], power[shown], label=name)
         ax.axvspan(*BODY_BAND_HZ, color="tab:blue", alpha=0.08, label="body band")
+        ax.axvspan(*MID_BAND_HZ, color="tab:green", alpha=0.06, label="mid band (roll mode)")
         ax.axvspan(*WHEEL_HOP_BAND_HZ, color="tab:red", alpha=0.08, label="wheel-hop band")
         ax.set_ylabel(f"{group} PSD [{_unit(names[0])}^2/Hz]")
         ax.legend(fontsize=7, ncol=3, loc="upper right")

@@ -223,6 +223,16 @@ class PostRig:
     def timestep_s(self) -> float:
         return float(self.model.opt.timestep)
 
+    def python_callback(self):
+        """The plain-Python reference callback for this rig's cars (each subclass sets ``forces`` and
+        ``tyre_on_road_input``)."""
+        cars = zip(self.forces, self.car_qadr, self.post_qadr, strict=True)
+        return callback.python_callback([(f, q, p, self.tyre_on_road_input) for f, q, p in cars], self.servo)
+
+    def responses(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray) -> list:
+        """One response per car from the states of :meth:`run` (the subclass's :meth:`response`)."""
+        return [self.response(drive, qpos, qvel, k) for k in range(self.n_cars)]
+
     def controls(self, drive: Drive) -> np.ndarray:
         """(n_steps, nu + nuserdata) for ``mujoco.rollout`` with control_spec CTRL | USERDATA.
 
@@ -260,10 +270,11 @@ class PostRig:
                 f"at {self.timestep_s} s, got {drive.time_s.size}"
             )
         stroke_m = self.model.actuator_ctrlrange[self.post_actuators[0, 0]]
-        if drive.road_m.min() < stroke_m[0] or drive.road_m.max() > stroke_m[1]:
+        used = drive.road_m[:, : len(self.POST_JOINTS)]
+        if used.min() < stroke_m[0] or used.max() > stroke_m[1]:
             raise DriveError(
                 f"{drive.name}: road_m: expected road heights within the posts' stroke {stroke_m[0]:g} to "
-                f"{stroke_m[1]:g} m, got {drive.road_m.min():.3g} to {drive.road_m.max():.3g} m"
+                f"{stroke_m[1]:g} m, got {used.min():.3g} to {used.max():.3g} m"
             )
         road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
         return dataclasses.replace(drive, road_m=road)
@@ -390,16 +401,6 @@ class Rig(PostRig):
         ]
         self.pack(blocks, callback.MAGIC)
 
-    def python_callback(self):
-        """The plain-Python reference callback for this rig's cars."""
-        return callback.python_callback(
-            [
-                (f, q, p, self.tyre_on_road_input)
-                for f, q, p in zip(self.forces, self.car_qadr, self.post_qadr, strict=True)
-            ],
-            self.servo,
-        )
-
     # -- inputs ---------------------------------------------------------------------------------
 
     def aeroloader_forces_n(self, drive: Drive) -> np.ndarray:
@@ -446,10 +447,6 @@ class Rig(PostRig):
         for k in range(self.n_cars):
             control[:, self.aero_actuators[k]] = aero[:, k]
         return control
-
-    def responses(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray) -> list[Response]:
-        """One :class:`Response` per car from the states of :meth:`run`."""
-        return [self.response(drive, qpos, qvel, k) for k in range(self.n_cars)]
 
     def response(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray, car: int) -> Response:
         """Car ``car``'s :class:`Response` from the states of :meth:`run`."""

@@ -295,7 +295,7 @@ def _to_lap(source: Path, channels: dict, crossings, cmap: dict[str, _Entry], dt
     end = min(ch.time_s[-1] for ch in used.values())
     grid = start + np.arange(int(np.floor((end - start) / dt_s + 1e-9)) + 1) * dt_s
     si = {q: _on_grid(ch.time_s, _si(source, q, ch, cmap[q]), grid, dt_s) for q, ch in used.items()}
-    lap_number, marker = _lapparse_numbers(source, channels, crossings, cmap, grid, dt_s)
+    lap_number, marker = _lap_numbers(source, channels, crossings, cmap, grid, dt_s)
 
     def corners(group):
         return np.column_stack([si[q] for q in group]) if group[0] in si else None
@@ -377,7 +377,7 @@ def _on_grid(time_s: np.ndarray, values: np.ndarray, grid: np.ndarray, dt_s: flo
     return CubicSpline(time_s, values)(grid)
 
 
-def _lapparse_numbers(source, channels, crossings, cmap, grid, dt_s) -> tuple[np.ndarray | None, str | None]:
+def _lap_numbers(source, channels, crossings, cmap, grid, dt_s) -> tuple[np.ndarray | None, str | None]:
     for q in MARKERS:
         if q == "beacon" and crossings is not None:
             return np.searchsorted(crossings, grid, side="right").astype(float), "Beacon Markers"

@@ -164,3 +164,23 @@ def test_a_diverging_quarter_car_is_held_and_its_neighbours_are_untouched(sheet)
     q_alone, _ = alone.run(drive)
     np.testing.assert_array_equal(qpos[:, rig.qadr[0]], q_alone[:, alone.qadr[0]])
     assert np.all(qpos[-10:, rig.car_qadr[1]] == 0.0)  # held at design position
+
+
+@pytest.mark.parametrize(("damping_ns_per_m", "inerter_kg"), [(3503.0, 0.0), (5254.5, 0.0), (5254.5, INERTER_KG)])
+def test_modes_satisfy_the_characteristic_polynomial(sheet, damping_ns_per_m, inerter_kg):
+    """Whatever the damping (the wheel hop is overdamped from about 4900 N s/m): the product of the modes'
+    omega_n^2 is det K / det M, and the sum of 2 zeta omega_n is trace(M^-1 C), of eq. 1-2 in absolute coordinates."""
+    linear = dataclasses.replace(
+        LinearQuarterCar.from_setup(QuarterCar.default(), sheet),
+        damping_ns_per_m=damping_ns_per_m,
+        inerter_kg=inerter_kg,
+    )
+    m_s, m_u, k, p = 110.7256, 29.4, 210_412.92, 294_737.0
+    c, c_t, b = damping_ns_per_m, 2000.0, inerter_kg
+    mass = np.array([[m_s + b, -b], [-b, m_u + b]])
+    omega = np.array([2 * np.pi * f for f, _ in linear.modes()])
+    zeta = np.array([z for _, z in linear.modes()])
+    assert np.prod(omega**2) == pytest.approx(np.linalg.det(np.array([[k, -k], [-k, k + p]])) / np.linalg.det(mass))
+    damping = np.array([[c, -c], [-c, c + c_t]])
+    assert np.sum(2 * zeta * omega) == pytest.approx(np.trace(np.linalg.inv(mass) @ damping))
+    assert (zeta[1] > 1) == (damping_ns_per_m > 5000 and inerter_kg == 0)

@@ -12,8 +12,9 @@ from learn import optimize, predict, sweep, train
 from learn.features import read_sweep
 from learn.space import QUARTER_CAR_SPACE, load_space
 from replay import quarter_car
-from replay.inputs import belgian_block_drive, swept_sine_drive
+from replay.inputs import belgian_block_drive, sine_drive, swept_sine_drive
 from replay.quarter_car import LinearQuarterCar, QuarterCar
+from replay.setup import load_quarter_car_setup
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +91,7 @@ def test_the_network_and_the_closed_loop_find_the_optimised_setup(workflow):
 def test_a_space_of_the_other_model_is_refused(tmp_path, capsys):
     argv = ["--model", "indycar", "--space", str(QUARTER_CAR_SPACE), "--samples", "2", "--out", str(tmp_path / "x")]
     assert sweep.main(argv) == 2
-    assert "a quarter-car space, but --model is indycar" in capsys.readouterr().err
+    assert "a space of the quarter-car model, but --model is indycar" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
 
@@ -129,3 +130,18 @@ def test_the_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[0].startswith("error: --crg:") and err[1].startswith("error: --inerter: expected a non-negative")
     assert not list(tmp_path.iterdir())
+
+
+def test_a_sweep_of_the_other_model_is_not_resumed_into_this_folder(workflow, capsys):
+    argv = ["--model", "indycar", "--samples", "40", "--duration", "2", "--quiet", "--out", str(workflow / "sweep")]
+    assert sweep.main(argv) == 2
+    assert "holds a sweep of model 'quarter-car', this one is 'indycar'" in capsys.readouterr().err
+
+
+def test_the_paper_sine_keeps_the_tyre_on_the_road():
+    """Faded in, the paper's 0.1 m sine at 1 Hz never lifts the baseline's wheel (static load 1375 N)."""
+    rig = quarter_car.QuarterCarRig([load_quarter_car_setup()], visuals=False)
+    drive = rig.prepare(sine_drive())
+    qpos, qvel = rig.run(drive)
+    assert rig.response(drive, qpos, qvel, 0).tyre_load_n.min() > 500.0
+    assert np.max(np.abs(drive.road_m[:, 0])) == pytest.approx(0.1, rel=1e-3)
