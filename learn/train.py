@@ -2,12 +2,15 @@
 
     python -m learn.train --data DIR [--features paper|rich] [--targets parameters|table] [--epochs N]
                           [--seed S] [--hidden 64,64] [--activation silu] [--shared] [--exclude FILE]
+                          [--sensitivity simulator|surrogate] [--sensitivity-samples N]
                           [--verify N] [--passes K] [--out DIR]
 
 The ok samples are split 70/15/15 (train / validation / test, seeded, like NFTOOL); a torch MLP
 (:mod:`learn.inverse`) learns on the first, stops early on the second, and is scored on all three:
 MSE and R per output and over all outputs. For setup parameters it also says, per parameter, whether
-the response determines it at all (:mod:`learn.sensitivity`), and how well each curve comes out
+the response determines it at all (:mod:`learn.sensitivity`; ``--sensitivity simulator``, the default,
+takes the Jacobian from finite differences on the simulator at ``--sensitivity-samples`` test samples,
+``surrogate`` from the forward surrogate), and how well each curve comes out
 (RMS over its grid as a fraction of its range, :func:`learn.features.curve_errors`). Then it proves
 itself by simulation: ``--verify N`` test-split responses are asked for, the predicted setups replayed
 on the sweep's drive and corrected (:mod:`learn.closed_loop`), and the error distribution reported.
@@ -52,7 +55,7 @@ from learn.features import (
     target_names,
 )
 from learn.inverse import SetupMap, scores, train
-from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability
+from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, simulator_identifiability
 from replay.setup import SetupError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -146,8 +149,15 @@ def run(args: argparse.Namespace) -> dict:
     surrogate = None
     if args.targets == "parameters":
         surrogate = forward_surrogate(space.names, inputs, y, x, seed=args.seed, epochs=args.epochs)
-        found = identifiability(surrogate, y["test"], space.upper - space.lower)
+        if args.sensitivity == "simulator":
+            drive = drive_from_record(data.manifest["drive"], space)
+            at = y["test"][: args.sensitivity_samples]
+            found = simulator_identifiability(space, drive, at, inputs, prior=y["test"])
+        else:
+            found = identifiability(surrogate, y["test"], space.upper - space.lower)
+            found["samples"] = np.array(y["test"].shape[0])
         schema["identifiability"] = {key: np.asarray(v).tolist() for key, v in found.items()}
+        schema["identifiability"]["method"] = args.sensitivity
     if args.verify and surrogate:
         drive = drive_from_record(data.manifest["drive"], space)
         loop = close_loop(model, surrogate, space, drive, x["test"][: args.verify], passes=args.passes)
@@ -216,6 +226,9 @@ def format_scores(schema: dict) -> str:
     if found:
         head += f"  {'effect%':>7}  {'R_bound':>7}  verdict"
     lines = [head]
+    if found:
+        how = "simulator finite differences" if found["method"] == "simulator" else "the forward surrogate's gradient"
+        lines.insert(0, f"R_bound from {how} at {found['samples']} test samples (1 % metric precision)")
     shown = range(len(schema["outputs"])) if found else []
     for k in shown:
         r = [s[name]["r"][k] for name in ("train", "validation", "test")]
@@ -267,6 +280,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--activation", default="silu", choices=("silu", "tanh", "relu"))
     parser.add_argument("--shared", action="store_true", help="one network for all outputs (as NFTOOL) not one each")
     parser.add_argument("--exclude", type=Path, help="keep this optimised setup's neighbourhood out (learn.optimize)")
+    parser.add_argument(
+        "--sensitivity",
+        default="simulator",
+        choices=("simulator", "surrogate"),
+        help="where R_bound's Jacobian comes from (learn/sensitivity.py). Default: %(default)s",
+    )
+    parser.add_argument(
+        "--sensitivity-samples",
+        type=int,
+        default=40,
+        help="test samples for --sensitivity simulator, (parameters + 1) replays each. Default: %(default)s",
+    )
     parser.add_argument("--verify", type=int, default=20, help="test targets to replay (0: none). Default: 20")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
     parser.add_argument("--out", type=Path, help="output folder. Default: logs/inverse_<features>_<targets>")
@@ -286,8 +311,8 @@ def _sizes(text: str) -> tuple[int, ...]:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if args.epochs < 1 or args.verify < 0 or args.passes < 1:
-            raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0")
+        if args.epochs < 1 or args.verify < 0 or args.passes < 1 or args.sensitivity_samples < 2:
+            raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0, --sensitivity-samples >= 2")
         args.out = args.out or ROOT / "logs" / f"inverse_{args.features}_{args.targets}"
         run(args)
     except (TrainError, FeatureError) as err:

@@ -145,3 +145,26 @@ def test_the_paper_sine_keeps_the_tyre_on_the_road():
     qpos, qvel = rig.run(drive)
     assert rig.response(drive, qpos, qvel, 0).tyre_load_n.min() > 500.0
     assert np.max(np.abs(drive.road_m[:, 0])) == pytest.approx(0.1, rel=1e-3)
+
+
+def test_simulated_jacobians_match_the_closed_form():
+    """On a small 4 Hz sine the RMS travel and tyre deflection are the steady gains |H| times A / sqrt 2 (the
+    fade-in and the transient are a few per cent of 8 s), so the simulator's finite differences of their logs
+    must equal those of the closed-form gains, taken with the same one-sided step."""
+    from learn.sensitivity import FD_STEP, simulated_jacobians
+
+    space = load_space(QUARTER_CAR_SPACE)
+    rig = quarter_car.QuarterCarRig([space.baseline], visuals=False)
+    drive = rig.prepare(sine_drive(4.0, 0.005, 8.0))
+    outputs = ("travel_m", "tyre_deflection_m")
+    jac = simulated_jacobians(space, drive, space.baseline_values()[None], [f"{o}_rms" for o in outputs])[0]
+    span = space.upper - space.lower
+    base = LinearQuarterCar.from_setup(QuarterCar.default(), space.baseline)
+    expected = np.empty((2, 2))
+    for j, field in enumerate(("stiffness_n_per_m", "damping_ns_per_m")):
+        moved = dataclasses.replace(base, **{field: getattr(base, field) + FD_STEP * span[j]})
+        for i, output in enumerate(outputs):
+            ratio = abs(moved.transfer(4.0)[output]) / abs(base.transfer(4.0)[output])
+            expected[i, j] = np.log(ratio) / FD_STEP
+    np.testing.assert_allclose(jac, expected, rtol=0.05, atol=0.005)
+    assert np.min(np.abs(expected)) > 0.1  # every entry is a real sensitivity the test could miss
