@@ -22,6 +22,7 @@ against which the simulated frequency response is checked (:func:`frequency_resp
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -203,10 +204,8 @@ def quarter_car_spec(setup: QuarterCarSetup, *, visuals: bool = True) -> mujoco.
 
 
 class QuarterCarRig(PostRig):
-    """Quarter cars on their posts, ``setups[k]`` car k's; the rig's machinery (:class:`replay.rig.PostRig`).
-
-    Args as for :class:`replay.rig.Rig`: ``tyre_on_road_input`` stands the tyre on the road itself.
-    """
+    """Quarter cars on their posts, ``setups[k]`` car k's :class:`QuarterCarSetup`; the rig's machinery and
+    arguments (:class:`replay.rig.PostRig`)."""
 
     XML = QUARTER_CAR_XML
     CAR_JOINTS = ("heave", "travel")
@@ -216,29 +215,21 @@ class QuarterCarRig(PostRig):
     BLOCK_SIZE = callback.QC_BLOCK_SIZE
     HELD_WORD = callback.QC_HELD
 
-    def __init__(
-        self,
-        setups: Sequence[QuarterCarSetup],
-        *,
-        tyre_on_road_input: bool = False,
-        timestep_s: float | None = None,
-        integrator: int | None = None,
-        car_spacing_m: float = 1.0,
-        visuals: bool = True,
-    ):
-        if not setups:
-            raise ValueError("setups: expected at least one setup, got none")
-        specs = [quarter_car_spec(s, visuals=visuals) for s in setups]
-        super().__init__(specs, timestep_s=timestep_s, integrator=integrator, car_spacing_m=car_spacing_m)
-        self.setups = tuple(setups)
-        self.car = QuarterCar.from_model(self.model, self.prefixes[0])
-        self.forces = tuple(QuarterCarForces.build(self.car, s) for s in setups)
-        self.tyre_on_road_input = tyre_on_road_input
-        blocks = [
-            callback.pack_quarter_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input, hold_force=h)
-            for f, q, h in zip(self.forces, self.qadr, self._hold_forces(), strict=True)
-        ]
-        self.pack(blocks, callback.QUARTER_CAR_MAGIC)
+    MAGIC = callback.QUARTER_CAR_MAGIC
+    CAR_SPACING_M = 1.0
+    spec = staticmethod(quarter_car_spec)
+
+    @functools.cached_property
+    def car(self) -> QuarterCar:
+        return QuarterCar.from_model(self.model, self.prefixes[0])
+
+    def car_forces(self, prefix: str, setup: QuarterCarSetup) -> QuarterCarForces:
+        return QuarterCarForces.build(QuarterCar.from_model(self.model, prefix), setup)
+
+    def block(self, forces: QuarterCarForces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:
+        return callback.pack_quarter_car(
+            forces, qadr, self.servo, tyre_on_road_input=self.tyre_on_road_input, hold_force=hold_force
+        )
 
     def response(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray, car: int) -> QuarterCarResponse:
         """Car ``car``'s response from the states of :meth:`run`."""

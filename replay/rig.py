@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -123,6 +124,14 @@ class PostRig:
     drive, the initial state, stepping, and checking states. A subclass names its MJCF, joints and callback block,
     builds one spec per setup, and packs the blocks (:class:`Rig`, :class:`replay.quarter_car.QuarterCarRig`).
 
+    Args:
+        setups: one setup per car.
+        tyre_on_road_input: tyres stand on the road itself, not on the posts (a reference for how
+            well the posts track).
+        timestep_s, integrator: override the MJCF's option (1 ms, RK4).
+        car_spacing_m: only spreads the cars out visually.
+        visuals: keep the drawn-only geoms and lights; a headless sweep drops them.
+
     Attributes:
         qadr: (n_cars, n_car_dof + n_posts) qpos (= dof) addresses of each car's joints, then its posts.
         post_actuators: (n_cars, n_posts) actuator ids of the post servos.
@@ -139,17 +148,34 @@ class PostRig:
     HELD_WORD: int
     """Where a car's block keeps its held flag (:meth:`hold`)."""
 
-    def __init__(self, specs: Sequence[mujoco.MjSpec], *, timestep_s, integrator, car_spacing_m: float):
+    MAGIC: float
+    """The header word that selects the subclass's kernel in the compiled callback."""
+    CAR_SPACING_M: float = 3.0
+
+    def __init__(
+        self,
+        setups: Sequence,
+        *,
+        tyre_on_road_input: bool = False,
+        timestep_s: float | None = None,
+        integrator: int | None = None,
+        car_spacing_m: float | None = None,
+        visuals: bool = True,
+    ):
+        if not setups:
+            raise ValueError("setups: expected at least one setup, got none")
         template = mujoco.MjSpec.from_file(str(self.XML))
         self.model = batched_model(
-            specs,
+            [self.spec(s, visuals=visuals) for s in setups],
             template_xml=self.XML,
             block_size=self.BLOCK_SIZE,
             timestep_s=timestep_s or template.option.timestep,
             integrator=template.option.integrator if integrator is None else integrator,
-            car_spacing_m=car_spacing_m,
+            car_spacing_m=self.CAR_SPACING_M if car_spacing_m is None else car_spacing_m,
         )
-        self.prefixes = tuple(f"car{k}/" for k in range(len(specs)))
+        self.setups = tuple(setups)
+        self.tyre_on_road_input = tyre_on_road_input
+        self.prefixes = tuple(f"car{k}/" for k in range(len(setups)))
         self.qadr = np.array(
             [
                 [self.model.joint(p + name).qposadr[0] for name in self.CAR_JOINTS + self.POST_JOINTS]
@@ -161,7 +187,7 @@ class PostRig:
         )
         self.aero_actuators = np.array(
             [[self.model.actuator(p + name).id for name in self.AEROLOADERS] for p in self.prefixes], dtype=int
-        ).reshape(len(specs), len(self.AEROLOADERS))
+        ).reshape(len(setups), len(self.AEROLOADERS))
         servo = self.model.actuator(self.post_actuators[0, 0])
         post_body = self.model.joint(self.prefixes[0] + self.POST_JOINTS[0]).bodyid[0]
         self.servo = callback.PostServo(
@@ -169,12 +195,25 @@ class PostRig:
             kv_ns_per_m=float(-servo.biasprm[2]),
             post_mass_kg=float(self.model.body_mass[post_body]),
         )
-
-    def pack(self, blocks: list[np.ndarray], magic: float) -> None:
-        """Put the cars' callback blocks into the model (after this the compiled callback acts on it)."""
+        self.forces = tuple(self.car_forces(p, s) for p, s in zip(self.prefixes, setups, strict=True))
+        hold = self._hold_forces()
+        blocks = [self.block(f, q, h) for f, q, h in zip(self.forces, self.qadr, hold, strict=True)]
         self.model.numeric_data[: callback.HEADER + self.n_cars * self.BLOCK_SIZE] = callback.pack_rig(
-            blocks, magic, self.BLOCK_SIZE
+            blocks, self.MAGIC, self.BLOCK_SIZE
         )
+
+    @staticmethod
+    def spec(setup, *, visuals: bool) -> mujoco.MjSpec:
+        """One car of this kind on its posts, for ``setup``."""
+        raise NotImplementedError
+
+    def car_forces(self, prefix: str, setup):
+        """The force elements of the car named ``prefix`` with ``setup``."""
+        raise NotImplementedError
+
+    def block(self, forces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:
+        """One car's block of ``rig_parameters`` for the compiled callback."""
+        raise NotImplementedError
 
     @property
     def car_qadr(self) -> np.ndarray:
@@ -355,15 +394,8 @@ class PostRig:
 
 
 class Rig(PostRig):
-    """Cars on posts. ``setups[k]`` is car k's setup; ``car_spacing_m`` only spreads them out visually.
-
-    Args:
-        setups: one setup per car.
-        tyre_on_road_input: tyres stand on the road itself, not on the posts (a reference for how
-            well the posts track).
-        timestep_s, integrator: override the MJCF's option (1 ms, RK4).
-        visuals: keep the drawn-only geoms and lights (see :func:`car_spec`); a headless sweep drops them.
-    """
+    """IndyCars on the seven-post rig: ``Rig(setups, ...)``, ``setups[k]`` car k's :class:`Setup` (arguments
+    as :class:`PostRig`); the drawn-only geoms and lights are :func:`car_spec`'s."""
 
     XML = RIG_XML
     CAR_JOINTS = CAR_JOINTS
@@ -374,34 +406,21 @@ class Rig(PostRig):
     BLOCK_SIZE = callback.BLOCK_SIZE
     HELD_WORD = callback.HELD
 
-    def __init__(
-        self,
-        setups: Sequence[Setup],
-        *,
-        tyre_on_road_input: bool = False,
-        timestep_s: float | None = None,
-        integrator: int | None = None,
-        car_spacing_m: float = 3.0,
-        visuals: bool = True,
-    ):
-        if not setups:
-            raise ValueError("setups: expected at least one setup, got none")
-        specs = [car_spec(s, visuals=visuals) for s in setups]
-        super().__init__(specs, timestep_s=timestep_s, integrator=integrator, car_spacing_m=car_spacing_m)
-        self.setups = tuple(setups)
-        self.car = Car.from_model(self.model, self.prefixes[0])
-        self.forces = tuple(
-            CarForces.build(Car.from_model(self.model, p), s) for p, s in zip(self.prefixes, setups, strict=True)
-        )
-        self.tyre_on_road_input = tyre_on_road_input
-        hold = self._hold_forces()
-        blocks = [
-            callback.pack_car(f, q, self.servo, tyre_on_road_input=tyre_on_road_input, hold_force=h)
-            for f, q, h in zip(self.forces, self.qadr, hold, strict=True)
-        ]
-        self.pack(blocks, callback.MAGIC)
+    MAGIC = callback.MAGIC
+    spec = staticmethod(car_spec)
 
-    # -- inputs ---------------------------------------------------------------------------------
+    @functools.cached_property
+    def car(self) -> Car:
+        """The car's fixed data (every car of a rig is the same car)."""
+        return Car.from_model(self.model, self.prefixes[0])
+
+    def car_forces(self, prefix: str, setup: Setup) -> CarForces:
+        return CarForces.build(Car.from_model(self.model, prefix), setup)
+
+    def block(self, forces: CarForces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:
+        return callback.pack_car(
+            forces, qadr, self.servo, tyre_on_road_input=self.tyre_on_road_input, hold_force=hold_force
+        )
 
     def aeroloader_forces_n(self, drive: Drive) -> np.ndarray:
         """(n_steps, n_cars, 3) aeroloader forces, N, front / rear left / rear right, > 0 pulling up.
