@@ -9,7 +9,10 @@ aeroloaders, against the four logged travels:
    travels about that run, from band-limited random inputs added to it (H1 estimator, 4 x 7);
 2. take a first drive A_1 = F^+ (T - R_0) for the target travels T, F^+ a weighted Tikhonov inverse;
 3. iterate A_k+1 = A_k + g F^+ (T - R_k), with R_k the simulated travels and a learning gain g that
-   halves when a pass does not lower the error, keeping the best drive.
+   halves when a pass does not lower the error, keeping the best drive; A_k and T - R_k are first mixed
+   with the earlier passes (Anderson acceleration, fitted per 4 s of lap), which corrects F where the
+   car answers differently from it: about the default lap's drive, F predicts the travels a small extra
+   road adds only to within 35-38 % RMS, on the Calder drive 46-64 %.
 
 Why the aeroloaders too: below about 2 Hz a road that lifts the whole car barely moves its travels
 (at 0.5 Hz the heave gain is 0.004 against 0.7 for warp), so the quasi-static heave, pitch and roll of
@@ -48,6 +51,9 @@ SETTLE_S = 2.0
 """The car starts at rest on a moving road: its first seconds are a transient no road can undo."""
 SEGMENT_S = 4.0
 """Welch segment of the cross-spectra: 0.25 Hz resolution."""
+SECANT_BLOCK_S = 4.0
+"""Blocks in which past passes are mixed (:func:`secant_mix`): several times the car's memory (its slowest
+mode, about 1 s), short enough to follow the lap from straight to kerb."""
 
 
 INPUT_SCALE = np.array([IDENTIFICATION_RMS_M] * 4 + [200.0, 300.0, 150.0])
@@ -179,6 +185,32 @@ def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> tup
     return FrequencyResponse(freq, s_yx @ np.linalg.inv(s_xx)), travel_about[:n_about]
 
 
+def secant_mix(
+    inputs: np.ndarray, error: np.ndarray, others: list[tuple[np.ndarray, np.ndarray]], block_steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Anderson acceleration about the best pass: the inputs u + dU g and their predicted error e + dE g.
+
+    ``others`` are the other passes' (inputs, windowed band error); dU and dE their differences from the best
+    pass's ``inputs`` (n, 7) and ``error`` (n, 4). Each column of dE is what the car did with the matching
+    column of dU, so the mix g that minimises |e + dE g| uses the car's own answers, not F's. As the car's gain
+    varies along the lap (stops, airborne wheels, the damper's knee), g is fitted per block of ``block_steps``
+    (half-overlapping sin^2 windows that sum to one) by least squares.
+    """
+    if not others:
+        return inputs, error
+    d_inputs = np.stack([u - inputs for u, _ in others], axis=-1)
+    d_error = np.stack([e - error for _, e in others], axis=-1)
+    mixed_inputs, mixed_error = inputs.copy(), error.copy()
+    n, hop = error.shape[0], block_steps // 2
+    for start in range(-hop, n, hop):
+        rows = np.arange(max(start, 0), min(start + block_steps, n))
+        weight = np.sin(np.pi * (rows - start + 0.5) / block_steps)[:, None] ** 2
+        mix = np.linalg.lstsq(d_error[rows].reshape(-1, len(others)), -error[rows].ravel(), rcond=None)[0]
+        mixed_inputs[rows] += weight * (d_inputs[rows] @ mix)
+        mixed_error[rows] += weight * (d_error[rows] @ mix)
+    return mixed_inputs, mixed_error
+
+
 @dataclasses.dataclass(frozen=True)
 class Iteration:
     """One pass: the RMS travel error per corner in the band, m and % of the target's band RMS."""
@@ -213,9 +245,10 @@ def identify_drive(
     ``target_travel_m`` ((n, 4), m, bump > 0).
 
     ``loads`` gives time, a_x, a_y and speed on the rig's step (its road is ignored). Each pass tries
-    A + g F^-1 (T - R) from the best drive so far; a pass that does not lower the error halves the
-    learning gain g (the car is not linear: airborne wheels, stops, digressive dampers) and one that
-    does raises it back towards 1. Stops after ``max_iterations`` passes or when g falls below 1/16.
+    A + g F^-1 (T - R) from the best drive so far, A and T - R first mixed with the passes before it
+    (:func:`secant_mix`); a pass that does not lower the error halves the learning gain g (the car is not
+    linear: airborne wheels, stops, digressive dampers) and one that does raises it back towards 1. Stops
+    after ``max_iterations`` passes or when g falls below 1/16.
     """
     dt = rig.timestep_s
     window = settled_window(loads.time_s)
@@ -223,22 +256,20 @@ def identify_drive(
     target_rms = np.sqrt(np.sum((target * window[:, None]) ** 2, axis=0) / np.sum(window**2))
     stroke = 0.95 * rig.model.actuator_ctrlrange[rig.post_actuators[0, 0]]
 
-    def simulate(number: int, drive: Drive, travel: np.ndarray | None = None):
-        """The pass's error; ``travel`` where the drive has already been run."""
+    def scored(number: int, travel: np.ndarray | None) -> tuple[Iteration, np.ndarray | None]:
+        """A pass's band error per corner and its windowed error history; a diverged run (None) scores inf."""
         if travel is None:
-            try:
-                travel = rig.run(drive)[0][:, rig.qadr[0, 3:7]]
-            except DivergedError:  # a step too far for this car: report it as no better than anything
-                iteration = Iteration(number, np.full(4, np.inf), np.full(4, np.inf))
-                if progress:
-                    progress(iteration)
-                return iteration, None, None
+            return Iteration(number, np.full(4, np.inf), np.full(4, np.inf)), None
         error = (target - band_passed(travel, dt, band_hz)) * window[:, None]
         rms = np.sqrt(np.sum(error**2, axis=0) / np.sum(window**2))
-        iteration = Iteration(number, rms, 100 * rms / target_rms)
-        if progress:
-            progress(iteration)
-        return iteration, travel, error
+        return Iteration(number, rms, 100 * rms / target_rms), error
+
+    def travel_of(drive: Drive) -> np.ndarray | None:
+        """The drive's travels (n, 4); None where the car diverged (a step too far for this car)."""
+        try:
+            return rig.run(drive)[0][:, rig.qadr[0, 3:7]]
+        except DivergedError:
+            return None
 
     inputs = np.zeros((target_travel_m.shape[0], 7))  # pass 0: what the loads alone do
 
@@ -252,17 +283,26 @@ def identify_drive(
         correction = np.clip(loads.body_load_correction + inputs[:, 4:], -load_limit, load_limit)
         return dataclasses.replace(loads, road_m=road, body_load_correction=correction)
 
-    response, loads_travel = identify_frequency_response(rig, drive_of(inputs))
-    best, travel, error = simulate(0, drive_of(inputs), loads_travel)
-    history, step, gain = [best], response.inverse_applied(error, dt, band_hz), 1.0
+    response, travel = identify_frequency_response(rig, drive_of(inputs))
+    best, error = scored(0, travel)
+    if progress:
+        progress(best)
+    history, gain, others = [best], 1.0, []
     for number in range(1, max_iterations + 1):
-        candidate = inputs + gain * step
-        iteration, candidate_travel, candidate_error = simulate(number, drive_of(candidate))
+        mixed_inputs, mixed_error = secant_mix(inputs, error, others, int(SECANT_BLOCK_S / dt))
+        candidate = mixed_inputs + gain * response.inverse_applied(mixed_error, dt, band_hz)
+        candidate_travel = travel_of(drive_of(candidate))
+        iteration, candidate_error = scored(number, candidate_travel)
         history.append(iteration)
+        if progress:
+            progress(iteration)
         if iteration.error_pct.mean() < best.error_pct.mean():
-            best, inputs, travel = iteration, candidate, candidate_travel
-            step, gain = response.inverse_applied(candidate_error, dt, band_hz), min(1.0, 2.0 * gain)
+            others.append((inputs, error))
+            best, inputs, travel, error = iteration, candidate, candidate_travel, candidate_error
+            gain = min(1.0, 2.0 * gain)
         else:
+            if candidate_error is not None:  # a worse pass still says how the car answers
+                others.append((candidate, candidate_error))
             gain /= 2.0
             if gain < 1.0 / 16.0:
                 break

@@ -110,5 +110,44 @@ def test_default_lap_travels_are_reproduced_from_travels_alone(baseline):
     result = drive_iteration.identify_drive(rig, loads, target)
     print([np.round(it.error_pct, 1) for it in result.history])
     assert len(result.history) <= 9
-    # measured 1.5-2.5 %: short of the issue's 2 % at the front, where the wheels fly 3-5 % of the lap
-    assert result.best.error_pct.max() < 3.0
+    assert result.best.error_pct.max() < 2.0  # the issue's check; measured 1.6-1.7 % front, 1.0-1.1 % rear
+
+
+def test_the_road_under_an_airborne_wheel_leaves_no_trace_in_the_travels(baseline):
+    """Why no iteration can give the default lap's road within 5 %: where a wheel flies (over kerbs, 3-5 %
+    of the lap at the front) any road below it gives the same travels, to the last bit. Here the road
+    dips 20 mm under every flight of 80 ms or more, back 40 ms before the landing (the post servo's lag)."""
+    rig = Rig([baseline])
+    lap = rig.prepare(default_lap())
+    qpos, qvel = rig.run(lap)
+    airborne = rig.responses(lap, qpos, qvel)[0].tyre_load_n <= 0.0
+    road = lap.road_m.copy()
+    for corner in range(4):
+        edges = np.diff(np.r_[0, airborne[:, corner].astype(int), 0])
+        for takeoff, landing in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            if landing - takeoff >= 80:
+                rows = np.arange(takeoff + 10, landing - 40)
+                road[rows, corner] -= 0.020 * np.sin(np.pi * (rows - rows[0]) / rows.size) ** 2
+    other_qpos, _ = rig.run(dataclasses.replace(lap, road_m=road))
+    travel = rig.qadr[0, 3:7]
+    np.testing.assert_allclose(other_qpos[:, travel], qpos[:, travel], rtol=0, atol=1e-12)
+    band = (0.5, 20.0)
+    true_road = drive_iteration.band_passed(lap.road_m, rig.timestep_s, band)
+    other_road = drive_iteration.band_passed(road, rig.timestep_s, band)
+    apart = np.std(other_road - true_road, axis=0) / np.std(true_road, axis=0)
+    assert apart[:2].min() > 0.10, apart  # measured 17 % at both fronts: the issue asks for 5 %
+
+
+def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
+    """Why travels alone cannot give the road's slow part: below its body modes the car rides a road that
+    heaves, pitches or rolls as a plane like a rigid body, so the travels it adds fall as f^2 towards zero;
+    only warp, the one shape a plane cannot take, twists the car. A travel matched to 2 % of its RMS (about
+    0.05 mm on the default lap) then still hides a 0.5 Hz road heave of some 2 mm, the size of the lap's own."""
+    car = Rig([linear_setup]).car
+    gain = linearised_frequency_response(linear_setup, np.array([0.25, 0.5]))
+    for name, shape in {"heave": np.ones(4), "pitch": car.corner_x_m, "roll": car.corner_y_m}.items():
+        travel = np.abs(gain @ (shape / np.abs(shape).max())).max(axis=1)  # worst corner, per metre of road
+        assert travel[1] < 0.04, (name, travel)  # measured 0.031 heave, 0.014 pitch, 0.004 roll
+        assert travel[1] / travel[0] == pytest.approx(4.0, rel=0.05), (name, travel)
+    warp = np.abs(gain @ np.array([1.0, -1.0, -1.0, 1.0])).max(axis=1)
+    assert warp.min() > 0.5, warp  # measured 0.81
