@@ -11,23 +11,25 @@ aeroloaders, against the four logged travels:
 3. iterate A_k+1 = A_k + g F^+ (T - R_k), with R_k the simulated travels and a learning gain g that
    halves when a pass does not lower the error, keeping the best drive; A_k and T - R_k are first mixed
    with the earlier passes (Anderson acceleration, fitted per 4 s of lap), which corrects F where the
-   car answers differently from it: about the default lap's drive, F predicts the travels a small extra
-   road adds only to within 35-38 % RMS, on the Calder drive 46-64 %.
+   car answers differently from it: about the default lap's found drive, F predicts the travels a small
+   extra road adds only to within 32-35 % RMS, about the Calder one 41-52 %.
 
 Why the aeroloaders too: below about 2 Hz a road that lifts the whole car barely moves its travels
-(at 0.5 Hz the heave gain is 0.004 against 0.7 for warp), so the quasi-static heave, pitch and roll of
-the travels must come from body loads; and a logged car is not this car, so the loads computed from
-a_x and a_y do not roll and pitch this one as the logged one rolled. The inverse weighs the inputs
-so that the road does what it can and the loads only what it cannot (``LOAD_PENALTY``, ``SPLIT_HZ``).
+(at 0.5 Hz 0.031 m of travel per m of road heave against 0.81 for warp, as tested), so the slow
+heave, pitch and roll of the travels must come from body loads; and a logged car is not this car, so
+the loads computed from a_x and a_y do not roll and pitch this one as the logged one rolled. The
+inverse weighs the inputs so that the road does what it can and the loads only what it cannot
+(``LOAD_PENALTY``, ``SPLIT_HZ``).
 The found drive is the road plus a ``body_load_correction``: both replay for any other setup.
 
 Measured (bench/bench_drive_iteration.py): on the default lap, from its travels alone, the band
-travel error per corner falls from 63-71 % (loads alone) to 1.5-2.3 % in 8 passes, 9 s in all (11
-replays of the lap by the bare engine). The road that does it is not the true road (17-46 % off in
-2-20 Hz): travels alone do not pin a road down, airborne wheels (3-5 % of this lap) see none of it,
-and part of its slow content is replaced by body loads. On the real Calder log (another car) 24-29 %:
-its low-frequency travels are far larger than this car's response to the same accelerations, and the
-loads that would force them reach the stops.
+travel error per corner falls from 63-71 % (loads alone) to 1.6-1.7 % at the front and 1.0-1.1 % at the
+rear in 8 passes, 9.6 s in all (12 replays of the lap by the bare engine). The road that does it is not
+the true road (15-49 % off in 2-20 Hz; 6-7 % in 5-20 Hz where every wheel is on the road): a road under
+an airborne wheel leaves no trace in the travels, and a slow road (below the body modes, which the car
+rides as a rigid body) barely moves them, so body loads can stand in for it. On the real Calder log
+(another car) 24-32 %: its low-frequency travels are far larger than this car's response to the same
+accelerations, and the road that comes closest flies this car's front right wheel for 11 % of the lap.
 """
 
 from __future__ import annotations
@@ -94,23 +96,35 @@ class FrequencyResponse:
         regulariser = (lam * penalty[:, :, None] * np.eye(7)) ** 2
         return INPUT_SCALE[:, None] * np.linalg.solve(g_conj @ scaled + regulariser, g_conj)
 
+    def applied(self, inputs: np.ndarray, dt_s: float) -> np.ndarray:
+        """F applied to inputs (n, 7): the travels (n, 4) the linear model says they add."""
+        return _through(self.freq_hz, self.matrix, inputs, dt_s, np.ones_like)
+
     def inverse_applied(self, error_m: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
         """F^-1 applied to a travel error (n, 4) within ``band_hz`` (cosine-tapered edges): inputs (n, 7)."""
-        n = error_m.shape[0]
-        n_fft = 2 * n  # zero-padded: a linear, not circular, convolution (the lap's end must not wrap onto its start)
-        spectrum = np.fft.rfft(error_m, n_fft, axis=0)
-        freq = np.fft.rfftfreq(n_fft, dt_s)
         inverse = self.regularised_inverse(band_hz)
-        weights = _band_weights(freq, band_hz)
-        inside = weights > 0
-        out = np.zeros((freq.size, 7), complex)
-        for i in range(7):
-            for j in range(4):
-                entry = np.interp(freq[inside], self.freq_hz, inverse[:, i, j].real) + 1j * np.interp(
-                    freq[inside], self.freq_hz, inverse[:, i, j].imag
-                )
-                out[inside, i] += entry * spectrum[inside, j]
-        return np.fft.irfft(out * weights[:, None], n_fft, axis=0)[:n]
+        return _through(self.freq_hz, inverse, error_m, dt_s, lambda freq: _band_weights(freq, band_hz))
+
+
+def _through(
+    freq_hz: np.ndarray, matrix: np.ndarray, values: np.ndarray, dt_s: float, weights_of: Callable
+) -> np.ndarray:
+    """Time histories (n, k) through a frequency response (n_freq, m, k), interpolated onto the FFT grid and
+    weighted by ``weights_of(freq)``: (n, m). Zero-padded, so a linear, not circular, convolution (the lap's
+    end must not wrap onto its start)."""
+    n = values.shape[0]
+    spectrum = np.fft.rfft(values, 2 * n, axis=0)
+    freq = np.fft.rfftfreq(2 * n, dt_s)
+    weights = weights_of(freq)
+    inside = weights > 0
+    entries = np.empty((inside.sum(), *matrix.shape[1:]), complex)
+    for i, j in np.ndindex(*matrix.shape[1:]):
+        entries[:, i, j] = np.interp(freq[inside], freq_hz, matrix[:, i, j].real) + 1j * np.interp(
+            freq[inside], freq_hz, matrix[:, i, j].imag
+        )
+    out = np.zeros((freq.size, matrix.shape[1]), complex)
+    out[inside] = np.einsum("fij,fj->fi", entries, spectrum[inside]) * weights[inside, None]
+    return np.fft.irfft(out, 2 * n, axis=0)[:n]
 
 
 def _band_weights(freq_hz: np.ndarray, band_hz: tuple[float, float], taper: float = 0.25) -> np.ndarray:
@@ -226,6 +240,8 @@ class IdentifiedDrive:
     simulated_travel_m: np.ndarray
     history: tuple[Iteration, ...]
     band_hz: tuple[float, float]
+    response: FrequencyResponse
+    """F, identified about the loads alone: what the iteration inverted."""
 
     @property
     def best(self) -> Iteration:
@@ -306,7 +322,7 @@ def identify_drive(
             gain /= 2.0
             if gain < 1.0 / 16.0:
                 break
-    return IdentifiedDrive(drive_of(inputs), travel, tuple(history), band_hz)
+    return IdentifiedDrive(drive_of(inputs), travel, tuple(history), band_hz, response)
 
 
 def format_iteration(iteration: Iteration) -> str:

@@ -142,7 +142,8 @@ def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
     """Why travels alone cannot give the road's slow part: below its body modes the car rides a road that
     heaves, pitches or rolls as a plane like a rigid body, so the travels it adds fall as f^2 towards zero;
     only warp, the one shape a plane cannot take, twists the car. A travel matched to 2 % of its RMS (about
-    0.05 mm on the default lap) then still hides a 0.5 Hz road heave of some 2 mm, the size of the lap's own."""
+    0.05 mm on the default lap) then still hides a 0.5 Hz road heave of about 2 mm (the lap's own: 3 mm RMS
+    in 0.5-1 Hz)."""
     car = Rig([linear_setup]).car
     gain = linearised_frequency_response(linear_setup, np.array([0.25, 0.5]))
     for name, shape in {"heave": np.ones(4), "pitch": car.corner_x_m, "roll": car.corner_y_m}.items():
