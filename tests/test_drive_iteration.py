@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import with_axles
 
+from learn.space import scaled_curve
 from replay import callback, drive_iteration
 from replay.rig import Rig
 from replay.track import default_lap
@@ -100,17 +101,55 @@ def test_iteration_finds_a_road_that_reproduces_the_travels(linear_lap):
     assert road_error.max() < 0.35, road_error
 
 
-def test_default_lap_travels_are_reproduced_from_travels_alone(baseline):
-    """The issue's check on the embedded lap: the whole nonlinear car, its true road unknown to the iteration."""
+@pytest.fixture(scope="module")
+def identified_default_lap(baseline):
+    """The issue's case: the drive found for the whole nonlinear car from the default lap's travels alone."""
     rig = Rig([baseline])
     lap = rig.prepare(default_lap())
     qpos, _ = rig.run(lap)
-    target = qpos[:, rig.qadr[0, 3:7]]
-    loads = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))
-    result = drive_iteration.identify_drive(rig, loads, target)
+    loads = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))  # the iteration never sees the road
+    return lap, drive_iteration.identify_drive(rig, loads, qpos[:, rig.qadr[0, 3:7]])
+
+
+def test_default_lap_travels_are_reproduced_from_travels_alone(identified_default_lap):
+    _, result = identified_default_lap
     print([np.round(it.error_pct, 1) for it in result.history])
     assert len(result.history) <= 9
     assert result.best.error_pct.max() < 2.0  # the issue's check; measured 1.6-1.7 % front, 1.0-1.1 % rear
+
+
+def scaled_setup(setup, factor: float):
+    """Coils, dampers and roll stiffness of both axles ``factor`` times the setup's."""
+    axles = {
+        name: dataclasses.replace(
+            axle,
+            spring=scaled_curve(axle.spring, factor * axle.spring.slope_at(0.0)),
+            damper=scaled_curve(axle.damper, factor * axle.damper.slope_at(0.0)),
+            roll_stiffness_nm_per_rad=factor * axle.roll_stiffness_nm_per_rad,
+        )
+        for name, axle in (("front", setup.front), ("rear", setup.rear))
+    }
+    return dataclasses.replace(setup, name=f"{setup.name}_x{factor}", **axles)
+
+
+@pytest.mark.parametrize("factor", [0.7, 1.4])
+def test_the_found_drive_replays_other_setups_as_the_true_road_does(baseline, identified_default_lap, factor):
+    """What the drive is for: any setup replayed on it without iterating again. A car 30 % softer or 40 %
+    stiffer in coils, dampers and roll on the drive found with the baseline moves as on the true road, though
+    that road is not the true one (the tests below): its travels' and tyre loads' band RMS within 1 and 2 %
+    (measured 0.1-0.5 % and 0.3-1.0 %), its travels in time within 6 % of their RMS (measured 3-5 %)."""
+    lap, result = identified_default_lap
+    rig = Rig([scaled_setup(baseline, factor)])
+    window = drive_iteration.settled_window(lap.time_s)[:, None]
+    on_true_road, on_found_drive = (rig.responses(d, *rig.run(d))[0] for d in (lap, result.drive))
+    for channel, rms_tolerance in (("travel_m", 0.01), ("tyre_load_n", 0.02)):
+        true_road, found_drive = (
+            window * drive_iteration.band_passed(getattr(r, channel), rig.timestep_s, result.band_hz)
+            for r in (on_true_road, on_found_drive)
+        )
+        np.testing.assert_allclose(found_drive.std(axis=0), true_road.std(axis=0), rtol=rms_tolerance, err_msg=channel)
+        if channel == "travel_m":
+            assert np.all(np.std(found_drive - true_road, axis=0) < 0.06 * np.std(true_road, axis=0))
 
 
 def test_the_road_under_an_airborne_wheel_leaves_no_trace_in_the_travels(baseline):
