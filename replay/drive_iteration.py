@@ -28,8 +28,8 @@ rear in 8 passes, 9.6 s in all (12 replays of the lap by the bare engine). The r
 the true road (15-49 % off in 2-20 Hz; 6-7 % in 5-20 Hz where every wheel is on the road): a road under
 an airborne wheel leaves no trace in the travels, and a slow road (below the body modes, which the car
 rides as a rigid body) barely moves them, so body loads can stand in for it. On the real Calder log
-(another car) 24-32 %: its low-frequency travels are far larger than this car's response to the same
-accelerations, and the road that comes closest flies this car's front right wheel for 11 % of the lap.
+(another car) 24-32 %: that car rolls and pitches 4-10 times more per g than this one, a roll this car
+makes only by lifting its inside front wheel (the closest drive flies the front right for 11 % of the lap).
 """
 
 from __future__ import annotations

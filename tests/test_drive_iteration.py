@@ -11,7 +11,10 @@ from conftest import with_axles
 
 from learn.space import scaled_curve
 from replay import callback, drive_iteration
+from replay.car import GRAVITY_MPS2
+from replay.drive import Drive
 from replay.rig import Rig
+from replay.telemetry import CHANNEL_MAPS, read_telemetry, select_lap
 from replay.track import default_lap
 
 BAND_HZ = (2.0, 20.0)
@@ -191,3 +194,36 @@ def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
         assert travel[1] / travel[0] == pytest.approx(4.0, rel=0.05), (name, travel)
     warp = np.abs(gain @ np.array([1.0, -1.0, -1.0, 1.0])).max(axis=1)
     assert warp.min() > 0.5, warp  # measured 0.81
+
+
+def test_real_motec_lap_comes_as_close_as_this_car_can(shared_data, baseline):
+    """The issue asks the Calder log's fastest lap within 5 %; it comes to 24-32 %, and the log says why. Its car
+    rolls 15-25 mm per g of lateral acceleration and pitches 16-22 mm per g of longitudinal; this one, under
+    the loads of the same accelerations, 3.5-3.9 and 1.6-2.2. Rolling this car four to six times more takes a
+    roll moment that lifts its inside front wheel (387 N left at the front from the loads alone), and a
+    wheel in the air has no travel a road can set."""
+    with pytest.warns(UserWarning, match="Ride Height FL found but not"):
+        log = read_telemetry(shared_data / "motec_calder_2005.ld", channel_map=CHANNEL_MAPS / "motec_calder_2005.toml")
+    log = select_lap(log)
+    rig = Rig([baseline])
+    flat = np.zeros((log.time_s.size, 4))
+    loads = rig.prepare(Drive("calder", log.time_s, flat, log.ax_mps2, log.ay_mps2, log.speed_mps))
+    target = np.column_stack([np.interp(loads.time_s, log.time_s, log.travel_m[:, i]) for i in range(4)])
+    result = drive_iteration.identify_drive(rig, loads, target)
+    print([np.round(it.error_pct, 1) for it in result.history])
+    assert result.history[0].error_pct.min() > 85.0  # the loads alone: measured 88-92 %
+    assert result.best.error_pct.max() < 35.0  # measured 24-32 %
+
+    fast = loads.speed_mps > 10.0
+    accelerations = np.column_stack([loads.ax_mps2, loads.ay_mps2, loads.speed_mps**2, np.ones_like(loads.speed_mps)])[
+        fast
+    ] / [GRAVITY_MPS2, GRAVITY_MPS2, 1.0, 1.0]
+
+    def per_g(travel_m):  # travel per g of a_x and of a_y, aero (speed^2) and the offset fitted beside them
+        return np.linalg.lstsq(accelerations, travel_m[fast], rcond=None)[0][:2]
+
+    this_car = per_g(rig.run(loads)[0][:, rig.qadr[0, 3:7]])
+    assert np.all(np.abs(this_car) < 0.005)
+    assert np.all(np.abs(per_g(target)) > 3.0 * np.abs(this_car))  # measured 4-10 times
+    on_found_drive = rig.responses(result.drive, *rig.run(result.drive))[0]
+    assert (on_found_drive.tyre_load_n[:, :2] <= 0.0).mean(axis=0).max() > 0.03  # measured 11 % front right
