@@ -28,17 +28,26 @@ SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 CHANNEL_MAPS = Path(__file__).resolve().parent.parent / "replay" / "channel_maps"
 
 
-def linear_misfit_pct(rig: Rig, result: drive_iteration.IdentifiedDrive, band_hz=(2.0, 20.0)) -> np.ndarray:
-    """How far the car about the found drive answers unlike the F the iteration inverted: a 0.5 mm RMS random
-    road in ``band_hz`` added to the drive, the travels it adds against those F predicts, % RMS per corner."""
-    drive, dt = result.drive, rig.timestep_s
+def linear_misfit_pct(
+    rig: Rig, drive: Drive, response: drive_iteration.FrequencyResponse, band_hz=(2.0, 20.0)
+) -> np.ndarray:
+    """How far the car about ``drive`` answers unlike the F the iteration inverted: a 0.5 mm RMS random road in
+    ``band_hz`` added to the drive, the travels it adds against those F predicts, % RMS per corner."""
+    dt = rig.timestep_s
     extra = drive_iteration.band_passed(np.random.default_rng(1).standard_normal((drive.time_s.size, 4)), dt, band_hz)
     extra *= 0.0005 / extra.std(axis=0)
     shaken = dataclasses.replace(drive, road_m=drive.road_m + extra)
     runs = [rig.run(d)[0][:, rig.qadr[0, 3:7]] for d in (drive, shaken)]
     added = drive_iteration.band_passed(runs[1] - runs[0], dt, band_hz)
-    predicted = drive_iteration.band_passed(result.response.applied(np.pad(extra, ((0, 0), (0, 3))), dt), dt, band_hz)
+    predicted = drive_iteration.band_passed(response.applied(np.pad(extra, ((0, 0), (0, 3))), dt), dt, band_hz)
     return np.round(100 * np.std(added - predicted, axis=0) / np.std(added, axis=0))
+
+
+def print_misfits(rig: Rig, loads: Drive, result: drive_iteration.IdentifiedDrive) -> None:
+    flat = dataclasses.replace(loads, road_m=np.zeros_like(loads.road_m))
+    about = {"the loads alone (where F was identified)": flat, "the found drive": result.drive}
+    for what, drive in about.items():
+        print(f"  F's misfit about {what}, 2-20 Hz, % RMS: {linear_misfit_pct(rig, drive, result.response)}")
 
 
 def main() -> None:
@@ -48,7 +57,7 @@ def main() -> None:
     target = qpos[:, rig.qadr[0, 3:7]]
     # where every wheel is on the road (0.1 s either side of a flight): where the travels can see it
     airborne = (rig.responses(lap, qpos, qvel)[0].tyre_load_n <= 0.0).any(axis=1).astype(float)
-    on_road = np.convolve(airborne, np.ones(201), "same") == 0
+    on_road = np.convolve(airborne, np.ones(2 * round(0.1 / rig.timestep_s) + 1), "same") == 0
     native = native_rig(rig, visuals=False)
     control = rig.controls(lap)
     bare_s = time_rollout(native, control[:, : native.nu + native.nuserdata], rig.initial_state(lap), 3)
@@ -81,7 +90,7 @@ def main() -> None:
     correction = result.drive.body_load_correction
     print(f"  body-load corrections found, RMS (heave N, pitch N m, roll N m): {np.round(correction.std(axis=0))}")
     print(f"  travel error over the whole band, % of the travel's RMS: {np.round(full_pct, 1)}")
-    print(f"  F's misfit about the found drive, 2-20 Hz, % RMS: {linear_misfit_pct(rig, result)}")
+    print_misfits(rig, lap, result)
 
     log_path = SHARED_DATA / "motec_calder_2005.ld"
     if not log_path.is_file():
@@ -99,7 +108,7 @@ def main() -> None:
         f"{wall_s:.1f} s ({wall_s / bare_s:.1f}x); first {drive_iteration.format_iteration(result.history[0])}"
     )
     print(f"  best {drive_iteration.format_iteration(result.best)}")
-    print(f"  F's misfit about the found drive, 2-20 Hz, % RMS: {linear_misfit_pct(rig, result)}")
+    print_misfits(rig, loads, result)
 
 
 if __name__ == "__main__":

@@ -11,11 +11,12 @@ aeroloaders, against the four logged travels:
 3. iterate A_k+1 = A_k + g F^+ (T - R_k), with R_k the simulated travels and a learning gain g that
    halves when a pass does not lower the error, keeping the best drive; A_k and T - R_k are first mixed
    with the earlier passes (Anderson acceleration, fitted per 4 s of lap), which corrects F where the
-   car answers differently from it: about the default lap's found drive, F predicts the travels a small
-   extra road adds only to within 32-35 % RMS, about the Calder one 41-52 %.
+   car answers differently from it: F predicts the travels a small extra road adds within 12-20 % RMS
+   about the loads alone, where it was identified, but only within 31-35 % about the default lap's found
+   drive and 41-52 % about the Calder one.
 
 Why the aeroloaders too: below about 2 Hz a road that lifts the whole car barely moves its travels
-(at 0.5 Hz 0.031 m of travel per m of road heave against 0.81 for warp, as tested), so the slow
+(at 0.5 Hz 0.031 m of travel per m of road heave against 0.81 for warp, on the linearised car), so the slow
 heave, pitch and roll of the travels must come from body loads; and a logged car is not this car, so
 the loads computed from a_x and a_y do not roll and pitch this one as the logged one rolled. The
 inverse weighs the inputs so that the road does what it can and the loads only what it cannot
@@ -24,7 +25,7 @@ The found drive is the road plus a ``body_load_correction``: both replay for any
 
 Measured (bench/bench_drive_iteration.py): on the default lap, from its travels alone, the band
 travel error per corner falls from 63-71 % (loads alone) to 1.6-1.7 % at the front and 1.0-1.1 % at the
-rear in 8 passes, 9.6 s in all (12 replays of the lap by the bare engine). The road that does it is not
+rear in 8 passes, 9.6-9.9 s in all (12 times one replay of the lap by the bare engine). The road that does it is not
 the true road (15-49 % off in 2-20 Hz; 6-7 % in 5-20 Hz where every wheel is on the road): a road under
 an airborne wheel leaves no trace in the travels, and a slow road (below the body modes, which the car
 rides as a rigid body) barely moves them, so body loads can stand in for it. On the real Calder log
@@ -46,6 +47,8 @@ from replay.rig import DivergedError, Rig, rollout_rigs
 
 IDENTIFICATION_RMS_M = 0.001
 """Random road added for identification: small enough that the car stays near its operating points."""
+IDENTIFIED_HZ = (0.1, 40.0)
+"""Band of the identification's random inputs: F means something only there."""
 IDENTIFICATION_MIN_S = 60.0
 """Shortest identification run: 0.25 Hz bins averaged 29 times (50 % overlap)."""
 MAX_ITERATIONS = 8
@@ -53,6 +56,9 @@ SETTLE_S = 2.0
 """The car starts at rest on a moving road: its first seconds are a transient no road can undo."""
 SEGMENT_S = 4.0
 """Welch segment of the cross-spectra: 0.25 Hz resolution."""
+SECANT_RCOND = 1e-3
+"""Past passes whose differences the others nearly repeat are left out of a block's mix (relative singular
+value): late passes differ little, and a large mix of them would push the road where the travels do not see it."""
 SECANT_BLOCK_S = 4.0
 """Blocks in which past passes are mixed (:func:`secant_mix`): several times the car's memory (its slowest
 mode, about 1 s), short enough to follow the lap from straight to kerb."""
@@ -97,8 +103,9 @@ class FrequencyResponse:
         return INPUT_SCALE[:, None] * np.linalg.solve(g_conj @ scaled + regulariser, g_conj)
 
     def applied(self, inputs: np.ndarray, dt_s: float) -> np.ndarray:
-        """F applied to inputs (n, 7): the travels (n, 4) the linear model says they add."""
-        return _through(self.freq_hz, self.matrix, inputs, dt_s, np.ones_like)
+        """F applied to inputs (n, 7) within the band it was identified in: the travels (n, 4) the linear model
+        says they add (outside that band F is noise)."""
+        return _through(self.freq_hz, self.matrix, inputs, dt_s, lambda freq: _band_weights(freq, IDENTIFIED_HZ))
 
     def inverse_applied(self, error_m: np.ndarray, dt_s: float, band_hz: tuple[float, float]) -> np.ndarray:
         """F^-1 applied to a travel error (n, 4) within ``band_hz`` (cosine-tapered edges): inputs (n, 7)."""
@@ -171,7 +178,7 @@ def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> tup
     rng = np.random.default_rng(seed)
     # a road-like spectrum (displacement PSD falling as f^-2 above 1 Hz, as ISO 8608 roads do at speed),
     # so that dampers and tyres see the velocities they see on the lap
-    sos = signal.butter(4, (0.1, 40.0), btype="bandpass", fs=1.0 / dt, output="sos")
+    sos = signal.butter(4, IDENTIFIED_HZ, btype="bandpass", fs=1.0 / dt, output="sos")
     shape = signal.butter(1, 1.0, fs=1.0 / dt, output="sos")
     inputs = signal.sosfiltfilt(sos, signal.sosfilt(shape, rng.standard_normal((n, 7)), axis=0), axis=0)
     inputs *= INPUT_SCALE / inputs.std(axis=0)
@@ -212,16 +219,18 @@ def secant_mix(
     """
     if not others:
         return inputs, error
-    d_inputs = np.stack([u - inputs for u, _ in others], axis=-1)
-    d_error = np.stack([e - error for _, e in others], axis=-1)
+    d_inputs = np.stack([u - inputs for u, _ in others])  # (k, n, 7)
+    d_error = np.stack([e - error for _, e in others])  # (k, n, 4)
     mixed_inputs, mixed_error = inputs.copy(), error.copy()
-    n, hop = error.shape[0], block_steps // 2
+    n, hop = error.shape[0], max(1, block_steps // 2)
+    block_steps = 2 * hop  # even, so that the windows sum to one
     for start in range(-hop, n, hop):
-        rows = np.arange(max(start, 0), min(start + block_steps, n))
-        weight = np.sin(np.pi * (rows - start + 0.5) / block_steps)[:, None] ** 2
-        mix = np.linalg.lstsq(d_error[rows].reshape(-1, len(others)), -error[rows].ravel(), rcond=None)[0]
-        mixed_inputs[rows] += weight * (d_inputs[rows] @ mix)
-        mixed_error[rows] += weight * (d_error[rows] @ mix)
+        rows = slice(max(start, 0), min(start + block_steps, n))
+        weight = np.sin(np.pi * (np.arange(rows.start, rows.stop) - start + 0.5) / block_steps)[:, None] ** 2
+        seen = d_error[:, rows].reshape(len(others), -1).T
+        mix = np.linalg.lstsq(seen, -error[rows].ravel(), rcond=SECANT_RCOND)[0]
+        mixed_inputs[rows] += weight * np.tensordot(mix, d_inputs[:, rows], 1)
+        mixed_error[rows] += weight * np.tensordot(mix, d_error[:, rows], 1)
     return mixed_inputs, mixed_error
 
 
@@ -293,11 +302,17 @@ def identify_drive(
     weight_n = car.sprung_mass_kg * GRAVITY_MPS2
     load_limit = np.array([weight_n, weight_n * car.wheelbase_m / 2, weight_n * car.track_m.mean() / 2])
 
+    def within_limits(inputs: np.ndarray) -> np.ndarray:
+        """The inputs the rig can give: road within the posts' stroke, loads no larger than the sprung weight's."""
+        base = loads.body_load_correction
+        return np.hstack(
+            [np.clip(inputs[:, :4], *stroke), np.clip(base + inputs[:, 4:], -load_limit, load_limit) - base]
+        )
+
     def drive_of(inputs: np.ndarray) -> Drive:
-        """The drive for these inputs, within the posts' stroke and loads no larger than the sprung weight's."""
-        road = np.clip(inputs[:, :4], stroke[0], stroke[1])
-        correction = np.clip(loads.body_load_correction + inputs[:, 4:], -load_limit, load_limit)
-        return dataclasses.replace(loads, road_m=road, body_load_correction=correction)
+        return dataclasses.replace(
+            loads, road_m=inputs[:, :4], body_load_correction=loads.body_load_correction + inputs[:, 4:]
+        )
 
     response, travel = identify_frequency_response(rig, drive_of(inputs))
     best, error = scored(0, travel)
@@ -306,7 +321,7 @@ def identify_drive(
     history, gain, others = [best], 1.0, []
     for number in range(1, max_iterations + 1):
         mixed_inputs, mixed_error = secant_mix(inputs, error, others, int(SECANT_BLOCK_S / dt))
-        candidate = mixed_inputs + gain * response.inverse_applied(mixed_error, dt, band_hz)
+        candidate = within_limits(mixed_inputs + gain * response.inverse_applied(mixed_error, dt, band_hz))
         candidate_travel = travel_of(drive_of(candidate))
         iteration, candidate_error = scored(number, candidate_travel)
         history.append(iteration)

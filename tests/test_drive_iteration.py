@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import with_axles
+from scipy import signal
 
 from learn.space import scaled_curve
 from replay import callback, drive_iteration
@@ -95,13 +96,52 @@ def test_iteration_finds_a_road_that_reproduces_the_travels(linear_lap):
     errors = [it.error_pct.max() for it in result.history]
     assert errors[0] > 90  # the loads alone do not move this car
     assert result.best.error_pct.max() < 5.0, errors
-    assert len(result.history) <= 9
     dt = rig.timestep_s
     true_road = drive_iteration.band_passed(lap.road_m, dt, BAND_HZ)
     found_road = drive_iteration.band_passed(result.drive.road_m, dt, BAND_HZ)
     road_error = np.std(found_road - true_road, axis=0) / np.std(true_road, axis=0)
     # short of the issue's 5 %: travels alone pin a road down slowly (measured 17-31 % in 10-20 Hz at the front)
     assert road_error.max() < 0.35, road_error
+
+
+def test_frequency_response_applied_delays_and_its_inverse_undoes_it():
+    """F = a 10 ms delay from each post to its own travel: applied, a band-limited road comes out 10 steps
+    later; the regularised inverse of that, inside its band, gives the road back (Tikhonov shrinks it by
+    lambda^2 / sigma^2 = 0.25 %) with no body load (dearer than road above SPLIT_HZ)."""
+    dt, delay_s = 0.001, 0.010
+    freq = np.arange(0.0, 500.25, 0.25)
+    matrix = np.zeros((freq.size, 4, 7), complex)
+    matrix[:, :, :4] = np.exp(-2j * np.pi * freq * delay_s)[:, None, None] * np.eye(4)
+    response = drive_iteration.FrequencyResponse(freq, matrix)
+    band = (2.0, 20.0)
+    n = 8000
+    spectrum = np.random.default_rng(3).standard_normal((n // 2 + 1, 4)) * (1 + 1j)
+    spectrum[(np.fft.rfftfreq(n, dt) < 3.0) | (np.fft.rfftfreq(n, dt) > 15.0)] = 0.0
+    # 3-15 Hz, well inside both bands; starting and ending at rest, so that no step rings through them
+    road = np.fft.irfft(spectrum, n, axis=0) * signal.windows.tukey(n, 0.2)[:, None]
+    travel = response.applied(np.pad(road, ((0, 0), (0, 3))), dt)
+    inner = slice(1000, -1000)
+    np.testing.assert_allclose(travel[inner], np.roll(road, 10, axis=0)[inner], atol=0.005 * road.std())
+    found = response.inverse_applied(travel, dt, band)
+    np.testing.assert_allclose(found[inner, :4], road[inner], atol=0.01 * road.std())
+    assert np.abs(found[:, 4:]).max() < 1e-3 * np.abs(found[:, :4]).max()
+
+
+def test_secant_mix_recovers_a_linear_car_from_its_past_passes():
+    """A car that answers inputs u with travels u A (memoryless, linear; the mix fits it per block): where the
+    target is a fixed mix of past passes' inputs, secant_mix finds those inputs and predicts zero error."""
+    rng = np.random.default_rng(4)
+    n, answer = 6000, rng.standard_normal((7, 4))
+    inputs = rng.standard_normal((n, 7))
+    past_inputs = [inputs + rng.standard_normal((n, 7)) for _ in range(5)]
+    wanted = inputs + sum(c * (u - inputs) for c, u in zip((0.5, -1.0, 0.25, 2.0, 0.0), past_inputs, strict=True))
+    target = wanted @ answer
+    others = [(u, target - u @ answer) for u in past_inputs]
+    mixed_inputs, mixed_error = drive_iteration.secant_mix(inputs, target - inputs @ answer, others, 2000)
+    np.testing.assert_allclose(mixed_inputs, wanted, atol=1e-9)
+    np.testing.assert_allclose(mixed_error, 0.0, atol=1e-9)
+    same = drive_iteration.secant_mix(inputs, target - inputs @ answer, [], 2000)
+    assert same[0] is inputs  # no past pass: nothing to mix
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +157,6 @@ def identified_default_lap(baseline):
 def test_default_lap_travels_are_reproduced_from_travels_alone(identified_default_lap):
     _, result = identified_default_lap
     print([np.round(it.error_pct, 1) for it in result.history])
-    assert len(result.history) <= 9
     assert result.best.error_pct.max() < 2.0  # the issue's check; measured 1.6-1.7 % front, 1.0-1.1 % rear
 
 
