@@ -73,9 +73,10 @@ def main() -> None:
         found_road = drive_iteration.band_passed(result.drive.road_m, dt, band_hz)[rows]
         return np.round(100 * np.std(found_road - true_road, axis=0) / np.std(true_road, axis=0), 1)
 
-    fluctuation = target - target.mean(axis=0)
-    simulated = result.simulated_travel_m - result.simulated_travel_m.mean(axis=0)
-    full_pct = 100 * np.std(simulated - fluctuation, axis=0) / np.std(fluctuation, axis=0)
+    window = drive_iteration.settled_window(lap.time_s)[:, None]  # as the iteration weighs its error
+    fluctuation = window * (target - target.mean(axis=0))
+    error = window * (result.simulated_travel_m - target)
+    full_pct = 100 * np.std(error, axis=0) / np.std(fluctuation, axis=0)
     print(
         f"{lap.duration_s:.1f} s lap, {len(result.history) - 1} passes in {wall_s:.1f} s wall = "
         f"{wall_s / bare_s:.1f}x one bare-engine replay of the lap ({bare_s:.2f} s)"
@@ -89,7 +90,7 @@ def main() -> None:
         )
     correction = result.drive.body_load_correction
     print(f"  body-load corrections found, RMS (heave N, pitch N m, roll N m): {np.round(correction.std(axis=0))}")
-    print(f"  travel error over the whole band, % of the travel's RMS: {np.round(full_pct, 1)}")
+    print(f"  travel error over the whole band (after the first 2 s), % of the travel's RMS: {np.round(full_pct, 1)}")
     print_misfits(rig, lap, result)
 
     log_path = SHARED_DATA / "motec_calder_2005.ld"

@@ -12,7 +12,7 @@ aeroloaders, against the four logged travels:
    halves when a pass does not lower the error, keeping the best drive; A_k and T - R_k are first mixed
    with the earlier passes (Anderson acceleration, fitted per 4 s of lap), which corrects F where the
    car answers differently from it: F predicts the travels a small extra road adds within 12-20 % RMS
-   about the loads alone, where it was identified, but only within 31-35 % about the default lap's found
+   about the loads alone, where it was identified, but only within 30-34 % about the default lap's found
    drive and 41-52 % about the Calder one.
 
 Why the aeroloaders too: below about 2 Hz a road that lifts the whole car barely moves its travels
@@ -24,12 +24,13 @@ inverse weighs the inputs so that the road does what it can and the loads only w
 The found drive is the road plus a ``body_load_correction``: both replay for any other setup.
 
 Measured (bench/bench_drive_iteration.py): on the default lap, from its travels alone, the band
-travel error per corner falls from 63-71 % (loads alone) to 1.6-1.7 % at the front and 1.0-1.1 % at the
-rear in 8 passes, 9.6-9.9 s in all (12 times one replay of the lap by the bare engine). The road that does it is not
-the true road (15-49 % off in 2-20 Hz; 6-7 % in 5-20 Hz where every wheel is on the road): a road under
-an airborne wheel leaves no trace in the travels, and a slow road (below the body modes, which the car
-rides as a rigid body) barely moves them, so body loads can stand in for it. On the real Calder log
-(another car) 24-32 %: that car rolls and pitches 4-10 times more per g than this one, a roll this car
+travel error per corner (0.2-30 Hz) falls from 63-71 % (loads alone) to 1.4-1.5 % at the front and
+0.9-1.0 % at the rear in 8 passes, 8.7 s in all (10.6 times one replay of the lap by the bare engine).
+The road that does it is not the true road (14-47 % off in 2-20 Hz; 3.5-4.6 % in 5-20 Hz where every
+wheel is on the road): a road under an airborne wheel leaves no trace in the travels, and a slow road
+(below the body modes, which the car rides as a rigid body) barely moves them, so body loads can stand
+in for it. On the real Calder log
+(another car) 22-31 %: that car rolls and pitches 4-10 times more per g than this one, a roll this car
 makes only by lifting its inside front wheel (the closest drive flies the front right for 11 % of the lap).
 """
 
@@ -39,7 +40,7 @@ import dataclasses
 from collections.abc import Callable
 
 import numpy as np
-from scipy import signal
+from scipy import fft, signal
 
 from replay.car import GRAVITY_MPS2
 from replay.drive import CORNERS, Drive
@@ -52,6 +53,9 @@ IDENTIFIED_HZ = (0.1, 40.0)
 IDENTIFICATION_MIN_S = 60.0
 """Shortest identification run: 0.25 Hz bins averaged 29 times (50 % overlap)."""
 MAX_ITERATIONS = 8
+TRAVEL_BAND_HZ = (0.2, 30.0)
+"""Band in which travels are matched: from the slowest a 4 s Welch segment resolves past the wheel hop
+(21 Hz on the baseline; at 20 Hz the band left 75 % of the default lap's 20-30 Hz travel unmatched)."""
 SETTLE_S = 2.0
 """The car starts at rest on a moving road: its first seconds are a transient no road can undo."""
 SEGMENT_S = 4.0
@@ -117,11 +121,12 @@ def _through(
     freq_hz: np.ndarray, matrix: np.ndarray, values: np.ndarray, dt_s: float, weights_of: Callable
 ) -> np.ndarray:
     """Time histories (n, k) through a frequency response (n_freq, m, k), interpolated onto the FFT grid and
-    weighted by ``weights_of(freq)``: (n, m). Zero-padded, so a linear, not circular, convolution (the lap's
-    end must not wrap onto its start)."""
+    weighted by ``weights_of(freq)``: (n, m). Zero-padded to at least 2 n, so a linear, not circular,
+    convolution (the lap's end must not wrap onto its start)."""
     n = values.shape[0]
-    spectrum = np.fft.rfft(values, 2 * n, axis=0)
-    freq = np.fft.rfftfreq(2 * n, dt_s)
+    n_fft = fft.next_fast_len(2 * n, real=True)  # 2 n itself may have a large prime factor (2 x 63,501 steps)
+    spectrum = np.fft.rfft(values, n_fft, axis=0)
+    freq = np.fft.rfftfreq(n_fft, dt_s)
     weights = weights_of(freq)
     inside = weights > 0
     entries = np.empty((inside.sum(), *matrix.shape[1:]), complex)
@@ -131,7 +136,7 @@ def _through(
         )
     out = np.zeros((freq.size, matrix.shape[1]), complex)
     out[inside] = np.einsum("fij,fj->fi", entries, spectrum[inside]) * weights[inside, None]
-    return np.fft.irfft(out, 2 * n, axis=0)[:n]
+    return np.fft.irfft(out, n_fft, axis=0)[:n]
 
 
 def _band_weights(freq_hz: np.ndarray, band_hz: tuple[float, float], taper: float = 0.25) -> np.ndarray:
@@ -262,7 +267,7 @@ def identify_drive(
     loads: Drive,
     target_travel_m: np.ndarray,
     *,
-    band_hz: tuple[float, float] = (0.2, 20.0),
+    band_hz: tuple[float, float] = TRAVEL_BAND_HZ,
     max_iterations: int = MAX_ITERATIONS,
     progress: Callable[[Iteration], None] | None = None,
 ) -> IdentifiedDrive:

@@ -157,7 +157,7 @@ def identified_default_lap(baseline):
 def test_default_lap_travels_are_reproduced_from_travels_alone(identified_default_lap):
     _, result = identified_default_lap
     print([np.round(it.error_pct, 1) for it in result.history])
-    assert result.best.error_pct.max() < 2.0  # the issue's check; measured 1.6-1.7 % front, 1.0-1.1 % rear
+    assert result.best.error_pct.max() < 2.0  # the issue's check; measured 1.4-1.5 % front, 0.9-1.0 % rear
 
 
 def scaled_setup(setup, factor: float):
@@ -179,7 +179,7 @@ def test_the_found_drive_replays_other_setups_as_the_true_road_does(baseline, id
     """What the drive is for: any setup replayed on it without iterating again. A car 30 % softer or 40 %
     stiffer in coils, dampers and roll on the drive found with the baseline moves as on the true road, though
     that road is not the true one (the tests below): its travels' and tyre loads' band RMS within 1 and 2 %
-    (measured 0.1-0.5 % and 0.3-1.0 %), its travels in time within 6 % of their RMS (measured 3-5 %)."""
+    (measured 0.1-0.4 % and 0.4-1.0 %), its travels in time within 6 % of their RMS (measured 2-5 %)."""
     lap, result = identified_default_lap
     rig = Rig([scaled_setup(baseline, factor)])
     window = drive_iteration.settled_window(lap.time_s)[:, None]
@@ -236,7 +236,7 @@ def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
 
 
 def test_real_motec_lap_comes_as_close_as_this_car_can(shared_data, baseline):
-    """The issue asks the Calder log's fastest lap within 5 %; it comes to 24-32 %, and the log says why. Its car
+    """The issue asks the Calder log's fastest lap within 5 %; it comes to 22-31 %, and the log says why. Its car
     rolls 15-25 mm per g of lateral acceleration and pitches 16-22 mm per g of longitudinal; this one, under
     the loads of the same accelerations, 3.5-3.9 and 1.6-2.2. Rolling this car four to six times more takes a
     roll moment that lifts its inside front wheel (387 N left at the front from the loads alone), and a
@@ -251,7 +251,7 @@ def test_real_motec_lap_comes_as_close_as_this_car_can(shared_data, baseline):
     result = drive_iteration.identify_drive(rig, loads, target)
     print([np.round(it.error_pct, 1) for it in result.history])
     assert result.history[0].error_pct.min() > 85.0  # the loads alone: measured 88-92 %
-    assert result.best.error_pct.max() < 35.0  # measured 24-32 %
+    assert result.best.error_pct.max() < 35.0  # measured 22-31 %
 
     fast = loads.speed_mps > 10.0
     accelerations = np.column_stack([loads.ax_mps2, loads.ay_mps2, loads.speed_mps**2, np.ones_like(loads.speed_mps)])[
