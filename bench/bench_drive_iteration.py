@@ -43,6 +43,15 @@ def linear_misfit_pct(
     return np.round(100 * np.std(added - predicted, axis=0) / np.std(added, axis=0))
 
 
+def print_whole_band_error(loads: Drive, target: np.ndarray, result: drive_iteration.IdentifiedDrive) -> None:
+    """The travel error with nothing filtered out, weighed as the iteration weighs its own (the first 2 s left
+    out, where the car settles from rest whatever the road), % of the travel's RMS about its mean."""
+    window = drive_iteration.settled_window(loads.time_s)[:, None]
+    error = window * (result.simulated_travel_m - target)
+    pct = 100 * np.std(error, axis=0) / np.std(window * (target - target.mean(axis=0)), axis=0)
+    print(f"  travel error over the whole band (after the first 2 s), % of the travel's RMS: {np.round(pct, 1)}")
+
+
 def print_misfits(rig: Rig, loads: Drive, result: drive_iteration.IdentifiedDrive) -> None:
     flat = dataclasses.replace(loads, road_m=np.zeros_like(loads.road_m))
     about = {"the loads alone (where F was identified)": flat, "the found drive": result.drive}
@@ -73,10 +82,6 @@ def main() -> None:
         found_road = drive_iteration.band_passed(result.drive.road_m, dt, band_hz)[rows]
         return np.round(100 * np.std(found_road - true_road, axis=0) / np.std(true_road, axis=0), 1)
 
-    window = drive_iteration.settled_window(lap.time_s)[:, None]  # as the iteration weighs its error
-    fluctuation = window * (target - target.mean(axis=0))
-    error = window * (result.simulated_travel_m - target)
-    full_pct = 100 * np.std(error, axis=0) / np.std(fluctuation, axis=0)
     print(
         f"{lap.duration_s:.1f} s lap, {len(result.history) - 1} passes in {wall_s:.1f} s wall = "
         f"{wall_s / bare_s:.1f}x one bare-engine replay of the lap ({bare_s:.2f} s)"
@@ -90,7 +95,7 @@ def main() -> None:
         )
     correction = result.drive.body_load_correction
     print(f"  body-load corrections found, RMS (heave N, pitch N m, roll N m): {np.round(correction.std(axis=0))}")
-    print(f"  travel error over the whole band (after the first 2 s), % of the travel's RMS: {np.round(full_pct, 1)}")
+    print_whole_band_error(lap, target, result)
     print_misfits(rig, lap, result)
 
     log_path = SHARED_DATA / "motec_calder_2005.ld"
@@ -109,6 +114,7 @@ def main() -> None:
         f"{wall_s:.1f} s ({wall_s / bare_s:.1f}x); first {drive_iteration.format_iteration(result.history[0])}"
     )
     print(f"  best {drive_iteration.format_iteration(result.best)}")
+    print_whole_band_error(loads, measured, result)
     print_misfits(rig, loads, result)
 
 
