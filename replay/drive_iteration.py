@@ -29,9 +29,9 @@ travel error per corner (0.2-30 Hz) falls from 63-71 % (loads alone) to 1.4-1.5 
 The road that does it is not the true road (14-47 % off in 2-20 Hz; 3.5-4.6 % in 5-20 Hz where every
 wheel is on the road): a road under an airborne wheel leaves no trace in the travels, and a slow road
 (below the body modes, which the car rides as a rigid body) barely moves them, so body loads can stand
-in for it. On the real Calder log
-(another car) 22-31 %: that car rolls and pitches 4-10 times more per g than this one, a roll this car
-makes only by lifting its inside front wheel (the closest drive flies the front right for 11 % of the lap).
+in for it. On the real Calder log (another car) 22-31 %, and 72-88 % over the whole band: that car
+rolls and pitches 4-10 times more per g than this one, a roll this car makes only by lifting its inside
+front wheel (the closest drive flies the front right for 11 % of the lap).
 """
 
 from __future__ import annotations
