@@ -48,39 +48,108 @@ HEADER = 3
 TABLE_SIZE = 2 + 2 * MAX_POINTS  # n_points, hold flag, x[MAX_POINTS], y[MAX_POINTS]
 TABLES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")  # per axle
 T_SPRING, T_BUMP_STOP, T_REBOUND_STOP, T_DAMPER, T_ROLL_CENTRE = range(len(TABLES))
-# where each quantity starts in a car block; per-corner quantities take 4 slots, per-axle 2
-QADR = 0  # 11: qpos (= dof) address of heave, pitch, roll, 4 travels, 4 posts
-ROAD_INPUT = 11
-CORNER_X = 12
-CORNER_Y = 16
-SPRING_MR = 20
-SPRING_PRELOAD = 24
-DAMPER_MR = 28
-TYRE_K = 32
-TYRE_C = 36
-TYRE_STATIC = 40
-ARB_RATE = 44
-AXLE_SPRUNG_MASS = 46
-AXLE_UNSPRUNG_MASS = 48
-UNSPRUNG_COG = 50
-TRACK = 52
-SPRUNG_MASS = 54
-PITCH_CENTRE = 55
-WHEELBASE = 56
-A1 = 57
-DESIGN_ROLL_AXIS = 58
-POST_KP = 59
-POST_KV = 60
-POST_MASS = 61
-HELD = 62  # 1: the car is held still at design position (a sweep's diverged car), its forces not evaluated
-HOLD_FORCE = 63  # 7: generalised forces that hold it there against gravity, heave .. rr travel
-TABLES_AT = 70
-BLOCK_SIZE = TABLES_AT + 2 * len(TABLES) * TABLE_SIZE
+
+
+@dataclasses.dataclass(frozen=True)
+class BlockLayout:
+    """A car's block of ``rig_parameters``, declared once as (field, size) in order: offsets and packing follow.
+
+    The kernels read module-level offsets (numba freezes globals at compile time), so each layout's
+    offsets are bound to names right below it: ``QADR = CAR_BLOCK.offset["qadr"]``.
+    """
+
+    fields: tuple[tuple[str, int], ...]
+
+    @functools.cached_property
+    def offset(self) -> dict[str, int]:
+        starts = np.cumsum([0] + [size for _, size in self.fields[:-1]])
+        return {name: int(start) for (name, _), start in zip(self.fields, starts, strict=True)}
+
+    @property
+    def sizes(self) -> dict[str, int]:
+        return dict(self.fields)
+
+    @property
+    def size(self) -> int:
+        return sum(self.sizes.values())
+
+    def pack(self, values: dict[str, object]) -> np.ndarray:
+        """The block with each named field filled (a scalar or an array of the field's size); the rest are zero."""
+        unknown = set(values) - set(self.sizes)
+        if unknown:
+            raise KeyError(f"block fields {sorted(unknown)}: not in the layout {list(self.sizes)}")
+        block = np.zeros(self.size)
+        for name, value in values.items():
+            at = self.offset[name]
+            block[at : at + self.sizes[name]] = value
+        return block
+
+
+CAR_BLOCK = BlockLayout(
+    (
+        ("qadr", 11),  # qpos (= dof) address of heave, pitch, roll, 4 travels, 4 posts
+        ("road_input", 1),  # 1: the tyres stand on the road itself, not on the posts
+        ("corner_x", 4),
+        ("corner_y", 4),
+        ("spring_mr", 4),
+        ("spring_preload", 4),
+        ("damper_mr", 4),
+        ("tyre_k", 4),
+        ("tyre_c", 4),
+        ("tyre_static", 4),
+        ("arb_rate", 2),
+        ("axle_sprung_mass", 2),
+        ("axle_unsprung_mass", 2),
+        ("unsprung_cog", 2),
+        ("track", 2),
+        ("sprung_mass", 1),
+        ("pitch_centre", 1),
+        ("wheelbase", 1),
+        ("a1", 1),
+        ("design_roll_axis", 1),
+        ("post_kp", 1),
+        ("post_kv", 1),
+        ("post_mass", 1),
+        ("held", 1),  # 1: the car is held still at design position (a sweep's diverged car), its forces not evaluated
+        ("hold_force", 7),  # generalised forces that hold it there against gravity, heave .. rr travel
+        ("tables", 2 * len(TABLES) * TABLE_SIZE),  # per axle, in the order of TABLES
+    )
+)
+(
+    QADR,
+    ROAD_INPUT,
+    CORNER_X,
+    CORNER_Y,
+    SPRING_MR,
+    SPRING_PRELOAD,
+    DAMPER_MR,
+    TYRE_K,
+    TYRE_C,
+    TYRE_STATIC,
+    ARB_RATE,
+    AXLE_SPRUNG_MASS,
+    AXLE_UNSPRUNG_MASS,
+    UNSPRUNG_COG,
+    TRACK,
+    SPRUNG_MASS,
+    PITCH_CENTRE,
+    WHEELBASE,
+    A1,
+    DESIGN_ROLL_AXIS,
+    POST_KP,
+    POST_KV,
+    POST_MASS,
+    HELD,
+    HOLD_FORCE,
+    TABLES_AT,
+) = CAR_BLOCK.offset.values()
+BLOCK_SIZE = CAR_BLOCK.size
+N_ADR, N_HELD = CAR_BLOCK.sizes["qadr"], CAR_BLOCK.sizes["hold_force"]
 
 
 @numba.njit(cache=True)
 def table_slot(axle, table):
-    return TABLES_AT + (axle * 5 + table) * TABLE_SIZE
+    return TABLES_AT + (axle * len(TABLES) + table) * TABLE_SIZE
 
 
 def _pack_table(block: np.ndarray, at: int, table: Table) -> None:
@@ -104,32 +173,34 @@ def pack_car(
     ``hold_force`` (7,) is what keeps the car at rest at design position once it is held (:data:`HELD`).
     """
     car, setup = forces.car, forces.setup
-    block = np.zeros(BLOCK_SIZE)
-    block[QADR : QADR + 11] = qadr
-    if hold_force is not None:
-        block[HOLD_FORCE : HOLD_FORCE + 7] = hold_force
-    block[ROAD_INPUT] = float(tyre_on_road_input)
-    block[CORNER_X : CORNER_X + 4] = car.corner_x_m
-    block[CORNER_Y : CORNER_Y + 4] = car.corner_y_m
-    block[SPRING_MR : SPRING_MR + 4] = [s.motion_ratio for s in forces.springs]
-    block[SPRING_PRELOAD : SPRING_PRELOAD + 4] = [s.preload_n for s in forces.springs]
-    block[DAMPER_MR : DAMPER_MR + 4] = [d.motion_ratio for d in forces.dampers]
-    block[TYRE_K : TYRE_K + 4] = [t.stiffness_n_per_m for t in forces.tyres]
-    block[TYRE_C : TYRE_C + 4] = [t.damping_ns_per_m for t in forces.tyres]
-    block[TYRE_STATIC : TYRE_STATIC + 4] = [t.static_load_n for t in forces.tyres]
-    block[ARB_RATE : ARB_RATE + 2] = [a.wheel_rate_n_per_m for a in forces.arbs]
-    block[AXLE_SPRUNG_MASS : AXLE_SPRUNG_MASS + 2] = car.axle_sprung_mass_kg
-    block[AXLE_UNSPRUNG_MASS : AXLE_UNSPRUNG_MASS + 2] = car.axle_unsprung_mass_kg
-    block[UNSPRUNG_COG : UNSPRUNG_COG + 2] = car.unsprung_cog_height_m
-    block[TRACK : TRACK + 2] = car.track_m
-    block[SPRUNG_MASS] = car.sprung_mass_kg
-    block[PITCH_CENTRE] = setup.pitch_centre_height_m
-    block[WHEELBASE] = car.wheelbase_m
-    block[A1] = car.a1_m
-    block[DESIGN_ROLL_AXIS] = forces.design_roll_axis_height_m
-    block[POST_KP] = servo.kp_n_per_m
-    block[POST_KV] = servo.kv_ns_per_m
-    block[POST_MASS] = servo.post_mass_kg
+    block = CAR_BLOCK.pack(
+        {
+            "qadr": qadr,
+            "road_input": float(tyre_on_road_input),
+            "corner_x": car.corner_x_m,
+            "corner_y": car.corner_y_m,
+            "spring_mr": [s.motion_ratio for s in forces.springs],
+            "spring_preload": [s.preload_n for s in forces.springs],
+            "damper_mr": [d.motion_ratio for d in forces.dampers],
+            "tyre_k": [t.stiffness_n_per_m for t in forces.tyres],
+            "tyre_c": [t.damping_ns_per_m for t in forces.tyres],
+            "tyre_static": [t.static_load_n for t in forces.tyres],
+            "arb_rate": [a.wheel_rate_n_per_m for a in forces.arbs],
+            "axle_sprung_mass": car.axle_sprung_mass_kg,
+            "axle_unsprung_mass": car.axle_unsprung_mass_kg,
+            "unsprung_cog": car.unsprung_cog_height_m,
+            "track": car.track_m,
+            "sprung_mass": car.sprung_mass_kg,
+            "pitch_centre": setup.pitch_centre_height_m,
+            "wheelbase": car.wheelbase_m,
+            "a1": car.a1_m,
+            "design_roll_axis": forces.design_roll_axis_height_m,
+            "post_kp": servo.kp_n_per_m,
+            "post_kv": servo.kv_ns_per_m,
+            "post_mass": servo.post_mass_kg,
+            "hold_force": np.zeros(7) if hold_force is None else hold_force,
+        }
+    )
     for axle_index, axle in enumerate(setup.axles):
         for table_index, table in enumerate(TABLES):
             _pack_table(block, table_slot(axle_index, table_index), getattr(axle, table))
@@ -143,38 +214,63 @@ def pack_rig(blocks: list[np.ndarray], magic: float = MAGIC, block_size: int = B
 
 # The quarter car's block (replay/quarter_car.py): its own kernel, chosen by the header's first word.
 QUARTER_CAR_MAGIC = 7.0e7 + 2.0
-QC_QADR = 0  # 3: qpos (= dof) address of heave, travel, post
-QC_ROAD_INPUT = 3
-QC_SPRING_MR = 4
-QC_SPRING_PRELOAD = 5
-QC_DAMPER_MR = 6
-QC_TYRE_K = 7
-QC_TYRE_C = 8
-QC_TYRE_STATIC = 9
-QC_POST_KP = 10
-QC_POST_KV = 11
-QC_POST_MASS = 12
-QC_HELD = 13
-QC_HOLD_FORCE = 14  # 2: heave, travel
-QC_TABLES_AT = 16  # spring, bump stop, rebound stop, damper
-QC_BLOCK_SIZE = QC_TABLES_AT + 4 * TABLE_SIZE
+QC_TABLES = ("spring", "bump_stop", "rebound_stop", "damper")
+QUARTER_CAR_BLOCK = BlockLayout(
+    (
+        ("qadr", 3),  # qpos (= dof) address of heave, travel, post
+        ("road_input", 1),
+        ("spring_mr", 1),
+        ("spring_preload", 1),
+        ("damper_mr", 1),
+        ("tyre_k", 1),
+        ("tyre_c", 1),
+        ("tyre_static", 1),
+        ("post_kp", 1),
+        ("post_kv", 1),
+        ("post_mass", 1),
+        ("held", 1),
+        ("hold_force", 2),  # heave, travel
+        ("tables", len(QC_TABLES) * TABLE_SIZE),  # in the order of QC_TABLES, as the car's per-axle tables
+    )
+)
+(
+    QC_QADR,
+    QC_ROAD_INPUT,
+    QC_SPRING_MR,
+    QC_SPRING_PRELOAD,
+    QC_DAMPER_MR,
+    QC_TYRE_K,
+    QC_TYRE_C,
+    QC_TYRE_STATIC,
+    QC_POST_KP,
+    QC_POST_KV,
+    QC_POST_MASS,
+    QC_HELD,
+    QC_HOLD_FORCE,
+    QC_TABLES_AT,
+) = QUARTER_CAR_BLOCK.offset.values()
+QC_BLOCK_SIZE = QUARTER_CAR_BLOCK.size
+QC_N_ADR, QC_N_HELD = QUARTER_CAR_BLOCK.sizes["qadr"], QUARTER_CAR_BLOCK.sizes["hold_force"]
 
 
 def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road_input: bool, hold_force) -> np.ndarray:
     """One quarter car's block of ``rig_parameters`` (``forces``: :class:`replay.quarter_car.QuarterCarForces`)."""
-    block = np.zeros(QC_BLOCK_SIZE)
-    block[QC_QADR : QC_QADR + 3] = qadr
-    block[QC_ROAD_INPUT] = float(tyre_on_road_input)
-    block[QC_SPRING_MR] = forces.spring.motion_ratio
-    block[QC_SPRING_PRELOAD] = forces.spring.preload_n
-    block[QC_DAMPER_MR] = forces.damper.motion_ratio
-    block[QC_TYRE_K] = forces.tyre.stiffness_n_per_m
-    block[QC_TYRE_C] = forces.tyre.damping_ns_per_m
-    block[QC_TYRE_STATIC] = forces.tyre.static_load_n
-    block[QC_POST_KP] = servo.kp_n_per_m
-    block[QC_POST_KV] = servo.kv_ns_per_m
-    block[QC_POST_MASS] = servo.post_mass_kg
-    block[QC_HOLD_FORCE : QC_HOLD_FORCE + 2] = hold_force
+    block = QUARTER_CAR_BLOCK.pack(
+        {
+            "qadr": qadr,
+            "road_input": float(tyre_on_road_input),
+            "spring_mr": forces.spring.motion_ratio,
+            "spring_preload": forces.spring.preload_n,
+            "damper_mr": forces.damper.motion_ratio,
+            "tyre_k": forces.tyre.stiffness_n_per_m,
+            "tyre_c": forces.tyre.damping_ns_per_m,
+            "tyre_static": forces.tyre.static_load_n,
+            "post_kp": servo.kp_n_per_m,
+            "post_kv": servo.kv_ns_per_m,
+            "post_mass": servo.post_mass_kg,
+            "hold_force": hold_force,
+        }
+    )
     tables = (forces.spring.coil, forces.spring.bump_stop, forces.spring.rebound_stop, forces.damper.curve)
     for k, table in enumerate(tables):
         _pack_table(block, QC_TABLES_AT + k * TABLE_SIZE, table)
@@ -467,9 +563,9 @@ def compiled_callback():
     def passive(model, data):
         header = numba.carray(_pointer_at(model, o_numeric), HEADER)
         if header[0] == MAGIC:
-            n_adr, n_held, held_at, hold_at = 11, 7, HELD, HOLD_FORCE
+            n_adr, n_held, held_at, hold_at = N_ADR, N_HELD, HELD, HOLD_FORCE
         elif header[0] == QUARTER_CAR_MAGIC:
-            n_adr, n_held, held_at, hold_at = 3, 2, QC_HELD, QC_HOLD_FORCE
+            n_adr, n_held, held_at, hold_at = QC_N_ADR, QC_N_HELD, QC_HELD, QC_HOLD_FORCE
         else:
             return
         n_cars, block_size = int(header[1]), int(header[2])

@@ -125,3 +125,17 @@ def test_struct_offsets_hold_the_fields_of_another_model(baseline):
         assert word(data._address, offsets[name]) == getattr(data, name).ctypes.data, name
     assert word(model._address, offsets["numeric_data"]) == model.numeric_data.ctypes.data
     assert word(data._address, offsets["time"], ctypes.c_double) == 42.125
+
+
+@pytest.mark.parametrize("layout", [callback.CAR_BLOCK, callback.QUARTER_CAR_BLOCK], ids=["car", "quarter_car"])
+def test_block_layout_fields_tile_the_block_and_pack_where_the_kernel_reads(layout):
+    sizes = layout.sizes
+    ends = [layout.offset[name] + size for name, size in layout.fields]
+    starts = [layout.offset[name] for name, _ in layout.fields]
+    assert starts[0] == 0 and starts[1:] == ends[:-1] and ends[-1] == layout.size  # contiguous, no overlap
+    values = {name: np.arange(size) + 1000.0 * k for k, (name, size) in enumerate(layout.fields)}
+    block = layout.pack(values)
+    for name, value in values.items():
+        assert np.array_equal(block[layout.offset[name] : layout.offset[name] + sizes[name]], value)
+    with pytest.raises(KeyError, match="not_a_field"):
+        layout.pack({"not_a_field": 1.0})
