@@ -37,7 +37,7 @@ def linear_misfit_pct(
     extra = drive_iteration.band_passed(np.random.default_rng(1).standard_normal((drive.time_s.size, 4)), dt, band_hz)
     extra *= 0.0005 / extra.std(axis=0)
     shaken = dataclasses.replace(drive, road_m=drive.road_m + extra)
-    runs = [rig.run(d)[0][:, rig.qadr[0, 3:7]] for d in (drive, shaken)]
+    runs = [rig.travel_m(rig.run(d)[0]) for d in (drive, shaken)]
     added = drive_iteration.band_passed(runs[1] - runs[0], dt, band_hz)
     predicted = drive_iteration.band_passed(response.applied(np.pad(extra, ((0, 0), (0, 3))), dt), dt, band_hz)
     return np.round(100 * np.std(added - predicted, axis=0) / np.std(added, axis=0))
@@ -63,7 +63,7 @@ def main() -> None:
     rig = Rig([load_setup()])
     lap = rig.prepare(default_lap())
     qpos, qvel = rig.run(lap)
-    target = qpos[:, rig.qadr[0, 3:7]]
+    target = rig.travel_m(qpos)
     # where every wheel is on the road (0.1 s either side of a flight): where the travels can see it
     airborne = (rig.responses(lap, qpos, qvel)[0].tyre_load_n <= 0.0).any(axis=1).astype(float)
     on_road = np.convolve(airborne, np.ones(2 * round(0.1 / rig.timestep_s) + 1), "same") == 0

@@ -197,7 +197,7 @@ def identify_frequency_response(rig: Rig, about: Drive, *, seed: int = 0) -> tup
         threads=2,
         hold_diverged=False,
     )
-    travel_shaken, travel_about = (qpos[:, rig.qadr[0, 3:7]] for qpos, _, _ in runs)
+    travel_shaken, travel_about = (rig.travel_m(qpos) for qpos, _, _ in runs)
     added = travel_shaken - travel_about
     kw = {"fs": 1.0 / dt, "nperseg": int(SEGMENT_S / dt), "detrend": "constant"}
     freq, _ = signal.csd(inputs[:, 0], inputs[:, 0], **kw)
@@ -297,7 +297,7 @@ def identify_drive(
     def travel_of(drive: Drive) -> np.ndarray | None:
         """The drive's travels (n, 4); None where the car diverged (a step too far for this car)."""
         try:
-            return rig.run(drive)[0][:, rig.qadr[0, 3:7]]
+            return rig.travel_m(rig.run(drive)[0])
         except DivergedError:
             return None
 

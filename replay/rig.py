@@ -417,6 +417,16 @@ class Rig(PostRig):
     def car_forces(self, prefix: str, setup: Setup) -> CarForces:
         return CarForces.build(Car.from_model(self.model, prefix), setup)
 
+    @property
+    def travel_qadr(self) -> np.ndarray:
+        """(n_cars, 4) addresses of each car's suspension travels, fl, fr, rl, rr."""
+        first = self.CAR_JOINTS.index("fl_travel")
+        return self.qadr[:, first : first + len(CORNERS)]
+
+    def travel_m(self, qpos: np.ndarray, car: int = 0) -> np.ndarray:
+        """(n_steps, 4) suspension travels of car ``car``, m, > 0 in bump, from the states of :meth:`run`."""
+        return qpos[:, self.travel_qadr[car]]
+
     def block(self, forces: CarForces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:
         return callback.pack_car(
             forces, qadr, self.servo, tyre_on_road_input=self.tyre_on_road_input, hold_force=hold_force
@@ -469,12 +479,12 @@ class Rig(PostRig):
 
     def response(self, drive: Drive, qpos: np.ndarray, qvel: np.ndarray, car: int) -> Response:
         """Car ``car``'s :class:`Response` from the states of :meth:`run`."""
-        q = qpos[:, self.qadr[car, :7]]
-        v = qvel[:, self.qadr[car, :7]]
+        q = qpos[:, self.car_qadr[car]]
+        v = qvel[:, self.car_qadr[car]]
         if self.tyre_on_road_input:
             post, post_rate = drive.road_m, np.gradient(drive.road_m, self.timestep_s, axis=0)
         else:
-            post, post_rate = qpos[:, self.qadr[car, 7:]], qvel[:, self.qadr[car, 7:]]
+            post, post_rate = qpos[:, self.post_qadr[car]], qvel[:, self.post_qadr[car]]
         return response_from_states(self.forces[car], drive, q, v, post, post_rate)
 
 

@@ -37,7 +37,7 @@ def linearised_frequency_response(setup, freq_hz):
     """Travel / road from the model linearised at design position: C (jw - A)^-1 (B_r + jw B_v)."""
     rig = Rig([setup], tyre_on_road_input=True)
     model, data = rig.model, mujoco.MjData(rig.model)
-    car = rig.qadr[0, :7]
+    car = rig.car_qadr[0]
 
     def qacc(x):  # x = q (7), v (7), road (4), road rate (4)
         data.qpos[:], data.qvel[:], data.userdata[:], data.ctrl[:] = 0.0, 0.0, 0.0, 0.0
@@ -73,7 +73,7 @@ def test_identified_frequency_response_matches_the_linearised_model(linear_setup
     rig, lap = linear_lap
     flat = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))
     identified, plain_travel = drive_iteration.identify_frequency_response(rig, flat)
-    np.testing.assert_array_equal(plain_travel, rig.run(flat)[0][:, rig.qadr[0, 3:7]])  # the run beside the shaken one
+    np.testing.assert_array_equal(plain_travel, rig.travel_m(rig.run(flat)[0]))  # the run beside the shaken one
     inside = (identified.freq_hz >= BAND_HZ[0]) & (identified.freq_hz <= BAND_HZ[1])
     exact = linearised_frequency_response(linear_setup, identified.freq_hz[inside])
     road_part = identified.matrix[inside][:, :, :4]
@@ -90,7 +90,7 @@ def test_identified_frequency_response_matches_the_linearised_model(linear_setup
 def test_iteration_finds_a_road_that_reproduces_the_travels(linear_lap):
     rig, lap = linear_lap
     qpos, _ = rig.run(lap)
-    target = qpos[:, rig.qadr[0, 3:7]]
+    target = rig.travel_m(qpos)
     loads = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))  # the iteration never sees the road
     result = drive_iteration.identify_drive(rig, loads, target, band_hz=BAND_HZ, max_iterations=8)
     errors = [it.error_pct.max() for it in result.history]
@@ -151,7 +151,7 @@ def identified_default_lap(baseline):
     lap = rig.prepare(default_lap())
     qpos, _ = rig.run(lap)
     loads = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))  # the iteration never sees the road
-    return lap, drive_iteration.identify_drive(rig, loads, qpos[:, rig.qadr[0, 3:7]])
+    return lap, drive_iteration.identify_drive(rig, loads, rig.travel_m(qpos))
 
 
 def test_default_lap_travels_are_reproduced_from_travels_alone(identified_default_lap):
@@ -210,8 +210,7 @@ def test_the_road_under_an_airborne_wheel_leaves_no_trace_in_the_travels(baselin
                 rows = np.arange(takeoff + 10, landing - 40)
                 road[rows, corner] -= 0.020 * np.sin(np.pi * (rows - rows[0]) / rows.size) ** 2
     other_qpos, _ = rig.run(dataclasses.replace(lap, road_m=road))
-    travel = rig.qadr[0, 3:7]
-    np.testing.assert_allclose(other_qpos[:, travel], qpos[:, travel], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rig.travel_m(other_qpos), rig.travel_m(qpos), rtol=0, atol=1e-12)
     band = (0.5, 20.0)
     true_road = drive_iteration.band_passed(lap.road_m, rig.timestep_s, band)
     other_road = drive_iteration.band_passed(road, rig.timestep_s, band)
@@ -261,7 +260,7 @@ def test_real_motec_lap_comes_as_close_as_this_car_can(shared_data, baseline):
     def per_g(travel_m):  # travel per g of a_x and of a_y, aero (speed^2) and the offset fitted beside them
         return np.linalg.lstsq(accelerations, travel_m[fast], rcond=None)[0][:2]
 
-    this_car = per_g(rig.run(loads)[0][:, rig.qadr[0, 3:7]])
+    this_car = per_g(rig.travel_m(rig.run(loads)[0]))
     assert np.all(np.abs(this_car) < 0.005)
     assert np.all(np.abs(per_g(target)) > 3.0 * np.abs(this_car))  # measured 4-10 times
     on_found_drive = rig.responses(result.drive, *rig.run(result.drive))[0]
