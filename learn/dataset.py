@@ -103,6 +103,7 @@ def code_version(model: VehicleModel) -> dict:
 def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, timeseries: int | None) -> dict:
     """What makes a dataset: a rerun into the same folder must agree on every field but ``drive.source``."""
     record = space.to_dict()
+    car = getattr(space, "car", None)  # an IndyCar space is of one car (its vehicle sheet); a quarter car has none
     return {
         "format": FORMAT,
         "model": space.model.name,
@@ -110,6 +111,7 @@ def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, ti
         "seed": seed,
         "chunk_size": chunk_size,
         "space_sha256": sha256(json.dumps(record, sort_keys=True).encode()),
+        "car": None if car is None else car.record(),
         "drive": drive,
         "timeseries_decimation": timeseries,
         "code": code_version(space.model),
@@ -225,7 +227,8 @@ def remove_chunk(out: Path, index: int) -> None:
 def _space(out: Path):
     path = Path(out) / MANIFEST
     try:
-        return space_from_record(json.loads(path.read_text())["space"])
+        manifest = json.loads(path.read_text())
+        return space_from_record(manifest["space"], manifest.get("car"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise DatasetError(f"{path}: not a sweep manifest ({err!r:.80})") from None
 

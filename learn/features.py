@@ -22,9 +22,9 @@ Targets (its outputs), two kinds:
   curve of both axles sampled on fixed grids (:data:`CURVE_GRIDS`), 215 numbers. It is there for
   comparison: a prediction of it need not be a physical curve, one of the family always is.
 
-The sweep's manifest holds the search space and the drive; :func:`learn.space.space_from_record` and
-:func:`drive_from_record` rebuild them, so that a trained model can replay its predictions on the
-drive it learnt from.
+The sweep's manifest holds the search space, the car (its vehicle sheet) and the drive;
+:func:`learn.space.space_from_record` and :func:`drive_from_record` rebuild them, so that a trained model
+can replay its predictions on the car and the drive it learnt from.
 """
 
 from __future__ import annotations
@@ -182,7 +182,7 @@ def read_sweep(folder: Path) -> SweepData:
         raise FeatureError(f"{folder}: unreadable sweep dataset ({err})") from None
     if manifest.get("format") != dataset.FORMAT:
         raise FeatureError(f"{manifest_path}: format {manifest.get('format')!r}, expected {dataset.FORMAT!r}")
-    space = space_from_record(manifest["space"])
+    space = space_from_record(manifest["space"], manifest.get("car"))
     ok = np.array(table["status"].to_pylist(), dtype=object) == "ok"
     if not ok.any():
         raise FeatureError(f"{folder}: no ok samples ({table.num_rows} rows): nothing to learn from")

@@ -19,11 +19,13 @@ Every objective is the mean over its metrics of metric / baseline metric (:mod:`
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 
 import numpy as np
 
 from learn import metrics
+from replay.car import Car
 from replay.drive import CORNERS
 from replay.quarter_car import QuarterCarRig
 from replay.rig import PostRig, Rig
@@ -40,7 +42,8 @@ class VehicleModel:
 
     Attributes:
         name: what ``--model`` and a sweep's manifest call it.
-        rig: the :class:`replay.rig.PostRig` that simulates a list of its setups.
+        rig: builds the :class:`replay.rig.PostRig` that simulates a list of its setups (:func:`on_car` binds the
+            IndyCar's to a car of its own).
         load_sheet: reads one of its setup sheets (TOML).
         metric_channels: the response channels a sweep summarises (:func:`learn.metrics.metrics`).
         timeseries_channels: the channels of a sweep's decimated time series.
@@ -56,7 +59,7 @@ class VehicleModel:
     """
 
     name: str
-    rig: type[PostRig]
+    rig: Callable[..., PostRig]
     load_sheet: Callable
     metric_channels: tuple[str, ...]
     timeseries_channels: tuple[str, ...]
@@ -151,3 +154,8 @@ QUARTER_CAR = VehicleModel(
 )
 
 MODELS = {model.name: model for model in (INDYCAR, QUARTER_CAR)}
+
+
+def on_car(car: Car) -> VehicleModel:
+    """The IndyCar model with ``car``'s fixed data (a vehicle sheet, :mod:`replay.car`) instead of the default."""
+    return dataclasses.replace(INDYCAR, rig=functools.partial(Rig, car=car))

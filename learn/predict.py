@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> dict:
     schema = model.schema
     if schema.get("targets") != "parameters":
         raise PredictError(f"--model {args.model}: predicts {schema.get('targets')!r}; a parameters model is needed")
-    space = space_from_record(schema["space"])
+    space = space_from_record(schema["space"], schema.get("car"))
     drive = drive_from_record(schema["drive"], space)
     inputs, columns, names = schema["inputs"], space.model.metric_columns, space.names
     unknown = [name for name in inputs if name not in columns]

@@ -53,7 +53,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.stats import qmc
 
-from learn.models import INDYCAR, QUARTER_CAR, VehicleModel
+from learn.models import INDYCAR, QUARTER_CAR, VehicleModel, on_car
 from replay.car import Car
 from replay.setup import (
     AXLES,
@@ -223,6 +223,7 @@ class SearchSpace:
         lower, upper: (n_parameters,) bounds in :data:`NAMES` order; lower == upper fixes a parameter.
         sampler: one of :data:`SAMPLERS`.
         source: the file it came from.
+        car: the car whose setups these are (a vehicle sheet, :mod:`replay.car`).
     """
 
     baseline: Setup
@@ -231,29 +232,40 @@ class SearchSpace:
     upper: np.ndarray
     sampler: str = "sobol"
     source: str = "space"
+    car: Car = dataclasses.field(default_factory=Car.default)
 
-    model: ClassVar[VehicleModel] = INDYCAR
     PARAMETERS: ClassVar[tuple[Parameter, ...]] = PARAMETERS
     KEYS: ClassVar[set[str]] = {"model", "baseline", "baseline_damper_knee_mps", "default_scale", "sampler", "bounds"}
 
     @classmethod
-    def from_dict(cls, data: Mapping, *, source: str = "space", relative_to: Path | None = None) -> SearchSpace:
+    def from_dict(
+        cls, data: Mapping, *, source: str = "space", relative_to: Path | None = None, car: Car | None = None
+    ) -> SearchSpace:
         _check_space_keys(source, data, cls.KEYS)
-        baseline = _baseline_setup(source, data.get("baseline", "baseline"), relative_to, load_setup)
+        car = car or Car.default()
+        loader = functools.partial(load_setup, car=car)
+        baseline = _baseline_setup(source, data.get("baseline", "baseline"), relative_to, loader)
         knee0 = _number(source, "baseline_damper_knee_mps", data.get("baseline_damper_knee_mps", 0.10))
         for axle_name, axle in zip(AXLES, baseline.axles, strict=True):
             _check_family_baseline(source, axle_name, axle, knee0)
         lower, upper, sampler = _bounds(source, data, cls.PARAMETERS, baseline_values(baseline, knee0))
-        return cls(baseline, knee0, lower, upper, sampler, source)
+        return cls(baseline, knee0, lower, upper, sampler, source, car)
 
     @classmethod
-    def from_record(cls, record: Mapping) -> SearchSpace:
-        """The space a sweep manifest's ``space`` (:meth:`to_dict`) describes."""
+    def from_record(cls, record: Mapping, car: Car | None = None) -> SearchSpace:
+        """The space a sweep manifest's ``space`` (:meth:`to_dict`) describes, of ``car`` (default: the IndyCar)."""
+        car = car or Car.default()
         return cls(
-            setup_from_dict(record["baseline"], source="sweep manifest: space.baseline"),
+            setup_from_dict(record["baseline"], source="sweep manifest: space.baseline", car=car),
             float(record["baseline_damper_knee_mps"]),
             *_record_bounds(record, NAMES),
+            car=car,
         )
+
+    @property
+    def model(self) -> VehicleModel:
+        """The IndyCar on this space's car."""
+        return on_car(self.car)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -283,7 +295,7 @@ class SearchSpace:
         least ``1 + margin`` times what its springs alone give (where the bounds allow): the nearest setup that
         needs no negative anti-roll bar (:meth:`replay.setup.Setup.check_feasible`)."""
         values = np.clip(np.atleast_2d(np.asarray(values, dtype=float)), self.lower, self.upper)
-        for axle_name, axle, t_m in zip(AXLES, self.baseline.axles, _car().track_m, strict=True):
+        for axle_name, axle, t_m in zip(AXLES, self.baseline.axles, self.car.track_m, strict=True):
             k_phi = NAMES.index(f"roll_stiffness_{axle_name}_nm_per_deg")
             rate = NAMES.index(f"spring_rate_{axle_name}_n_per_m")
             springs_only = values[:, rate] * axle.spring_motion_ratio**2 * t_m**2 / 2 * math.pi / 180  # N m/deg
@@ -299,7 +311,7 @@ class SearchSpace:
             for axle_name, axle in zip(AXLES, self.baseline.axles, strict=True)
         }
         candidate = dataclasses.replace(self.baseline, name=name, cog_height_m=values["cog_height_m"], **axles)
-        return setup_from_dict(candidate.to_dict(), source=name, car=_car())
+        return setup_from_dict(candidate.to_dict(), source=name, car=self.car)
 
     def _axle(self, axle: AxleSetup, axle_name: str, values: Mapping[str, float]) -> AxleSetup:
         def v(key: str) -> float:
@@ -322,11 +334,6 @@ class SearchSpace:
                 axle.roll_centre, v("roll_centre_height_{axle}_m"), v("roll_centre_slope_{axle}_m_per_m")
             ),
         )
-
-
-@functools.cache
-def _car() -> Car:
-    return Car.default()
 
 
 def _number(source: str, key: str, value, *, signed: bool = False) -> float:
@@ -523,7 +530,7 @@ class QuarterCarSpace:
         return quarter_car_setup_from_dict(candidate.to_dict(), source=name)
 
 
-SPACES = {SearchSpace.model.name: SearchSpace, QuarterCarSpace.model.name: QuarterCarSpace}
+SPACES = {INDYCAR.name: SearchSpace, QuarterCarSpace.model.name: QuarterCarSpace}
 
 
 def _model_class(source: str, data: Mapping):
@@ -533,8 +540,9 @@ def _model_class(source: str, data: Mapping):
     return SPACES[name]
 
 
-def load_space(path: Path = DEFAULT_SPACE) -> SearchSpace | QuarterCarSpace:
-    """Read and check a search-space TOML file; its ``model`` key (default ``indycar``) says whose space it is."""
+def load_space(path: Path = DEFAULT_SPACE, *, car: Car | None = None) -> SearchSpace | QuarterCarSpace:
+    """Read and check a search-space TOML file; its ``model`` key (default ``indycar``) says whose space it is,
+    ``car`` (default: the IndyCar) whose setups an IndyCar space's are."""
     path = Path(path)
     if not path.is_file():
         raise SpaceError(f"{path}: search-space file not found")
@@ -542,9 +550,22 @@ def load_space(path: Path = DEFAULT_SPACE) -> SearchSpace | QuarterCarSpace:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise SpaceError(f"{path}: not valid TOML ({err})") from None
-    return _model_class(str(path), data).from_dict(data, source=str(path), relative_to=path.parent)
+    cls = _model_class(str(path), data)
+    return cls.from_dict(data, source=str(path), relative_to=path.parent, **_car_option(str(path), cls, car))
 
 
-def space_from_record(record: Mapping) -> SearchSpace | QuarterCarSpace:
-    """The space a sweep manifest's ``space`` (``to_dict()`` of a space) describes."""
-    return _model_class("sweep manifest", record).from_record(record)
+def space_from_record(record: Mapping, car: Mapping | None = None) -> SearchSpace | QuarterCarSpace:
+    """The space a sweep manifest's ``space`` (``to_dict()`` of a space) describes, on the manifest's ``car``
+    (:meth:`replay.car.Car.record`; none: the model's own car)."""
+    cls = _model_class("sweep manifest", record)
+    car = None if car is None else Car.from_record(car)
+    return cls.from_record(record, **_car_option("sweep manifest", cls, car))
+
+
+def _car_option(source: str, cls, car: Car | None) -> dict:
+    """``car`` as the keyword of the IndyCar's space; no other model has a vehicle sheet."""
+    if car is None:
+        return {}
+    if cls is not SearchSpace:
+        raise SpaceError(f"{source}: a space of the {cls.model.name} model takes no vehicle sheet (the IndyCar's does)")
+    return {"car": car}

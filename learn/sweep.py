@@ -1,12 +1,14 @@
 """``python -m learn.sweep``: simulate many setups over one drive, headless, into a resumable dataset.
 
     python -m learn.sweep --samples N [--model indycar|quarter-car] [--input NAME | --lap FILE | --road FILE]
-                          [--seed S] [--out DIR] [--workers K] [--ray ADDRESS] [--space FILE] [--duration S]
-                          [--chunk-size C] [--timeseries Q]
+                          [--seed S] [--out DIR] [--workers K] [--ray ADDRESS] [--space FILE] [--car FILE]
+                          [--duration S] [--chunk-size C] [--timeseries Q]
 
 ``--model`` picks the vehicle (:mod:`learn.models`): the IndyCar on the seven-post rig (default) or the
 paper's quarter car on one post; its search space is ``learn/space.toml`` or
 ``learn/quarter_car_space.toml`` unless ``--space`` names another (whose ``model`` key must agree).
+``--car`` names the IndyCar's vehicle sheet (:mod:`replay.car`, default ``replay/cars/indycar.toml``): the
+manifest records it, and learn's later commands take the car from there.
 The drive is a built-in input (``--input``, :data:`replay.inputs.INPUTS`: the embedded default lap for the
 car, the swept sine for the quarter car unless told), a road-profile CSV (``--road``), or the drive that
 drive-file iteration found for a logged lap (``--lap``: the ``<name>.drive.csv`` that ``python -m replay.lap
@@ -50,6 +52,7 @@ from learn.dataset import DatasetError
 from learn.models import INDYCAR, MODELS, VehicleModel
 from learn.space import DEFAULT_SPACES, SpaceError, load_space
 from replay import callback
+from replay.car import CarError, load_car
 from replay.crg import CrgError
 from replay.drive import Drive, DriveError, read_road_csv
 from replay.inputs import INPUTS
@@ -390,6 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="search-space bounds (TOML). Default: the model's, learn/space.toml or learn/quarter_car_space.toml",
     )
+    parser.add_argument("--car", type=Path, help="IndyCar's vehicle sheet (TOML). Default: replay/cars/indycar.toml")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the drive (quick runs)")
     parser.add_argument(
         "--chunk-size", type=int, default=CARS_PER_MODEL, help="samples per chunk file and task. Default: %(default)s"
@@ -407,8 +411,9 @@ def input_source(name: str) -> str:
 
 
 def load_space_for(args: argparse.Namespace):
-    """The search space the options name: ``--space``, else the ``--model``'s own; they must agree."""
-    space = load_space(args.space or DEFAULT_SPACES[args.model or INDYCAR.name])
+    """The search space the options name: ``--space``, else the ``--model``'s own; they must agree. ``--car``: the
+    vehicle sheet of an IndyCar space."""
+    space = load_space(args.space or DEFAULT_SPACES[args.model or INDYCAR.name], car=args.car and load_car(args.car))
     if args.model and space.model.name != args.model:
         raise SweepError(f"--space {args.space}: a space of the {space.model.name} model, but --model is {args.model}")
     return space
@@ -446,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
             ray_address=args.ray,
             quiet=args.quiet,
         )
-    except (SweepError, SpaceError, DriveError, SetupError, DatasetError, CrgError) as err:
+    except (SweepError, SpaceError, DriveError, SetupError, DatasetError, CrgError, CarError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{args.samples} samples in {time.perf_counter() - started:.1f} s: {summary(statuses, reasons)}")

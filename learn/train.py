@@ -140,6 +140,7 @@ def run(args: argparse.Namespace) -> dict:
             "exclude": str(args.exclude) if args.exclude else None,
         },
         space=data.manifest["space"],
+        car=data.manifest.get("car"),
         drive=data.manifest["drive"],
         split={"seed": args.seed, **{name: int(index.size) for name, index in parts.items()}},
         training={"epochs_run": len(history.train_mse), "best_epoch": history.best_epoch, "seconds": trained_s},

@@ -13,6 +13,11 @@
 
   No spring, damper, stop or tyre is modelled natively: replay/callback.py applies them all from
   the setup sheet. Units: m, kg, kg m^2.
+
+  This file is the template of every car: the vehicle sheet (replay/cars/indycar.toml by default,
+  docs/vehicle_sheet.md) sets the chassis mass and inertia, each wheel's position and mass, the
+  aeroloader sites, the unsprung COG heights and the drawn wheels' radii (replay/car.py, Car.apply).
+  The numbers here are the default sheet's, so that the file also loads on its own as that car.
 -->
 <mujoco model="indycar">
   <compiler angle="radian" autolimits="true"/>
@@ -27,7 +32,7 @@
         <geom group="2" density="0"/>
       </default>
       <default class="wheel_visual">
-        <!-- a 0.33 m wheel; Table 1's 0.66/0.70 m "radius" reads as a diameter (replay/car.py) -->
+        <!-- a 0.33 m wheel; Table 1's 0.66/0.70 m "radius" reads as a diameter (replay/cars/indycar.toml) -->
         <geom group="2" density="0" type="cylinder" size="0.33 0.19" euler="1.5708 0 0" rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="aeroloader">

@@ -42,7 +42,6 @@ from collections.abc import Callable
 import numpy as np
 from scipy import fft, signal
 
-from replay.car import GRAVITY_MPS2
 from replay.drive import CORNERS, Drive
 from replay.rig import DivergedError, Rig, rollout_rigs
 
@@ -303,12 +302,10 @@ def identify_drive(
 
     inputs = np.zeros((target_travel_m.shape[0], 7))  # pass 0: what the loads alone do
 
-    car = rig.car
-    weight_n = car.sprung_mass_kg * GRAVITY_MPS2
-    load_limit = np.array([weight_n, weight_n * car.wheelbase_m / 2, weight_n * car.track_m.mean() / 2])
+    load_limit = rig.car.body_load_limit
 
     def within_limits(inputs: np.ndarray) -> np.ndarray:
-        """The inputs the rig can give: road within the posts' stroke, loads no larger than the sprung weight's."""
+        """The inputs the rig can give: road within the posts' stroke, loads within the car's body-load limit."""
         base = loads.body_load_correction
         return np.hstack(
             [np.clip(inputs[:, :4], *stroke), np.clip(base + inputs[:, 4:], -load_limit, load_limit) - base]

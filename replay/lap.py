@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from replay import drive_iteration
+from replay.car import DEFAULT_CAR, Car, CarError, load_car
 from replay.drive import Drive, DriveError, drive_channels, read_road_csv
 from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
@@ -82,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=BASELINE,
         help="setup sheet (TOML); with --telemetry, also the car the road is identified on. Default: %(default)s",
     )
+    parser.add_argument(
+        "--car", type=Path, default=DEFAULT_CAR, help="vehicle sheet (TOML): the car's fixed data. Default: %(default)s"
+    )
     parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
@@ -94,11 +98,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def drive_from_telemetry(
-    path: Path, setup_path: Path, out_dir: Path, *, lap_number: int | None, channel_map: Path | None, name: str | None
+    path: Path,
+    setup_path: Path,
+    out_dir: Path,
+    *,
+    lap_number: int | None,
+    channel_map: Path | None,
+    name: str | None,
+    car: Car | None = None,
 ) -> Drive:
     """Find the drive that reproduces a logged lap's travels on the car of ``setup_path``; save it."""
     lap = select_lap(read_telemetry(path, channel_map=channel_map), lap_number)
-    rig = Rig([load_setup(setup_path)])
+    rig = Rig([load_setup(setup_path, car=car)], car=car)
     flat = np.zeros((lap.time_s.size, 4))
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
     loads = rig.prepare(Drive(label, lap.time_s, flat, lap.ax_mps2, lap.ay_mps2, lap.speed_mps))
@@ -134,10 +145,11 @@ def replay_lap(
     name: str | None = None,
     duration_s: float | None = None,
     quiet: bool = False,
+    car: Car | None = None,
 ) -> dict:
     """Run one setup over one drive and write every output. Returns the written paths by kind."""
-    setup = load_setup(setup_path)
-    rig = Rig([setup])
+    setup = load_setup(setup_path, car=car)
+    rig = Rig([setup], car=car)
     drive = rig.prepare(drive, duration_s=duration_s)
     started = time.perf_counter()
     with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
@@ -166,17 +178,24 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     try:
+        car = load_car(args.car)
         if args.telemetry:
             drive = drive_from_telemetry(
-                args.telemetry, args.setup, args.out, lap_number=args.lap, channel_map=args.channel_map, name=args.name
+                args.telemetry,
+                args.setup,
+                args.out,
+                lap_number=args.lap,
+                channel_map=args.channel_map,
+                name=args.name,
+                car=car,
             )
         else:
             drive = read_road_csv(args.road) if args.road else default_lap()
-    except (DriveError, TelemetryError, SetupError, TableError) as err:
+    except (DriveError, TelemetryError, SetupError, TableError, CarError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
-        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration)
+        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration, car=car)
     except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
         print(f"error: {args.road or 'the default lap'}: {err}", file=sys.stderr)
         return 2

@@ -30,14 +30,14 @@ import mujoco
 import numpy as np
 
 from replay import callback
-from replay.car import GRAVITY_MPS2, MJCF_DIR
+from replay.car import GRAVITY_MPS2, mjcf_path
 from replay.drive import Drive
 from replay.forces import CoilSpring, Damper, Tyre, corner_elements
 from replay.inputs import sine_drive
 from replay.rig import RIG_BANDWIDTH_HZ, DivergedError, PostRig, rollout_rigs
 from replay.setup import QuarterCarSetup
 
-QUARTER_CAR_XML = MJCF_DIR / "quarter_car.xml"
+QUARTER_CAR_XML = mjcf_path("quarter_car.xml")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -400,7 +400,7 @@ def build_parser():
     )
     parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
     parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
-    parser.add_argument("--out", type=Path, default=MJCF_DIR.parent / "logs" / "quarter_car", help="output folder")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent / "logs" / "quarter_car", help="output folder")
     return parser
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -28,12 +27,13 @@ from mujoco import rollout
 from scipy import signal
 
 from replay import callback
-from replay.car import RIG_XML, Car
+from replay.car import Car, mjcf_path
 from replay.drive import CORNERS, Drive, DriveError
 from replay.forces import CarForces, wheel_kinematics
 from replay.response import Response
 from replay.setup import Setup
 
+RIG_XML = mjcf_path("rig.xml")
 CAR_JOINTS = ("heave", "pitch", "roll", *(f"{c}_travel" for c in CORNERS))
 POST_JOINTS = tuple(f"{c}_post" for c in CORNERS)
 AEROLOADERS = ("aero_front", "aero_rear_left", "aero_rear_right")
@@ -75,13 +75,18 @@ class Divergence:
     reason: str
 
 
-def car_spec(setup: Setup, *, visuals: bool = True) -> mujoco.MjSpec:
-    """One car on its posts (``mjcf/rig.xml``), the chassis at the setup's COG height.
+def car_spec(setup: Setup, car: Car, *, visuals: bool = True) -> mujoco.MjSpec:
+    """``car`` on its posts (``mjcf/rig.xml`` as the template), the chassis at the setup's COG height.
 
-    ``visuals=False`` drops every geom and light: they are drawn only (no contacts, no mass: the bodies carry
-    explicit inertials), and a headless sweep need not compute their poses.
+    Each post stands under its wheel with the car's stroke. ``visuals=False`` drops every geom and light: they
+    are drawn only (no contacts, no mass: the bodies carry explicit inertials), and a headless sweep need not
+    compute their poses.
     """
     spec = mujoco.MjSpec.from_file(str(RIG_XML))
+    car.apply(spec)
+    for corner, x_m, y_m in zip(CORNERS, car.corner_x_m, car.corner_y_m, strict=True):
+        spec.body(f"{corner}_post").pos[:2] = [x_m, y_m]
+        spec.actuator(f"{corner}_post").ctrlrange = [-car.post_stroke_m, car.post_stroke_m]
     spec.body("chassis").pos[2] = setup.cog_height_m
     if not visuals:
         for element in [*spec.geoms, *spec.lights]:
@@ -394,8 +399,9 @@ class PostRig:
 
 
 class Rig(PostRig):
-    """IndyCars on the seven-post rig: ``Rig(setups, ...)``, ``setups[k]`` car k's :class:`Setup` (arguments
-    as :class:`PostRig`); the drawn-only geoms and lights are :func:`car_spec`'s."""
+    """IndyCars on the seven-post rig: ``Rig(setups, car=..., ...)``, ``setups[k]`` car k's :class:`Setup` and every
+    car ``car``'s fixed data (its attribute ``car``; default :meth:`Car.default`); the other arguments are
+    :class:`PostRig`'s, and the drawn-only geoms and lights :func:`car_spec`'s."""
 
     XML = RIG_XML
     CAR_JOINTS = CAR_JOINTS
@@ -407,15 +413,16 @@ class Rig(PostRig):
     HELD_WORD = callback.HELD
 
     MAGIC = callback.MAGIC
-    spec = staticmethod(car_spec)
 
-    @functools.cached_property
-    def car(self) -> Car:
-        """The car's fixed data (every car of a rig is the same car)."""
-        return Car.from_model(self.model, self.prefixes[0])
+    def __init__(self, setups: Sequence[Setup], *, car: Car | None = None, **options):
+        self.car = car or Car.default()
+        super().__init__(setups, **options)
+
+    def spec(self, setup: Setup, *, visuals: bool) -> mujoco.MjSpec:
+        return car_spec(setup, self.car, visuals=visuals)
 
     def car_forces(self, prefix: str, setup: Setup) -> CarForces:
-        return CarForces.build(Car.from_model(self.model, prefix), setup)
+        return CarForces.build(self.car, setup)
 
     def block(self, forces: CarForces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:
         return callback.pack_car(

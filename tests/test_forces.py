@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from replay.car import CAR_XML, Car
+from replay.car import Car, mjcf_path
 from replay.drive import CORNERS
 from replay.forces import AntiRollBar, CarForces, CoilSpring, Damper, Tyre, wheel_kinematics
 from replay.setup import SetupError
@@ -34,7 +34,7 @@ def car() -> Car:
 
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(CAR_XML))
+    return mujoco.MjModel.from_xml_path(str(mjcf_path("car.xml")))
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """The MJCF models: every file compiles and steps a second without warnings; names and car data as designed.
 
-Known answers come from DESIGN.md section 3 (Table 1 of D'Andrea et al. 2021) and the comments in
-``mjcf/car.xml`` (a1 = 1.836 m, so that a1 + a2 adds up to the wheelbase).
+Known answers come from Table 1 of D'Andrea et al. 2021 and the comments in ``replay/cars/indycar.toml``
+(a1 = 1.836 m, so that a1 + a2 adds up to the wheelbase); the templates in ``mjcf/`` hold the same car.
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ import pytest
 from conftest import constant_drive
 
 from replay import callback
-from replay.car import CAR_XML, MJCF_DIR, RIG_XML, Car
+from replay.car import Car, mjcf_path
 from replay.drive import CORNERS
 from replay.rig import Rig
 from replay.setup import load_setup
 
-MJCF_FILES = sorted(MJCF_DIR.glob("*.xml"))
+MJCF_FILES = sorted(mjcf_path("").glob("*.xml"))
 WARNINGS = [w for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"]
 
 VEHICLE_MASS_KG = 673.44
@@ -41,12 +41,12 @@ def warnings_raised(data: mujoco.MjData) -> dict[str, int]:
 
 @pytest.fixture(scope="module")
 def rig_model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(RIG_XML))
+    return mujoco.MjModel.from_xml_path(str(mjcf_path("rig.xml")))
 
 
 @pytest.fixture(scope="module")
 def car_model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(CAR_XML))
+    return mujoco.MjModel.from_xml_path(str(mjcf_path("car.xml")))
 
 
 def test_mjcf_folder_holds_the_car_and_the_rig():
@@ -205,7 +205,7 @@ def test_geometry_matches_table_1(car_model):
     assert position["fl"][0] == position["fr"][0] and position["rl"][0] == position["rr"][0]
     assert position["fl"][1] == -position["fr"][1] and position["rl"][1] == -position["rr"][1]
 
-    car = Car.from_model(car_model)
+    car = Car.default()  # the vehicle sheet the rig is built from
     assert car.wheelbase_m == pytest.approx(WHEELBASE_M)
     assert car.a2_m == pytest.approx(A2_M)
     np.testing.assert_allclose(car.track_m, [TRACK_FRONT_M, TRACK_REAR_M])
@@ -225,11 +225,11 @@ def test_rig_option_is_rk4_at_one_millisecond(rig_model):
 
 
 def test_load_setup_fits_the_model(baseline):
-    """The baseline moves the chassis to its COG height; the rig keeps the car data of car.xml."""
+    """The baseline moves the chassis to its COG height; the rig's model holds Table 1's car."""
     rig = Rig([load_setup()])
     assert rig.model.body("car0/chassis").pos[2] == pytest.approx(baseline.cog_height_m)
-    default = Car.default()
-    assert rig.car.sprung_mass_kg == default.sprung_mass_kg
-    np.testing.assert_array_equal(rig.car.unsprung_mass_kg, default.unsprung_mass_kg)
-    np.testing.assert_array_equal(rig.car.track_m, default.track_m)
-    assert (rig.car.a1_m, rig.car.a2_m) == (default.a1_m, default.a2_m)
+    assert rig.model.body("car0/chassis").mass[0] == pytest.approx(SPRUNG_MASS_KG)
+    wheels = [rig.model.body(f"car0/{c}_wheel") for c in CORNERS]
+    np.testing.assert_allclose([w.mass[0] for w in wheels], [UNSPRUNG_FRONT_KG] * 2 + [UNSPRUNG_REAR_KG] * 2)
+    assert wheels[0].pos[0] - wheels[2].pos[0] == pytest.approx(WHEELBASE_M)
+    assert wheels[2].pos[1] - wheels[3].pos[1] == pytest.approx(TRACK_REAR_M)
