@@ -35,7 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +50,6 @@ MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/2"
 """/2: the model in the manifest, the mid band and the damper velocities in the car's metrics."""
 STATUSES = ("ok", "diverged", "infeasible")
-ROOT = Path(__file__).resolve().parent.parent
 LEARN_SOURCES = ("learn/space.py", "learn/metrics.py", "learn/models.py")
 """With the model's own (:attr:`learn.models.VehicleModel.sources`): the files whose content decides a sweep's
 numbers, so that a dataset is resumed only by the same code."""
@@ -92,7 +91,8 @@ def code_version(model: VehicleModel) -> dict:
     """The package version and a hash of the model's sources and :data:`LEARN_SOURCES`."""
     digest = hashlib.sha256()
     for name in (*model.sources, *LEARN_SOURCES):
-        digest.update(name.encode() + b"\0" + (ROOT / name).read_bytes())
+        package, _, path = name.partition("/")  # a package's file, found where it is installed
+        digest.update(name.encode() + b"\0" + resources.files(package).joinpath(path).read_bytes())
     try:
         version = metadata.version("sevenpost")
     except metadata.PackageNotFoundError:

@@ -44,7 +44,6 @@ from learn.features import FeatureError, drive_from_record, read_sweep
 from replay.drive import Drive
 from replay.files import atomic_path
 
-ROOT = Path(__file__).resolve().parent.parent
 SIGMA0 = 0.2
 """CMA-ES's first step, as a fraction of every coordinate's range."""
 POPULATION = 16
@@ -180,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--evaluations", type=int, default=800, help="simulations at most. Default: %(default)s")
     parser.add_argument("--seed", type=int, default=0, help="Default: %(default)s")
-    parser.add_argument("--out", type=Path, default=ROOT / "logs" / "optimise", help="Default: logs/optimise")
+    parser.add_argument("--out", type=Path, default=Path("logs") / "optimise", help="Default: logs/optimise")
     return parser
 
 

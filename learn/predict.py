@@ -40,7 +40,6 @@ from learn.space import space_from_record
 from learn.sweep import simulate
 from replay.setup import SetupError
 
-ROOT = Path(__file__).resolve().parent.parent
 GOAL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*([+-]\s*\d+(?:\.\d+)?|\d+(?:\.\d+)?)\s*%\s*$")
 
 
@@ -215,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--model", type=Path, required=True, help="a python -m learn.train folder or its model.json")
     parser.add_argument("--target", required=True, help="response file, setup sheet, or goals like 'roll -10 %%'")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
-    parser.add_argument("--out", type=Path, default=ROOT / "logs" / "predict", help="Default: logs/predict")
+    parser.add_argument("--out", type=Path, default=Path("logs") / "predict", help="Default: logs/predict")
     return parser
 
 

@@ -62,7 +62,7 @@ from replay.setup import SetupError
 CARS_PER_MODEL = 8
 """Cars per MjModel: MuJoCo's site transmissions (the aeroloaders) cost O(model size) each, so beyond about
 8-16 cars a bigger model gets slower per car (README, "Setup sweeps")."""
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "logs" / "sweep"
+DEFAULT_OUT = Path("logs") / "sweep"
 
 
 class SweepError(ValueError):

@@ -58,7 +58,6 @@ from learn.inverse import SetupMap, scores, train
 from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, simulator_identifiability
 from replay.setup import SetupError
 
-ROOT = Path(__file__).resolve().parent.parent
 EXCLUDE_RADIUS = 0.10
 EXCLUDE_RESPONSE = 0.05
 CURVE_TOLERANCE = 0.02
@@ -314,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.epochs < 1 or args.verify < 0 or args.passes < 1 or args.sensitivity_samples < 2:
             raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0, --sensitivity-samples >= 2")
-        args.out = args.out or ROOT / "logs" / f"inverse_{args.features}_{args.targets}"
+        args.out = args.out or Path("logs") / f"inverse_{args.features}_{args.targets}"
         run(args)
     except (TrainError, FeatureError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -40,7 +40,7 @@ from replay.tables import TableError
 from replay.telemetry import TelemetryError, read_telemetry, select_lap
 from replay.track import default_lap
 
-LOGS_DIR = Path(__file__).resolve().parent.parent / "logs"
+LOGS_DIR = Path("logs")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -400,7 +400,7 @@ def build_parser():
     )
     parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
     parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent / "logs" / "quarter_car", help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("logs") / "quarter_car", help="output folder")
     return parser
 
 

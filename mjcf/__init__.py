@@ -1,0 +1,1 @@
+"""The MJCF templates (``*.xml``), installed as package data and found with :func:`replay.car.mjcf_path`."""
