@@ -18,10 +18,9 @@ import numpy as np
 from mujoco import rollout
 
 from replay import callback
-from replay.car import RIG_XML
 from replay.drive import CORNERS
 from replay.forces import CarForces
-from replay.rig import Rig, batched_model, car_spec
+from replay.rig import RIG_XML, Rig, batched_model, car_spec
 from replay.setup import load_setup
 from replay.track import default_lap
 
@@ -29,7 +28,7 @@ from replay.track import default_lap
 def native_car_spec(forces: CarForces, *, visuals: bool = True) -> mujoco.MjSpec:
     """One car on its posts with linear native elements in place of the callback (springs at their design rates)."""
     car, setup = forces.car, forces.setup
-    spec = car_spec(setup, visuals=visuals)
+    spec = car_spec(setup, car, visuals=visuals)
     for i, c in enumerate(CORNERS):
         axle = setup.axles[i // 2]
         joint = spec.joint(f"{c}_travel")
