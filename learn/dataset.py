@@ -35,7 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +50,6 @@ MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/2"
 """/2: the model in the manifest, the mid band and the damper velocities in the car's metrics."""
 STATUSES = ("ok", "diverged", "infeasible")
-ROOT = Path(__file__).resolve().parent.parent
 LEARN_SOURCES = ("learn/space.py", "learn/metrics.py", "learn/models.py")
 """With the model's own (:attr:`learn.models.VehicleModel.sources`): the files whose content decides a sweep's
 numbers, so that a dataset is resumed only by the same code."""
@@ -92,7 +91,8 @@ def code_version(model: VehicleModel) -> dict:
     """The package version and a hash of the model's sources and :data:`LEARN_SOURCES`."""
     digest = hashlib.sha256()
     for name in (*model.sources, *LEARN_SOURCES):
-        digest.update(name.encode() + b"\0" + (ROOT / name).read_bytes())
+        package, _, path = name.partition("/")  # a package's file, found where it is installed
+        digest.update(name.encode() + b"\0" + resources.files(package).joinpath(path).read_bytes())
     try:
         version = metadata.version("sevenpost")
     except metadata.PackageNotFoundError:
@@ -103,6 +103,7 @@ def code_version(model: VehicleModel) -> dict:
 def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, timeseries: int | None) -> dict:
     """What makes a dataset: a rerun into the same folder must agree on every field but ``drive.source``."""
     record = space.to_dict()
+    car = getattr(space, "car", None)  # an IndyCar space is of one car (its vehicle sheet); a quarter car has none
     return {
         "format": FORMAT,
         "model": space.model.name,
@@ -110,6 +111,7 @@ def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, ti
         "seed": seed,
         "chunk_size": chunk_size,
         "space_sha256": sha256(json.dumps(record, sort_keys=True).encode()),
+        "car": None if car is None else car.record(),
         "drive": drive,
         "timeseries_decimation": timeseries,
         "code": code_version(space.model),
@@ -225,7 +227,8 @@ def remove_chunk(out: Path, index: int) -> None:
 def _space(out: Path):
     path = Path(out) / MANIFEST
     try:
-        return space_from_record(json.loads(path.read_text())["space"])
+        manifest = json.loads(path.read_text())
+        return space_from_record(manifest["space"], manifest.get("car"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise DatasetError(f"{path}: not a sweep manifest ({err!r:.80})") from None
 

@@ -58,7 +58,6 @@ from learn.inverse import SetupMap, scores, train
 from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, simulator_identifiability
 from replay.setup import SetupError
 
-ROOT = Path(__file__).resolve().parent.parent
 EXCLUDE_RADIUS = 0.10
 EXCLUDE_RESPONSE = 0.05
 CURVE_TOLERANCE = 0.02
@@ -140,6 +139,7 @@ def run(args: argparse.Namespace) -> dict:
             "exclude": str(args.exclude) if args.exclude else None,
         },
         space=data.manifest["space"],
+        car=data.manifest.get("car"),
         drive=data.manifest["drive"],
         split={"seed": args.seed, **{name: int(index.size) for name, index in parts.items()}},
         training={"epochs_run": len(history.train_mse), "best_epoch": history.best_epoch, "seconds": trained_s},
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.epochs < 1 or args.verify < 0 or args.passes < 1 or args.sensitivity_samples < 2:
             raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0, --sensitivity-samples >= 2")
-        args.out = args.out or ROOT / "logs" / f"inverse_{args.features}_{args.targets}"
+        args.out = args.out or Path("logs") / f"inverse_{args.features}_{args.targets}"
         run(args)
     except (TrainError, FeatureError) as err:
         print(f"error: {err}", file=sys.stderr)
