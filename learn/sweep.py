@@ -30,11 +30,14 @@ sample count, a missing file, a folder made by another sweep) exits with status 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import dataclasses
 import math
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
@@ -188,12 +191,34 @@ def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
 # -- executors -------------------------------------------------------------------------------------
 
 _WORKER_CONTEXT: SweepContext | None = None
+PR_SET_PDEATHSIG = 1
+"""Linux's prctl option: the signal the kernel sends this process when the thread that forked it dies."""
 
 
-def _init_worker(context: SweepContext) -> None:
+def _init_worker(context: SweepContext, parent_pid: int) -> None:
     global _WORKER_CONTEXT
+    _die_with_parent(parent_pid)
     _WORKER_CONTEXT = context
     callback.compiled_callback()
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker when the sweep ``parent_pid`` dies, even by SIGKILL, which runs none of its clean-up.
+
+    On Linux the kernel sends SIGKILL (PR_SET_PDEATHSIG; the pool forks its workers from the sweep's main
+    thread); everywhere, a daemon thread exits when the parent changes. A parent that died before either was
+    set up is seen at once."""
+    if sys.platform == "linux":
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), daemon=True).start()
+
+
+def _exit_when_orphaned(parent_pid: int, poll_s: float = 0.5) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(poll_s)
+    os._exit(1)
 
 
 def _run_in_worker(chunk: Chunk) -> ChunkResult:
@@ -211,7 +236,7 @@ def run_local(context: SweepContext, chunks: Sequence[Chunk], workers: int) -> I
         min(workers, len(chunks)),
         mp_context=multiprocessing.get_context(method),
         initializer=_init_worker,
-        initargs=(context,),
+        initargs=(context, os.getpid()),
     )
     try:
         for future in as_completed([pool.submit(_run_in_worker, chunk) for chunk in chunks]):

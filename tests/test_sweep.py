@@ -213,6 +213,47 @@ def test_a_killed_sweep_resumes_with_nothing_lost_or_doubled(tmp_path, space, la
         assert_same_dataset(table.slice(4 * index, 4), expected)
 
 
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid``, from /proc."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if parent == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` still runs (a zombie has died: it only waits to be reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in "ZX"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="reads the process table from /proc (Linux)")
+def test_a_sigkilled_sweep_leaves_no_worker_alive(tmp_path):
+    """SIGKILL runs no clean-up in the sweep: its workers must see the parent die and end themselves."""
+    options = ["--samples", "40", "--chunk-size", "4", "--duration", "8", "--workers", "2"]
+    process = subprocess.Popen(sweep_command(tmp_path / "orphans", *options), cwd=tmp_path, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while len(workers := _children(process.pid)) < 2 and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.01)
+    assert process.poll() is None and len(workers) == 2, "the sweep ended before its workers could be seen"
+    process.kill()
+    process.wait()
+    deadline = time.monotonic() + 5
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    survivors = [pid for pid in workers if _alive(pid)]
+    for pid in survivors:  # leave no orphan behind even when failing
+        os.kill(pid, signal.SIGKILL)
+    assert not survivors, f"workers {survivors} outlived their SIGKILLed sweep by 5 s"
+
+
 @pytest.mark.parametrize("damage", ["truncated", "flipped bytes"])
 def test_a_corrupted_last_chunk_is_found_and_redone(tmp_path, space, lap, capsys, damage):
     out = tmp_path / "corrupt"
