@@ -137,12 +137,11 @@ class Chunk:
 
 @dataclasses.dataclass(frozen=True)
 class ChunkResult:
-    """A chunk's rows (and time series), and how many of its setups were simulated."""
+    """A chunk's rows (and time series)."""
 
     index: int
     samples: pa.Table
     timeseries: pa.Table | None
-    simulated_cars: int
 
 
 def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
@@ -185,7 +184,7 @@ def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
             },
             schema=dataset.timeseries_schema(model),
         )
-    return ChunkResult(chunk.index, samples, series, len(setups))
+    return ChunkResult(chunk.index, samples, series)
 
 
 # -- executors -------------------------------------------------------------------------------------
@@ -366,22 +365,22 @@ def sweep(
         todo.append(chunk)
     context = SweepContext(space, prepared, timeseries)
     results = run_ray(context, todo, ray_address) if ray_address else run_local(context, todo, workers)
-    _write_all(out, results, todo, statuses, reasons, prepared, drive, quiet=quiet)
+    _write_all(out, results, todo, statuses, reasons, quiet=quiet)
     return statuses, reasons
 
 
-def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, prepared, drive, *, quiet) -> None:
-    lap_fraction = prepared.duration_s / drive.duration_s
-    n_total = sum(statuses.values()) + sum(c.ids.size for c in todo)
+def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, *, quiet) -> None:
+    """Write each chunk as it comes; the bar shows samples done, samples/s of this run and the ETA."""
+    n_done = sum(statuses.values())
     started = time.perf_counter()
-    car_laps = 0.0
-    with tqdm(total=n_total, initial=sum(statuses.values()), unit="sample", desc="sweep", disable=quiet) as bar:
+    bar_format = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}{postfix}]"
+    total = n_done + sum(c.ids.size for c in todo)
+    with tqdm(total=total, initial=n_done, unit="sample", desc="sweep", bar_format=bar_format, disable=quiet) as bar:
         for result in results:
             dataset.write_chunk(out, result.index, result.samples, result.timeseries)
             _tally(result.samples, statuses, reasons)
-            car_laps += result.simulated_cars * lap_fraction
             bar.update(result.samples.num_rows)
-            bar.set_postfix_str(f"{car_laps / (time.perf_counter() - started):.2f} car-laps/s")
+            bar.set_postfix_str(f"{(bar.n - n_done) / (time.perf_counter() - started):.2f} samples/s")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -179,6 +179,13 @@ def test_the_dataset_is_plain_parquet(tmp_path, space, lap):
     assert set(TIMESERIES_CHANNELS) <= set(series.column_names)
 
 
+def test_the_progress_bar_counts_samples_per_second(tmp_path, space, lap, capsys):
+    run_sweep(tmp_path / "bar", space, lap, samples=4, chunk_size=2, duration_s=0.2, quiet=False)
+    bar = capsys.readouterr().err
+    rates = [float(r) for r in re.findall(r"([0-9.]+) samples/s", bar)]
+    assert rates and all(r > 0 for r in rates) and "4/4" in bar, bar
+
+
 def sweep_command(out, *extra):
     return [sys.executable, "-m", "learn.sweep", "--out", str(out), "--quiet", *extra]
 
