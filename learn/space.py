@@ -12,8 +12,10 @@ parameters give back the baseline curves exactly:
 - bump stop: ``bump_stop_gap_{axle}_m``, wheel travel from design to first contact; the baseline
   stop table moves along the travel axis, its shape kept.
 - damper (force vs shaft velocity, > 0 in bump): ``damper_low_speed_slope_{axle}_ns_per_m`` (slope
-  of the bump branch at zero), ``damper_knee_velocity_{axle}_mps`` (where the low-speed part ends),
-  ``damper_high_speed_slope_{axle}_ns_per_m`` (bump slope just above the knee), and
+  of the bump branch at zero), ``damper_knee_velocity_{axle}_mps`` (where the low-speed part ends:
+  the baseline's, ``baseline_damper_knee_mps`` of the space file, is 0.10 m/s, where its slope falls;
+  below it the baseline's slope rises, at the front 3000 N s/m to 0.05 m/s and 5000 to the knee, and
+  above it 2333), ``damper_high_speed_slope_{axle}_ns_per_m`` (bump slope just above the knee), and
   ``damper_rebound_ratio_{axle}`` (rebound / bump force at the knee). Each branch of the baseline is
   warped: below the knee its velocity axis is stretched to the new knee and its force scaled to the
   new low-speed slope; above the knee its slopes are scaled to the new high-speed slope, starting
