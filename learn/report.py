@@ -31,6 +31,17 @@ from replay.setup import QuarterCarSetup  # noqa: E402
 QUARTER_CAR_CURVE_GRIDS = {"spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21)}
 QUARTER_CAR_CURVE_GRIDS["damper_force_n_vs_velocity_mps"] = np.linspace(-1.0, 1.0, 21)
 FRF_HZ = np.geomspace(0.5, 30.0, 300)
+UNITS = {
+    "nm_per_deg": "N m/deg",
+    "ns_per_m": "N s/m",
+    "n_per_m": "N/m",
+    "m_per_m": "m/m",
+    "mps": "m/s",
+    "rad": "rad",
+    "m": "m",
+    "n": "N",
+}
+"""The unit suffixes of column and curve names, and how a figure writes them."""
 STYLES = {
     "baseline": ("0.45", "-"),
     "optimised": ("tab:blue", "-"),
@@ -44,6 +55,17 @@ def _save(fig, path: Path) -> None:
     with atomic_path(Path(path)) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def quantity(name: str) -> tuple[str, str]:
+    """What a column or curve axis measures, in words, and its unit: ``damper_force_n`` -> (``damper force``,
+    ``N``). A table entry (``front.spring_force_n_vs_compression_m@0.05``) is a value of its curve; a name with no
+    unit suffix (a ratio) has the unit ``-``."""
+    name = name.split("@")[0].split(".")[-1].split("_vs_")[0]
+    for suffix in sorted(UNITS, key=len, reverse=True):
+        if name.endswith("_" + suffix):
+            return name[: -len(suffix) - 1].replace("_", " "), UNITS[suffix]
+    return name.replace("_", " "), "-"
 
 
 # -- training plots --------------------------------------------------------------------------------
@@ -66,7 +88,7 @@ def regression_png(path: Path, model: SetupMap, x: dict[str, np.ndarray], y: dic
         ax.plot([-3, 3], [-3, 3], "k-", lw=0.8)
         ax.set_title(f"{name}: R = {correlation(predicted, true):.4f}")
         ax.set_xlabel("target (standardised)")
-        ax.set_ylabel("output (standardised)")
+        ax.set_ylabel("predicted (standardised)")
         ax.set_xlim(-3, 3)
         ax.set_ylim(-3, 3)
         ax.grid(alpha=0.3)
@@ -74,7 +96,8 @@ def regression_png(path: Path, model: SetupMap, x: dict[str, np.ndarray], y: dic
 
 
 def outputs_png(path: Path, model: SetupMap, x: np.ndarray, y: np.ndarray, *, most: int = 25) -> None:
-    """Predicted against true per output on one split (the first ``most`` outputs), R in each title."""
+    """Predicted against true (target) per output on one split (the first ``most`` outputs) in the output's unit,
+    R in each title."""
     names = model.schema["outputs"][:most]
     predicted = model(x)
     cols = 5
@@ -88,6 +111,9 @@ def outputs_png(path: Path, model: SetupMap, x: np.ndarray, y: np.ndarray, *, mo
         ax.plot(y[:, k], predicted[:, k], ".", ms=2)
         ax.plot([lo, hi], [lo, hi], "k-", lw=0.8)
         ax.set_title(f"{names[k]}\nR = {correlation(predicted[:, k], y[:, k]):.4f}", fontsize=7)
+        unit = quantity(names[k])[1]
+        ax.set_xlabel(f"target [{unit}]", fontsize=7)
+        ax.set_ylabel(f"predicted [{unit}]", fontsize=7)
         ax.tick_params(labelsize=6)
     _save(fig, path)
 
@@ -169,7 +195,7 @@ def setup_curves(setup) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 
 def curves_png(path: Path, setups: dict) -> None:
-    """Every varied curve, every setup overlaid (Figures 28-34 of the paper)."""
+    """Every varied curve, every setup overlaid (Figures 28-34 of the paper), in the setup sheet's units."""
     values = {name: setup_curves(s) for name, s in setups.items()}
     names = list(next(iter(values.values())))
     rows = 2 if len(names) > 4 else 1
@@ -179,6 +205,8 @@ def curves_png(path: Path, setups: dict) -> None:
             colour, style = STYLES.get(name, ("tab:green", ":"))
             ax.plot(*values[name][curve], style, color=colour, label=name)
         ax.set_title(curve, fontsize=8)
+        ax.set_xlabel("{} [{}]".format(*quantity(curve.split("_vs_")[1])), fontsize=8)
+        ax.set_ylabel("{} [{}]".format(*quantity(curve)), fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     _save(fig, path)
