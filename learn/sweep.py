@@ -379,8 +379,9 @@ def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, *, 
         for result in results:
             dataset.write_chunk(out, result.index, result.samples, result.timeseries)
             _tally(result.samples, statuses, reasons)
+            rate = (bar.n + result.samples.num_rows - n_done) / (time.perf_counter() - started)
+            bar.set_postfix_str(f"{rate:.2f} samples/s", refresh=False)
             bar.update(result.samples.num_rows)
-            bar.set_postfix_str(f"{(bar.n - n_done) / (time.perf_counter() - started):.2f} samples/s")
 
 
 def build_parser() -> argparse.ArgumentParser:
