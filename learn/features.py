@@ -76,7 +76,7 @@ def target_names(kind: str, space=None) -> tuple[str, ...]:
         raise FeatureError(f"--targets: expected one of {', '.join(TARGET_KINDS)}, got {kind!r}")
     names = NAMES if space is None else space.names
     if kind == "table" and names != NAMES:
-        raise FeatureError(f"--targets table: a {space.model.name} has only its parameters; use --targets parameters")
+        raise FeatureError(f"--targets table: {space.model.called} has only its parameters; use --targets parameters")
     return names if kind == "parameters" else TABLE_NAMES
 
 

@@ -40,6 +40,7 @@ class VehicleModel:
 
     Attributes:
         name: what ``--model`` and a sweep's manifest call it.
+        called: how a sentence names it, article included ("an IndyCar").
         rig: the :class:`replay.rig.PostRig` that simulates a list of its setups.
         load_sheet: reads one of its setup sheets (TOML).
         metric_channels: the response channels a sweep summarises (:func:`learn.metrics.metrics`).
@@ -56,6 +57,7 @@ class VehicleModel:
     """
 
     name: str
+    called: str
     rig: type[PostRig]
     load_sheet: Callable
     metric_channels: tuple[str, ...]
@@ -96,6 +98,7 @@ TYRE_LOAD = tuple(f"tyre_load_variation_{c}_n_rms" for c in CORNERS)
 
 INDYCAR = VehicleModel(
     name="indycar",
+    called="an IndyCar",
     rig=Rig,
     load_sheet=load_setup,
     metric_channels=metrics.METRIC_CHANNELS,
@@ -124,6 +127,7 @@ QUARTER_CAR_CHANNELS = ("travel_m", "tyre_deflection_m", "body_accel_mps2", "tyr
 QUARTER_CAR_PAPER_FEATURES = ("travel_m_rms", "tyre_deflection_m_rms")
 QUARTER_CAR = VehicleModel(
     name="quarter-car",
+    called="a quarter car",
     rig=QuarterCarRig,
     load_sheet=load_quarter_car_setup,
     metric_channels=QUARTER_CAR_CHANNELS,

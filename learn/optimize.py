@@ -20,7 +20,9 @@ For the quarter car (:data:`learn.models.QUARTER_CAR`):
 
 CMA-ES (the ``cma`` package) searches the box of the space with every coordinate scaled to [0, 1],
 from the baseline with a step of ``SIGMA0``; a population is simulated at once, as a sweep's chunks
-(:mod:`learn.evaluate`); an infeasible or diverged setup scores ``PENALTY``. It writes into ``--out``
+(:mod:`learn.evaluate`); an infeasible or diverged setup scores ``PENALTY``. It runs whole generations
+until it has done more than ``--evaluations`` (:func:`evaluations_run`), unless it converges first, with a
+progress bar of the evaluations, the best objective and the ETA. It writes into ``--out``
 (default ``logs/optimise``): ``optimised.toml`` (the setup sheet), ``optimised.json`` (parameters,
 metrics and objective of the baseline and the optimised setup, what ``python -m learn.predict
 --target`` and ``python -m learn.train --exclude`` read) and ``optimisation.png`` (convergence).
@@ -38,6 +40,7 @@ from pathlib import Path
 
 import cma
 import numpy as np
+from tqdm import tqdm
 
 from learn.evaluate import replay_points
 from learn.features import FeatureError, drive_from_record, read_sweep
@@ -49,6 +52,8 @@ SIGMA0 = 0.2
 """CMA-ES's first step, as a fraction of every coordinate's range."""
 POPULATION = 16
 """Two models of the sweep's 8 cars: one per core here."""
+EVALUATIONS = 800
+"""``--evaluations`` unless told."""
 PENALTY = 10.0
 """Objective of a setup that is infeasible or diverged (the baseline scores 1)."""
 
@@ -63,6 +68,12 @@ class Minimum:
     history: list[float]
 
 
+def evaluations_run(evaluations: int, population: int = POPULATION) -> int:
+    """What CMA-ES spends when asked for at most ``evaluations`` and it does not converge first: whole generations
+    until it has done more than that (cma stops once its count exceeds ``maxfevals``): 800 -> 816."""
+    return (evaluations // population + 1) * population
+
+
 def minimise(
     objective: Callable[[np.ndarray], np.ndarray],
     x0: np.ndarray,
@@ -71,9 +82,11 @@ def minimise(
     seed: int,
     sigma0: float = SIGMA0,
     population: int = POPULATION,
+    progress: bool = False,
 ) -> Minimum:
     """CMA-ES over [0, 1]^n from ``x0``; ``objective`` maps a population (m, n) to its values (m,).
-    Deterministic for ``seed`` (cma's own seed is ``seed + 1``: 0 would mean a random one there)."""
+    Deterministic for ``seed`` (cma's own seed is ``seed + 1``: 0 would mean a random one there). ``progress``:
+    a progress bar of the evaluations, the best objective and the ETA, on stderr."""
     options = {
         "bounds": [0.0, 1.0],
         "popsize": population,
@@ -84,14 +97,18 @@ def minimise(
     }
     strategy = cma.CMAEvolutionStrategy(np.asarray(x0, dtype=float).tolist(), sigma0, options)
     best_x, best_value, history = np.asarray(x0, dtype=float), np.inf, []
-    while not strategy.stop():
-        population_x = np.array(strategy.ask())
-        values = np.asarray(objective(population_x), dtype=float)
-        strategy.tell(list(population_x), values.tolist())
-        k = int(np.argmin(values))
-        if values[k] < best_value:
-            best_x, best_value = population_x[k], float(values[k])
-        history.append(best_value)
+    total = evaluations_run(evaluations, population)
+    with tqdm(total=total, unit="evaluation", desc="optimise", disable=not progress) as bar:
+        while not strategy.stop():
+            population_x = np.array(strategy.ask())
+            values = np.asarray(objective(population_x), dtype=float)
+            strategy.tell(list(population_x), values.tolist())
+            k = int(np.argmin(values))
+            if values[k] < best_value:
+                best_x, best_value = population_x[k], float(values[k])
+            history.append(best_value)
+            bar.update(values.size)
+            bar.set_postfix_str(f"best objective {best_value:.4f}")
     return Minimum(best_x, best_value, strategy.countevals, history)
 
 
@@ -114,7 +131,7 @@ def optimise(space, drive: Drive, *, objective: str, evaluations: int, seed: int
         return objective_values(metrics, baseline_metrics, names, columns)
 
     started = time.perf_counter()
-    found = minimise(evaluate, (base - space.lower) / span, evaluations=evaluations, seed=seed)
+    found = minimise(evaluate, (base - space.lower) / span, evaluations=evaluations, seed=seed, progress=True)
     best = space.lower + found.x * span
     best_metrics = replay_points(space, drive, best).metrics[0]
     return {
@@ -178,9 +195,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--objective",
         help="car: paper, tyre-load, combined (default); quarter car: paper (default), comfort-grip, combined",
     )
-    parser.add_argument("--evaluations", type=int, default=800, help="simulations at most. Default: %(default)s")
-    parser.add_argument("--seed", type=int, default=0, help="Default: %(default)s")
-    parser.add_argument("--out", type=Path, default=ROOT / "logs" / "optimise", help="Default: logs/optimise")
+    parser.add_argument(
+        "--evaluations",
+        type=int,
+        default=EVALUATIONS,
+        help=f"simulations: CMA-ES runs whole generations of {POPULATION} until it has done more than this, unless "
+        f"it converges first (the default runs {evaluations_run(EVALUATIONS)}). Default: %(default)s",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of CMA-ES's samples. Default: %(default)s")
+    parser.add_argument(
+        "--out", type=Path, default=ROOT / "logs" / "optimise", help="output folder. Default: logs/optimise"
+    )
     return parser
 
 
@@ -196,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         args.objective = args.objective or space.model.default_objective
         if args.objective not in space.model.objectives:
             raise FeatureError(
-                f"--objective: expected one of {', '.join(space.model.objectives)} for a {space.model.name}, "
+                f"--objective: expected one of {', '.join(space.model.objectives)} for {space.model.called}, "
                 f"got {args.objective!r}"
             )
         drive = drive_from_record(data.manifest["drive"], space)

@@ -44,6 +44,7 @@ from learn import report
 from learn.closed_loop import PASSES, close_loop
 from learn.features import (
     TABLE_NAMES,
+    TARGET_KINDS,
     FeatureError,
     SweepData,
     curve_errors,
@@ -54,7 +55,8 @@ from learn.features import (
     table_vector,
     target_names,
 )
-from learn.inverse import SetupMap, scores, train
+from learn.inverse import ACTIVATIONS, SetupMap, scores, train
+from learn.models import INDYCAR
 from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, simulator_identifiability
 from replay.setup import SetupError
 
@@ -63,6 +65,9 @@ EXCLUDE_RADIUS = 0.10
 EXCLUDE_RESPONSE = 0.05
 CURVE_TOLERANCE = 0.02
 """A curve is right when its RMS error is within 2 % of its range (the issue's bar)."""
+MIN_TEST_SAMPLES = 35
+"""Fewest test samples whose R can tell the pass mark 0.99 from 0.98: Fisher's z of R has a 95 % half-width of
+1.96 / sqrt(n - 3), which must be below atanh(0.99) - atanh(0.98) = 0.35."""
 
 
 class TrainError(ValueError):
@@ -116,6 +121,12 @@ def run(args: argparse.Namespace) -> dict:
     if not np.all(x_all > 0):
         raise TrainError(f"--data {args.data}: a feature is zero or negative: metrics must be positive")
     parts = split(x_all.shape[0], seed=args.seed)
+    if parts["test"].size < MIN_TEST_SAMPLES:
+        print(
+            f"warning: --data {args.data}: the test split has {parts['test'].size} of {x_all.shape[0]} usable "
+            f"samples, too few to tell R {DETERMINED_R} from 0.98 ({MIN_TEST_SAMPLES} are needed): sweep more",
+            file=sys.stderr,
+        )
     x = {name: x_all[index] for name, index in parts.items()}
     y = {name: y_all[index] for name, index in parts.items()}
     model = SetupMap.build(
@@ -271,13 +282,28 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m learn.train", description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="sweep folder (python -m learn.sweep --out)")
     parser.add_argument(
-        "--features", default="rich", help="paper (the paper's RMS) or rich (every band). Default: %(default)s"
+        "--features",
+        default="rich",
+        metavar="{" + ",".join(INDYCAR.feature_modes) + "}",
+        help="the network's inputs: paper (the paper's RMS: 4 for the car, 2 for the quarter car) or rich (RMS, "
+        "peak and band RMS of every channel: 80 for the car, 20 for the quarter car). Default: %(default)s",
     )
-    parser.add_argument("--targets", default="parameters", help="parameters or table. Default: %(default)s")
+    parser.add_argument(
+        "--targets",
+        default="parameters",
+        metavar="{" + ",".join(TARGET_KINDS) + "}",
+        help="the network's outputs: parameters (the search space's coordinates) or table (the car only: the "
+        "scalars and every curve on fixed grids, as the paper's network). Default: %(default)s",
+    )
     parser.add_argument("--epochs", type=int, default=1500, help="most epochs. Default: %(default)s")
     parser.add_argument("--seed", type=int, default=0, help="split, initialisation and batch order. Default: 0")
     parser.add_argument("--hidden", type=_sizes, default=(64, 64), help="hidden layer sizes. Default: 64,64")
-    parser.add_argument("--activation", default="silu", choices=("silu", "tanh", "relu"))
+    parser.add_argument(
+        "--activation",
+        default="silu",
+        choices=tuple(ACTIVATIONS),
+        help="after every hidden layer: silu, tanh (the paper's NFTOOL network) or relu. Default: %(default)s",
+    )
     parser.add_argument("--shared", action="store_true", help="one network for all outputs (as NFTOOL) not one each")
     parser.add_argument("--exclude", type=Path, help="keep this optimised setup's neighbourhood out (learn.optimize)")
     parser.add_argument(
