@@ -14,10 +14,13 @@ with early stopping: it keeps the weights of the epoch with the lowest validatio
 towers) and stops when none has improved by ``IMPROVEMENT`` for ``patience`` epochs. It is deterministic
 for a seed (seeded initialisation and batch order, ``torch.use_deterministic_algorithms``).
 
-A checkpoint is two files: ``<stem>.pt``, the state dict (tensors only, read back with
-``torch.load(weights_only=True)``, which executes no code), and ``<stem>.json``, its schema: format,
-architecture, input and output names, normalisation, the dataset's hash, the search space and drive it
-was trained on, and the scores. :func:`load` checks that the two agree and says what differs.
+A checkpoint is two files: ``<stem>.json``, its schema: format, architecture, input and output names,
+normalisation, the dataset's hash, the search space and drive it was trained on, and the scores; and
+``<stem>.pt``, the state dict with a copy of the schema's fields that decide what the weights compute and
+mean (:data:`DEFINING`; tensors and a string only, read back with ``torch.load(weights_only=True)``, which
+executes no code). An activation or a name edited in the JSON changes no tensor's shape, so :func:`load`
+checks the shapes against the architecture and every defining field against the copy, and names the first
+that differs.
 """
 
 from __future__ import annotations
@@ -35,8 +38,12 @@ from torch import nn
 
 from replay.files import atomic_path
 
-FORMAT = "sevenpost-setup-map/1"
+FORMAT = "sevenpost-setup-map/2"
 ACTIVATIONS = {"tanh": nn.Tanh, "silu": nn.SiLU, "relu": nn.ReLU}
+DEFINING = ("format", "inputs", "outputs", "log_inputs", "hidden", "activation", "towers")
+DEFINING += ("input_mean", "input_std", "output_mean", "output_std", "features", "targets", "space")
+"""The schema fields that decide what the weights compute and what their numbers mean (the last three an inverse
+map's only): the weights file keeps a copy."""
 IMPROVEMENT = 1e-3
 """Relative fall of a validation error that counts as an improvement for early stopping."""
 
@@ -157,15 +164,17 @@ class SetupMap:
     def save(self, stem: Path) -> None:
         """Write ``<stem>.pt`` and ``<stem>.json`` (each under a temporary name, then renamed)."""
         stem = Path(stem)
+        defining = {key: self.schema[key] for key in DEFINING if key in self.schema}
         with atomic_path(stem.with_suffix(".pt")) as tmp:
-            torch.save(self.network.state_dict(), tmp)
+            torch.save({"schema": json.dumps(defining, allow_nan=False), "state": self.network.state_dict()}, tmp)
         with atomic_path(stem.with_suffix(".json")) as tmp:
             tmp.write_text(json.dumps(self.schema, indent=1, allow_nan=False) + "\n")
 
 
 def load(stem: Path) -> SetupMap:
     """A checkpoint ``<stem>.pt`` + ``<stem>.json`` (``stem`` may name either file); raises :class:`CheckpointError`
-    if either is missing or unreadable, or if the weights do not fit the schema's architecture."""
+    if either is missing or unreadable, or if the schema does not describe the weights: tensor shapes that do not
+    fit its architecture, or a :data:`DEFINING` field that is not the weights' copy (the first one is named)."""
     stem = Path(stem)
     if stem.suffix in (".pt", ".json"):
         stem = stem.with_suffix("")
@@ -179,7 +188,7 @@ def load(stem: Path) -> SetupMap:
         raise CheckpointError(f"{json_path}: not JSON ({err})") from None
     if not isinstance(schema, dict) or schema.get("format") != FORMAT:
         found = schema.get("format") if isinstance(schema, dict) else type(schema).__name__
-        raise CheckpointError(f"{json_path}: format {found!r}, expected {FORMAT!r}")
+        raise CheckpointError(f"{json_path}: format {found!r}, expected {FORMAT!r} (retrain: python -m learn.train)")
     required = ("inputs", "outputs", "log_inputs", "hidden", "activation", "towers")
     required += ("input_mean", "input_std", "output_mean", "output_std")
     missing = [key for key in required if key not in schema]
@@ -195,9 +204,17 @@ def load(stem: Path) -> SetupMap:
     if schema["activation"] not in ACTIVATIONS:
         raise CheckpointError(f"{json_path}: activation {schema['activation']!r}, expected one of {list(ACTIVATIONS)}")
     try:
-        state = torch.load(weights_path, weights_only=True)
+        saved = torch.load(weights_path, weights_only=True)
     except Exception as err:  # noqa: BLE001 - torch raises many kinds for a file that is not a state dict
         raise CheckpointError(f"{weights_path}: not a weights file ({type(err).__name__}: {err})") from None
+    try:
+        state, trained = saved["state"], json.loads(saved["schema"])
+        if not (isinstance(state, dict) and isinstance(trained, dict)):
+            raise TypeError
+    except (TypeError, KeyError, IndexError, json.JSONDecodeError):
+        raise CheckpointError(
+            f"{weights_path}: not a weights file of {FORMAT} (retrain: python -m learn.train)"
+        ) from None
     model = SetupMap.build(
         schema["inputs"],
         schema["outputs"],
@@ -207,7 +224,7 @@ def load(stem: Path) -> SetupMap:
         towers=schema["towers"],
     )
     expected = {k: tuple(v.shape) for k, v in model.network.state_dict().items()}
-    found = {k: tuple(v.shape) for k, v in state.items()} if isinstance(state, dict) else {}
+    found = {k: tuple(v.shape) for k, v in state.items()}
     if expected != found:
         key = next((k for k in sorted(set(expected) | set(found)) if expected.get(k) != found.get(k)), "?")
         raise CheckpointError(
@@ -215,9 +232,28 @@ def load(stem: Path) -> SetupMap:
             f"{schema['hidden']}, {len(schema['outputs'])} outputs): {key} is {found.get(key)}, "
             f"expected {expected.get(key)}"
         )
+    for key in DEFINING:
+        differs = _first_difference(schema.get(key), trained.get(key), key)
+        if differs:
+            where, described, was = differs
+            raise CheckpointError(
+                f"{json_path}: {where} is {described!r:.60}, but {weights_path.name} was trained with {was!r:.60}: "
+                "the schema does not describe its weights"
+            )
     model.network.load_state_dict(state)
     model.schema = schema
     return model
+
+
+def _first_difference(described, trained, where: str):
+    """(path, described value, trained value) of the first leaf where two JSON values differ, or None."""
+    if isinstance(described, dict) and isinstance(trained, dict) and described.keys() == trained.keys():
+        items = [(f"{where}.{key}", described[key], trained[key]) for key in trained]
+    elif isinstance(described, list) and isinstance(trained, list) and len(described) == len(trained):
+        items = [(f"{where}[{k}]", a, b) for k, (a, b) in enumerate(zip(described, trained, strict=True))]
+    else:
+        return None if described == trained else (where, described, trained)
+    return next((found for path, a, b in items if (found := _first_difference(a, b, path))), None)
 
 
 # -- training --------------------------------------------------------------------------------------

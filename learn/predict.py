@@ -22,6 +22,8 @@ input exits with status 2 and one line, and writes nothing.
 from __future__ import annotations
 
 import argparse
+import difflib
+import itertools
 import json
 import re
 import shutil
@@ -41,6 +43,8 @@ from learn.sweep import simulate
 from replay.setup import SetupError
 
 ROOT = Path(__file__).resolve().parent.parent
+GOAL_SUGGESTIONS = 5
+"""How many of the closest metric and channel names a misspelt goal is answered with."""
 GOAL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*([+-]\s*\d+(?:\.\d+)?|\d+(?:\.\d+)?)\s*%\s*$")
 
 
@@ -69,7 +73,12 @@ def goal_metrics(text: str, inputs, baseline: dict[str, float], channels) -> dic
         key, percent = match.group(1), float(match.group(2).replace(" ", ""))
         hit = [column for column in inputs if key == column or key in channel_names(column, channels)]
         if not hit:
-            raise PredictError(f"--target: {key!r} is none of the model's metrics or channels: {', '.join(known)}")
+            close = difflib.get_close_matches(key, known, n=GOAL_SUGGESTIONS)
+            short = sorted({channel_names(column, channels)[1] for column in inputs})
+            raise PredictError(
+                f"--target: {key!r} is none of the model's metrics or channels; "
+                + (f"closest: {', '.join(close)}" if close else f"its channels: {', '.join(short)}")
+            )
         for column in hit:
             target[column] = baseline[column] * (1 + percent / 100)
     return target
@@ -100,7 +109,33 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
     return goals, None, None, f"the baseline's response with {text}"
 
 
+def check_names(stem: Path, model, surrogate, space) -> None:
+    """The inverse map reads its features' metrics and writes the space's parameters; the surrogate the reverse."""
+    features = model.schema.get("features")
+    if features not in space.model.feature_modes:
+        raise PredictError(
+            f"{stem}.json: features {features!r}: expected one of {', '.join(space.model.feature_modes)} for "
+            f"{space.model.called}"
+        )
+    metrics = (space.model.feature_modes[features], f"the {features} features have")
+    parameters = (space.names, "the search space has")
+    for path, schema, key, (expected, source) in (
+        (f"{stem}.json", model.schema, "inputs", metrics),
+        (f"{stem}.json", model.schema, "outputs", parameters),
+        (stem.with_name("surrogate.json"), surrogate.schema, "inputs", parameters),
+        (stem.with_name("surrogate.json"), surrogate.schema, "outputs", metrics),
+    ):
+        pairs = list(itertools.zip_longest(schema[key], expected))
+        k = next((k for k, (found, wanted) in enumerate(pairs) if found != wanted), None)
+        if k is not None:
+            raise PredictError(f"{path}: {key}[{k}] is {pairs[k][0]!r}, but {source} {pairs[k][1]!r} there")
+
+
 def run(args: argparse.Namespace) -> dict:
+    if not args.model.exists():
+        raise PredictError(
+            f"--model {args.model}: not found; expected a python -m learn.train folder or its model.json"
+        )
     stem = args.model / "model" if args.model.is_dir() else args.model
     model = inverse.load(stem)
     surrogate = inverse.load(Path(stem).with_name("surrogate"))
@@ -108,11 +143,9 @@ def run(args: argparse.Namespace) -> dict:
     if schema.get("targets") != "parameters":
         raise PredictError(f"--model {args.model}: predicts {schema.get('targets')!r}; a parameters model is needed")
     space = space_from_record(schema["space"])
+    check_names(Path(stem).with_suffix(""), model, surrogate, space)
     drive = drive_from_record(schema["drive"], space)
     inputs, columns, names = schema["inputs"], space.model.metric_columns, space.names
-    unknown = [name for name in inputs if name not in columns]
-    if unknown:
-        raise PredictError(f"--model {args.model}: reads {unknown[0]!r}, which is no metric of a sweep")
     base_values = space.baseline_values()
     baseline = dict(zip(columns, replay_points(space, drive, base_values).metrics[0], strict=True))
     wanted, reference, reference_values, described = read_target(args.target, inputs, space, drive, baseline)
@@ -215,7 +248,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--model", type=Path, required=True, help="a python -m learn.train folder or its model.json")
     parser.add_argument("--target", required=True, help="response file, setup sheet, or goals like 'roll -10 %%'")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
-    parser.add_argument("--out", type=Path, default=ROOT / "logs" / "predict", help="Default: logs/predict")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=ROOT / "logs" / "predict",
+        help="output folder, replaced if it exists. Default: %(default)s",
+    )
     return parser
 
 

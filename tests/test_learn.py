@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import shutil
 
 import numpy as np
 import pytest
@@ -90,8 +92,36 @@ def test_checkpoint_round_trip_and_schema_errors(tmp_path):
     (tmp_path / "model.json").write_text(json.dumps({**schema, "format": "other/1"}))
     with pytest.raises(CheckpointError, match="format 'other/1'"):
         inverse.load(tmp_path / "model")
+    (tmp_path / "model.json").write_text(json.dumps(schema))
+    torch.save(model.network.state_dict(), tmp_path / "model.pt")  # the weights without their schema's copy
+    with pytest.raises(CheckpointError, match="model.pt: not a weights file of sevenpost-setup-map/2"):
+        inverse.load(tmp_path / "model")
     (tmp_path / "model.pt").unlink()
     with pytest.raises(CheckpointError, match="model.pt: checkpoint file not found"):
+        inverse.load(tmp_path / "model")
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"activation": "tanh"}, r"activation is 'tanh', but model.pt was trained with 'silu'"),
+        ({"outputs": ["p", "bogus_param"]}, r"outputs\[1\] is 'bogus_param', but model.pt was trained with 'q'"),
+        ({"inputs": ["a", "c", "b"]}, r"inputs\[1\] is 'c'"),
+        ({"log_inputs": False}, r"log_inputs is False"),
+        ({"input_std": [1.0, 1.0, 1.0]}, r"input_std\[0\] is 1.0"),
+        ({"output_mean": [0.0, 0.0]}, r"output_mean\[0\] is 0.0"),
+        ({"space": {"model": "indycar"}}, r"space is \{'model': 'indycar'\}, but model.pt was trained with None"),
+    ],
+)
+def test_a_schema_that_does_not_describe_its_weights_is_refused(tmp_path, change, match):
+    """Edits that change no tensor's shape: the weights file's own copy of the schema tells them."""
+    x, y = linear_data(100, seed=4)
+    model = small_model()
+    inverse.train(model, x, y, seed=0, epochs=5)
+    model.save(tmp_path / "model")
+    schema = json.loads((tmp_path / "model.json").read_text())
+    (tmp_path / "model.json").write_text(json.dumps({**schema, **change}))
+    with pytest.raises(CheckpointError, match=match):
         inverse.load(tmp_path / "model")
 
 
@@ -116,6 +146,20 @@ def test_minimise_finds_the_minimum_of_a_known_function():
     assert np.max(np.abs(found.x - centre)) < 1e-3
     again = optimize.minimise(lambda u: np.sum((u - centre) ** 2, axis=1), np.full(5, 0.5), evaluations=2000, seed=0)
     assert np.array_equal(found.x, again.x)
+
+
+def test_evaluations_are_whole_generations_past_the_budget(capsys):
+    """What --evaluations' help and the progress bar promise is what CMA-ES spends on an objective that never
+    converges (noise), and the bar shows it."""
+    rng = np.random.default_rng(0)
+    for asked in (16, 40, 48, 800):
+        found = optimize.minimise(lambda u: rng.uniform(size=len(u)), np.full(3, 0.5), evaluations=asked, seed=0)
+        assert found.evaluations == optimize.evaluations_run(asked) > asked
+    assert optimize.evaluations_run(optimize.EVALUATIONS) == 816
+    assert "runs 816" in optimize.build_parser().format_help()
+    optimize.minimise(lambda u: rng.uniform(size=len(u)), np.full(3, 0.5), evaluations=40, seed=0, progress=True)
+    bar = capsys.readouterr().err
+    assert "48/48" in bar and re.search(r"best objective 0\.\d{4}", bar), bar
 
 
 def test_minimise_respects_the_bounds():
@@ -191,6 +235,24 @@ def test_goals_scale_the_named_channels():
 def test_bad_goals_are_refused(text, match):
     with pytest.raises(predict.PredictError, match=match):
         predict.goal_metrics(text, PAPER_FEATURES, dict.fromkeys(PAPER_FEATURES, 1.0), METRIC_CHANNELS)
+
+
+@pytest.mark.parametrize(
+    ("text", "closest"),
+    [
+        ("rool -5 %", "closest: roll"),
+        ("roll_rms -5 %", "closest: roll_rad_rms, roll_rad, roll,"),
+        ("travel_f -5 %", "closest: travel_fr, travel_fl,"),
+        ("xyz -5 %", "its channels: damper_velocity_fl,"),
+    ],
+)
+def test_a_misspelt_goal_lists_the_closest_names(text, closest):
+    """Not every one of the 80 metrics and their channels on one line: the few closest, else the channels."""
+    with pytest.raises(predict.PredictError) as raised:
+        predict.goal_metrics(text, RICH_FEATURES, dict.fromkeys(RICH_FEATURES, 1.0), METRIC_CHANNELS)
+    message = str(raised.value)
+    assert closest in message and len(message) < 400 and "\n" not in message
+    assert "tyre_load_variation_rr_n_peak" not in message
 
 
 def test_response_files_flat_and_nested(tmp_path):
@@ -296,8 +358,9 @@ def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, ca
     assert optimize.main(["--data", str(tiny_sweep), "--evaluations", "32", "--out", str(out)]) == 0
     record = json.loads((out / "optimised.json").read_text())
     assert math.isfinite(record["value"]) and record["evaluations"] >= 32
+    bar = capsys.readouterr().err
+    assert f"/{optimize.evaluations_run(32)}" in bar and "best objective" in bar, bar
     assert (out / "optimised.toml").is_file() and (out / "optimisation.png").is_file()
-    capsys.readouterr()
     assert (
         predict.main(
             [
@@ -369,8 +432,9 @@ def test_predict_bad_input_exits_2(tiny_model, tmp_path, capsys):
     out = tmp_path / "p"
     assert predict.main(["--model", str(tiny_model), "--target", "roll by a lot", "--out", str(out)]) == 2
     assert "expected a response file" in capsys.readouterr().err and not out.exists()
-    assert predict.main(["--model", str(tmp_path / "none"), "--target", "roll -5 %", "--out", str(out)]) == 2
-    assert "checkpoint file not found" in capsys.readouterr().err
+    assert predict.main(["--model", str(tmp_path / "does_not_exist"), "--target", "roll -5 %", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--model {tmp_path / 'does_not_exist'}: not found" in err and "does_not_exist.json" not in err
     broken = tmp_path / "broken"
     broken.mkdir()
     for name in ("model.pt", "model.json", "surrogate.pt", "surrogate.json"):
@@ -380,3 +444,62 @@ def test_predict_bad_input_exits_2(tiny_model, tmp_path, capsys):
     (broken / "model.json").write_text(json.dumps(schema))
     assert predict.main(["--model", str(broken), "--target", "roll -5 %", "--out", str(out)]) == 2
     assert "'yaw_rad_rms'" in capsys.readouterr().err and not out.exists()
+
+
+def copied_model(tiny_model, folder):
+    shutil.copytree(tiny_model, folder)
+    return folder
+
+
+@pytest.mark.parametrize(
+    ("file", "change", "match"),
+    [
+        ("model", {"activation": "tanh"}, r"model.json: activation is 'tanh', but model.pt was trained with 'silu'"),
+        ("model", {"outputs": [*NAMES[:3], "bogus_param", *NAMES[4:]]}, r"model.json: outputs\[3\] is 'bogus_param'"),
+        ("model", {"features": "paper"}, r"model.json: features is 'paper', but model.pt was trained with 'rich'"),
+        ("model", {"hidden": [64, 64, 64]}, r"model.pt: weights do not fit model.json"),
+        ("surrogate", {"activation": "relu"}, r"surrogate.json: activation is 'relu'"),
+    ],
+)
+def test_predict_refuses_a_model_json_that_does_not_describe_its_weights(
+    tiny_model, tmp_path, capsys, file, change, match
+):
+    """The issue's cases: tanh ran and answered k_phi front -54 % instead of -30 %; a renamed output was ignored."""
+    folder = copied_model(tiny_model, tmp_path / "edited")
+    schema = json.loads((folder / f"{file}.json").read_text())
+    (folder / f"{file}.json").write_text(json.dumps({**schema, **change}))
+    out = tmp_path / "p"
+    assert predict.main(["--model", str(folder), "--target", "roll -5 %", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err) and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_predict_refuses_names_that_are_not_the_spaces(tiny_model, tmp_path, capsys):
+    """Weights and schema that agree (saved together) but name an output the search space does not have."""
+    folder = copied_model(tiny_model, tmp_path / "renamed")
+    model = inverse.load(folder / "model")
+    model.schema["outputs"] = [*NAMES[:-1], "bogus_param"]
+    model.save(folder / "model")
+    assert predict.main(["--model", str(folder), "--target", "roll -5 %", "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    expected = f"{folder / 'model.json'}: outputs[{len(NAMES) - 1}] is 'bogus_param', but the search space has "
+    assert expected + f"'{NAMES[-1]}' there" in err
+
+
+def test_train_warns_when_the_test_split_is_too_small_to_judge(tiny_sweep, tmp_path, capsys):
+    argv = ["--data", str(tiny_sweep), "--epochs", "2", "--verify", "0", "--sensitivity", "surrogate"]
+    assert train.main([*argv, "--out", str(tmp_path / "m")]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "too few to tell R 0.99 from 0.98" in warnings[0], warnings
+
+
+def test_the_smallest_test_split_tells_r_099_from_098():
+    """MIN_TEST_SAMPLES is the fewest samples whose 95 % interval of Fisher's z is narrower than z(0.99) - z(0.98)."""
+    gap = math.atanh(0.99) - math.atanh(0.98)
+    assert 1.96 / math.sqrt(train.MIN_TEST_SAMPLES - 3) < gap < 1.96 / math.sqrt(train.MIN_TEST_SAMPLES - 4)
+
+
+def test_optimize_names_the_car_in_english(tiny_sweep, tmp_path, capsys):
+    assert optimize.main(["--data", str(tiny_sweep), "--objective", "grip", "--out", str(tmp_path / "o")]) == 2
+    assert "for an IndyCar, got 'grip'" in capsys.readouterr().err
