@@ -98,7 +98,7 @@ def test_a_space_of_the_other_model_is_refused(tmp_path, capsys):
 def test_the_table_targets_are_the_cars_only(workflow, tmp_path, capsys):
     argv = ["--data", str(workflow / "sweep"), "--targets", "table", "--out", str(tmp_path / "m")]
     assert train.main(argv) == 2
-    assert "a quarter-car has only its parameters" in capsys.readouterr().err
+    assert "a quarter car has only its parameters" in capsys.readouterr().err
 
 
 def test_swept_sine_holds_constant_road_velocity():
