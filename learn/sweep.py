@@ -32,11 +32,14 @@ sample count, a missing file, a folder made by another sweep) exits with status 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import dataclasses
 import math
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
@@ -137,12 +140,11 @@ class Chunk:
 
 @dataclasses.dataclass(frozen=True)
 class ChunkResult:
-    """A chunk's rows (and time series), and how many of its setups were simulated."""
+    """A chunk's rows (and time series)."""
 
     index: int
     samples: pa.Table
     timeseries: pa.Table | None
-    simulated_cars: int
 
 
 def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
@@ -185,18 +187,40 @@ def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
             },
             schema=dataset.timeseries_schema(model),
         )
-    return ChunkResult(chunk.index, samples, series, len(setups))
+    return ChunkResult(chunk.index, samples, series)
 
 
 # -- executors -------------------------------------------------------------------------------------
 
 _WORKER_CONTEXT: SweepContext | None = None
+PR_SET_PDEATHSIG = 1
+"""Linux's prctl option: the signal the kernel sends this process when the thread that forked it dies."""
 
 
-def _init_worker(context: SweepContext) -> None:
+def _init_worker(context: SweepContext, parent_pid: int) -> None:
     global _WORKER_CONTEXT
+    _die_with_parent(parent_pid)
     _WORKER_CONTEXT = context
     callback.compiled_callback()
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this worker when the sweep ``parent_pid`` dies, even by SIGKILL, which runs none of its clean-up.
+
+    On Linux the kernel sends SIGKILL (PR_SET_PDEATHSIG; the pool forks its workers from the sweep's main
+    thread); everywhere, a daemon thread exits when the parent changes. A parent that died before either was
+    set up is seen at once."""
+    if sys.platform == "linux":
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), daemon=True).start()
+
+
+def _exit_when_orphaned(parent_pid: int, poll_s: float = 0.5) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(poll_s)
+    os._exit(1)
 
 
 def _run_in_worker(chunk: Chunk) -> ChunkResult:
@@ -214,7 +238,7 @@ def run_local(context: SweepContext, chunks: Sequence[Chunk], workers: int) -> I
         min(workers, len(chunks)),
         mp_context=multiprocessing.get_context(method),
         initializer=_init_worker,
-        initargs=(context,),
+        initargs=(context, os.getpid()),
     )
     try:
         for future in as_completed([pool.submit(_run_in_worker, chunk) for chunk in chunks]):
@@ -344,22 +368,23 @@ def sweep(
         todo.append(chunk)
     context = SweepContext(space, prepared, timeseries)
     results = run_ray(context, todo, ray_address) if ray_address else run_local(context, todo, workers)
-    _write_all(out, results, todo, statuses, reasons, prepared, drive, quiet=quiet)
+    _write_all(out, results, todo, statuses, reasons, quiet=quiet)
     return statuses, reasons
 
 
-def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, prepared, drive, *, quiet) -> None:
-    lap_fraction = prepared.duration_s / drive.duration_s
-    n_total = sum(statuses.values()) + sum(c.ids.size for c in todo)
+def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, *, quiet) -> None:
+    """Write each chunk as it comes; the bar shows samples done, samples/s of this run and the ETA."""
+    n_done = sum(statuses.values())
     started = time.perf_counter()
-    car_laps = 0.0
-    with tqdm(total=n_total, initial=sum(statuses.values()), unit="sample", desc="sweep", disable=quiet) as bar:
+    bar_format = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}{postfix}]"
+    total = n_done + sum(c.ids.size for c in todo)
+    with tqdm(total=total, initial=n_done, unit="sample", desc="sweep", bar_format=bar_format, disable=quiet) as bar:
         for result in results:
             dataset.write_chunk(out, result.index, result.samples, result.timeseries)
             _tally(result.samples, statuses, reasons)
-            car_laps += result.simulated_cars * lap_fraction
+            rate = (bar.n + result.samples.num_rows - n_done) / (time.perf_counter() - started)
+            bar.set_postfix_str(f"{rate:.2f} samples/s", refresh=False)
             bar.update(result.samples.num_rows)
-            bar.set_postfix_str(f"{car_laps / (time.perf_counter() - started):.2f} car-laps/s")
 
 
 def build_parser() -> argparse.ArgumentParser:
