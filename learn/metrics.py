@@ -3,7 +3,8 @@
 Metrics are :func:`replay.response.summary_metrics` of a documented subset of the response
 channels, the same numbers ``python -m replay.lap`` writes into its summary: per channel its RMS
 (about zero), peak (largest magnitude), and RMS in the body band (0-5 Hz), the mid band (5-10 Hz:
-this car's roll mode) and the wheel-hop band (10-30 Hz) from the Welch PSD. A column is named
+this car's roll mode) and the wheel-hop band (10-30 Hz), all from the record's periodogram so that the bands
+add up to the RMS. A column is named
 ``{channel}_{statistic}``, the channel carrying its unit: ``roll_rad_rms``, ``weight_transfer_n_peak``,
 ``tyre_load_variation_fl_n_body_band_rms``.
 """

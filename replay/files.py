@@ -1,4 +1,5 @@
-"""Writing files so that nobody ever sees half of one: a temporary name beside the target, then a rename."""
+"""Writing files so that nobody ever sees half of one (a temporary name beside the target, then a rename), and
+naming them: a suffix appended to a stem whose name may hold dots."""
 
 from __future__ import annotations
 
@@ -30,3 +31,10 @@ def atomic_path(path: Path) -> Iterator[Path]:
 def write_atomically(path: Path, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def append_suffix(stem: Path, suffix: str) -> Path:
+    """``stem`` with ``suffix`` added to its whole name: ``sine_1.5hz`` + ``.summary.json`` ->
+    ``sine_1.5hz.summary.json``, where :meth:`pathlib.Path.with_suffix` would replace ``.5hz``."""
+    stem = Path(stem)
+    return stem.with_name(stem.name + suffix)

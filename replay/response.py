@@ -4,6 +4,10 @@ A :class:`Response` holds time-first arrays in SI, corners in the order fl, fr, 
 the paper's Table 3 outputs (roll, pitch, heave, wheel and road displacements) plus suspension
 travel, damper velocity, tyre load and load transfer, both measured from the simulated tyre loads
 and from the steady-state formula of DESIGN.md section 5.
+
+Its summary metrics (RMS, peak, band RMS) come from the periodogram of the whole record, so that the
+bands and the RMS add up; the spectra drawn for a reader are Welch PSDs (4 s Hann segments), smoother
+to read but not what the metrics integrate.
 """
 
 from __future__ import annotations
@@ -117,18 +121,28 @@ class Response:
 
 def summary_metrics(response: Response, channels: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
     """Per channel but time (or per one of ``channels``): RMS (about zero, not the mean), peak (largest magnitude),
-    and the RMS of its fluctuation in the body band (0-5 Hz), the mid band (5-10 Hz) and the wheel-hop band
-    (10-30 Hz), from the Welch PSD."""
-    psd = spectra(response, channels)
+    and the RMS of its fluctuation in the body band (above 0, up to 5 Hz), the mid band (5-10 Hz] and the
+    wheel-hop band (10-30 Hz].
+
+    RMS and band RMS come from one estimate, the periodogram of the whole record (:func:`periodogram`), so they
+    add up: RMS^2 = mean^2 + body^2 + mid^2 + wheel hop^2 + (the rest, above 30 Hz)^2 to rounding, and no band
+    exceeds the RMS. For the record itself the split is exact (Parseval). As an estimate of the motion in each
+    band it carries the bias of a rectangular window over one period of duration T: a component near a band
+    edge leaks into the bins beside it (a sine's power falls as 1 / (pi T df)^2 at df from it), and a record
+    that ends elsewhere than it starts adds its jump's power, about jump^2 / (2 pi^2 T f^2) per Hz at f, to the
+    upper bands. Motion slower than a Welch segment (a lap's cornering roll) stays in the body band, down to 1/T.
+    """
+    selected = _selected(response, channels)
+    dt_s = float(response.time_s[1] - response.time_s[0])
+    freq_hz, power = periodogram(np.column_stack(list(selected.values())), dt_s)
     metrics = {}
-    for name, values in _selected(response, channels).items():
-        freq_hz, power = psd[name]
+    for k, (name, values) in enumerate(selected.items()):
         metrics[name] = {
-            "rms": float(np.sqrt(np.mean(values**2))),
+            "rms": float(np.sqrt(np.sum(power[:, k]))),
             "peak": float(np.max(np.abs(values))),
-            "body_band_rms": band_rms(freq_hz, power, BODY_BAND_HZ),
-            "mid_band_rms": band_rms(freq_hz, power, MID_BAND_HZ),
-            "wheel_hop_band_rms": band_rms(freq_hz, power, WHEEL_HOP_BAND_HZ),
+            "body_band_rms": band_rms(freq_hz, power[:, k], BODY_BAND_HZ),
+            "mid_band_rms": band_rms(freq_hz, power[:, k], MID_BAND_HZ),
+            "wheel_hop_band_rms": band_rms(freq_hz, power[:, k], WHEEL_HOP_BAND_HZ),
         }
     return metrics
 
@@ -148,7 +162,7 @@ def spectra(
     response: Response, channels: Sequence[str] | None = None, *, segment_s: float = 4.0
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Welch power spectral density of every channel but time (or of ``channels``): name -> (frequency_hz, psd in
-    unit^2/Hz).
+    unit^2/Hz), for plots (the metrics use :func:`periodogram`).
 
     The mean is removed (``detrend="constant"``) so a static offset does not leak into the lowest bins.
     """
@@ -161,7 +175,18 @@ def spectra(
     return out
 
 
-def band_rms(freq_hz: np.ndarray, psd: np.ndarray, band_hz: tuple[float, float]) -> float:
-    """RMS of a signal in a frequency band, from its one-sided PSD (integrated with the trapezoid rule)."""
-    inside = (freq_hz >= band_hz[0]) & (freq_hz <= band_hz[1])
-    return float(np.sqrt(np.trapezoid(psd[inside], freq_hz[inside]))) if inside.sum() > 1 else 0.0
+def periodogram(values: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided periodogram of whole records ``values`` (n, ...) sampled every ``dt_s``: (frequency_hz (m,),
+    mean square per frequency bin (m, ...), unit^2), nothing removed and no window. By Parseval its bins sum to
+    the record's mean square, mean(x^2); bin 0 is the mean squared."""
+    n = values.shape[0]
+    power = np.abs(np.fft.rfft(values, axis=0)) ** 2 / n**2
+    power[1 : (n + 1) // 2] *= 2  # each bin but 0 and (n even) Nyquist also stands for its negative frequency
+    return np.fft.rfftfreq(n, dt_s), power
+
+
+def band_rms(freq_hz: np.ndarray, power: np.ndarray, band_hz: tuple[float, float]) -> float:
+    """RMS of a record in the frequency band (low, high] from its :func:`periodogram` (mean square per bin), the
+    mean (bin 0) never in it."""
+    inside = (freq_hz > band_hz[0]) & (freq_hz <= band_hz[1])
+    return float(np.sqrt(np.sum(power[inside])))

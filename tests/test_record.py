@@ -239,3 +239,52 @@ def test_a_sine_lands_in_its_band(frequency_hz, band):
     for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms"):
         expected = 0.01 / np.sqrt(2) if name == band else 0.0
         assert metrics[name] == pytest.approx(expected, rel=0.03, abs=2e-4)
+
+
+class Record:
+    """A response-like record of one channel ``x_m``, sampled every millisecond."""
+
+    def __init__(self, values: np.ndarray):
+        self.time_s = np.arange(values.size) * 1e-3
+        self.values = values
+
+    def channels(self):
+        return {"time_s": self.time_s, "x_m": self.values}
+
+
+def test_bands_and_rms_split_a_known_mean_square():
+    """Whole periods over 20 s: a mean, a 0.1 Hz sway slower than a Welch segment, and one sine in each band and
+    above 30 Hz. Each band's RMS is its own sines' sqrt(sum A^2 / 2), and the total holds the mean and 40 Hz too."""
+    time_s = np.arange(20_000) * 1e-3
+    mean_m, parts = 0.004, {0.1: 0.02, 2.0: 0.01, 7.0: 0.003, 17.0: 0.002, 40.0: 0.001}  # Hz: amplitude, m
+    values = mean_m + sum(a * np.sin(2 * np.pi * f * time_s + f) for f, a in parts.items())
+    metrics = summary_metrics(Record(values))["x_m"]
+    assert metrics["body_band_rms"] == pytest.approx(np.sqrt((0.02**2 + 0.01**2) / 2), rel=1e-9)
+    assert metrics["mid_band_rms"] == pytest.approx(0.003 / np.sqrt(2), rel=1e-9)
+    assert metrics["wheel_hop_band_rms"] == pytest.approx(0.002 / np.sqrt(2), rel=1e-9)
+    assert metrics["rms"] == pytest.approx(np.sqrt(mean_m**2 + sum(a**2 / 2 for a in parts.values())), rel=1e-9)
+
+
+def test_bands_add_up_to_the_rms_within_the_stated_leakage():
+    """A record that ends elsewhere than it starts (no whole periods, a drift): the mean and the three bands miss
+    of the mean square only what lies above 30 Hz, which here is the jump's leakage the docstring states,
+    jump^2 / (2 pi^2 T f^2) per Hz, i.e. jump^2 / (2 pi^2 T 30 Hz) above 30 Hz; and no band exceeds the RMS."""
+    time_s = np.arange(17_333) * 1e-3
+    values = 0.01 * np.sin(2 * np.pi * 1.37 * time_s) + 0.003 * np.sin(2 * np.pi * 8.3 * time_s) + 0.002 * time_s
+    metrics = summary_metrics(Record(values))["x_m"]
+    bands = [metrics[name] for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms")]
+    above_30_hz = metrics["rms"] ** 2 - values.mean() ** 2 - sum(b**2 for b in bands)
+    jump_m, duration_s = values[-1] - values[0], values.size * 1e-3
+    assert above_30_hz == pytest.approx(jump_m**2 / (2 * np.pi**2 * duration_s * 30.0), rel=0.05)
+    assert max(bands) <= metrics["rms"]
+
+
+def test_the_quarter_cars_faded_in_sine_has_no_band_above_its_rms():
+    """The record the issue found wrong: a sine faded in from rest, where Welch's windowed segments put
+    1.522 mm of travel in the body band against 1.490 mm RMS."""
+    from replay.inputs import sine_drive
+
+    road_m = sine_drive().road_m[:, 0]
+    metrics = summary_metrics(Record(road_m))["x_m"]
+    assert metrics["body_band_rms"] <= metrics["rms"]
+    assert metrics["body_band_rms"] == pytest.approx(np.sqrt(np.mean(road_m**2) - road_m.mean() ** 2), rel=1e-4)
