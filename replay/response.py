@@ -5,7 +5,7 @@ the paper's Table 3 outputs (roll, pitch, heave, wheel and road displacements) p
 travel, damper velocity, tyre load and load transfer, both measured from the simulated tyre loads
 and from the steady-state formula of DESIGN.md section 5.
 
-Its summary metrics (RMS, peak, band RMS) come from the periodogram of the whole record, so that the
+Its summary metrics (RMS, peak, band RMS) come from one periodogram of the whole record, so that the
 bands and the RMS add up; the spectra drawn for a reader are Welch PSDs (4 s Hann segments), smoother
 to read but not what the metrics integrate.
 """
@@ -16,7 +16,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import signal
+from scipy import fft, signal
 
 from replay.drive import CORNERS
 
@@ -124,17 +124,21 @@ def summary_metrics(response: Response, channels: Sequence[str] | None = None) -
     and the RMS of its fluctuation in the body band (above 0, up to 5 Hz), the mid band (5-10 Hz] and the
     wheel-hop band (10-30 Hz].
 
-    RMS and band RMS come from one estimate, the periodogram of the whole record (:func:`periodogram`), so they
-    add up: RMS^2 = mean^2 + body^2 + mid^2 + wheel hop^2 + (the rest, above 30 Hz)^2 to rounding, and no band
-    exceeds the RMS. For the record itself the split is exact (Parseval). As an estimate of the motion in each
-    band it carries the bias of a rectangular window over one period of duration T: a component near a band
-    edge leaks into the bins beside it (a sine's power falls as 1 / (pi T df)^2 at df from it), and a record
-    that ends elsewhere than it starts adds its jump's power, about jump^2 / (2 pi^2 T f^2) per Hz at f, to the
-    upper bands. Motion slower than a Welch segment (a lap's cornering roll) stays in the body band, down to 1/T.
+    RMS and band RMS come from one estimate, the periodogram of the whole record's even extension
+    (:func:`cosine_periodogram`), so they add up: RMS^2 = mean^2 + body^2 + mid^2 + wheel hop^2 + (the rest,
+    above 30 Hz)^2 to rounding, and no band exceeds the RMS. For the record itself the split is exact
+    (Parseval). As an estimate of the motion in each band it has the bias of a finite record of duration T:
+    a component spreads over the bins within a few 1/(2 T) of it, and where the record meets its mirror image
+    its slope turns. Well above the record's content that leaks about (x'(0)^2 + x'(T)^2) / (4 pi^4 T f^4)
+    per Hz at f, i.e. (x'(0)^2 + x'(T)^2) / (12 pi^4 T f^3) above f; a fast component that ends at its
+    steepest also leaks into the bands below it. The plain periodogram would instead join the record's end
+    to its start, and a lap that ends lower than it starts (downforce at speed) would put
+    jump^2 / (2 pi^2 T f^2) per Hz into the upper bands. Motion slower than a Welch segment (a lap's
+    cornering roll) stays in the body band, down to 1/(2 T).
     """
     selected = _selected(response, channels)
     dt_s = float(response.time_s[1] - response.time_s[0])
-    freq_hz, power = periodogram(np.column_stack(list(selected.values())), dt_s)
+    freq_hz, power = cosine_periodogram(np.column_stack(list(selected.values())), dt_s)
     metrics = {}
     for k, (name, values) in enumerate(selected.items()):
         metrics[name] = {
@@ -162,7 +166,7 @@ def spectra(
     response: Response, channels: Sequence[str] | None = None, *, segment_s: float = 4.0
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Welch power spectral density of every channel but time (or of ``channels``): name -> (frequency_hz, psd in
-    unit^2/Hz), for plots (the metrics use :func:`periodogram`).
+    unit^2/Hz), for plots (the metrics use :func:`cosine_periodogram`).
 
     The mean is removed (``detrend="constant"``) so a static offset does not leak into the lowest bins.
     """
@@ -175,18 +179,18 @@ def spectra(
     return out
 
 
-def periodogram(values: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided periodogram of whole records ``values`` (n, ...) sampled every ``dt_s``: (frequency_hz (m,),
-    mean square per frequency bin (m, ...), unit^2), nothing removed and no window. By Parseval its bins sum to
-    the record's mean square, mean(x^2); bin 0 is the mean squared."""
+def cosine_periodogram(values: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Periodogram of records ``values`` (n, ...) sampled every ``dt_s``, each taken with its mirror image so that
+    its ends join without a jump: (frequency_hz (n,), mean square per bin (n, ...), unit^2), from the
+    orthonormal DCT-II (bin k at k / (2 n dt_s)). Nothing is removed and nothing windowed: by Parseval the bins
+    sum to the record's mean square, mean(x^2), bin 0 being the mean squared."""
     n = values.shape[0]
-    power = np.abs(np.fft.rfft(values, axis=0)) ** 2 / n**2
-    power[1 : (n + 1) // 2] *= 2  # each bin but 0 and (n even) Nyquist also stands for its negative frequency
-    return np.fft.rfftfreq(n, dt_s), power
+    power = fft.dct(values, type=2, norm="ortho", axis=0) ** 2 / n
+    return np.arange(n) / (2 * n * dt_s), power
 
 
 def band_rms(freq_hz: np.ndarray, power: np.ndarray, band_hz: tuple[float, float]) -> float:
-    """RMS of a record in the frequency band (low, high] from its :func:`periodogram` (mean square per bin), the
-    mean (bin 0) never in it."""
+    """RMS of a record in the frequency band (low, high] from its :func:`cosine_periodogram` (mean square per bin),
+    the mean (bin 0) never in it."""
     inside = (freq_hz > band_hz[0]) & (freq_hz <= band_hz[1])
     return float(np.sqrt(np.sum(power[inside])))

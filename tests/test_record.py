@@ -227,13 +227,14 @@ def test_bad_decimation_is_rejected(tmp_path, every):
     ("frequency_hz", "band"), [(2.0, "body_band_rms"), (7.0, "mid_band_rms"), (17.0, "wheel_hop_band_rms")]
 )
 def test_a_sine_lands_in_its_band(frequency_hz, band):
-    """A sine of amplitude A has RMS A / sqrt(2), all of it in the band that holds its frequency."""
+    """A cosine of amplitude A has RMS A / sqrt(2), all of it in the band that holds its frequency (whole periods
+    over the record: it starts and ends at rest, so nothing leaks where it meets its mirror image)."""
 
     class Sine:
         time_s = np.arange(20_001) * 1e-3
 
         def channels(self):
-            return {"time_s": self.time_s, "x_m": 0.01 * np.sin(2 * np.pi * frequency_hz * self.time_s)}
+            return {"time_s": self.time_s, "x_m": 0.01 * np.cos(2 * np.pi * frequency_hz * self.time_s)}
 
     metrics = summary_metrics(Sine())["x_m"]
     for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms"):
@@ -253,29 +254,34 @@ class Record:
 
 
 def test_bands_and_rms_split_a_known_mean_square():
-    """Whole periods over 20 s: a mean, a 0.1 Hz sway slower than a Welch segment, and one sine in each band and
-    above 30 Hz. Each band's RMS is its own sines' sqrt(sum A^2 / 2), and the total holds the mean and 40 Hz too."""
-    time_s = np.arange(20_000) * 1e-3
+    """Whole periods over 20 s: a mean, a 0.1 Hz sway slower than a Welch segment, and one cosine in each band
+    and above 30 Hz. Each band's RMS is its own cosines' sqrt(sum A^2 / 2), and the total holds the mean and
+    40 Hz too."""
+    time_s = np.arange(20_001) * 1e-3
     mean_m, parts = 0.004, {0.1: 0.02, 2.0: 0.01, 7.0: 0.003, 17.0: 0.002, 40.0: 0.001}  # Hz: amplitude, m
-    values = mean_m + sum(a * np.sin(2 * np.pi * f * time_s + f) for f, a in parts.items())
+    values = mean_m + sum(a * np.cos(2 * np.pi * f * time_s) for f, a in parts.items())
     metrics = summary_metrics(Record(values))["x_m"]
-    assert metrics["body_band_rms"] == pytest.approx(np.sqrt((0.02**2 + 0.01**2) / 2), rel=1e-9)
-    assert metrics["mid_band_rms"] == pytest.approx(0.003 / np.sqrt(2), rel=1e-9)
-    assert metrics["wheel_hop_band_rms"] == pytest.approx(0.002 / np.sqrt(2), rel=1e-9)
-    assert metrics["rms"] == pytest.approx(np.sqrt(mean_m**2 + sum(a**2 / 2 for a in parts.values())), rel=1e-9)
+    assert metrics["body_band_rms"] == pytest.approx(np.sqrt((0.02**2 + 0.01**2) / 2), rel=1e-3)
+    assert metrics["mid_band_rms"] == pytest.approx(0.003 / np.sqrt(2), rel=1e-3)
+    assert metrics["wheel_hop_band_rms"] == pytest.approx(0.002 / np.sqrt(2), rel=1e-3)
+    assert metrics["rms"] == pytest.approx(np.sqrt(mean_m**2 + sum(a**2 / 2 for a in parts.values())), rel=1e-3)
 
 
 def test_bands_add_up_to_the_rms_within_the_stated_leakage():
     """A record that ends elsewhere than it starts (no whole periods, a drift): the mean and the three bands miss
-    of the mean square only what lies above 30 Hz, which here is the jump's leakage the docstring states,
-    jump^2 / (2 pi^2 T f^2) per Hz, i.e. jump^2 / (2 pi^2 T 30 Hz) above 30 Hz; and no band exceeds the RMS."""
+    of the mean square only what lies above 30 Hz, which here is the leakage the docstring states for the turn
+    of slope where the record meets its mirror image, (x'(0)^2 + x'(T)^2) / (12 pi^4 T f^3) above f = 30 Hz,
+    not the jump's of a plain periodogram; and no band exceeds the RMS."""
     time_s = np.arange(17_333) * 1e-3
     values = 0.01 * np.sin(2 * np.pi * 1.37 * time_s) + 0.003 * np.sin(2 * np.pi * 8.3 * time_s) + 0.002 * time_s
     metrics = summary_metrics(Record(values))["x_m"]
     bands = [metrics[name] for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms")]
     above_30_hz = metrics["rms"] ** 2 - values.mean() ** 2 - sum(b**2 for b in bands)
-    jump_m, duration_s = values[-1] - values[0], values.size * 1e-3
-    assert above_30_hz == pytest.approx(jump_m**2 / (2 * np.pi**2 * duration_s * 30.0), rel=0.05)
+    slope = np.gradient(values, 1e-3)
+    duration_s = values.size * 1e-3
+    leak = (slope[0] ** 2 + slope[-1] ** 2) / (12 * np.pi**4 * duration_s * 30.0**3)
+    assert above_30_hz == pytest.approx(leak, rel=0.15)
+    assert above_30_hz < 0.01 * (values[-1] - values[0]) ** 2 / (2 * np.pi**2 * duration_s * 30.0)
     assert max(bands) <= metrics["rms"]
 
 
