@@ -25,7 +25,7 @@ from learn.inverse import SetupMap, correlation  # noqa: E402
 from learn.models import VehicleModel  # noqa: E402
 from replay.files import atomic_path  # noqa: E402
 from replay.quarter_car import LinearQuarterCar, QuarterCar  # noqa: E402
-from replay.response import BODY_BAND_HZ, spectra  # noqa: E402
+from replay.record import write_spectra_png  # noqa: E402
 from replay.setup import QuarterCarSetup  # noqa: E402
 
 QUARTER_CAR_CURVE_GRIDS = {"spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21)}
@@ -139,22 +139,10 @@ def time_png(path: Path, responses: dict, channels: dict[str, tuple[str, str, fl
     _save(fig, path)
 
 
-def spectra_png(path: Path, responses: dict, channels: dict[str, tuple[str, str, float]], *, max_hz=30.0) -> None:
-    """Welch PSDs of the same channels, every setup overlaid, the body band shaded."""
-    fig, axes = plt.subplots(len(channels), 1, figsize=(11, 2.5 * len(channels)), sharex=True)
-    psd = {name: spectra(r, list(channels)) for name, r in responses.items()}
-    for ax, (channel, (label, unit, factor)) in zip(axes, channels.items(), strict=True):
-        for name in responses:
-            freq_hz, power = psd[name][channel]
-            shown = (freq_hz > 0) & (freq_hz <= max_hz)
-            colour, style = STYLES.get(name, ("tab:green", ":"))
-            ax.semilogy(freq_hz[shown], power[shown] * factor**2, style, color=colour, lw=0.9, label=name)
-        ax.axvspan(*BODY_BAND_HZ, color="tab:blue", alpha=0.06)
-        ax.set_ylabel(f"{label} PSD [{unit}^2/Hz]")
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1].set_xlabel("frequency [Hz]")
-    _save(fig, path)
+def spectra_png(path: Path, responses: dict, channels: dict[str, tuple[str, str, float]]) -> None:
+    """Welch PSDs of the same channels, every setup overlaid: ``python -m replay.lap``'s plot and units."""
+    panels = {label: (channel,) for channel, (label, _, _) in channels.items()}
+    write_spectra_png(path, responses, panels, title="power spectra", styles=STYLES)
 
 
 def setup_curves(setup) -> dict[str, tuple[np.ndarray, np.ndarray]]:

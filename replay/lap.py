@@ -3,12 +3,15 @@
 With no argument it runs the embedded synthetic default lap (replay/track.py) with the baseline
 setup (replay/setups/baseline.toml) and writes into ``logs/``:
 
-- ``<name>.rrd``: rerun recording with a blueprint (3D rig beside time series); open with ``rerun FILE``,
+- ``<name>.rrd``: rerun recording with a blueprint (3D rig beside time series); the ``view it:`` line it
+  prints opens it (the ``rerun`` of this Python's environment),
 - ``<name>.mcap``: input and response channels as JSON messages (Foxglove plots them),
 - ``<name>.response.parquet``: one row per step (time_s, heave_m, pitch_rad, roll_rad, per corner
   road/post/wheel/travel/damper velocity/tyre load, load transfer),
 - ``<name>.summary.json``: the setup's name and scalars and, per channel, RMS, peak and band RMS,
-- ``<name>.spectra.png``: power spectra of body motion and tyre loads with the bands marked,
+  and each channel's unit,
+- ``<name>.spectra.png``: power spectra of body motion, travels, tyre loads and weight transfer,
+  one panel per unit, on a log frequency axis with the three bands shaded,
 
 and prints the summary as a table. With ``--telemetry`` it first finds, by drive-file iteration,
 the road under which the car reproduces the logged damper travels, and saves that drive
@@ -21,6 +24,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -31,6 +36,7 @@ from tqdm import tqdm
 
 from replay import drive_iteration
 from replay.drive import Drive, DriveError, drive_channels, read_road_csv
+from replay.files import append_suffix
 from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
 from replay.rig import DivergedError, Rig
@@ -40,6 +46,8 @@ from replay.telemetry import TelemetryError, read_telemetry, select_lap
 from replay.track import default_lap
 
 LOGS_DIR = Path(__file__).resolve().parent.parent / "logs"
+DRIVE_SUFFIXES = (".drive.csv", ".drive.mcap", ".iteration.png")
+"""What ``--telemetry`` writes beside the replay's outputs, after the stem."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -114,15 +122,22 @@ def drive_from_telemetry(
         print(drive_iteration.format_iteration(iteration))
     band = f"{result.band_hz[0]:g}-{result.band_hz[1]:g} Hz"
     print(f"best: pass {result.best.number}, travel error in {band} {np.round(result.best.error_pct, 1)} % per corner")
-    stem = out_dir / (name or label)
-    result.drive.write_csv(stem.with_suffix(".drive.csv"))
+    paths = {suffix: append_suffix(out_dir / (name or label), suffix) for suffix in DRIVE_SUFFIXES}
+    result.drive.write_csv(paths[".drive.csv"])
     write_topics_mcap(
-        stem.with_suffix(".drive.mcap"), drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}
+        paths[".drive.mcap"], drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}
     )
     errors = np.array([it.error_pct for it in result.history])
-    write_iteration_png(stem.with_suffix(".iteration.png"), loads.time_s, target, result.simulated_travel_m, errors)
-    for suffix in (".drive.csv", ".drive.mcap", ".iteration.png"):
-        print(f"  wrote {stem.with_suffix(suffix)}")
+    write_iteration_png(
+        paths[".iteration.png"],
+        loads.time_s,
+        target,
+        result.simulated_travel_m,
+        errors,
+        simulated_pass=result.best.number,
+    )
+    for path in paths.values():
+        print(f"  wrote {path}")
     return result.drive
 
 
@@ -157,6 +172,17 @@ def replay_lap(
     return paths
 
 
+def rerun_command() -> list[str]:
+    """The command that opens the rerun viewer from this Python: ``rerun`` where the one on the PATH is this
+    environment's, else the ``rerun`` script rerun-sdk installed beside this interpreter (a virtual
+    environment's ``bin/``, not on the PATH until activated), else ``python -m rerun``."""
+    script = Path(sys.executable).parent / "rerun"
+    if not script.is_file():
+        return [sys.executable, "-m", "rerun"]
+    on_path = shutil.which("rerun")
+    return ["rerun"] if on_path and Path(on_path).resolve() == script.resolve() else [str(script)]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.road and args.telemetry:
@@ -183,10 +209,11 @@ def main(argv: list[str] | None = None) -> int:
     except (SetupError, TableError, DivergedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    viewer = [*rerun_command(), str(paths["rrd"])]
     if not args.headless and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        subprocess.Popen([sys.executable, "-m", "rerun", str(paths["rrd"])])
+        subprocess.Popen(viewer)
     else:
-        print(f"\nview it: rerun {paths['rrd']}")
+        print(f"\nview it: {shlex.join(viewer)}")
     return 0
 
 

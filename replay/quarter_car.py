@@ -400,7 +400,9 @@ def build_parser():
     )
     parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
     parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
-    parser.add_argument("--out", type=Path, default=MJCF_DIR.parent / "logs" / "quarter_car", help="output folder")
+    parser.add_argument(
+        "--out", type=Path, default=MJCF_DIR.parent / "logs" / "quarter_car", help="output folder. Default: %(default)s"
+    )
     return parser
 
 
@@ -410,9 +412,9 @@ def main(argv=None) -> int:
 
     from replay.crg import CrgError
     from replay.drive import DriveError
-    from replay.files import atomic_path
+    from replay.files import append_suffix, write_atomically
     from replay.inputs import INPUTS, belgian_block_drive, sine_drive
-    from replay.record import format_summary_table, write_parquet
+    from replay.record import channel_units, format_summary_table, write_parquet
     from replay.response import summary_metrics
     from replay.setup import QUARTER_CAR_BASELINE, SetupError, load_quarter_car_setup
 
@@ -458,14 +460,15 @@ def main(argv=None) -> int:
         "resonances": {o: [{"frequency_hz": f, "gain": g} for f, g in resonances(linear, o)] for o in closed},
         "frequency_response_max_error": error,
         "metrics": metrics,
+        "units": channel_units(metrics),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / f"{setup.name}_{drive.name}"
-    write_parquet(stem.with_suffix(".response.parquet"), response)
-    with atomic_path(stem.with_suffix(".summary.json")) as tmp:
-        tmp.write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
-    time_png(stem.with_suffix(".time.png"), response, f"{setup.name} over {drive.name}")
-    frequency_response_png(args.out / f"{setup.name}.frequency_response.png", setup, np.array(FRF_CHECK_HZ), measured)
+    paths = {suffix: append_suffix(stem, suffix) for suffix in (".summary.json", ".time.png", ".response.parquet")}
+    frf_path = append_suffix(args.out / setup.name, ".frequency_response.png")
+    write_atomically(paths[".summary.json"], json.dumps(record, indent=1, allow_nan=False) + "\n")
+    time_png(paths[".time.png"], response, f"{setup.name} over {drive.name}")
+    write_parquet(paths[".response.parquet"], response)
+    frequency_response_png(frf_path, setup, np.array(FRF_CHECK_HZ), measured)
     print(format_summary_table({k: metrics[k] for k in ("travel_m", "tyre_deflection_m", "body_accel_mps2")}))
     for (f_hz, zeta), mode in zip(linear.modes(), ("body", "wheel hop"), strict=True):
         print(f"{mode} mode: {f_hz:.2f} Hz, damping ratio {zeta:.3f}")
@@ -476,7 +479,7 @@ def main(argv=None) -> int:
         "simulated vs closed-form gain, 0.5-30 Hz, worst: "
         + ", ".join(f"{k} {100 * v:.3f} %" for k, v in error.items())
     )
-    print(f"wrote {stem}.summary.json, .time.png, .response.parquet and {args.out / setup.name}.frequency_response.png")
+    print("wrote " + ", ".join(str(path) for path in [*paths.values(), frf_path]))
     return 0
 
 

@@ -29,7 +29,7 @@ from mcap.writer import CompressionType, Writer
 
 from replay.car import Car
 from replay.drive import CORNERS
-from replay.files import atomic_path
+from replay.files import append_suffix, atomic_path
 from replay.response import BODY_BAND_HZ, MID_BAND_HZ, WHEEL_HOP_BAND_HZ, Response, spectra, summary_metrics
 
 APP_ID = "sevenpost"
@@ -49,12 +49,22 @@ OUTPUT_SUFFIXES = {
     "spectra": ".spectra.png",
 }
 SPECTRA_MAX_HZ = 40.0
-SPECTRA_CHANNELS = {
-    "body": ("heave_m", "pitch_rad", "roll_rad"),
+SPECTRA_PANELS = {
+    "roll and pitch": ("roll_rad", "pitch_rad"),
+    "heave": ("heave_m",),
     "travel": tuple(f"travel_{c}_m" for c in CORNERS),
     "tyre load": tuple(f"tyre_load_{c}_n" for c in CORNERS),
     "weight transfer": ("weight_transfer_n",),
 }
+"""Panels of a replay's ``spectra.png``: label -> channels of one plotted unit."""
+PLOT_UNITS = {"rad": ("deg", float(np.degrees(1.0))), "m": ("mm", 1e3)}
+"""Plotted unit and factor from SI by channel-name suffix, where an engineer reads another than SI."""
+BANDS = {
+    "body band": (BODY_BAND_HZ, "tab:blue", 0.08),
+    "mid band (roll mode)": (MID_BAND_HZ, "tab:green", 0.06),
+    "wheel-hop band": (WHEEL_HOP_BAND_HZ, "tab:red", 0.08),
+}
+"""The shaded bands of a spectra plot: label -> (band, colour, alpha)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,14 +106,22 @@ def write_parquet(path: str | Path, response: Response) -> None:
         pq.write_table(table, tmp)
 
 
+def channel_units(names) -> dict[str, str]:
+    """The unit of each channel (and of its RMS, peak and band RMS), from its name's suffix: ``roll_rad`` -> rad."""
+    return {name: _unit(name) for name in names}
+
+
 def write_summary_json(
     path: str | Path, *, setup_name: str, setup_scalars: dict[str, float], response: Response
 ) -> None:
-    """Write the setup name, its scalar parameters and each channel's RMS and peak as JSON."""
+    """Write the setup name, its scalar parameters (units in their names), each channel's RMS, peak and band RMS
+    (:func:`replay.response.summary_metrics`), and beside them ``units``: each channel's unit, as JSON."""
+    metrics = summary_metrics(response)
     summary = {
         "setup_name": setup_name,
         "setup_scalars": {name: float(value) for name, value in setup_scalars.items()},
-        "metrics": summary_metrics(response),
+        "metrics": metrics,
+        "units": channel_units(metrics),
     }
     with atomic_path(Path(path)) as tmp:
         tmp.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
@@ -125,28 +143,59 @@ def format_summary_table(metrics: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def write_spectra_png(path: str | Path, response: Response, *, title: str = "power spectra") -> None:
-    """PNG of the Welch PSDs of body motion, travels, tyre loads and weight transfer, the three bands shaded."""
+def plotted_unit(channel: str) -> tuple[str, float]:
+    """(unit, factor from SI) in which a plot draws ``channel``: degrees and mm where SI has rad and m."""
+    suffix = channel.rsplit("_", 1)[-1]
+    return PLOT_UNITS.get(suffix, (UNITS.get(suffix, ""), 1.0))
+
+
+def write_spectra_png(
+    path: str | Path,
+    responses: dict,
+    panels: dict[str, tuple[str, ...]] = SPECTRA_PANELS,
+    *,
+    title: str = "power spectra",
+    styles: dict[str, tuple[str, str]] | None = None,
+) -> None:
+    """PNG of the Welch PSDs (:func:`replay.response.spectra`) of each panel's channels, angles in degrees and
+    lengths in mm (:func:`plotted_unit`), one unit a panel, on a log frequency axis up to
+    :data:`SPECTRA_MAX_HZ` with the body, mid and wheel-hop bands shaded.
+
+    Args:
+        responses: name -> a response (anything with ``time_s`` and ``channels()``), overlaid; ``python -m
+            replay.lap`` draws one, ``python -m learn.predict`` baseline, target and predicted.
+        panels: panel label -> its channels, all of one unit.
+        styles: response name -> (colour, line style); a panel of several channels colours them by channel.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    psd = spectra(response)
-    fig, axes = plt.subplots(len(SPECTRA_CHANNELS), 1, figsize=(9, 11), sharex=True)
-    for ax, (group, names) in zip(axes, SPECTRA_CHANNELS.items(), strict=True):
-        for name in names:
-            freq_hz, power = psd[name]
-            shown = (freq_hz > 0) & (freq_hz <= SPECTRA_MAX_HZ)
-            ax.semilogy(freq_hz[shown], power[shown], label=name)
-        ax.axvspan(*BODY_BAND_HZ, color="tab:blue", alpha=0.08, label="body band")
-        ax.axvspan(*MID_BAND_HZ, color="tab:green", alpha=0.06, label="mid band (roll mode)")
-        ax.axvspan(*WHEEL_HOP_BAND_HZ, color="tab:red", alpha=0.08, label="wheel-hop band")
-        ax.set_ylabel(f"{group} PSD [{_unit(names[0])}^2/Hz]")
-        ax.legend(fontsize=7, ncol=3, loc="upper right")
+    psd = {name: spectra(r, [c for names in panels.values() for c in names]) for name, r in responses.items()}
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.3 * len(panels) + 1), sharex=True, squeeze=False)
+    lowest_hz = min(freq_hz[1] for spectrum in psd.values() for freq_hz, _ in spectrum.values())
+    for row, (ax, (label, names)) in enumerate(zip(axes[:, 0], panels.items(), strict=True)):
+        units = {plotted_unit(name) for name in names}
+        if len(units) != 1:
+            raise ValueError(f"spectra panel {label!r}: expected channels of one unit, got {sorted(units)}")
+        [(unit, factor)] = units
+        for k, name in enumerate(names):
+            for who, spectrum in psd.items():
+                freq_hz, power = spectrum[name]
+                shown = (freq_hz > 0) & (freq_hz <= SPECTRA_MAX_HZ)
+                colour, style = (styles or {}).get(who, (None, "-"))
+                if len(names) > 1:
+                    colour = f"C{k}"
+                legend = name if len(responses) == 1 else who if len(names) == 1 else f"{who}: {name}"
+                ax.loglog(freq_hz[shown], power[shown] * factor**2, style, color=colour, lw=0.9, label=legend)
+        for band, ((low_hz, high_hz), colour, alpha) in BANDS.items():
+            ax.axvspan(max(low_hz, lowest_hz), high_hz, color=colour, alpha=alpha, label=None if row else band)
+        ax.set_ylabel(f"{label} PSD [{unit}^2/Hz]")
+        ax.legend(fontsize=7, ncol=3, loc="lower left")
         ax.grid(True, which="both", alpha=0.3)
-    axes[-1].set_xlim(0, SPECTRA_MAX_HZ)
-    axes[-1].set_xlabel("frequency [Hz]")
+    axes[-1, 0].set_xlim(lowest_hz, SPECTRA_MAX_HZ)
+    axes[-1, 0].set_xlabel("frequency [Hz]")
     fig.suptitle(title)
     fig.tight_layout()
     with atomic_path(Path(path)) as tmp:
@@ -199,22 +248,30 @@ def write_topics_mcap(
 
 
 def write_iteration_png(
-    path: str | Path, time_s: np.ndarray, measured_m: np.ndarray, simulated_m: np.ndarray, error_pct: np.ndarray
+    path: str | Path,
+    time_s: np.ndarray,
+    measured_m: np.ndarray,
+    simulated_m: np.ndarray,
+    error_pct: np.ndarray,
+    *,
+    simulated_pass: int,
 ) -> None:
     """PNG of measured vs simulated travel per corner (means removed) and the error per pass.
 
     Args:
-        time_s: (n,); measured_m, simulated_m: (n, 4) travels; error_pct: (n_passes, 4) band error.
+        time_s: (n,); measured_m: (n, 4) logged travels; simulated_m: (n, 4) the travels of pass
+            ``simulated_pass`` (the best, whose drive is saved); error_pct: (n_passes, 4) band error.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    simulated = f"simulated, pass {simulated_pass} (the best: the saved drive)"
     fig, axes = plt.subplots(5, 1, figsize=(11, 13))
     for i, (ax, c) in enumerate(zip(axes[:4], CORNERS, strict=True)):
         ax.plot(time_s, 1e3 * (measured_m[:, i] - measured_m[:, i].mean()), lw=0.7, label="measured")
-        ax.plot(time_s, 1e3 * (simulated_m[:, i] - simulated_m[:, i].mean()), lw=0.7, label="simulated", alpha=0.8)
+        ax.plot(time_s, 1e3 * (simulated_m[:, i] - simulated_m[:, i].mean()), lw=0.7, label=simulated, alpha=0.8)
         ax.set_ylabel(f"travel {c} [mm]")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(True, alpha=0.3)
@@ -223,11 +280,12 @@ def write_iteration_png(
         axes[4].semilogy(
             np.arange(error_pct.shape[0]), error_pct[:, i], "o-", color=np.array(CORNER_COLORS[c]) / 255, label=c
         )
+    axes[4].axvline(simulated_pass, color="0.5", ls="--", lw=0.8, label=f"pass {simulated_pass}: drawn above")
     axes[4].set_xlabel("pass (0: loads alone on a flat road)")
     axes[4].set_ylabel("travel error in band [% RMS]")
     axes[4].legend(fontsize=8)
     axes[4].grid(True, which="both", alpha=0.3)
-    fig.suptitle("drive-file iteration: measured vs simulated travels, and convergence")
+    fig.suptitle(f"drive-file iteration: measured vs simulated travels (pass {simulated_pass}), and convergence")
     fig.tight_layout()
     with atomic_path(Path(path)) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
@@ -375,7 +433,7 @@ def write_all(
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {kind: out_dir / f"{name}{suffix}" for kind, suffix in OUTPUT_SUFFIXES.items()}
+    paths = {kind: append_suffix(out_dir / name, suffix) for kind, suffix in OUTPUT_SUFFIXES.items()}
     staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp"))
     moved: list[Path] = []
     try:
@@ -385,7 +443,7 @@ def write_all(
         write_summary_json(
             staging / paths["summary"].name, setup_name=setup_name, setup_scalars=setup_scalars, response=response
         )
-        write_spectra_png(staging / paths["spectra"].name, response, title=f"{name}: power spectra")
+        write_spectra_png(staging / paths["spectra"].name, {name: response}, title=f"{name}: power spectra")
         for path in paths.values():
             os.replace(staging / path.name, path)
             moved.append(path)

@@ -11,6 +11,7 @@ import contextlib
 import io
 import json
 import os
+import shlex
 import subprocess
 import sys
 import tomllib
@@ -110,7 +111,8 @@ def test_default_lap_prints_the_summary_table(baseline_run):
     rows = {line.split()[0]: line.split() for line in stdout.splitlines() if line.split()}
     assert rows["roll_rad"][1] == "rad"
     assert rows["tyre_load_fl_n"][1] == "N"
-    assert f"rerun {out / 'default_lap_baseline.rrd'}" in stdout
+    view = next(line for line in stdout.splitlines() if line.startswith("view it: "))
+    assert shlex.split(view.removeprefix("view it: ")) == [*lap.rerun_command(), str(out / "default_lap_baseline.rrd")]
 
 
 def test_default_lap_summary_names_the_setup_and_its_scalars(baseline_run):
@@ -122,6 +124,10 @@ def test_default_lap_summary_names_the_setup_and_its_scalars(baseline_run):
     assert summary["setup_scalars"]["roll_stiffness_rear_nm_per_deg"] == pytest.approx(2270.5)
     assert summary["setup_scalars"]["cog_height_m"] == pytest.approx(0.30)
     assert "roll_rad" in summary["metrics"]
+    assert summary["units"]["roll_rad"] == "rad" and summary["units"]["weight_transfer_n"] == "N"
+    for channel, metrics in summary["metrics"].items():
+        bands = [metrics[name] for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms")]
+        assert np.sqrt(np.sum(np.square(bands))) <= metrics["rms"] * (1 + 1e-9), channel
 
 
 def test_default_lap_parquet_has_one_row_per_step(baseline_run):
@@ -353,10 +359,12 @@ def test_telemetry_identifies_a_drive_that_replays_with_road(tmp_path):
     log = tmp_path / "lap.csv"
     write_lap_csv(logged, log)
     out = tmp_path / "out"
-    assert lap.main(["--telemetry", str(log), "--out", str(out), "--name", "found", "--headless"]) == 0
+    argv = ["--telemetry", str(log), "--out", str(out), "--name", "found_1.5", "--headless"]  # a dot in the name
+    assert lap.main(argv) == 0
     for suffix in (".drive.csv", ".drive.mcap", ".iteration.png", ".rrd", ".summary.json"):
-        assert (out / f"found{suffix}").is_file(), suffix
-    assert lap.main(["--road", str(out / "found.drive.csv"), "--out", str(out), "--name", "again", "--headless"]) == 0
+        assert (out / f"found_1.5{suffix}").is_file(), suffix
+    argv = ["--road", str(out / "found_1.5.drive.csv"), "--out", str(out), "--name", "again", "--headless"]
+    assert lap.main(argv) == 0
     replayed = pq.read_table(out / "again.response.parquet")
     travel = np.column_stack([replayed.column(f"travel_{c}_m").to_numpy() for c in CORNERS])
     error = np.std(travel - logged.travel_m, axis=0) / np.std(logged.travel_m, axis=0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -122,6 +123,28 @@ def test_the_cli_replays_and_checks_the_frequency_response(tmp_path, capsys):
     assert max(record["frequency_response_max_error"].values()) < 0.01
     assert [m["frequency_hz"] for m in record["modes"]][0] == pytest.approx(5.25, abs=0.05)
     assert (tmp_path / "quarter_car.frequency_response.png").is_file()
+    assert record["units"]["travel_m"] == "m" and record["units"]["body_accel_mps2"] == "m/s^2"
+    for channel, metrics in record["metrics"].items():  # the issue's 1.522 mm of travel in 0-5 Hz, 1.490 mm RMS
+        bands = [metrics[name] for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms")]
+        assert np.sqrt(np.sum(np.square(bands))) <= metrics["rms"] * (1 + 1e-9), channel
+
+
+def test_the_cli_writes_names_with_dots_whole(tmp_path, capsys, monkeypatch):
+    """Sines at 1.2 and 1.5 Hz and the 0.5-30 Hz sweep each keep their whole name, and every path printed exists.
+    (The stepped-sine check is the closed form here: what is tested is the naming.)"""
+
+    def closed_form(setup, freq_hz):
+        return LinearQuarterCar.from_setup(QuarterCar.default(), setup).transfer(np.asarray(freq_hz))
+
+    monkeypatch.setattr(quarter_car, "frequency_response", closed_form)
+    for argv in (["--frequency", "1.2"], ["--frequency", "1.5"], ["--input", "swept-sine"]):
+        assert quarter_car.main([*argv, "--out", str(tmp_path)]) == 0
+        [wrote] = [line for line in capsys.readouterr().out.splitlines() if line.startswith("wrote ")]
+        assert all(Path(path).is_file() for path in wrote.removeprefix("wrote ").split(", ")), wrote
+    stems = ("quarter_car_sine_1.2hz", "quarter_car_sine_1.5hz", "quarter_car_swept_sine_0.5_30hz")
+    suffixes = (".summary.json", ".time.png", ".response.parquet")
+    expected = {f"{stem}{suffix}" for stem in stems for suffix in suffixes} | {"quarter_car.frequency_response.png"}
+    assert {p.name for p in tmp_path.iterdir()} == expected
 
 
 def test_the_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
@@ -168,3 +191,12 @@ def test_simulated_jacobians_match_the_closed_form():
             expected[i, j] = np.log(ratio) / FD_STEP
     np.testing.assert_allclose(jac, expected, rtol=0.05, atol=0.005)
     assert np.min(np.abs(expected)) > 0.1  # every entry is a real sensitivity the test could miss
+
+
+def test_every_cli_option_with_a_default_says_it(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "400")  # one line an option
+    parser = quarter_car.build_parser()
+    for action in parser._actions:
+        if action.default not in (None, False) and action.dest != "help":
+            assert "Default:" in (action.help or ""), action.dest
+    assert f"Default: {quarter_car.MJCF_DIR.parent / 'logs' / 'quarter_car'}\n" in parser.format_help()
