@@ -4,6 +4,10 @@ A :class:`Response` holds time-first arrays in SI, corners in the order fl, fr, 
 the paper's Table 3 outputs (roll, pitch, heave, wheel and road displacements) plus suspension
 travel, damper velocity, tyre load and load transfer, both measured from the simulated tyre loads
 and from the steady-state formula of DESIGN.md section 5.
+
+Its summary metrics (RMS, peak, band RMS) come from one periodogram of the whole record, so that the
+bands and the RMS add up; the spectra drawn for a reader are Welch PSDs (4 s Hann segments), smoother
+to read but not what the metrics integrate.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import signal
+from scipy import fft, signal
 
 from replay.drive import CORNERS
 
@@ -117,18 +121,32 @@ class Response:
 
 def summary_metrics(response: Response, channels: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
     """Per channel but time (or per one of ``channels``): RMS (about zero, not the mean), peak (largest magnitude),
-    and the RMS of its fluctuation in the body band (0-5 Hz), the mid band (5-10 Hz) and the wheel-hop band
-    (10-30 Hz), from the Welch PSD."""
-    psd = spectra(response, channels)
+    and the RMS of its fluctuation in the body band (above 0, up to 5 Hz), the mid band (5-10 Hz] and the
+    wheel-hop band (10-30 Hz].
+
+    RMS and band RMS come from one estimate, the periodogram of the whole record's even extension
+    (:func:`cosine_periodogram`), so they add up: RMS^2 = mean^2 + body^2 + mid^2 + wheel hop^2 + (the rest,
+    above 30 Hz)^2 to rounding, and no band exceeds the RMS. For the record itself the split is exact
+    (Parseval). As an estimate of the motion in each band it has the bias of a finite record of duration T:
+    a component spreads over the bins within a few 1/(2 T) of it, and where the record meets its mirror image
+    its slope turns. Well above the record's content that leaks about (x'(0)^2 + x'(T)^2) / (4 pi^4 T f^4)
+    per Hz at f, i.e. (x'(0)^2 + x'(T)^2) / (12 pi^4 T f^3) above f; a fast component that ends at its
+    steepest also leaks into the bands below it. The plain periodogram would instead join the record's end
+    to its start, and a lap that ends lower than it starts (downforce at speed) would put
+    jump^2 / (2 pi^2 T f^2) per Hz into the upper bands. Motion slower than a Welch segment (a lap's
+    cornering roll) stays in the body band, down to 1/(2 T).
+    """
+    selected = _selected(response, channels)
+    dt_s = float(response.time_s[1] - response.time_s[0])
+    freq_hz, power = cosine_periodogram(np.column_stack(list(selected.values())), dt_s)
     metrics = {}
-    for name, values in _selected(response, channels).items():
-        freq_hz, power = psd[name]
+    for k, (name, values) in enumerate(selected.items()):
         metrics[name] = {
-            "rms": float(np.sqrt(np.mean(values**2))),
+            "rms": float(np.sqrt(np.sum(power[:, k]))),
             "peak": float(np.max(np.abs(values))),
-            "body_band_rms": band_rms(freq_hz, power, BODY_BAND_HZ),
-            "mid_band_rms": band_rms(freq_hz, power, MID_BAND_HZ),
-            "wheel_hop_band_rms": band_rms(freq_hz, power, WHEEL_HOP_BAND_HZ),
+            "body_band_rms": band_rms(freq_hz, power[:, k], BODY_BAND_HZ),
+            "mid_band_rms": band_rms(freq_hz, power[:, k], MID_BAND_HZ),
+            "wheel_hop_band_rms": band_rms(freq_hz, power[:, k], WHEEL_HOP_BAND_HZ),
         }
     return metrics
 
@@ -148,7 +166,7 @@ def spectra(
     response: Response, channels: Sequence[str] | None = None, *, segment_s: float = 4.0
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Welch power spectral density of every channel but time (or of ``channels``): name -> (frequency_hz, psd in
-    unit^2/Hz).
+    unit^2/Hz), for plots (the metrics use :func:`cosine_periodogram`).
 
     The mean is removed (``detrend="constant"``) so a static offset does not leak into the lowest bins.
     """
@@ -161,7 +179,18 @@ def spectra(
     return out
 
 
-def band_rms(freq_hz: np.ndarray, psd: np.ndarray, band_hz: tuple[float, float]) -> float:
-    """RMS of a signal in a frequency band, from its one-sided PSD (integrated with the trapezoid rule)."""
-    inside = (freq_hz >= band_hz[0]) & (freq_hz <= band_hz[1])
-    return float(np.sqrt(np.trapezoid(psd[inside], freq_hz[inside]))) if inside.sum() > 1 else 0.0
+def cosine_periodogram(values: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Periodogram of records ``values`` (n, ...) sampled every ``dt_s``, each taken with its mirror image so that
+    its ends join without a jump: (frequency_hz (n,), mean square per bin (n, ...), unit^2), from the
+    orthonormal DCT-II (bin k at k / (2 n dt_s)). Nothing is removed and nothing windowed: by Parseval the bins
+    sum to the record's mean square, mean(x^2), bin 0 being the mean squared."""
+    n = values.shape[0]
+    power = fft.dct(values, type=2, norm="ortho", axis=0) ** 2 / n
+    return np.arange(n) / (2 * n * dt_s), power
+
+
+def band_rms(freq_hz: np.ndarray, power: np.ndarray, band_hz: tuple[float, float]) -> float:
+    """RMS of a record in the frequency band (low, high] from its :func:`cosine_periodogram` (mean square per bin),
+    the mean (bin 0) never in it."""
+    inside = (freq_hz > band_hz[0]) & (freq_hz <= band_hz[1])
+    return float(np.sqrt(np.sum(power[inside])))
