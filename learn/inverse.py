@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from replay.files import atomic_path
+from replay.files import append_suffix, atomic_path
 
 FORMAT = "sevenpost-setup-map/2"
 ACTIVATIONS = {"tanh": nn.Tanh, "silu": nn.SiLU, "relu": nn.ReLU}
@@ -165,9 +165,9 @@ class SetupMap:
         """Write ``<stem>.pt`` and ``<stem>.json`` (each under a temporary name, then renamed)."""
         stem = Path(stem)
         defining = {key: self.schema[key] for key in DEFINING if key in self.schema}
-        with atomic_path(stem.with_suffix(".pt")) as tmp:
+        with atomic_path(append_suffix(stem, ".pt")) as tmp:
             torch.save({"schema": json.dumps(defining, allow_nan=False), "state": self.network.state_dict()}, tmp)
-        with atomic_path(stem.with_suffix(".json")) as tmp:
+        with atomic_path(append_suffix(stem, ".json")) as tmp:
             tmp.write_text(json.dumps(self.schema, indent=1, allow_nan=False) + "\n")
 
 
@@ -178,7 +178,7 @@ def load(stem: Path) -> SetupMap:
     stem = Path(stem)
     if stem.suffix in (".pt", ".json"):
         stem = stem.with_suffix("")
-    json_path, weights_path = stem.with_suffix(".json"), stem.with_suffix(".pt")
+    json_path, weights_path = append_suffix(stem, ".json"), append_suffix(stem, ".pt")
     for path in (json_path, weights_path):
         if not path.is_file():
             raise CheckpointError(f"{path}: checkpoint file not found")

@@ -503,3 +503,12 @@ def test_the_smallest_test_split_tells_r_099_from_098():
 def test_optimize_names_the_car_in_english(tiny_sweep, tmp_path, capsys):
     assert optimize.main(["--data", str(tiny_sweep), "--objective", "grip", "--out", str(tmp_path / "o")]) == 2
     assert "for an IndyCar, got 'grip'" in capsys.readouterr().err
+
+
+def test_a_checkpoint_named_with_a_dot_keeps_its_whole_name(tmp_path):
+    x, y = linear_data(100, seed=4)
+    model = small_model()
+    inverse.train(model, x, y, seed=0, epochs=2)
+    model.save(tmp_path / "model_v1.5")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model_v1.5.json", "model_v1.5.pt"]
+    assert np.array_equal(inverse.load(tmp_path / "model_v1.5.json")(x["test"]), model(x["test"]))
