@@ -1,4 +1,4 @@
-"""A sweep's dataset on disk: the manifest, the chunk files, and how to read them with pyarrow or pandas alone.
+"""A sweep's dataset on disk: the manifest, the chunk files, and how to read them with pyarrow alone.
 
 Layout of a sweep folder::
 
@@ -6,8 +6,9 @@ Layout of a sweep folder::
     samples/chunk-000000.parquet   one row per sample, chunk k holding samples k*chunk_size ...
     timeseries/chunk-000000.parquet  only with --timeseries: decimated time series, one row per step
 
-``pandas.read_parquet("DIR/samples")`` or ``pyarrow.parquet.read_table("DIR/samples")`` reads the whole
-table (:func:`read_samples` also sorts it by ``sample_id``). Columns of ``samples``:
+``pyarrow.parquet.read_table("DIR/samples")`` (or ``pandas.read_parquet``, where pandas is installed: this
+project does not install it) reads the whole table (:func:`read_samples` also sorts it by ``sample_id``).
+Columns of ``samples``:
 
 - ``sample_id`` (int64): the sample's index in the seeded design, 0 .. samples - 1.
 - ``status`` (string): ``ok`` (simulated over the whole drive), ``diverged`` (the integration blew up:
@@ -50,9 +51,10 @@ MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/2"
 """/2: the model in the manifest, the mid band and the damper velocities in the car's metrics."""
 STATUSES = ("ok", "diverged", "infeasible")
-LEARN_SOURCES = ("learn/space.py", "learn/metrics.py", "learn/models.py")
-"""With the model's own (:attr:`learn.models.VehicleModel.sources`): the files whose content decides a sweep's
-numbers, so that a dataset is resumed only by the same code."""
+CODE_PACKAGES = ("replay", "learn", "mjcf")
+"""Every file of these packages (code, MJCF, shipped sheets) is hashed into a sweep's manifest, so that a dataset
+is resumed only by the same code: no hand-kept list of the files that decide the numbers to fall out of date."""
+CODE_SUFFIXES = (".py", ".toml", ".xml")
 
 
 def sample_schema(space) -> pa.Schema:
@@ -87,12 +89,15 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def code_version(model: VehicleModel) -> dict:
-    """The package version and a hash of the model's sources and :data:`LEARN_SOURCES`."""
+def code_version() -> dict:
+    """The package version and a hash of every file of :data:`CODE_PACKAGES`, found where they are installed."""
     digest = hashlib.sha256()
-    for name in (*model.sources, *LEARN_SOURCES):
-        package, _, path = name.partition("/")  # a package's file, found where it is installed
-        digest.update(name.encode() + b"\0" + resources.files(package).joinpath(path).read_bytes())
+    for package in CODE_PACKAGES:
+        root = Path(str(resources.files(package)))
+        files = (p for p in root.rglob("*") if p.suffix in CODE_SUFFIXES and "__pycache__" not in p.parts)
+        for path in sorted(files):
+            name = f"{package}/{path.relative_to(root).as_posix()}"
+            digest.update(name.encode() + b"\0" + path.read_bytes())
     try:
         version = metadata.version("sevenpost")
     except metadata.PackageNotFoundError:
@@ -114,7 +119,7 @@ def manifest(*, samples: int, seed: int, chunk_size: int, space, drive: dict, ti
         "car": None if car is None else car.record(),
         "drive": drive,
         "timeseries_decimation": timeseries,
-        "code": code_version(space.model),
+        "code": code_version(),
         "space": record,
     }
 

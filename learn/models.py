@@ -31,10 +31,6 @@ from replay.quarter_car import QuarterCarRig
 from replay.rig import PostRig, Rig
 from replay.setup import load_quarter_car_setup, load_setup
 
-REPLAY_SOURCES = tuple(
-    f"replay/{m}.py" for m in ("callback", "car", "drive", "forces", "response", "rig", "setup", "tables", "track")
-)
-
 
 @dataclasses.dataclass(frozen=True)
 class VehicleModel:
@@ -54,7 +50,6 @@ class VehicleModel:
         exclusion_parameters: where ``python -m learn.train --exclude`` measures a setup's neighbourhood.
         default_input: the built-in drive of a sweep (:data:`replay.inputs.INPUTS`).
         curve_table: whether its setups have the paper's table of curves (:func:`learn.features.table_vector`).
-        sources: the files whose content decides a sweep's numbers (a dataset resumes only by the same code).
         plot_channels: channel -> (label, plotted unit, factor from SI) of a comparison report's figures.
         paper_result: what the paper found for this model, quoted beside a prediction's report.
     """
@@ -71,7 +66,6 @@ class VehicleModel:
     exclusion_parameters: tuple[str, ...]
     default_input: str
     curve_table: bool
-    sources: tuple[str, ...]
     plot_channels: dict[str, tuple[str, str, float]]
     paper_result: str
 
@@ -112,7 +106,6 @@ INDYCAR = VehicleModel(
     exclusion_parameters=("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg"),
     default_input="default-lap",
     curve_table=True,
-    sources=(*REPLAY_SOURCES, "mjcf/car.xml", "mjcf/rig.xml"),
     plot_channels={
         "roll_rad": ("roll", "deg", np.degrees(1.0)),
         "pitch_rad": ("pitch", "deg", np.degrees(1.0)),
@@ -145,7 +138,6 @@ QUARTER_CAR = VehicleModel(
     exclusion_parameters=("spring_rate_n_per_m", "damper_rate_ns_per_m"),
     default_input="swept-sine",
     curve_table=False,
-    sources=(*REPLAY_SOURCES, "replay/quarter_car.py", "replay/inputs.py", "mjcf/quarter_car.xml"),
     plot_channels={
         "travel_m": ("suspension travel", "mm", 1e3),
         "tyre_deflection_m": ("tyre deflection", "mm", 1e3),

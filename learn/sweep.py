@@ -480,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{args.samples} samples in {time.perf_counter() - started:.1f} s: {summary(statuses, reasons)}")
-    print(f"dataset: {args.out / 'samples'} (read it with pandas.read_parquet or pyarrow.parquet.read_table)")
+    print(f"dataset: {args.out / 'samples'} (read it with learn.dataset.read_samples or pyarrow.parquet.read_table)")
     return 0
 
 

@@ -9,7 +9,7 @@ import json
 
 import mujoco
 import numpy as np
-import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 import tomli_w
 from conftest import constant_drive
@@ -214,10 +214,10 @@ def test_lap_replays_the_car_of_its_sheet(tmp_path, capsys):
     out = tmp_path / "out"
     assert lap.main(["--road", str(road), "--car", str(car), "--headless", "--out", str(out), "--name", "flat"]) == 0
     capsys.readouterr()
-    table = pd.read_parquet(out / "flat.response.parquet")
+    table = pq.read_table(out / "flat.response.parquet")
     front = M_S * G * REARWARD_A2_M / WHEELBASE_M / 2 + M_U_FRONT * G
     rear = M_S * G * REARWARD_A1_M / WHEELBASE_M / 2 + M_U_REAR * G
-    last = [table[f"tyre_load_{c}_n"].iloc[-1] for c in CORNERS]
+    last = [table[f"tyre_load_{c}_n"][-1].as_py() for c in CORNERS]
     np.testing.assert_allclose(last, [front, front, rear, rear], rtol=1e-6)
 
 
