@@ -5,15 +5,22 @@ characteristic curves as ``[[x, y], ...]`` tables (coil spring, bump and rebound
 roll-centre height), the tyre, and optionally an aero map. ``replay/setups/baseline.toml`` is the
 documented baseline. Every error names the file and the key, what was expected and what came in.
 Roll stiffness is entered in N m/deg and stored in N m/rad.
+
+Every quantity has a race car's range, stated once here (:data:`RANGES`, :data:`CURVE_RANGES`, tabled in
+docs/inputs.md): a value outside it is refused before it can reach the integrator, where it would
+diverge or overflow far from the key that caused it. A sheet's ``name`` becomes part of output file
+names, so it must be a plain file name (:data:`SAFE_NAME`), never a path.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from replay.car import Car
@@ -28,6 +35,63 @@ AXLES = ("front", "rear")
 
 class SetupError(ValueError):
     """A setup sheet that cannot be a physical setup."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """A race car's physical range of one quantity: ``low`` (inclusive if ``low_inclusive``) to ``high``, in ``unit``."""
+
+    low: float
+    high: float
+    unit: str
+    low_inclusive: bool = True
+
+    def contains(self, value: float) -> bool:
+        return (value >= self.low if self.low_inclusive else value > self.low) and value <= self.high
+
+    def __str__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{'[' if self.low_inclusive else '('}{self.low:g}, {self.high:g}]{unit}"
+
+
+RANGES = {
+    "cog_height_m": Range(0.05, 1.0, "m"),
+    "pitch_centre_height_m": Range(0.0, 1.0, "m"),
+    "roll_stiffness_nm_per_deg": Range(0.0, 20000.0, "N m/deg", low_inclusive=False),
+    "spring_motion_ratio": Range(0.25, 2.0, ""),
+    "damper_motion_ratio": Range(0.25, 2.0, ""),
+    "tyre_stiffness_n_per_m": Range(5e4, 2e6, "N/m"),
+    "tyre_damping_ns_per_m": Range(0.0, 1e4, "N s/m"),
+    "inerter_kg": Range(0.0, 1000.0, "kg"),
+    "cl_a_m2": Range(0.0, 10.0, "m^2"),
+    "front_share": Range(0.0, 1.0, ""),
+    "air_density_kg_per_m3": Range(0.5, 1.5, "kg/m^3"),
+}
+"""Every scalar of a sheet (by its key, in any section) and its range."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CurveRange:
+    """The ranges of a characteristic curve's points, and the steepest |dy/dx| of its segments (its rate)."""
+
+    x: Range
+    y: Range
+    max_slope: float
+    slope_unit: str
+
+
+_TRAVEL = Range(-0.5, 0.5, "m")
+_FORCE = Range(-2e5, 2e5, "N")
+CURVE_RANGES = {
+    "spring_force_n_vs_compression_m": CurveRange(_TRAVEL, _FORCE, 2e6, "N/m"),
+    "bump_stop_force_n_vs_travel_m": CurveRange(_TRAVEL, _FORCE, 1e7, "N/m"),
+    "rebound_stop_force_n_vs_travel_m": CurveRange(_TRAVEL, _FORCE, 1e7, "N/m"),
+    "damper_force_n_vs_velocity_mps": CurveRange(Range(-10.0, 10.0, "m/s"), Range(-1e5, 1e5, "N"), 2e4, "N s/m"),
+    "roll_centre_height_m_vs_ride_height_change_m": CurveRange(_TRAVEL, Range(-1.0, 1.0, "m"), 20.0, "m/m"),
+}
+"""Every curve of a sheet: the ranges of its x and y, and the steepest segment |dy/dx| (the rate) it may have."""
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+-]{0,79}")
+"""A sheet's name: a plain file name (it becomes part of output names), no path, no leading dot."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +123,7 @@ class CornerSetup:
 
     def to_dict(self) -> dict:
         """The corner's keys of a setup sheet (TOML-ready)."""
-        section = {key: getattr(self, field) for key, (field, _) in _CORNER_SCALARS.items()}
+        section = {key: getattr(self, field) for key, field in _CORNER_SCALARS.items()}
         section.update({key: getattr(self, field).points() for key, (field, _) in _CORNER_TABLES.items()})
         return section
 
@@ -177,12 +241,12 @@ class QuarterCarSetup:
         write_atomically(Path(path), tomli_w.dumps(self.to_dict()))
 
 
-# TOML key -> (CornerSetup field, must be > 0 rather than >= 0)
+# TOML key -> CornerSetup field
 _CORNER_SCALARS = {
-    "spring_motion_ratio": ("spring_motion_ratio", True),
-    "damper_motion_ratio": ("damper_motion_ratio", True),
-    "tyre_stiffness_n_per_m": ("tyre_stiffness_n_per_m", True),
-    "tyre_damping_ns_per_m": ("tyre_damping_ns_per_m", False),
+    "spring_motion_ratio": "spring_motion_ratio",
+    "damper_motion_ratio": "damper_motion_ratio",
+    "tyre_stiffness_n_per_m": "tyre_stiffness_n_per_m",
+    "tyre_damping_ns_per_m": "tyre_damping_ns_per_m",
 }
 # TOML key -> (CornerSetup field, extrapolation outside the points)
 _CORNER_TABLES = {
@@ -197,15 +261,27 @@ _TOP_SCALARS = ("cog_height_m", "pitch_centre_height_m")
 _AERO_KEYS = ("cl_a_m2", "front_share", "air_density_kg_per_m3")
 
 
-def _number(source: str, key: str, value, *, positive: bool = True) -> float:
-    """A finite number, > 0 where ``positive`` else >= 0."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise SetupError(f"{source}: {key}: expected a number, got {value!r}")
-    if value < 0 or (positive and value == 0):
-        raise SetupError(
-            f"{source}: {key}: expected a {'positive' if positive else 'non-negative'} number, got {value!r}"
-        )
-    return float(value)
+def _number(source: str, key: str, value) -> float:
+    """A number within the race-car range of its key (:data:`RANGES`, by the key's last part)."""
+    limits = RANGES[key.rsplit(".", 1)[-1]]
+    number = real_number(value)
+    if number is None:
+        raise SetupError(f"{source}: {key}: expected a number in {limits}, got {value!r:.60}")
+    if not limits.contains(number):
+        raise SetupError(f"{source}: {key}: expected a value in {limits}, got {number:g}")
+    return number
+
+
+def real_number(value) -> float | None:
+    """``value`` as a finite float if it is a TOML integer or float (not a bool, a string, or beyond a float), else
+    None."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
 
 
 def _check_keys(source: str, where: str, data: dict, allowed) -> None:
@@ -220,10 +296,25 @@ def _check_keys(source: str, where: str, data: dict, allowed) -> None:
 
 
 def _table(source: str, key: str, points, extrapolate) -> Table:
+    """A curve whose points and segment slopes lie in the race-car ranges of :data:`CURVE_RANGES`."""
     try:
-        return Table.from_points(key, points, extrapolate)
+        table = Table.from_points(key, points, extrapolate)
     except TableError as err:
         raise SetupError(f"{source}: {err}") from None
+    limits = CURVE_RANGES[key.rsplit(".", 1)[-1]]
+    for axis, values, limit in (("x", table.x, limits.x), ("y", table.y, limits.y)):
+        outside = [v for v in values if not limit.contains(v)]
+        if outside:
+            raise SetupError(f"{source}: {key}: expected {axis} in {limit}, got {axis} = {outside[0]:g}")
+    slopes = np.diff(table.y) / np.diff(table.x)
+    steep = np.flatnonzero(~(np.abs(slopes) <= limits.max_slope))
+    if steep.size:
+        i = int(steep[0])
+        raise SetupError(
+            f"{source}: {key}: expected slopes |dy/dx| up to {limits.max_slope:g} {limits.slope_unit}, got "
+            f"{slopes[i]:.4g} from x = {table.x[i]:g} to {table.x[i + 1]:g}"
+        )
+    return table
 
 
 def corner_fields(source: str, where: str, data, extra: tuple[str, ...] = ()) -> dict:
@@ -233,8 +324,8 @@ def corner_fields(source: str, where: str, data, extra: tuple[str, ...] = ()) ->
         raise SetupError(f"{source}: {where}: expected a table of keys, got {data!r:.60}")
     _check_keys(source, where, data, [*_CORNER_SCALARS, *_CORNER_TABLES, *extra])
     fields = {}
-    for key, (field, positive) in _CORNER_SCALARS.items():
-        fields[field] = _number(source, f"{where}.{key}", data[key], positive=positive)
+    for key, field in _CORNER_SCALARS.items():
+        fields[field] = _number(source, f"{where}.{key}", data[key])
     for key, (field, extrapolate) in _CORNER_TABLES.items():
         fields[field] = _table(source, f"{where}.{key}", data[key], extrapolate)
     _check_curves(source, where, fields)
@@ -283,30 +374,52 @@ def _check_curves(source: str, axle_name: str, fields: dict) -> None:
         )
 
 
+def _name_and_description(source: str, data: dict) -> tuple[str, str]:
+    """The sheet's name (a plain file name: it becomes part of output names) and its description (a string)."""
+    name, description = data["name"], data.get("description", "")
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
+        raise SetupError(
+            f"{source}: name: expected a plain file name (letters, digits, space, _ . + -; no path, at most 80 "
+            f"characters), got {name!r:.80}"
+        )
+    if not isinstance(description, str):
+        raise SetupError(f"{source}: description: expected a string, got {description!r:.60}")
+    return name, description
+
+
+def _check_model(source: str, data: dict, expected: str) -> None:
+    """A sheet of the other model (a quarter car's ``[corner]`` where a car's axles are expected, or the reverse)
+    is a model mismatch, not a misspelt key."""
+    quarter_car = "corner" in data or "inerter_kg" in data
+    full_car = any(key in data for key in (*AXLES, *_TOP_SCALARS))
+    found = "quarter car" if quarter_car and not full_car else "full car" if full_car and not quarter_car else None
+    if found and found != expected:
+        keys = "[corner], inerter_kg" if found == "quarter car" else "[front], [rear], cog_height_m"
+        raise SetupError(f"{source}: a {found}'s setup sheet ({keys}), but a {expected}'s is expected here")
+
+
 def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None) -> Setup:
     """A validated :class:`Setup` from parsed TOML; ``car`` (default: the IndyCar) checks feasibility."""
+    _check_model(source, data, "full car")
     _check_keys(source, "", data, ["name", "description", *_TOP_SCALARS, *AXLES, "aero"])
-    if not isinstance(data["name"], str) or not data["name"]:
-        raise SetupError(f"{source}: name: expected a non-empty string, got {data['name']!r}")
+    name, description = _name_and_description(source, data)
     aero = None
     if "aero" in data:
         if not isinstance(data["aero"], dict):
             raise SetupError(f"{source}: aero: expected a table of keys, got {data['aero']!r:.60}")
         _check_keys(source, "aero", data["aero"], _AERO_KEYS)
         aero = Aero(
-            cl_a_m2=_number(source, "aero.cl_a_m2", data["aero"]["cl_a_m2"], positive=False),
-            front_share=_number(source, "aero.front_share", data["aero"]["front_share"], positive=False),
-            air_density_kg_per_m3=_number(
-                source, "aero.air_density_kg_per_m3", data["aero"].get("air_density_kg_per_m3", 1.2)
-            ),
+            **{
+                key: _number(source, f"aero.{key}", data["aero"][key])
+                for key in _AERO_KEYS
+                if key in data["aero"]
+            }
         )
-        if aero.front_share > 1:
-            raise SetupError(f"{source}: aero.front_share: expected a fraction in [0, 1], got {aero.front_share}")
     setup = Setup(
-        name=data["name"],
-        description=str(data.get("description", "")),
+        name=name,
+        description=description,
         cog_height_m=_number(source, "cog_height_m", data["cog_height_m"]),
-        pitch_centre_height_m=_number(source, "pitch_centre_height_m", data["pitch_centre_height_m"], positive=False),
+        pitch_centre_height_m=_number(source, "pitch_centre_height_m", data["pitch_centre_height_m"]),
         front=_axle(source, "front", data["front"]),
         rear=_axle(source, "rear", data["rear"]),
         aero=aero,
@@ -317,13 +430,13 @@ def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None
 
 def quarter_car_setup_from_dict(data: dict, *, source: str = "setup") -> QuarterCarSetup:
     """A validated :class:`QuarterCarSetup` from parsed TOML."""
+    _check_model(source, data, "quarter car")
     _check_keys(source, "", data, ["name", "description", "inerter_kg", "corner"])
-    if not isinstance(data["name"], str) or not data["name"]:
-        raise SetupError(f"{source}: name: expected a non-empty string, got {data['name']!r}")
+    name, description = _name_and_description(source, data)
     return QuarterCarSetup(
-        name=data["name"],
-        description=str(data.get("description", "")),
-        inerter_kg=_number(source, "inerter_kg", data["inerter_kg"], positive=False),
+        name=name,
+        description=description,
+        inerter_kg=_number(source, "inerter_kg", data["inerter_kg"]),
         corner=CornerSetup(**corner_fields(source, "corner", data["corner"])),
     )
 
@@ -332,9 +445,11 @@ def _read_toml(path: Path) -> dict:
     if not path.is_file():
         raise SetupError(f"{path}: setup file not found")
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark is an editor's, not TOML
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise SetupError(f"{path}: not valid TOML ({err})") from None
+    except OSError as err:
+        raise SetupError(f"{path}: cannot read the setup sheet ({err.strerror})") from None
 
 
 def load_setup(path: Path = BASELINE, *, car: Car | None = None) -> Setup:

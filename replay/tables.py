@@ -65,13 +65,18 @@ class Table:
 
     @classmethod
     def from_points(cls, name: str, points, extrapolate: Extrapolation = "linear") -> Table:
-        """A table from ``[[x0, y0], [x1, y1], ...]`` as written in a setup sheet."""
-        try:
-            array = np.asarray(points, dtype=float)
-        except (TypeError, ValueError):
-            array = None
-        if array is None or array.ndim != 2 or array.shape[1] != 2:
+        """A table from ``[[x0, y0], [x1, y1], ...]`` as written in a setup sheet: numbers only (a string such as
+        ``"0.1"`` is refused, not converted)."""
+        pairs = points if isinstance(points, list | tuple) else None
+        if not pairs or not all(isinstance(p, list | tuple) and len(p) == 2 for p in pairs):
             raise TableError(f"{name}: expected a list of [x, y] pairs, got {points!r:.80}")
+        bad = [v for p in pairs for v in p if isinstance(v, bool) or not isinstance(v, int | float)]
+        if bad:
+            raise TableError(f"{name}: expected numbers in the [x, y] pairs, got {bad[0]!r:.40}")
+        try:
+            array = np.array(pairs, dtype=float).reshape(-1, 2)
+        except OverflowError:
+            raise TableError(f"{name}: expected finite numbers, got an integer beyond a float's range") from None
         return cls(name, array[:, 0], array[:, 1], extrapolate)
 
     def __eq__(self, other) -> bool:

@@ -189,27 +189,27 @@ BAD_SHEETS = {
         "missing key rear.bump_stop_force_n_vs_travel_m",
     ),
     "missing aero key": (_delete("aero", "front_share"), "missing key aero.front_share"),
-    "non-numeric scalar": (_set("cog_height_m", "high"), "cog_height_m: expected a number, got 'high'"),
+    "non-numeric scalar": (_set("cog_height_m", "high"), "cog_height_m: expected a number in [0.05, 1] m, got 'high'"),
     "boolean scalar": (_set("rear", "tyre_stiffness_n_per_m", True), "rear.tyre_stiffness_n_per_m: expected a number"),
     "infinite scalar": (_set("front", "spring_motion_ratio", math.inf), "front.spring_motion_ratio: expected a number"),
-    "empty name": (_set("name", ""), "name: expected a non-empty string"),
+    "empty name": (_set("name", ""), "name: expected a plain file name"),
     "negative tyre stiffness": (
         _set("front", "tyre_stiffness_n_per_m", -294737.0),
-        "front.tyre_stiffness_n_per_m: expected a positive number, got -294737.0",
+        "front.tyre_stiffness_n_per_m: expected a value in [50000, 2e+06] N/m, got -294737",
     ),
     "negative roll stiffness": (
         _set("rear", "roll_stiffness_nm_per_deg", -2270.5),
-        "rear.roll_stiffness_nm_per_deg: expected a positive number",
+        "rear.roll_stiffness_nm_per_deg: expected a value in (0, 20000] N m/deg, got -2270.5",
     ),
     "zero motion ratio": (
         _set("rear", "spring_motion_ratio", 0.0),
-        "rear.spring_motion_ratio: expected a positive number, got 0.0",
+        "rear.spring_motion_ratio: expected a value in [0.25, 2], got 0",
     ),
     "negative tyre damping": (
         _set("front", "tyre_damping_ns_per_m", -1.0),
-        "front.tyre_damping_ns_per_m: expected a non-negative number",
+        "front.tyre_damping_ns_per_m: expected a value in [0, 10000] N s/m, got -1",
     ),
-    "negative pitch centre": (_set("pitch_centre_height_m", -0.1), "pitch_centre_height_m: expected a non-negative"),
+    "negative pitch centre": (_set("pitch_centre_height_m", -0.1), "pitch_centre_height_m: expected a value in [0, 1] m, got -0.1"),
     "non-increasing x": (
         _set("front", "damper_force_n_vs_velocity_mps", [[-0.5, -1575.0], [0.0, 0.0], [0.0, 10.0], [0.5, 1050.0]]),
         "front.damper_force_n_vs_velocity_mps: expected strictly increasing x",
@@ -268,8 +268,36 @@ BAD_SHEETS = {
         _set("rear", "rebound_stop_force_n_vs_travel_m", [[-0.055, -5000.0], [-0.045, -100.0]]),
         r"rear.rebound_stop_force_n_vs_travel_m: expected a last point [limit <= 0, 0], got [-0.045, -100]",
     ),
-    "aero front share > 1": (_set("aero", "front_share", 1.2), "aero.front_share: expected a fraction in [0, 1]"),
-    "negative aero": (_set("aero", "cl_a_m2", -1.5), "aero.cl_a_m2: expected a non-negative number"),
+    "aero front share > 1": (_set("aero", "front_share", 1.2), "aero.front_share: expected a value in [0, 1], got 1.2"),
+    "negative aero": (_set("aero", "cl_a_m2", -1.5), "aero.cl_a_m2: expected a value in [0, 10] m^2, got -1.5"),
+    # issue 16: values beyond a race car's range, and values of the wrong kind, are refused by key
+    "name is a path": (_set("name", "../../escape"), "name: expected a plain file name"),
+    "name with a slash": (_set("name", "a/b"), "name: expected a plain file name"),
+    "description is a table": (_set("description", {"a": 1}), "description: expected a string, got {'a': 1}"),
+    "401-digit integer": (_set("cog_height_m", 10**400), "cog_height_m: expected a number in [0.05, 1] m, got 1000"),
+    "huge lift": (_set("aero", "cl_a_m2", 1e308), "aero.cl_a_m2: expected a value in [0, 10] m^2, got 1e+308"),
+    "huge air density": (
+        _set("aero", "air_density_kg_per_m3", 1e308),
+        "aero.air_density_kg_per_m3: expected a value in [0.5, 1.5] kg/m^3, got 1e+308",
+    ),
+    "huge tyre": (_set("rear", "tyre_stiffness_n_per_m", 1e308), "rear.tyre_stiffness_n_per_m: expected a value in"),
+    "huge COG height": (_set("cog_height_m", 1e308), "cog_height_m: expected a value in [0.05, 1] m, got 1e+308"),
+    "strings as curve points": (
+        _set("front", "spring_force_n_vs_compression_m", [["-0.1", "-12765"], ["0", "0"], ["0.1", "12765"]]),
+        "front.spring_force_n_vs_compression_m: expected numbers in the [x, y] pairs, got '-0.1'",
+    ),
+    "spring curve ending at 1e308": (
+        _set("front", "spring_force_n_vs_compression_m", [[-0.1, -12765.0], [0.0, 0.0], [0.1, 1e308]]),
+        "front.spring_force_n_vs_compression_m: expected y in [-200000, 200000] N, got y = 1e+308",
+    ),
+    "roll centre at 1e308": (
+        _set("rear", "roll_centre_height_m_vs_ride_height_change_m", [[-0.03, 0.02], [0.03, 1e308]]),
+        "rear.roll_centre_height_m_vs_ride_height_change_m: expected y in [-1, 1] m, got y = 1e+308",
+    ),
+    "near-vertical spring": (
+        _set("front", "spring_force_n_vs_compression_m", [[-1e-6, -100.0], [0.0, 0.0], [1e-6, 100.0]]),
+        "front.spring_force_n_vs_compression_m: expected slopes |dy/dx| up to 2e+06 N/m, got 1e+08 from x = -1e-06",
+    ),
     "springs alone exceed front k_phi": (
         _scale_roll_stiffness("front", 0.2),
         "front.roll_stiffness_nm_per_deg: expected at least .* N m/deg .*the anti-roll bar would need a negative rate",
@@ -338,3 +366,19 @@ def test_malformed_value_names_key(tmp_path, mutate, key):
     path = _write_sheet(tmp_path, mutate)
     with pytest.raises(SetupError, match="^" + re.escape(str(path)) + ": " + re.escape(key)):
         load_setup(path)
+
+
+def test_byte_order_mark_is_read(tmp_path):
+    """A sheet saved by an editor that writes a UTF-8 byte-order mark reads as the same sheet."""
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + BASELINE.read_bytes())
+    assert load_setup(path) == load_setup(BASELINE)
+
+
+def test_quarter_car_sheet_is_a_model_mismatch(tmp_path):
+    from replay.setup import QUARTER_CAR_BASELINE, load_quarter_car_setup
+
+    with pytest.raises(SetupError, match="a quarter car's setup sheet .*but a full car's is expected"):
+        load_setup(QUARTER_CAR_BASELINE)
+    with pytest.raises(SetupError, match="a full car's setup sheet .*but a quarter car's is expected"):
+        load_quarter_car_setup(BASELINE)

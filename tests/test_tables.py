@@ -165,5 +165,17 @@ def test_invalid_points(points, match):
 
 @pytest.mark.parametrize("points", [[[0.0, 1.0], [2.0]], [["a", 1.0], [2.0, 3.0]], 5.0])
 def test_invalid_points_not_numeric_names_table(points):
-    with pytest.raises(TableError, match=r"rear\.bump_stop: expected a list of \[x, y\] pairs"):
+    with pytest.raises(TableError, match=r"rear\.bump_stop: expected (a list of|numbers in the) \[x, y\] pairs"):
         Table.from_points("rear.bump_stop", points)
+
+
+@pytest.mark.parametrize("bad", ["0.5", True, None, [0.5]], ids=["string", "bool", "none", "list"])
+def test_points_must_be_numbers_not_converted(bad):
+    """A string such as "0.5" would convert to a float silently: it is refused, naming the table."""
+    with pytest.raises(TableError, match=r"rear\.spring: expected numbers in the \[x, y\] pairs"):
+        Table.from_points("rear.spring", [[0.0, 0.0], [1.0, bad]])
+
+
+def test_integer_beyond_a_float_is_refused():
+    with pytest.raises(TableError, match=r"rear\.spring: expected finite numbers"):
+        Table.from_points("rear.spring", [[0, 0], [1, 10**400]])
