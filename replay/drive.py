@@ -4,17 +4,24 @@ A :class:`Drive` is the rig's input, independent of where it came from (the embe
 a road-profile CSV, or, later, drive-file iteration on telemetry). It is time-first and SI:
 ``road_m`` is the post (road) displacement under each corner, ``(n_steps, 4)`` in the order
 fl, fr, rl, rr, positive up; ``ax_mps2`` > 0 accelerating, ``ay_mps2`` > 0 turning left (ISO 8855).
+
+A road-profile CSV is checked cell by cell against a race car's ranges (:data:`COLUMN_RANGES`, tabled
+in docs/inputs.md), and a drive's length on its grid against :data:`MAX_STEPS` before anything of that
+length is allocated: a two-row file must not ask for a billion steps.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 from replay.files import atomic_path
+from replay.tables import Range
 
 CORNERS = ("fl", "fr", "rl", "rr")
 ROAD_COLUMNS = tuple(f"road_{c}_m" for c in CORNERS)
@@ -23,8 +30,47 @@ CORRECTION_COLUMNS = ("heave_correction_n", "pitch_correction_nm", "roll_correct
 """Optional road-CSV columns: the body loads drive-file iteration adds (see Drive.body_load_correction)."""
 
 
+MAX_STEPS = 2_000_000
+"""The most samples a drive may have on its grid (2000 s at 1 ms; ``--max-steps`` raises it)."""
+MAX_CELL_CHARS = 100
+"""The longest cell of a road CSV: a number needs far fewer characters."""
+COLUMN_RANGES = {
+    "time_s": Range(-1e7, 1e7, "s"),
+    **dict.fromkeys(ROAD_COLUMNS, Range(-1.0, 1.0, "m")),
+    "ax_mps2": Range(-80.0, 80.0, "m/s^2"),
+    "ay_mps2": Range(-80.0, 80.0, "m/s^2"),
+    "speed_mps": Range(-2.0, 120.0, "m/s"),
+    "heave_correction_n": Range(-1e5, 1e5, "N"),
+    "pitch_correction_nm": Range(-1e5, 1e5, "N m"),
+    "roll_correction_nm": Range(-1e5, 1e5, "N m"),
+}
+"""A race car's range of every road-CSV column: 8 g, 430 km/h (a little below 0 for a car at rest), a metre of road."""
+_NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
+
+
 class DriveError(ValueError):
     """Bad drive input: the message names the file or argument, what was expected and what came in."""
+
+
+def parse_number(cell: str) -> float | None:
+    """A decimal number as a CSV cell writes it (``-1.5e-3``), or None: no underscores (``4_0`` is not 40), no
+    ``inf`` or ``nan``, nothing beyond a float."""
+    if len(cell) > MAX_CELL_CHARS or not _NUMBER.fullmatch(cell):
+        return None
+    value = float(cell)
+    return value if math.isfinite(value) else None
+
+
+def check_steps(duration_s: float, dt_s: float, max_steps: int) -> int:
+    """The samples ``duration_s`` takes on a grid of step ``dt_s``, refused beyond ``max_steps`` (before any
+    allocation)."""
+    steps = duration_s / dt_s + 1
+    if not steps <= max_steps:
+        raise DriveError(
+            f"{duration_s:.6g} s of drive is {steps:.4g} steps of {dt_s:g} s, more than the limit of "
+            f"{max_steps:,} (raise it with --max-steps)"
+        )
+    return int(np.floor(duration_s / dt_s + 1e-9)) + 1
 
 
 def _check_1d(name: str, value: np.ndarray) -> np.ndarray:
@@ -106,20 +152,38 @@ class Drive:
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
 
-    def resampled(self, dt_s: float, *, duration_s: float | None = None) -> Drive:
+    def nearest_limit(self) -> tuple[float, str]:
+        """(share, "column = value") of the drive's sample nearest the end of its column's range (:meth:`Range.share`):
+        the most likely input to blame when the integration fails."""
+        candidates = []
+        for name, values in drive_channels(self).items():
+            if name != "time_s" and values.size:
+                k = int(np.argmax(np.abs(values)))
+                limits = COLUMN_RANGES[name]
+                text = f"{name} = {values[k]:.4g} {limits.unit} at t = {self.time_s[k]:.3f} s (range {limits})"
+                candidates.append((limits.share(values[k]), text))
+        return max(candidates)
+
+    def resampled(self, dt_s: float, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:
         """This drive on a uniform grid of step ``dt_s`` from t = 0, linearly interpolated.
 
         Time is shifted so that the first sample is at 0. ``duration_s`` cuts the drive short; asking
-        for more than it holds is an error, not a silent hold of the last value.
+        for more than it holds is an error, not a silent hold of the last value. More than ``max_steps``
+        samples is refused before they are allocated.
         """
         if not dt_s > 0:
             raise DriveError(f"dt_s: expected a positive step, got {dt_s}")
         available_s = self.duration_s
+        if available_s < dt_s:
+            raise DriveError(
+                f"time_s: {self.time_s.size} samples span {available_s:.3g} s, less than one step of {dt_s:g} s: "
+                "expected time in seconds"
+            )
         if duration_s is None:
             duration_s = available_s
         if not 0 < duration_s <= available_s + 1e-9:
             raise DriveError(f"duration_s: expected a value in (0, {available_s:.3f}] s, got {duration_s}")
-        n_steps = int(np.floor(duration_s / dt_s + 1e-9)) + 1
+        n_steps = check_steps(duration_s, dt_s, max_steps)
         t_new = np.arange(n_steps) * dt_s
         t_old = self.time_s - self.time_s[0]
 
@@ -171,9 +235,11 @@ def read_road_csv(path: Path) -> Drive:
         raise DriveError(f"{path}: road file not found")
     try:
         with path.open(newline="", encoding="utf-8-sig") as f:  # a spreadsheet's byte-order mark is not a name
-            rows = list(csv.reader(f))
+            rows = list(csv.reader(f, strict=True))
     except (OSError, UnicodeDecodeError) as err:
         raise DriveError(f"{path}: cannot read as CSV text ({err})") from None
+    except csv.Error as err:  # an unterminated quote, a cell beyond the csv module's field limit
+        raise DriveError(f"{path}: not a CSV of numbers ({err})") from None
     if not rows:
         raise DriveError(f"{path}: empty file, expected a header row time_s,{','.join(ROAD_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
@@ -183,23 +249,24 @@ def read_road_csv(path: Path) -> Drive:
     required = ("time_s", *ROAD_COLUMNS)
     missing = [c for c in required if c not in header]
     if missing:
-        raise DriveError(f"{path}: missing column(s) {', '.join(missing)}; the header has {', '.join(header)}")
+        raise DriveError(f"{path}: missing column(s) {', '.join(missing)}; the header has {', '.join(header):.200}")
     known = (*required, *OPTIONAL_COLUMNS, *CORRECTION_COLUMNS)
     unknown = [c for c in header if c not in known]
     if unknown:
-        raise DriveError(f"{path}: unknown column(s) {', '.join(unknown)}; expected {', '.join(known)}")
-    body = [r for r in rows[1:] if any(cell.strip() for cell in r)]
+        raise DriveError(f"{path}: unknown column(s) {', '.join(unknown):.200}; expected {', '.join(known)}")
+    body = [(line, r) for line, r in enumerate(rows[1:], start=2) if any(cell.strip() for cell in r)]
     values = np.empty((len(body), len(header)))
-    for line, row in enumerate(body, start=2):
+    for k, (line, row) in enumerate(body):
         if len(row) != len(header):
             raise DriveError(f"{path}: line {line}: expected {len(header)} values, got {len(row)}")
         for col, cell in enumerate(row):
-            try:
-                values[line - 2, col] = float(cell)
-            except ValueError:
+            value, limits = parse_number(cell), COLUMN_RANGES[header[col]]
+            if value is None or not limits.contains(value):
+                what = "a number" if value is None else "a value"
                 raise DriveError(
-                    f"{path}: line {line}, column {header[col]}: expected a number, got {cell!r}"
-                ) from None
+                    f"{path}: line {line}, column {header[col]}: expected {what} in {limits}, got {cell.strip()!r:.40}"
+                )
+            values[k, col] = value
     column = {name: values[:, header.index(name)] for name in header}
     zeros = np.zeros(len(body))
     try:

@@ -24,13 +24,14 @@ import os
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from replay import drive_iteration
-from replay.drive import Drive, DriveError, drive_channels, read_road_csv
+from replay.drive import MAX_STEPS, Drive, DriveError, drive_channels, read_road_csv
 from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
 from replay.rig import DivergedError, Rig
@@ -84,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
+    parser.add_argument(
+        "--max-steps", type=int, default=MAX_STEPS, help="refuse a drive longer than N steps (%(default)s)"
+    )
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
     parser.add_argument(
         "--headless",
@@ -133,15 +137,25 @@ def replay_lap(
     *,
     name: str | None = None,
     duration_s: float | None = None,
+    max_steps: int = MAX_STEPS,
     quiet: bool = False,
 ) -> dict:
-    """Run one setup over one drive and write every output. Returns the written paths by kind."""
+    """Run one setup over one drive and write every output. Returns the written paths by kind.
+
+    A divergence is reported naming the setup file and the value nearest the end of its range, in the setup or
+    in the drive: the most likely one to blame."""
     setup = load_setup(setup_path)
     rig = Rig([setup])
-    drive = rig.prepare(drive, duration_s=duration_s)
+    drive = rig.prepare(drive, duration_s=duration_s, max_steps=max_steps)
     started = time.perf_counter()
     with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
-        qpos, qvel = rig.run(drive, progress=bar.update)
+        try:
+            qpos, qvel = rig.run(drive, progress=bar.update)
+        except DivergedError as err:
+            _, likely = max(setup.nearest_limit(), drive.nearest_limit())
+            raise DivergedError(
+                f"{setup_path}: {err}; most likely cause, the value nearest its limit: {likely}"
+            ) from None
     wall_s = time.perf_counter() - started
     response = rig.responses(drive, qpos, qvel)[0]
     name = name or f"{drive.name}_{setup.name}"
@@ -157,7 +171,18 @@ def replay_lap(
     return paths
 
 
+def _warn(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line in the program's voice (``warning: ...``), not Python's two."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    with warnings.catch_warnings():
+        warnings.showwarning = _warn
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     if args.road and args.telemetry:
         print(
@@ -176,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
-        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration)
+        paths = replay_lap(
+            drive, args.setup, args.out, name=args.name, duration_s=args.duration, max_steps=args.max_steps
+        )
     except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
         print(f"error: {args.road or 'the default lap'}: {err}", file=sys.stderr)
         return 2

@@ -16,7 +16,6 @@ out bit for bit as if it had never been there.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 from collections.abc import Callable, Sequence
@@ -29,7 +28,7 @@ from scipy import signal
 
 from replay import callback
 from replay.car import RIG_XML, Car
-from replay.drive import CORNERS, Drive, DriveError
+from replay.drive import CORNERS, MAX_STEPS, Drive, DriveError
 from replay.forces import CarForces, wheel_kinematics
 from replay.response import Response
 from replay.setup import Setup
@@ -293,14 +292,14 @@ class PostRig:
         user[:, callback.UD_ROAD_ACCEL : callback.UD_ROAD_ACCEL + 4] = road_accel
         return control
 
-    def prepare(self, drive: Drive, *, duration_s: float | None = None) -> Drive:
+    def prepare(self, drive: Drive, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:
         """The drive as the rig replays it: on the model's step, the road low-passed at the rig's bandwidth.
 
         A servo-hydraulic post reproduces its command up to a few tens of Hz; content above
         ``RIG_BANDWIDTH_HZ`` (wavelengths shorter than the tyre's contact patch at speed) is removed
         with a zero-phase Butterworth filter, so that what the posts are commanded is what they do.
         """
-        drive = drive.resampled(self.timestep_s, duration_s=duration_s)
+        drive = drive.resampled(self.timestep_s, duration_s=duration_s, max_steps=max_steps)
         sos = signal.butter(4, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
         shortest = 3 * (2 * len(sos) + 1) + 1  # what the zero-phase filter's edge padding needs
         if drive.time_s.size < shortest:
@@ -496,8 +495,9 @@ def rollout_rigs(
         initial_states: per rig, the full physics state at t = 0 (:meth:`Rig.initial_state`).
         threads: ``mujoco.rollout`` threads (one ``MjData`` each); the compiled callback needs no GIL.
         compiled: the numba callback (else the plain-Python reference: one rig, no holding).
-        hold_diverged: hold a car that diverges still (:meth:`Rig.hold`) and go on, MuJoCo's warnings silenced
-            (the divergence says what went wrong); False raises :class:`DivergedError` instead.
+        hold_diverged: hold a car that diverges still (:meth:`Rig.hold`) and go on; False raises
+            :class:`DivergedError` instead. Either way MuJoCo's warnings are silenced: the divergence says what
+            went wrong, in one line.
         progress: called with the number of steps done after each chunk.
     Returns:
         per rig: qpos and qvel, each (n_steps, nq), row 0 the initial state, and car -> :class:`Divergence` for
@@ -513,8 +513,8 @@ def rollout_rigs(
     datas = [mujoco.MjData(rigs[0].model) for _ in range(max(1, min(threads, len(rigs))))]
     for rig in rigs:
         rig.release()
-    silenced = callback.warnings_silenced() if hold_diverged else contextlib.nullcontext()
-    with silenced, callback.installed(callback.compiled_callback()[0] if compiled else rigs[0].python_callback()):
+    passive = callback.compiled_callback()[0] if compiled else rigs[0].python_callback()
+    with callback.warnings_silenced(), callback.installed(passive):
         for start in range(0, n_steps - 1, CHUNK_STEPS):
             stop = min(start + CHUNK_STEPS, n_steps - 1)
             pending = list(range(len(rigs)))
@@ -606,7 +606,7 @@ def _divergences(rig: PostRig, states, start: int, reset: int | None, control, i
                 found[car] = Divergence(car, time_s, reason)
             break
     if not found and _reset_row(alone[0], start, dt) is not None:
-        raise RuntimeError(
+        raise DivergedError(
             f"MuJoCo reset a rig of {rig.n_cars} cars at t = {(start + reset) * dt:.3f} s, naming no car"
         )
     return found

@@ -25,7 +25,7 @@ import tomli_w
 
 from replay.car import Car
 from replay.files import write_atomically
-from replay.tables import Table, TableError
+from replay.tables import Range, Table, TableError
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
 BASELINE = SETUPS_DIR / "baseline.toml"
@@ -35,23 +35,6 @@ AXLES = ("front", "rear")
 
 class SetupError(ValueError):
     """A setup sheet that cannot be a physical setup."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Range:
-    """A race car's physical range of one quantity: ``low`` (inclusive if ``low_inclusive``) to ``high``, in ``unit``."""
-
-    low: float
-    high: float
-    unit: str
-    low_inclusive: bool = True
-
-    def contains(self, value: float) -> bool:
-        return (value >= self.low if self.low_inclusive else value > self.low) and value <= self.high
-
-    def __str__(self) -> str:
-        unit = f" {self.unit}" if self.unit else ""
-        return f"{'[' if self.low_inclusive else '('}{self.low:g}, {self.high:g}]{unit}"
 
 
 RANGES = {
@@ -199,6 +182,25 @@ class Setup:
                     f"{math.radians(axle.roll_stiffness_nm_per_rad):.1f}: the anti-roll bar would need a negative rate"
                 )
 
+    def nearest_limit(self) -> tuple[float, str]:
+        """(share, "key = value") of the scalar or curve rate nearest the end of its range (:meth:`Range.share`): the
+        most likely parameter to blame when the integration of this setup fails."""
+        candidates = []
+        for key, value in _leaves(self.to_dict()):
+            leaf = key.rsplit(".", 1)[-1]
+            if leaf in RANGES:
+                limits = RANGES[leaf]
+                candidates.append((limits.share(value), f"{key} = {value:g} (range {limits})"))
+            elif leaf in CURVE_RANGES:
+                points = np.array(value)
+                rate = float(np.max(np.abs(np.diff(points[:, 1]) / np.diff(points[:, 0]))))
+                limits = CURVE_RANGES[leaf]
+                share = rate / limits.max_slope
+                candidates.append(
+                    (share, f"{key}: a rate of {rate:.4g} {limits.slope_unit} (up to {limits.max_slope:g})")
+                )
+        return max(candidates)
+
     def to_dict(self) -> dict:
         """The sheet as TOML-ready data (the inverse of :func:`setup_from_dict`)."""
         out = {
@@ -259,6 +261,15 @@ _ROLL_STIFFNESS_KEY = "roll_stiffness_nm_per_deg"  # stored in N m/rad
 _ROLL_CENTRE_KEY = "roll_centre_height_m_vs_ride_height_change_m"  # held constant outside its points
 _TOP_SCALARS = ("cog_height_m", "pitch_centre_height_m")
 _AERO_KEYS = ("cl_a_m2", "front_share", "air_density_kg_per_m3")
+
+
+def _leaves(data: dict, prefix: str = ""):
+    """(dotted key, value) of every non-table entry of a sheet's data."""
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from _leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
 
 
 def _number(source: str, key: str, value) -> float:
@@ -409,11 +420,7 @@ def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None
             raise SetupError(f"{source}: aero: expected a table of keys, got {data['aero']!r:.60}")
         _check_keys(source, "aero", data["aero"], _AERO_KEYS)
         aero = Aero(
-            **{
-                key: _number(source, f"aero.{key}", data["aero"][key])
-                for key in _AERO_KEYS
-                if key in data["aero"]
-            }
+            **{key: _number(source, f"aero.{key}", data["aero"][key]) for key in _AERO_KEYS if key in data["aero"]}
         )
     setup = Setup(
         name=name,

@@ -5,6 +5,8 @@ linearly. Outside the points it does what ``extrapolate`` says, a stated choice:
 
 - ``"linear"``: continue the first/last segment (springs, stops and dampers keep their end rates),
 - ``"hold"``: keep the end value (roll-centre height beyond the measured ride-height range).
+
+:class:`Range` is the physical range of one quantity, the form in which every input kind states its limits.
 """
 
 from __future__ import annotations
@@ -17,6 +19,27 @@ import numpy as np
 Extrapolation = Literal["linear", "hold"]
 MAX_POINTS = 64
 """Largest table the compiled callback packs (the paper's curves have 21 points)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """A race car's range of one quantity: ``low`` (inclusive if ``low_inclusive``) to ``high``, in ``unit``."""
+
+    low: float
+    high: float
+    unit: str
+    low_inclusive: bool = True
+
+    def contains(self, value: float) -> bool:
+        return (value >= self.low if self.low_inclusive else value > self.low) and value <= self.high
+
+    def share(self, value: float) -> float:
+        """|value| as a fraction of the range's larger end: near 1, the value is at the edge of what a car has."""
+        return abs(value) / max(abs(self.low), abs(self.high))
+
+    def __str__(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{'[' if self.low_inclusive else '('}{self.low:g}, {self.high:g}]{unit}"
 
 
 class TableError(ValueError):

@@ -195,7 +195,7 @@ def garbled_binary(tmp_path: Path) -> tuple[list[str], str, str]:
 
 def non_numeric_cell(tmp_path: Path) -> tuple[list[str], str, str]:
     path = with_cell(write_road_csv(tmp_path / "non_numeric.csv"), line=2, column=2, text="abc")
-    return ["--road", str(path)], str(path), "line 3, column road_fr_m: expected a number, got 'abc'"
+    return ["--road", str(path)], str(path), "line 3, column road_fr_m: expected a number in [-1, 1] m, got 'abc'"
 
 
 def missing_column(tmp_path: Path) -> tuple[list[str], str, str]:
@@ -208,7 +208,7 @@ def missing_column(tmp_path: Path) -> tuple[list[str], str, str]:
 
 def nan_value(tmp_path: Path) -> tuple[list[str], str, str]:
     path = with_cell(write_road_csv(tmp_path / "nan_value.csv"), line=11, column=3, text="nan")
-    return ["--road", str(path)], str(path), "road_m: expected finite values"
+    return ["--road", str(path)], str(path), "line 12, column road_rl_m: expected a number in [-1, 1] m, got 'nan'"
 
 
 def time_not_increasing(tmp_path: Path) -> tuple[list[str], str, str]:

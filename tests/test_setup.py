@@ -209,7 +209,10 @@ BAD_SHEETS = {
         _set("front", "tyre_damping_ns_per_m", -1.0),
         "front.tyre_damping_ns_per_m: expected a value in [0, 10000] N s/m, got -1",
     ),
-    "negative pitch centre": (_set("pitch_centre_height_m", -0.1), "pitch_centre_height_m: expected a value in [0, 1] m, got -0.1"),
+    "negative pitch centre": (
+        _set("pitch_centre_height_m", -0.1),
+        "pitch_centre_height_m: expected a value in [0, 1] m, got -0.1",
+    ),
     "non-increasing x": (
         _set("front", "damper_force_n_vs_velocity_mps", [[-0.5, -1575.0], [0.0, 0.0], [0.0, 10.0], [0.5, 1050.0]]),
         "front.damper_force_n_vs_velocity_mps: expected strictly increasing x",
