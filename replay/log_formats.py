@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.drive import parse_number
+
 SUPPORTED = "MoTeC i2 .ld, MoTeC i2 CSV export, iRacing .ibt, canonical lap CSV (time_s,...), canonical lap MCAP"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LD_MARKER = 0x40
@@ -90,6 +92,8 @@ def _text(raw: bytes) -> str:
 def read_ld(path: Path) -> tuple[dict[str, Channel], None]:
     """MoTeC i2 .ld: a header with the pointer (byte 8) to a linked list of channel headers, then samples."""
     data = path.read_bytes()
+    if not data:
+        raise TelemetryError(f"{path}: the file is empty (0 bytes); expected a MoTeC .ld log")
     if len(data) < 16 or struct.unpack_from("<I", data)[0] != LD_MARKER:
         raise TelemetryError(f"{path}: not a MoTeC .ld file: expected the marker 0x40 in its first 4 bytes")
     channels: dict[str, Channel] = {}
@@ -104,7 +108,7 @@ def read_ld(path: Path) -> tuple[dict[str, Channel], None]:
         _, nxt, at, count, _, kind, size, rate, shift, mul, scale, dec, name, _, unit = LD_CHANNEL.unpack_from(
             data, pointer
         )
-        name = _text(name)
+        name = _text(name) or f"the unnamed channel at 0x{pointer:x}"
         if size not in (2, 4) or scale == 0:
             raise TelemetryError(
                 f"{path}: {name}: corrupted .ld channel header: sample size {size} bytes, scale {scale}"
@@ -169,8 +173,8 @@ def split_unit(cell: str) -> tuple[str, str]:
 def csv_rows(path: Path) -> list[list[str]]:
     try:
         with path.open(newline="", encoding="utf-8-sig", errors="replace") as f:
-            return list(csv.reader(f))
-    except (OSError, csv.Error) as err:
+            return list(csv.reader(f, strict=True))
+    except (OSError, csv.Error) as err:  # an unterminated quote, a cell beyond the csv module's field limit
         raise TelemetryError(f"{path}: cannot read as CSV text ({err})") from None
 
 
@@ -182,22 +186,21 @@ def parse_numbers(path: Path, rows: list[list[str]], first_line: int, width: int
             continue
         if len(row) != width:
             raise TelemetryError(f"{path}: line {line}: expected {width} values, got {len(row)}")
-        try:
-            values.append([float(cell) if cell.strip() else np.nan for cell in row])
-        except ValueError:
-            col = next(i for i, cell in enumerate(row) if cell.strip() and not _is_number(cell))
-            raise TelemetryError(
-                f"{path}: line {line}, column {header[col]}: expected a number, got {row[col]!r}"
-            ) from None
+        numbers = [_cell(cell) for cell in row]
+        if None in numbers:
+            col = numbers.index(None)
+            raise TelemetryError(f"{path}: line {line}, column {header[col]}: expected a number, got {row[col]!r:.40}")
+        values.append(numbers)
     return np.array(values, dtype=float).reshape(-1, width)
 
 
+def _cell(cell: str) -> float | None:
+    """A logged sample: a decimal number, or NaN for an empty or ``nan`` cell (a gap), else None."""
+    return np.nan if cell.strip().lower() in ("", "nan") else parse_number(cell)
+
+
 def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
+    return parse_number(cell) is not None
 
 
 def read_motec_csv(path: Path) -> tuple[dict[str, Channel], np.ndarray | None]:

@@ -49,8 +49,9 @@ from mcap.writer import CompressionType, Writer
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
-from replay.drive import CORNERS, time_axis_problem
+from replay.drive import CORNERS, MAX_STEPS, DriveError, check_steps, time_axis_problem
 from replay.log_formats import (
+    SUPPORTED,
     Channel,
     TelemetryError,
     csv_rows,
@@ -60,9 +61,19 @@ from replay.log_formats import (
     read_ld,
     read_motec_csv,
 )
+from replay.setup import real_number
+from replay.tables import Range
 
 MAX_TRAVEL_M = 0.25
 """A suspension travel beyond this is not a race car's: most likely a unit mix-up (mm read as m)."""
+RANGES = {
+    **dict.fromkeys(("ax_mps2", "ay_mps2", "az_mps2"), Range(-100.0, 100.0, "m/s^2")),
+    "speed_mps": Range(-2.0, 120.0, "m/s"),
+    "ride_height_m": Range(-0.1, 0.5, "m"),
+    "road_m": Range(-1.0, 1.0, "m"),
+}
+"""A race car's range of each logged quantity in SI (travel: :data:`MAX_TRAVEL_M`): about 10 g, 430 km/h (a
+little below 0 at rest), ride heights from scraping to half a metre. Beyond it: a unit or channel mix-up."""
 
 G_MPS2 = 9.80665
 MAX_GAP_S = 0.05
@@ -158,7 +169,8 @@ class Lap:
             raise TelemetryError(f"{src}: {problem}")
         object.__setattr__(self, "time_s", time_s)
         for name in ("ax_mps2", "ay_mps2", "az_mps2", "speed_mps"):
-            object.__setattr__(self, name, self._same_length(name, _as_array(src, name, getattr(self, name))))
+            values = self._same_length(name, _as_array(src, name, getattr(self, name)))
+            object.__setattr__(self, name, self._in_range(name, name, values))
         travel = self._same_length("travel_m", _as_array(src, "travel_m", self.travel_m, (4,)))
         worst = np.abs(travel).max(axis=0)
         if np.any(worst > MAX_TRAVEL_M):
@@ -168,13 +180,28 @@ class Lap:
                 f"expected |travel| < {MAX_TRAVEL_M} m, got {worst[c]:.3g} m: a unit mix-up (mm read as m?)"
             )
         object.__setattr__(self, "travel_m", travel)
-        for name in ("ride_height_m", "road_m"):
+        for name, group in (("ride_height_m", RIDE_HEIGHT), ("road_m", ROAD)):
             if getattr(self, name) is not None:
-                object.__setattr__(self, name, self._same_length(name, _as_array(src, name, getattr(self, name), (4,))))
+                values = self._same_length(name, _as_array(src, name, getattr(self, name), (4,)))
+                for k, quantity in enumerate(group):
+                    self._in_range(name, quantity, values[:, k])
+                object.__setattr__(self, name, values)
         if self.lap_number is not None:
             object.__setattr__(
                 self, "lap_number", self._same_length("lap_number", _as_array(src, "lap_number", self.lap_number))
             )
+
+    def _in_range(self, kind: str, quantity: str, values: np.ndarray) -> np.ndarray:
+        """``values`` of one quantity, refused (naming the source channel) outside its :data:`RANGES`."""
+        limits = RANGES[kind]
+        outside = np.flatnonzero(~((values >= limits.low) & (values <= limits.high)))
+        if outside.size:
+            i = int(outside[0])
+            raise TelemetryError(
+                f"{self.source}: {quantity} ({self.channel_map.get(quantity, quantity)}): expected values in {limits}, "
+                f"got {values[i]:.4g} at t = {self.time_s[i]:.3f} s: a unit or channel mix-up?"
+            )
+        return values
 
     def _same_length(self, name: str, values: np.ndarray) -> np.ndarray:
         if values.shape[0] != self.time_s.size:
@@ -191,7 +218,9 @@ class Lap:
 # --- reading -----------------------------------------------------------------------------------------------
 
 
-def read_telemetry(path: Path | str, *, channel_map: Path | str | dict | None = None, dt_s: float = 0.001) -> Lap:
+def read_telemetry(
+    path: Path | str, *, channel_map: Path | str | dict | None = None, dt_s: float = 0.001, max_steps: int = MAX_STEPS
+) -> Lap:
     """Read a whole log onto a uniform grid of step ``dt_s`` (s), t = 0 at the log's start.
 
     Args:
@@ -199,6 +228,7 @@ def read_telemetry(path: Path | str, *, channel_map: Path | str | dict | None = 
         channel_map: a TOML file or a dict of the same shape, layered on the format's shipped map
             (``CHANNEL_MAPS``): each entry's keys replace the shipped entry's. Quantities: :data:`DIMENSION`.
         dt_s: the grid step, s.
+        max_steps: the most samples the grid may have (checked before it is made).
 
     Raises:
         TelemetryError: one line naming the file and the channel.
@@ -208,6 +238,8 @@ def read_telemetry(path: Path | str, *, channel_map: Path | str | dict | None = 
         raise TelemetryError(f"{path}: telemetry file not found")
     if not dt_s > 0:
         raise TelemetryError(f"{path}: dt_s: expected a positive step, got {dt_s}")
+    if path.stat().st_size == 0:
+        raise TelemetryError(f"{path}: the file is empty (0 bytes); expected a log: {SUPPORTED}")
     kind = detect_format(path)
     if kind in ("csv", "mcap"):
         columns = _columns(read_lap_csv(path) if kind == "csv" else read_lap_mcap(path))
@@ -218,7 +250,7 @@ def read_telemetry(path: Path | str, *, channel_map: Path | str | dict | None = 
     else:
         channels, crossings = {"ld": read_ld, "ibt": read_ibt, "motec_csv": read_motec_csv}[kind](path)
         default = tomllib.loads((CHANNEL_MAPS / DEFAULT_MAPS[kind]).read_text())
-    return _to_lap(path, channels, crossings, _channel_map(path, default, channel_map), dt_s)
+    return _to_lap(path, channels, crossings, _channel_map(path, default, channel_map), dt_s, max_steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -236,8 +268,8 @@ def _channel_map(source: Path, default: dict, override: Path | str | dict | None
     if isinstance(override, (str, Path)):
         label = str(override)
         try:
-            override = tomllib.loads(Path(override).read_text())
-        except (OSError, tomllib.TOMLDecodeError) as err:
+            override = tomllib.loads(Path(override).read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
             raise TelemetryError(f"{label}: cannot read the channel map ({err})") from None
     merged = {q: dict(e) for q, e in default.items()}
     for q, e in (override or {}).items():
@@ -255,24 +287,24 @@ def _entry(label: str, q: str, e: dict) -> _Entry:
     if extra:
         raise TelemetryError(f"{where}: unknown key(s) {', '.join(sorted(extra))}; expected channels, unit, sign, zero")
     channels = e.get("channels")
-    channels = (channels,) if isinstance(channels, str) else tuple(channels or ())
-    if not channels or not all(isinstance(c, str) for c in channels):
+    channels = (channels,) if isinstance(channels, str) else tuple(channels) if isinstance(channels, list) else ()
+    if not channels or not all(isinstance(c, str) and c for c in channels):
         raise TelemetryError(f"{where}: channels: expected a name or a list of names, got {e.get('channels')!r}")
     dim = DIMENSION[q]
     unit = e.get("unit", SI_UNIT[dim])
-    if UNITS.get(str(unit).lower(), ("",))[0] != dim:
+    if not isinstance(unit, str) or UNITS.get(unit.lower(), ("",))[0] != dim:
         known = ", ".join(repr(u) for u, (d, _) in UNITS.items() if d == dim)
         raise TelemetryError(f"{where}: unit: expected a {dim} unit ({known}), got {unit!r}")
     sign = e.get("sign", 1)
     if sign not in (1, -1) or isinstance(sign, bool):
         raise TelemetryError(f"{where}: sign: expected 1 or -1, got {sign!r}")
     zero = e.get("zero", "median" if q in TRAVEL else "none")
-    if zero not in ("median", "none") and not (isinstance(zero, (int, float)) and not isinstance(zero, bool)):
+    if zero not in ("median", "none") and real_number(zero) is None:
         raise TelemetryError(f'{where}: zero: expected "median", "none" or a number (source unit), got {zero!r}')
-    return _Entry(channels, unit, float(sign), zero)
+    return _Entry(channels, unit, float(sign), zero if zero in ("median", "none") else real_number(zero))
 
 
-def _to_lap(source: Path, channels: dict, crossings, cmap: dict[str, _Entry], dt_s: float) -> Lap:
+def _to_lap(source: Path, channels: dict, crossings, cmap: dict[str, _Entry], dt_s: float, max_steps: int) -> Lap:
     picked = {
         q: next((channels[c] for c in cmap[q].channels if c in channels), None) if q in cmap else None
         for q in (*REQUIRED, *RIDE_HEIGHT, *ROAD)
@@ -293,7 +325,11 @@ def _to_lap(source: Path, channels: dict, crossings, cmap: dict[str, _Entry], dt
     used = {q: ch for q, ch in picked.items() if ch is not None}
     start = max(ch.time_s[0] for ch in used.values())
     end = min(ch.time_s[-1] for ch in used.values())
-    grid = start + np.arange(int(np.floor((end - start) / dt_s + 1e-9)) + 1) * dt_s
+    try:
+        n_grid = check_steps(end - start, dt_s, max_steps)
+    except DriveError as err:
+        raise TelemetryError(f"{source}: {err}") from None
+    grid = start + np.arange(n_grid) * dt_s
     si = {q: _on_grid(ch.time_s, _si(source, q, ch, cmap[q]), grid, dt_s) for q, ch in used.items()}
     lap_number, marker = _lap_numbers(source, channels, crossings, cmap, grid, dt_s)
 
@@ -432,6 +468,10 @@ def _lap_from_columns(source: Path, columns: dict[str, np.ndarray]) -> Lap:
             raise TelemetryError(f"{source}: {', '.join(absent)} missing: all four corners or none")
         return None if absent else np.column_stack([columns[c] for c in group])
 
+    for name, values in columns.items():
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise TelemetryError(f"{source}: {name}: expected finite values, got {values[bad[0]]} at sample {bad[0]}")
     quantities = [c for c in columns if c != "time_s"]
     return Lap(
         source=str(source),

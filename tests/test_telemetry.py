@@ -355,9 +355,28 @@ def _truncated_mcap(tmp_path):
     return data[: len(data) // 2]
 
 
+def _zeroed_first_header(tmp_path):
+    data = bytearray(_ld_bytes(tmp_path))
+    first = struct.unpack_from("<I", data, 8)[0]
+    data[first + 8 : first + 124] = bytes(116)  # all but the list pointers: no name, no size, no scale
+    return bytes(data)
+
+
+def _canonical_csv(tmp_path, column, text):
+    """A canonical lap CSV of three samples with ``text`` in ``column`` of the second."""
+    lap = synthetic_lap(end_s=0.02, road_m=np.zeros((3, 4)))
+    write_lap_csv(lap, tmp_path / "a.csv")
+    lines = (tmp_path / "a.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[2].split(",")
+    cells[header.index(column)] = text
+    lines[2] = ",".join(cells)
+    return ("\n".join(lines) + "\n").encode()
+
+
 BAD = {
     "unknown format": ("x.bin", lambda tmp: b"\x01\x02hello\0world", {}, r"unknown telemetry format.*supported: MoTeC"),
-    "empty file": ("x.dat", lambda tmp: b"", {}, "unknown telemetry format"),
+    "empty file": ("x.dat", lambda tmp: b"", {}, r"the file is empty \(0 bytes\)"),
     "ld header pointer past the end": (
         "x.ld",
         _pointer_past_end,
@@ -423,6 +442,40 @@ BAD = {
         "line 2, column ax_mps2: expected a number, got 'abc'",
     ),
     "zero step": ("x.ld", _ld_bytes, {"dt_s": 0.0}, "dt_s: expected a positive step"),
+    # issue 16 and issue 12 item 4
+    "empty ld": ("x.ld", lambda tmp: b"", {}, r"the file is empty \(0 bytes\)"),
+    "zeroed ld channel header": ("x.ld", _zeroed_first_header, {}, r"the unnamed channel at 0x800: corrupted \.ld"),
+    "NaN in a canonical road column": (
+        "x.csv",
+        lambda tmp: _canonical_csv(tmp, "road_fl_m", "nan"),
+        {},
+        r"road_fl_m: expected finite values, got nan at sample 1",
+    ),
+    "underscore in a number": (
+        "x.csv",
+        lambda tmp: _canonical_csv(tmp, "ax_mps2", "4_0"),
+        {},
+        "line 3, column ax_mps2: expected a number, got '4_0'",
+    ),
+    "speed running backwards": (
+        "x.csv",
+        lambda tmp: _canonical_csv(tmp, "speed_mps", "-40"),
+        {},
+        r"speed_mps \(speed_mps\): expected values in \[-2, 120\] m/s, got -40 at t = 0.010 s",
+    ),
+    "unterminated quote": ("x.csv", lambda tmp: b'time_s,ax_mps2\n0.0,"1\n', {}, "cannot read as CSV text"),
+    "log asking for a huge grid": (
+        "x.ld",
+        lambda tmp: write_ld(tmp / "a.ld", {k: (v[0], 1, *v[2:]) for k, v in motec_channels().items()}).read_bytes(),
+        {"max_steps": 1000},
+        r"more than the limit of 1,000 \(raise it with --max-steps\)",
+    ),
+    "channels given as a number": (
+        "x.ld",
+        _ld_bytes,
+        {"channel_map": {"speed_mps": {"channels": 5}}},
+        "speed_mps: channels: expected a name or a list of names, got 5",
+    ),
     "mcap truncated": ("x.mcap", _truncated_mcap, {}, "cannot read as MCAP"),
 }
 
@@ -455,3 +508,22 @@ def test_bad_lap_choice():
         select_lap(lap, min_duration_s=11)
     with pytest.raises(TelemetryError, match="no lap markers"):
         split_laps(Lap(**(vars(lap) | {"lap_number": None})))
+
+
+def test_a_warning_is_one_line_in_the_programs_voice(tmp_path, capsys):
+    """One corner's ride height without the others is left out with a warning: replay.lap prints it as one
+    ``warning: FILE: ...`` line, not Python's two-line UserWarning with a source line."""
+    import warnings
+
+    from replay import lap as lap_cli
+
+    ride = ("mm", 100, np.full(1000, 50.0), "<i2", 0, 1, 1, 0)
+    path = write_ld(tmp_path / "ride.ld", motec_channels(**{"Ride Height FL": ride}))
+    with warnings.catch_warnings():
+        warnings.showwarning = lap_cli._warn
+        assert read_telemetry(path).ride_height_m is None
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [
+        f"warning: {path}: Ride Height FL found but not Ride Height FR, Ride Height RL, Ride Height RR: "
+        "ride_height_*_m left out (all four corners or none)"
+    ]
