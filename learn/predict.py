@@ -100,15 +100,29 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
     return goals, None, None, f"the baseline's response with {text}"
 
 
+def load_checkpoint(path: Path):
+    """(network, surrogate, space, drive) of a ``learn.train`` folder or its ``model.json``. Whatever in the schema
+    cannot be read (a missing key, a value of the wrong type or range) is one :class:`CheckpointError` naming the
+    schema file."""
+    stem = path / "model" if path.is_dir() else path
+    try:
+        model = inverse.load(stem)
+        surrogate = inverse.load(Path(stem).with_name("surrogate"))
+        schema = model.schema
+        if schema.get("targets") != "parameters":
+            raise PredictError(f"--model {path}: predicts {schema.get('targets')!r}; a parameters model is needed")
+        space = space_from_record(schema["space"])
+        return model, surrogate, space, drive_from_record(schema["drive"], space)
+    except (CheckpointError, PredictError, FeatureError):
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, ArithmeticError, RuntimeError) as err:
+        json_path = Path(stem).with_suffix(".json")
+        raise CheckpointError(f"{json_path}: not a checkpoint schema ({type(err).__name__}: {err})") from None
+
+
 def run(args: argparse.Namespace) -> dict:
-    stem = args.model / "model" if args.model.is_dir() else args.model
-    model = inverse.load(stem)
-    surrogate = inverse.load(Path(stem).with_name("surrogate"))
+    model, surrogate, space, drive = load_checkpoint(args.model)
     schema = model.schema
-    if schema.get("targets") != "parameters":
-        raise PredictError(f"--model {args.model}: predicts {schema.get('targets')!r}; a parameters model is needed")
-    space = space_from_record(schema["space"])
-    drive = drive_from_record(schema["drive"], space)
     inputs, columns, names = schema["inputs"], space.model.metric_columns, space.names
     unknown = [name for name in inputs if name not in columns]
     if unknown:

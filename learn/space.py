@@ -57,6 +57,8 @@ from learn.models import INDYCAR, QUARTER_CAR, VehicleModel
 from replay.car import Car
 from replay.setup import (
     AXLES,
+    CURVE_RANGES,
+    RANGES,
     SETUPS_DIR,
     AxleSetup,
     QuarterCarSetup,
@@ -65,9 +67,10 @@ from replay.setup import (
     load_quarter_car_setup,
     load_setup,
     quarter_car_setup_from_dict,
+    real_number,
     setup_from_dict,
 )
-from replay.tables import Table
+from replay.tables import Range, Table
 
 DEFAULT_SPACE = Path(__file__).resolve().parent / "space.toml"
 QUARTER_CAR_SPACE = Path(__file__).resolve().parent / "quarter_car_space.toml"
@@ -86,43 +89,64 @@ class Parameter:
     Attributes:
         name: the dataset column, with its unit.
         description: what it is, for the documentation.
-        minimum: the smallest physical value (inclusive if ``minimum_inclusive``); None if any value is.
+        limits: the race car's range of the parameter (both bounds must lie in it), as a setup sheet's
+            (:data:`replay.setup.RANGES`, :data:`replay.setup.CURVE_RANGES`) where it is one of its values.
     """
 
     name: str
     description: str
-    minimum: float | None = 0.0
-    minimum_inclusive: bool = False
+    limits: Range
 
     def check(self, source: str, value: float, what: str) -> None:
-        if self.minimum is None:
-            return
-        ok = value >= self.minimum if self.minimum_inclusive else value > self.minimum
-        if not ok:
-            relation = ">=" if self.minimum_inclusive else ">"
-            raise SpaceError(
-                f"{source}: bounds.{self.name}: expected a {what} {relation} {self.minimum:g}, got {value:g}"
-            )
+        if not self.limits.contains(value):
+            raise SpaceError(f"{source}: bounds.{self.name}: expected its {what} in {self.limits}, got {value:g}")
+
+
+_SPRING_RATE = Range(0.0, CURVE_RANGES["spring_force_n_vs_compression_m"].max_slope, "N/m", low_inclusive=False)
+_DAMPER_RATE = Range(0.0, CURVE_RANGES["damper_force_n_vs_velocity_mps"].max_slope, "N s/m", low_inclusive=False)
 
 
 def _axle_parameters(axle: str) -> list[Parameter]:
+    rate = CURVE_RANGES["roll_centre_height_m_vs_ride_height_change_m"].max_slope
     return [
-        Parameter(f"roll_stiffness_{axle}_nm_per_deg", f"{axle} roll stiffness k_phi (springs plus ARB), N m/deg"),
-        Parameter(f"spring_rate_{axle}_n_per_m", f"{axle} coil rate at design, at the coil, N/m"),
-        Parameter(f"bump_stop_gap_{axle}_m", f"{axle} wheel travel to bump-stop contact, m", 0.0, True),
-        Parameter(f"damper_low_speed_slope_{axle}_ns_per_m", f"{axle} damper bump slope at zero velocity, N s/m"),
-        Parameter(f"damper_knee_velocity_{axle}_mps", f"{axle} damper knee (end of the low-speed part), m/s"),
-        Parameter(f"damper_high_speed_slope_{axle}_ns_per_m", f"{axle} damper bump slope above the knee, N s/m"),
-        Parameter(f"damper_rebound_ratio_{axle}", f"{axle} damper rebound / bump force at the knee"),
-        Parameter(f"roll_centre_height_{axle}_m", f"{axle} roll-centre height above ground at design, m", None),
         Parameter(
-            f"roll_centre_slope_{axle}_m_per_m", f"{axle} roll-centre height change per ride-height change, m/m", None
+            f"roll_stiffness_{axle}_nm_per_deg",
+            f"{axle} roll stiffness k_phi (springs plus ARB), N m/deg",
+            RANGES["roll_stiffness_nm_per_deg"],
+        ),
+        Parameter(f"spring_rate_{axle}_n_per_m", f"{axle} coil rate at design, at the coil, N/m", _SPRING_RATE),
+        Parameter(f"bump_stop_gap_{axle}_m", f"{axle} wheel travel to bump-stop contact, m", Range(0.0, 0.5, "m")),
+        Parameter(
+            f"damper_low_speed_slope_{axle}_ns_per_m", f"{axle} damper bump slope at zero velocity, N s/m", _DAMPER_RATE
+        ),
+        Parameter(
+            f"damper_knee_velocity_{axle}_mps",
+            f"{axle} damper knee (end of the low-speed part), m/s",
+            Range(0.0, 1.0, "m/s", low_inclusive=False),
+        ),
+        Parameter(
+            f"damper_high_speed_slope_{axle}_ns_per_m", f"{axle} damper bump slope above the knee, N s/m", _DAMPER_RATE
+        ),
+        Parameter(
+            f"damper_rebound_ratio_{axle}",
+            f"{axle} damper rebound / bump force at the knee",
+            Range(0.0, 10.0, "", low_inclusive=False),
+        ),
+        Parameter(
+            f"roll_centre_height_{axle}_m",
+            f"{axle} roll-centre height above ground at design, m",
+            CURVE_RANGES["roll_centre_height_m_vs_ride_height_change_m"].y,
+        ),
+        Parameter(
+            f"roll_centre_slope_{axle}_m_per_m",
+            f"{axle} roll-centre height change per ride-height change, m/m",
+            Range(-rate, rate, "m/m"),
         ),
     ]
 
 
 PARAMETERS: tuple[Parameter, ...] = (
-    Parameter("cog_height_m", "sprung-mass COG height h above the ground, m"),
+    Parameter("cog_height_m", "sprung-mass COG height h above the ground, m", RANGES["cog_height_m"]),
     *(p for axle in AXLES for p in _axle_parameters(axle)),
 )
 NAMES = tuple(p.name for p in PARAMETERS)
@@ -330,11 +354,12 @@ def _car() -> Car:
 
 
 def _number(source: str, key: str, value, *, signed: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise SpaceError(f"{source}: {key}: expected a finite number, got {value!r}")
-    if not signed and value <= 0:
-        raise SpaceError(f"{source}: {key}: expected a positive number, got {value!r}")
-    return float(value)
+    number = real_number(value)
+    if number is None:
+        raise SpaceError(f"{source}: {key}: expected a finite number, got {value!r:.60}")
+    if not signed and number <= 0:
+        raise SpaceError(f"{source}: {key}: expected a positive number, got {number:g}")
+    return number
 
 
 def _baseline_setup(source: str, value, relative_to: Path | None, loader):
@@ -392,6 +417,7 @@ def _bounds(
         if lo > hi:
             raise SpaceError(f"{source}: bounds.{parameter.name}: expected lower <= upper, got [{lo:g}, {hi:g}]")
         parameter.check(source, lo, "lower bound")
+        parameter.check(source, hi, "upper bound")
         lower.append(lo)
         upper.append(hi)
     return np.array(lower), np.array(upper), sampler
@@ -440,8 +466,12 @@ def _check_family_baseline(source: str, axle_name: str, axle: AxleSetup, knee0: 
 # -- the quarter car's space -------------------------------------------------------------------------
 
 QUARTER_CAR_PARAMETERS = (
-    Parameter("spring_rate_n_per_m", "spring rate k at design, at the spring (motion ratio 1: at the wheel), N/m"),
-    Parameter("damper_rate_ns_per_m", "damping coefficient c at zero velocity, at the damper, N s/m"),
+    Parameter(
+        "spring_rate_n_per_m",
+        "spring rate k at design, at the spring (motion ratio 1: at the wheel), N/m",
+        _SPRING_RATE,
+    ),
+    Parameter("damper_rate_ns_per_m", "damping coefficient c at zero velocity, at the damper, N s/m", _DAMPER_RATE),
 )
 QUARTER_CAR_NAMES = tuple(p.name for p in QUARTER_CAR_PARAMETERS)
 
@@ -527,10 +557,21 @@ SPACES = {SearchSpace.model.name: SearchSpace, QuarterCarSpace.model.name: Quart
 
 
 def _model_class(source: str, data: Mapping):
+    """The space class of the file's ``model``; keys of another model's space are a model mismatch."""
     name = data.get("model", INDYCAR.name)
-    if name not in SPACES:
-        raise SpaceError(f"{source}: model: expected one of {', '.join(SPACES)}, got {name!r}")
-    return SPACES[name]
+    if not isinstance(name, str) or name not in SPACES:
+        raise SpaceError(f"{source}: model: expected one of {', '.join(SPACES)}, got {name!r:.60}")
+    cls = SPACES[name]
+    bounds = data.get("bounds") if isinstance(data.get("bounds"), dict) else {}
+    for other_name, other in SPACES.items():
+        names = {p.name for p in other.PARAMETERS} - {p.name for p in cls.PARAMETERS}
+        foreign = sorted((set(data) & (other.KEYS - cls.KEYS)) | (set(bounds) & names))
+        if other is not cls and foreign:
+            raise SpaceError(
+                f"{source}: model: {name!r}, but {foreign[0]} belongs to the {other_name} model's space: "
+                f"a model mismatch (model = {other_name!r}?)"
+            )
+    return cls
 
 
 def load_space(path: Path = DEFAULT_SPACE) -> SearchSpace | QuarterCarSpace:
@@ -539,7 +580,7 @@ def load_space(path: Path = DEFAULT_SPACE) -> SearchSpace | QuarterCarSpace:
     if not path.is_file():
         raise SpaceError(f"{path}: search-space file not found")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise SpaceError(f"{path}: not valid TOML ({err})") from None
     return _model_class(str(path), data).from_dict(data, source=str(path), relative_to=path.parent)

@@ -51,7 +51,7 @@ from learn.models import INDYCAR, MODELS, VehicleModel
 from learn.space import DEFAULT_SPACES, SpaceError, load_space
 from replay import callback
 from replay.crg import CrgError
-from replay.drive import Drive, DriveError, read_road_csv
+from replay.drive import MAX_STEPS, Drive, DriveError, read_road_csv
 from replay.inputs import INPUTS
 from replay.rig import rollout_rigs
 from replay.setup import SetupError
@@ -60,6 +60,9 @@ CARS_PER_MODEL = 8
 """Cars per MjModel: MuJoCo's site transmissions (the aeroloaders) cost O(model size) each, so beyond about
 8-16 cars a bigger model gets slower per car (README, "Setup sweeps")."""
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "logs" / "sweep"
+MAX_WORK = 10**10
+"""The most car-steps (samples x drive steps) a sweep takes on without being told (``--max-work``): about 3 hours
+of one core at this project's rate."""
 
 
 class SweepError(ValueError):
@@ -301,6 +304,8 @@ def sweep(
     workers: int | None = None,
     ray_address: str | None = None,
     quiet: bool = False,
+    max_steps: int = MAX_STEPS,
+    max_work: int = MAX_WORK,
 ) -> tuple[Counter, Counter]:
     """Run (or resume) a sweep into ``out``. Returns the status counts and the infeasible reasons' counts."""
     if samples < 1:
@@ -312,7 +317,15 @@ def sweep(
     workers = cores() if workers is None else workers
     if workers < 1:
         raise SweepError(f"--workers: expected at least 1, got {workers}")
-    prepared = space.model.rig([space.baseline], visuals=False).prepare(drive, duration_s=duration_s)
+    prepared = space.model.rig([space.baseline], visuals=False).prepare(
+        drive, duration_s=duration_s, max_steps=max_steps
+    )
+    work = samples * prepared.time_s.size
+    if work > max_work:
+        raise SweepError(
+            f"--samples {samples} over a drive of {prepared.time_s.size:,} steps is {work:.3g} car-steps, more than "
+            f"the limit of {max_work:.3g} (raise it with --max-work)"
+        )
     wanted = dataset.manifest(
         samples=samples,
         seed=seed,
@@ -398,6 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--timeseries", type=int, metavar="Q", help="also keep the time series, decimated to every Q-th step"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--max-steps", type=int, default=MAX_STEPS, help="refuse a drive longer than N steps (%(default)s)"
+    )
+    parser.add_argument("--max-work", type=int, default=MAX_WORK, help="refuse more car-steps than N (%(default)s)")
     return parser
 
 
@@ -432,20 +449,25 @@ def main(argv: list[str] | None = None) -> int:
     try:
         space = load_space_for(args)
         drive, source = load_drive(args, space.model)
-        statuses, reasons = sweep(
-            samples=args.samples,
-            out=args.out,
-            drive=drive,
-            drive_source=source,
-            space=space,
-            seed=args.seed,
-            duration_s=args.duration,
-            chunk_size=args.chunk_size,
-            timeseries=args.timeseries,
-            workers=args.workers,
-            ray_address=args.ray,
-            quiet=args.quiet,
-        )
+        try:
+            statuses, reasons = sweep(
+                samples=args.samples,
+                out=args.out,
+                drive=drive,
+                drive_source=source,
+                space=space,
+                seed=args.seed,
+                duration_s=args.duration,
+                chunk_size=args.chunk_size,
+                timeseries=args.timeseries,
+                workers=args.workers,
+                ray_address=args.ray,
+                quiet=args.quiet,
+                max_steps=args.max_steps,
+                max_work=args.max_work,
+            )
+        except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
+            raise DriveError(f"{source}: {err}") from None
     except (SweepError, SpaceError, DriveError, SetupError, DatasetError, CrgError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

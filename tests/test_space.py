@@ -120,7 +120,7 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
     ("text", "match"),
     [
         ("[bounds]\ncog_height_m = [0.4, 0.2]\n", r"bounds\.cog_height_m: expected lower <= upper"),
-        ("[bounds]\nspring_rate_front_n_per_m = [-1.0, 5.0]\n", r"bounds\.spring_rate_front_n_per_m: expected a low"),
+        ("[bounds]\nspring_rate_front_n_per_m = [-1.0, 5.0]\n", r"bounds\.spring_rate_front_n_per_m: expected its low"),
         ("[bounds]\nwing_angle_deg = [1.0, 2.0]\n", r"bounds\.wing_angle_deg: unknown parameter"),
         ("[bounds]\ncog_height_m = 0.3\n", r"bounds\.cog_height_m: expected \[lower, upper\]"),
         ("[bounds]\ncog_height_m = ['a', 0.3]\n", r"bounds\.cog_height_m: expected a finite number"),
@@ -130,6 +130,16 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
         ("baseline = 'no_such_sheet'\n", r"baseline: no setup sheet 'no_such_sheet'"),
         ("bounds = [\n", r"not valid TOML"),
         ("colour = 'red'\n", r"unknown key colour"),
+        # issue 16: a race car's ranges, the wrong types, a model mismatch
+        ("[bounds]\ncog_height_m = [0.3, 1e308]\n", r"bounds\.cog_height_m: expected its upper bound in \[0\.05, 1\] m"),
+        ("[bounds]\nroll_centre_slope_rear_m_per_m = [-1e3, 1]\n", r"roll_centre_slope_rear_m_per_m: expected its lower"),
+        ("default_scale = [0.5, 1%s]\n" % ("0" * 400), r"default_scale: expected a finite number"),
+        ("model = ['indycar']\n", r"model: expected one of indycar, quarter-car, got \['indycar'\]"),
+        (
+            "model = 'quarter-car'\nbaseline_damper_knee_mps = 0.1\n",
+            r"model: 'quarter-car', but baseline_damper_knee_mps belongs to the indycar model's space: a model mismatch",
+        ),
+        ("model = 'quarter-car'\n[bounds]\ncog_height_m = [0.2, 0.4]\n", r"cog_height_m belongs to the indycar"),
     ],
 )
 def test_bad_space_files_name_the_key(tmp_path, text, match):
