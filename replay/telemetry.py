@@ -37,13 +37,11 @@ import csv
 import dataclasses
 import difflib
 import json
-import struct
 import tomllib
 import warnings
 from pathlib import Path
 
 import numpy as np
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from scipy.interpolate import CubicSpline
@@ -294,7 +292,9 @@ def _entry(label: str, q: str, e: dict) -> _Entry:
     unit = e.get("unit", SI_UNIT[dim])
     if not isinstance(unit, str) or UNITS.get(unit.lower(), ("",))[0] != dim:
         known = ", ".join(repr(u) for u, (d, _) in UNITS.items() if d == dim)
-        raise TelemetryError(f"{where}: unit: expected a {dim} unit ({known}), got {unit!r}")
+        raise TelemetryError(
+            f"{where}: unit: expected {'an' if dim[0] in 'aeiou' else 'a'} {dim} unit ({known}), got {unit!r:.40}"
+        )
     sign = e.get("sign", 1)
     if sign not in (1, -1) or isinstance(sign, bool):
         raise TelemetryError(f"{where}: sign: expected 1 or -1, got {sign!r}")
@@ -536,7 +536,7 @@ def read_lap_mcap(path: Path | str) -> Lap:
     try:
         with path.open("rb") as f:
             rows = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=[MCAP_TOPIC])]
-    except (OSError, McapError, ValueError, EOFError, struct.error) as err:
+    except Exception as err:  # noqa: BLE001 - McapError, struct.error, and the decompressors' own (zstandard, lz4)
         raise TelemetryError(f"{path}: cannot read as MCAP ({type(err).__name__}: {err})") from None
     if not rows:
         raise TelemetryError(f"{path}: no messages on {MCAP_TOPIC}")
