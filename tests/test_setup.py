@@ -385,3 +385,34 @@ def test_quarter_car_sheet_is_a_model_mismatch(tmp_path):
         load_setup(QUARTER_CAR_BASELINE)
     with pytest.raises(SetupError, match="a full car's setup sheet .*but a quarter car's is expected"):
         load_quarter_car_setup(BASELINE)
+
+
+def test_docs_inputs_states_the_ranges_the_code_checks():
+    """docs/inputs.md tables every range the readers check: each key's row gives the code's range."""
+    from learn.space import PARAMETERS, QUARTER_CAR_PARAMETERS
+    from replay.drive import COLUMN_RANGES
+    from replay.setup import CURVE_RANGES, RANGES
+    from replay.telemetry import RANGES as TELEMETRY_RANGES
+
+    rows = [line for line in (pathlib.Path(__file__).parent.parent / "docs" / "inputs.md").read_text().splitlines()]
+
+    def row(section: str, key: str) -> str:
+        start = next(i for i, line in enumerate(rows) if line.startswith("## ") and section in line)
+        for line in rows[start + 1 :]:
+            if line.startswith("## "):
+                break
+            if line.startswith("|") and f"`{key}`" in line:
+                return line
+        raise AssertionError(f"docs/inputs.md, {section}: no row for {key}")
+
+    for key, limits in RANGES.items():
+        assert f"| {limits} |" in row("Setup sheets", key)
+    for key, limits in CURVE_RANGES.items():
+        assert f"| {limits.x} | {limits.y} | {limits.max_slope:g} {limits.slope_unit} |" in row("Setup sheets", key)
+    for key, limits in COLUMN_RANGES.items():
+        assert f"| {limits} |" in row("Road-profile CSVs", key)
+    for key, limits in TELEMETRY_RANGES.items():
+        assert f"| {limits} |" in row("Telemetry", key)
+    for parameter in (*PARAMETERS, *QUARTER_CAR_PARAMETERS):
+        key = re.sub(r"_(front|rear)(_|$)", r"_{front,rear}\2", parameter.name)
+        assert f"| {parameter.limits} |" in row("Search spaces", key)
