@@ -105,18 +105,20 @@ def load_checkpoint(path: Path):
     cannot be read (a missing key, a value of the wrong type or range) is one :class:`CheckpointError` naming the
     schema file."""
     stem = path / "model" if path.is_dir() else path
+    json_path = Path(stem).with_suffix(".json")
     try:
         model = inverse.load(stem)
         surrogate = inverse.load(Path(stem).with_name("surrogate"))
         schema = model.schema
         if schema.get("targets") != "parameters":
-            raise PredictError(f"--model {path}: predicts {schema.get('targets')!r}; a parameters model is needed")
+            raise PredictError(f"{json_path}: targets: {schema.get('targets')!r:.60}; a parameters model is needed")
         space = space_from_record(schema["space"])
         return model, surrogate, space, drive_from_record(schema["drive"], space)
-    except (CheckpointError, PredictError, FeatureError):
+    except (CheckpointError, PredictError):
         raise
+    except FeatureError as err:  # the sweep's drive, rebuilt from the schema's record
+        raise CheckpointError(f"{json_path}: drive: {err}") from None
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, ArithmeticError, RuntimeError) as err:
-        json_path = Path(stem).with_suffix(".json")
         raise CheckpointError(f"{json_path}: not a checkpoint schema ({type(err).__name__}: {err})") from None
 
 

@@ -38,7 +38,7 @@ class SetupError(ValueError):
 
 
 RANGES = {
-    "cog_height_m": Range(0.05, 1.0, "m"),
+    "cog_height_m": Range(0.05, 0.6, "m"),
     "pitch_centre_height_m": Range(0.0, 1.0, "m"),
     "roll_stiffness_nm_per_deg": Range(0.0, 20000.0, "N m/deg", low_inclusive=False),
     "spring_motion_ratio": Range(0.25, 2.0, ""),
@@ -73,6 +73,9 @@ CURVE_RANGES = {
     "roll_centre_height_m_vs_ride_height_change_m": CurveRange(_TRAVEL, Range(-1.0, 1.0, "m"), 20.0, "m/m"),
 }
 """Every curve of a sheet: the ranges of its x and y, and the steepest segment |dy/dx| (the rate) it may have."""
+WHEEL_DAMPING_MAX_NS_PER_M = 4e4
+"""The most damping a corner may put on its unsprung mass, the damper's steepest rate at the wheel (x MR^2) plus
+the tyre's: half what RK4 at the rig's 1 ms step keeps stable on a 29.4 kg wheel (c dt / m < 2.8)."""
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+-]{0,79}")
 """A sheet's name: a plain file name (it becomes part of output names), no path, no leading dot."""
 
@@ -340,6 +343,14 @@ def corner_fields(source: str, where: str, data, extra: tuple[str, ...] = ()) ->
     for key, (field, extrapolate) in _CORNER_TABLES.items():
         fields[field] = _table(source, f"{where}.{key}", data[key], extrapolate)
     _check_curves(source, where, fields)
+    damper = fields["damper"]
+    at_wheel = np.max(np.abs(np.diff(damper.y) / np.diff(damper.x))) * fields["damper_motion_ratio"] ** 2
+    if at_wheel + fields["tyre_damping_ns_per_m"] > WHEEL_DAMPING_MAX_NS_PER_M:
+        raise SetupError(
+            f"{source}: {where}.damper_force_n_vs_velocity_mps: expected at most {WHEEL_DAMPING_MAX_NS_PER_M:g} N s/m "
+            f"of damping at the wheel with the tyre's, got {at_wheel:.4g} (steepest rate x damper_motion_ratio^2) + "
+            f"{fields['tyre_damping_ns_per_m']:g}"
+        )
     return fields
 
 

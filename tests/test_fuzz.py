@@ -144,7 +144,7 @@ def mutate_data(rng: np.random.Generator, data):
 def mutate_bytes(rng: np.random.Generator, data: bytes) -> bytes:
     """One byte-level mutation: a byte-order mark, a truncation, flipped or inserted bytes, a stray quote."""
     op = rng.integers(5)
-    if op == 0:
+    if op == 0 or not data:
         return b"\xef\xbb\xbf" + data
     if op == 1:
         return data[: rng.integers(len(data) + 1)]
@@ -567,3 +567,26 @@ def test_issue_cases_as_subprocesses(tmp_path, case):
     assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], lines
     assert not out.exists() or not any(out.iterdir())
     assert not (tmp_path.parent / "escape").exists()
+
+
+def test_a_diverging_setup_is_one_line_naming_its_file_and_the_likely_key(tmp_path, tiny_road, monkeypatch):
+    """A damper of 8e4 N s/m at the wheel is beyond RK4's stability at 1 ms on a 29.4 kg wheel (c dt / m = 2.7):
+    allowed here past the sheet's limit, it diverges within the first steps, and the error names the sheet and
+    the damper motion ratio, the value at the end of its range."""
+    import replay.setup
+
+    monkeypatch.setattr(replay.setup, "WHEEL_DAMPING_MAX_NS_PER_M", 1e6)
+    data = tomllib.loads(BASELINE.read_text())
+    for axle in ("front", "rear"):
+        data[axle].update(damper_motion_ratio=2.0, damper_force_n_vs_velocity_mps=[[-5, -1e5], [0, 0], [5, 1e5]])
+    path = tmp_path / "stiff_damper.toml"
+    path.write_text(tomli_w.dumps(data))
+    out = tmp_path / "out"
+    argv = ["--setup", str(path), "--road", str(tiny_road), "--headless", "--out", str(out)]
+    status, stderr = run_main(lap.main, argv, out)
+    verdict, line = judge(status, stderr, out, set(), lap_outputs_finite)
+    assert verdict == "rejected", line
+    assert line.startswith(f"error: {path}: car 0 (car0/) diverged at t = ")
+    assert line.endswith(
+        "most likely cause, the value nearest its limit: rear.damper_motion_ratio = 2 (range [0.25, 2])"
+    )

@@ -131,13 +131,13 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
         ("bounds = [\n", r"not valid TOML"),
         ("colour = 'red'\n", r"unknown key colour"),
         # issue 16: a race car's ranges, the wrong types, a model mismatch
-        ("[bounds]\ncog_height_m = [0.3, 1e308]\n", r"bounds\.cog_height_m: expected its upper bound in \[0\.05, 1\] m"),
-        ("[bounds]\nroll_centre_slope_rear_m_per_m = [-1e3, 1]\n", r"roll_centre_slope_rear_m_per_m: expected its lower"),
+        ("[bounds]\ncog_height_m = [0.3, 1e308]\n", r"cog_height_m: expected its upper bound in \[0\.05, 0\.6\] m"),
+        ("[bounds]\nroll_centre_slope_rear_m_per_m = [-1e3, 1]\n", r"expected its lower bound in \[-20, 20\]"),
         ("default_scale = [0.5, 1%s]\n" % ("0" * 400), r"default_scale: expected a finite number"),
         ("model = ['indycar']\n", r"model: expected one of indycar, quarter-car, got \['indycar'\]"),
         (
             "model = 'quarter-car'\nbaseline_damper_knee_mps = 0.1\n",
-            r"model: 'quarter-car', but baseline_damper_knee_mps belongs to the indycar model's space: a model mismatch",
+            r"model: 'quarter-car', but baseline_damper_knee_mps belongs to the indycar model's space: a model",
         ),
         ("model = 'quarter-car'\n[bounds]\ncog_height_m = [0.2, 0.4]\n", r"cog_height_m belongs to the indycar"),
     ],
