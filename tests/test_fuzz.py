@@ -590,3 +590,23 @@ def test_a_diverging_setup_is_one_line_naming_its_file_and_the_likely_key(tmp_pa
     assert line.endswith(
         "most likely cause, the value nearest its limit: rear.damper_motion_ratio = 2 (range [0.25, 2])"
     )
+
+
+@pytest.mark.parametrize(
+    ("command", "arguments", "expected"),
+    [
+        (lap.main, ["--max-steps", "100", "--headless"], "301 steps of 0.001 s, more than the limit of 100 (raise it"),
+        (
+            sweep.main,
+            ["--samples", "10", "--max-work", "1000", "--quiet"],
+            "is 3.01e+03 car-steps, more than the limit",
+        ),
+    ],
+    ids=["replay.lap --max-steps", "learn.sweep --max-work"],
+)
+def test_size_limits_are_named_with_their_option(tmp_path, tiny_road, command, arguments, expected):
+    """The tiny road is 301 steps: beyond a limit of 100 steps, or 10 samples of it beyond 1000 car-steps."""
+    out = tmp_path / "out"
+    status, stderr = run_main(command, ["--road", str(tiny_road), *arguments, "--out", str(out)], out)
+    verdict, line = judge(status, stderr, out, set(), lap_outputs_finite)
+    assert verdict == "rejected" and expected in line and not out.exists(), (verdict, line)

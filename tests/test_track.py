@@ -180,3 +180,82 @@ def test_kerbs_lie_under_the_inside_wheels_only(lap):
         around = lift_m[(from_apex_m > seg.kerb_length_m / 2 + 1.0) & (from_apex_m < seg.kerb_length_m / 2 + 6.0)]
         kerb_m = top - around.mean()
         assert 0.6 * seg.kerb_height_m < kerb_m < 1.4 * seg.kerb_height_m, f"segment {i}: {kerb_m * 1e3:.1f} mm"
+
+
+# -- road-profile CSVs: each bad cell named by line and column (issue 16, issue 12 item 4) -----------------
+
+ROAD_HEADER = "time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m,speed_mps"
+
+
+def _road_file(tmp_path, rows: list[str], header: str = ROAD_HEADER):
+    path = tmp_path / "road.csv"
+    path.write_text("\n".join([header, *rows]) + "\n")
+    return path
+
+
+def _flat_rows(n: int = 100, speed: str = "40") -> list[str]:
+    return [f"{k * 1e-3:.3f},0,0,0,0,{speed}" for k in range(n)]
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (lambda rows: rows.__setitem__(5, "0.005,nan,0,0,0,40"), r"line 7, column road_fl_m: expected a number"),
+        (
+            lambda rows: rows.__setitem__(5, "0.005,4_0,0,0,0,40"),
+            r"line 7, column road_fl_m: expected a number .* '4_0'",
+        ),
+        (
+            lambda rows: rows.__setitem__(5, "0.005,1e308,0,0,0,40"),
+            r"line 7, column road_fl_m: expected a value in \[-1",
+        ),
+        (lambda rows: rows.__setitem__(5, '0.005,"0,0,0,0,40'), r"not a CSV of numbers \(unexpected end of data\)"),
+        (
+            lambda rows: rows.__setitem__(5, "0.005," + "1" * 200_000 + ",0,0,0,40"),
+            r"not a CSV of numbers \(field larger",
+        ),
+        (
+            lambda rows: rows.__setitem__(slice(None), _flat_rows(speed="-40")),
+            r"column speed_mps: expected a value in \[-2, 120\] m/s",
+        ),
+        (lambda rows: rows.__setitem__(slice(None), _flat_rows(speed="1e6")), r"column speed_mps: expected a value"),
+    ],
+    ids=["NaN", "underscore", "1e308", "unterminated quote", "200 kB cell", "speed -40", "speed 1e6"],
+)
+def test_bad_road_cell_is_named_by_line_and_column(tmp_path, change, match):
+    from replay.drive import read_road_csv
+
+    rows = _flat_rows()
+    change(rows)
+    path = _road_file(tmp_path, rows)
+    with pytest.raises(DriveError, match=match) as err:
+        read_road_csv(path)
+    assert str(err.value).startswith(f"{path}: ") and "\n" not in str(err.value)
+
+
+def test_road_in_nanoseconds_says_so(tmp_path):
+    """3,001 rows 1 ns apart span 3 microseconds: less than one 1 ms step, most likely time in ns."""
+    from replay.drive import read_road_csv
+
+    rows = [f"{k * 1e-9!r},0,0,0,0,40" for k in range(3001)]
+    with pytest.raises(DriveError, match=r"time_s: 3001 samples span 3e-06 s, less than one step of 0.001 s"):
+        read_road_csv(_road_file(tmp_path, rows)).resampled(1e-3)
+
+
+@pytest.mark.parametrize("end_s", [1e6, 9e6])
+def test_a_long_road_is_refused_before_it_is_resampled(tmp_path, end_s):
+    """Two rows 0 and 1e6 s would be 1e9 steps (8 GB per channel): refused, naming the limit and its option."""
+    from replay.drive import read_road_csv
+
+    drive = read_road_csv(_road_file(tmp_path, ["0,0,0,0,0,40", f"{end_s:g},0,0,0,0,40"]))
+    with pytest.raises(DriveError, match=r"more than the limit of 2,000,000 \(raise it with --max-steps\)"):
+        drive.resampled(1e-3)
+    assert drive.resampled(100.0).time_s.size == int(end_s / 100) + 1  # the limit is on steps, not on seconds
+
+
+def test_road_with_a_byte_order_mark_reads(tmp_path):
+    from replay.drive import read_road_csv
+
+    path = _road_file(tmp_path, _flat_rows())
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert read_road_csv(path).time_s.size == 100
