@@ -55,9 +55,13 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.drive import MAX_STEPS, DriveError, check_steps, parse_number
+
 BINARY_FORMATS = {"KRBI": ">f4", "KDBI": ">f8"}
 """Binary data formats: big-endian float32 and float64."""
 TEXT_FORMATS = {"LRFI": 10, "LDFI": 20}
+MAX_U_M = 1e7
+"""The farthest a road's start may lie along its reference line (10,000 km): beyond, u loses its centimetres."""
 """Text data formats: characters per field (80-character lines)."""
 TEXT_LINE_CHARS = 80
 MISSING_FIELDS = {"", "*missing*"}
@@ -143,12 +147,15 @@ class CrgSurface:
             return column.copy()
         return np.interp(self.u_m, self.u_m[finite], column[finite])
 
-    def profile(self, v_m: float, speed_mps: float, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def profile(
+        self, v_m: float, speed_mps: float, dt_s: float, *, max_steps: int = MAX_STEPS
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The road height under a wheel driving along u at ``v_m`` at constant speed: (time_s, height_m).
 
         Samples every ``dt_s`` from t = 0 at u_start up to (u_end - u_start) / speed, linear in u
         between grid points, on :meth:`long_section_m` (absolute elevations: take it from
-        :meth:`detrended` for a profile about zero).
+        :meth:`detrended` for a profile about zero). More than ``max_steps`` samples are refused before they are
+        allocated.
         """
         if not (np.isfinite(speed_mps) and speed_mps > 0.0):
             raise ValueError(f"{self.source}: profile: expected speed_mps > 0, got {speed_mps!r}")
@@ -156,6 +163,10 @@ class CrgSurface:
             raise ValueError(f"{self.source}: profile: expected dt_s > 0, got {dt_s!r}")
         elevation_m = self.long_section_m(v_m)
         duration_s = (self.u_m[-1] - self.u_m[0]) / speed_mps
+        try:
+            check_steps(duration_s, dt_s, max_steps)
+        except DriveError as err:
+            raise CrgError(f"{self.source}: {err}") from None
         steps = duration_s / dt_s
         n = int(np.floor(steps + 1e-9 * max(1.0, steps))) + 1
         time_s = np.arange(n) * dt_s
@@ -204,10 +215,12 @@ def read_crg(path) -> CrgSurface:
         )
     if not u_step_m > 0.0:
         raise CrgError(f"{name}: $ROAD_CRG: expected reference_line_increment > 0, got {u_step_m:g}")
+    if not abs(u_start_m) <= MAX_U_M:
+        raise CrgError(f"{name}: $ROAD_CRG: expected reference_line_start_u within +-{MAX_U_M:g} m, got {u_start_m:g}")
     n_expected = None
     if "reference_line_end_u" in road:
         intervals = (road["reference_line_end_u"] - u_start_m) / u_step_m
-        if intervals < 1.0 - 1e-6 or abs(intervals - round(intervals)) > 1e-6:
+        if not np.isfinite(intervals) or intervals < 1.0 - 1e-6 or abs(intervals - round(intervals)) > 1e-6:
             raise CrgError(
                 f"{name}: $ROAD_CRG: expected reference_line_end_u = start + k * increment (k >= 1) with start "
                 f"{u_start_m:g} m and increment {u_step_m:g} m, got {road['reference_line_end_u']:g} m"
@@ -281,10 +294,10 @@ def _road_values(lines: list[str], name: str) -> dict[str, float]:
         if "=" not in line:
             continue
         key, text = (part.strip() for part in line.split("=", 1))
-        try:
-            values[key.lower()] = float(text)
-        except ValueError:
-            raise CrgError(f"{name}: $ROAD_CRG: expected a number for {key}, got '{text}'") from None
+        value = parse_number(text)
+        if value is None:
+            raise CrgError(f"{name}: $ROAD_CRG: expected a number for {key}, got '{text:.40}'")
+        values[key.lower()] = value
     return values
 
 

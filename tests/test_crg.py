@@ -312,3 +312,18 @@ def test_missing_increment_without_u_channel(tmp_path):
     path.write_bytes(header("KRBI", NV, road=road, u_line=False) + records(z).astype(">f4").tobytes())
     with pytest.raises(CrgError, match=r"^noinc\.crg: \$ROAD_CRG: expected key reference_line_increment"):
         read_crg(path)
+
+
+def test_an_end_beyond_a_float_is_refused_not_an_overflow(tmp_path):
+    _, _, z, _ = known_field()
+    path = write_binary(tmp_path / "far.crg", z, road={"reference_line_end_u": "1e308"})
+    with pytest.raises(CrgError, match=r"expected reference_line_end_u = start \+ k \* increment .* got 1e\+308 m"):
+        read_crg(path)
+
+
+def test_a_profile_longer_than_the_step_limit_is_refused(tmp_path):
+    """At 1 mm/s the synthetic road's length takes more 1 ms steps than a limit of 1000: refused before allocation."""
+    _, _, z, _ = known_field()
+    surface = read_crg(write_binary(tmp_path / "slow.crg", z))
+    with pytest.raises(CrgError, match=r"more than the limit of 1,000 \(raise it with --max-steps\)"):
+        surface.profile(0.0, 1e-3, 1e-3, max_steps=1000)

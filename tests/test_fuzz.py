@@ -13,6 +13,7 @@ name, unterminated quotes, huge cells, truncated or flipped bytes, zeroed binary
 - telemetry files (.ld, .ibt, canonical CSV and MCAP, from the small synthetic logs of test_telemetry.py and,
   where present, mutated copies of ../shared/data's logs) and channel maps through :func:`read_telemetry`, the
   reader ``replay.lap --telemetry`` calls before drive-file iteration: its error is the command's line;
+- OpenCRG road surfaces through :func:`read_crg` and the profile a wheel drives;
 - model checkpoints (``model.json`` of a tiny quarter-car model) through ``learn.predict``'s loading;
 - a handful of the issue's cases as real subprocesses (MuJoCo's own C-level warnings show only there).
 
@@ -34,6 +35,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+import types
 import warnings
 from collections import Counter
 from pathlib import Path
@@ -42,11 +44,14 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import tomli_w
+from test_crg import known_field, write_binary, write_text
 from test_telemetry import iracing_columns, motec_channels, synthetic_lap, write_ibt, write_ld
 
 from learn import predict, sweep, train
 from learn.space import DEFAULT_SPACE, QUARTER_CAR_SPACE
 from replay import lap
+from replay.crg import CrgError, read_crg
+from replay.inputs import BELGIAN_BLOCK_SPEED_MPS
 from replay.log_formats import TelemetryError
 from replay.setup import BASELINE
 from replay.telemetry import CHANNEL_MAPS, read_telemetry, write_lap_csv, write_lap_mcap
@@ -357,9 +362,9 @@ def test_fuzz_search_spaces(tmp_path, tiny_road):
 # -- readers: telemetry and channel maps ---------------------------------------------------------------
 
 
-def fuzz_reader(kind: str, cases, tmp_path: Path, read, also_named: Path | None = None) -> None:
-    """Each (name, bytes) case through ``read(path)``: a finite result, or one TelemetryError line naming the file
-    (or ``also_named``: the log a channel map is applied to)."""
+def fuzz_reader(kind: str, cases, tmp_path: Path, read, also_named: Path | None = None, error=TelemetryError) -> None:
+    """Each (name, bytes) case through ``read(path)``: a finite result, or one ``error`` line naming the file (or
+    ``also_named``: the log a channel map is applied to)."""
     tally, broken = Counter(), []
     for k, (name, data) in enumerate(cases):
         path = tmp_path / f"{k}_{name}"
@@ -375,8 +380,8 @@ def fuzz_reader(kind: str, cases, tmp_path: Path, read, also_named: Path | None 
             if any("\n" in str(w.message) for w in caught):
                 raise AssertionError(f"a warning of several lines: {caught[0].message}")
             tally["accepted"] += 1
-        except TelemetryError as err:
-            named = str(path) in str(err) or (also_named is not None and str(also_named) in str(err))
+        except error as err:
+            named = path.name in str(err) or (also_named is not None and str(also_named) in str(err))
             if "\n" in str(err) or not named:
                 tally["broken"] += 1
                 broken.append(f"{name} case {k}: {str(err)[:300]!r}")
@@ -450,6 +455,38 @@ def test_fuzz_channel_maps(tmp_path):
         return read_telemetry(log, channel_map=path)
 
     fuzz_reader("channel maps", cases, tmp_path, read, also_named=log)
+
+
+def test_fuzz_crg_roads(tmp_path, shared_data_or_none):
+    """OpenCRG roads (binary and text, from test_crg.py's writers; the Belgian block where present), read and
+    driven at 30 km/h as ``replay.quarter_car --crg`` does."""
+    rng = np.random.default_rng(22)
+    _, _, z, _ = known_field()
+    bases = [write_binary(tmp_path / "a.crg", z).read_bytes(), write_text(tmp_path / "b.crg", z).read_bytes()]
+    cases = [("road.crg", base) for base in bases]
+    for k in range(EXAMPLES // 2):
+        base = bases[k % 2]
+        at = base.index(b"$$$$")
+        if rng.random() < 0.5:  # a header value or line changed, as a user editing the text would
+            lines = base[:at].decode("latin-1").splitlines()
+            i = int(rng.integers(len(lines)))
+            token = str(rng.choice(["1e308", "-1", "1e-12", "4_0", "nan", "", "$", "#:KRBI", "D:long section 9,m"]))
+            lines[i] = lines[i].split("=")[0] + "= " + token if "=" in lines[i] else token
+            base = ("\n".join(lines) + "\n").encode("latin-1") + base[at:]
+        cases.append(("road.crg", mutate_bytes(rng, base) if rng.random() < 0.5 else base))
+    if shared_data_or_none is not None:
+        real = (shared_data_or_none / "belgian_block.crg").read_bytes()
+        for _ in range(2):
+            data = bytearray(real)
+            for i in rng.integers(real.index(b"$$$$"), size=3):
+                data[i] = int(rng.integers(32, 127))
+            cases.append(("belgian_block.crg", bytes(data)))
+
+    def read(path):
+        time_s, height_m = read_crg(path).detrended().profile(0.0, BELGIAN_BLOCK_SPEED_MPS, 1e-3)
+        return types.SimpleNamespace(time_s=time_s, height_m=height_m)
+
+    fuzz_reader("CRG roads", cases, tmp_path, read, error=CrgError)
 
 
 # -- model checkpoints -------------------------------------------------------------------------------
