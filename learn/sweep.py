@@ -53,7 +53,7 @@ from replay import callback
 from replay.crg import CrgError
 from replay.drive import MAX_STEPS, Drive, DriveError, read_road_csv
 from replay.inputs import INPUTS
-from replay.rig import rollout_rigs
+from replay.rig import DivergedError, rollout_rigs
 from replay.setup import SetupError
 
 CARS_PER_MODEL = 8
@@ -468,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
             raise DriveError(f"{source}: {err}") from None
-    except (SweepError, SpaceError, DriveError, SetupError, DatasetError, CrgError) as err:
+    except (SweepError, SpaceError, DriveError, SetupError, DatasetError, CrgError, DivergedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{args.samples} samples in {time.perf_counter() - started:.1f} s: {summary(statuses, reasons)}")
