@@ -98,10 +98,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def drive_from_telemetry(
-    path: Path, setup_path: Path, out_dir: Path, *, lap_number: int | None, channel_map: Path | None, name: str | None
+    path: Path,
+    setup_path: Path,
+    out_dir: Path,
+    *,
+    lap_number: int | None,
+    channel_map: Path | None,
+    name: str | None,
+    max_steps: int = MAX_STEPS,
 ) -> Drive:
     """Find the drive that reproduces a logged lap's travels on the car of ``setup_path``; save it."""
-    lap = select_lap(read_telemetry(path, channel_map=channel_map), lap_number)
+    lap = select_lap(read_telemetry(path, channel_map=channel_map, max_steps=max_steps), lap_number)
     rig = Rig([load_setup(setup_path)])
     flat = np.zeros((lap.time_s.size, 4))
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
@@ -193,7 +200,13 @@ def _main(argv: list[str] | None) -> int:
     try:
         if args.telemetry:
             drive = drive_from_telemetry(
-                args.telemetry, args.setup, args.out, lap_number=args.lap, channel_map=args.channel_map, name=args.name
+                args.telemetry,
+                args.setup,
+                args.out,
+                lap_number=args.lap,
+                channel_map=args.channel_map,
+                name=args.name,
+                max_steps=args.max_steps,
             )
         else:
             drive = read_road_csv(args.road) if args.road else default_lap()
