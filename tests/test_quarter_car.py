@@ -48,7 +48,7 @@ def test_sheet_round_trips_and_rejects_bad_values(sheet, tmp_path):
     assert load_quarter_car_setup(path).inerter_kg == 12.5
     data = sheet.to_dict()
     data["inerter_kg"] = -1.0
-    with pytest.raises(SetupError, match="qc-bad: inerter_kg: expected a value in \[0, 1000\] kg, got -1"):
+    with pytest.raises(SetupError, match=r"qc-bad: inerter_kg: expected a value in \[0, 1000\] kg, got -1"):
         quarter_car_setup_from_dict(data, source="qc-bad")
     data = sheet.to_dict()
     del data["corner"]["tyre_stiffness_n_per_m"]
