@@ -41,6 +41,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import tomli_w
@@ -351,10 +352,11 @@ def test_fuzz_search_spaces(tmp_path, tiny_road):
         ]
 
     def outputs_finite(out: Path) -> str:
-        table = pq.read_table(out / "samples").to_pandas()
-        ok = table[table["status"] == "ok"].select_dtypes("number").drop(columns="diverged_time_s")  # NaN: did not
-        bad = [c for c in ok.columns if not np.isfinite(ok[c]).all()]
-        return f"non-finite {bad[:3]} in an ok row" if bad else ""
+        table = pq.read_table(out / "samples")
+        ok = np.array(table["status"].to_pylist()) == "ok"
+        numbers = [n for n, t in zip(table.column_names, table.schema.types, strict=True) if pa.types.is_floating(t)]
+        bad = [n for n in numbers if n != "diverged_time_s" and not np.isfinite(table[n].to_numpy()[ok]).all()]
+        return f"non-finite {bad[:3]} in an ok row" if bad else ""  # diverged_time_s: NaN where it did not
 
     fuzz_command("search spaces", sweep.main, [(n, d, argv) for n, d in cases], tmp_path, outputs_finite)
 
