@@ -130,20 +130,34 @@ def check_names(stem: Path, model, surrogate, space) -> None:
             raise PredictError(f"{path}: {key}[{k}] is {pairs[k][0]!r}, but {source} {pairs[k][1]!r} there")
 
 
+def load_checkpoint(path: Path):
+    """(network, surrogate, space, drive) of a ``learn.train`` folder or its ``model.json``. Whatever in the schema
+    cannot be read (a missing key, a value of the wrong type or range) is one :class:`CheckpointError` naming the
+    schema file."""
+    if not path.exists():
+        raise PredictError(f"--model {path}: not found; expected a python -m learn.train folder or its model.json")
+    stem = path / "model" if path.is_dir() else path
+    json_path = Path(stem).with_suffix(".json")
+    try:
+        model = inverse.load(stem)
+        surrogate = inverse.load(Path(stem).with_name("surrogate"))
+        schema = model.schema
+        if schema.get("targets") != "parameters":
+            raise PredictError(f"{json_path}: targets: {schema.get('targets')!r:.60}; a parameters model is needed")
+        space = space_from_record(schema["space"], schema.get("car"))
+        check_names(Path(stem).with_suffix(""), model, surrogate, space)
+        return model, surrogate, space, drive_from_record(schema["drive"], space)
+    except (CheckpointError, PredictError):
+        raise
+    except FeatureError as err:  # the sweep's drive, rebuilt from the schema's record
+        raise CheckpointError(f"{json_path}: drive: {err}") from None
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, ArithmeticError, RuntimeError) as err:
+        raise CheckpointError(f"{json_path}: not a checkpoint schema ({type(err).__name__}: {err})") from None
+
+
 def run(args: argparse.Namespace) -> dict:
-    if not args.model.exists():
-        raise PredictError(
-            f"--model {args.model}: not found; expected a python -m learn.train folder or its model.json"
-        )
-    stem = args.model / "model" if args.model.is_dir() else args.model
-    model = inverse.load(stem)
-    surrogate = inverse.load(Path(stem).with_name("surrogate"))
+    model, surrogate, space, drive = load_checkpoint(args.model)
     schema = model.schema
-    if schema.get("targets") != "parameters":
-        raise PredictError(f"--model {args.model}: predicts {schema.get('targets')!r}; a parameters model is needed")
-    space = space_from_record(schema["space"], schema.get("car"))
-    check_names(Path(stem).with_suffix(""), model, surrogate, space)
-    drive = drive_from_record(schema["drive"], space)
     inputs, columns, names = schema["inputs"], space.model.metric_columns, space.names
     base_values = space.baseline_values()
     baseline = dict(zip(columns, replay_points(space, drive, base_values).metrics[0], strict=True))

@@ -29,6 +29,7 @@ import shutil
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,7 @@ from tqdm import tqdm
 
 from replay import drive_iteration
 from replay.car import DEFAULT_CAR, Car, CarError, load_car
-from replay.drive import Drive, DriveError, drive_channels, read_road_csv
+from replay.drive import MAX_STEPS, Drive, DriveError, drive_channels, read_road_csv
 from replay.files import append_suffix
 from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
@@ -96,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
+    parser.add_argument(
+        "--max-steps", type=int, default=MAX_STEPS, help="refuse a drive longer than N steps (%(default)s)"
+    )
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
     parser.add_argument(
         "--headless",
@@ -114,9 +118,10 @@ def drive_from_telemetry(
     channel_map: Path | None,
     name: str | None,
     car: Car | None = None,
+    max_steps: int = MAX_STEPS,
 ) -> Drive:
     """Find the drive that reproduces a logged lap's travels on the car of ``setup_path``; save it."""
-    lap = select_lap(read_telemetry(path, channel_map=channel_map), lap_number)
+    lap = select_lap(read_telemetry(path, channel_map=channel_map, max_steps=max_steps), lap_number)
     rig = Rig([load_setup(setup_path, car=car)], car=car)
     flat = np.zeros((lap.time_s.size, 4))
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
@@ -159,16 +164,26 @@ def replay_lap(
     *,
     name: str | None = None,
     duration_s: float | None = None,
+    max_steps: int = MAX_STEPS,
     quiet: bool = False,
     car: Car | None = None,
 ) -> dict:
-    """Run one setup over one drive and write every output. Returns the written paths by kind."""
+    """Run one setup over one drive and write every output. Returns the written paths by kind.
+
+    A divergence is reported naming the setup file and the value nearest the end of its range, in the setup or
+    in the drive: the most likely one to blame."""
     setup = load_setup(setup_path, car=car)
     rig = Rig([setup], car=car)
-    drive = rig.prepare(drive, duration_s=duration_s)
+    drive = rig.prepare(drive, duration_s=duration_s, max_steps=max_steps)
     started = time.perf_counter()
     with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
-        qpos, qvel = rig.run(drive, progress=bar.update)
+        try:
+            qpos, qvel = rig.run(drive, progress=bar.update)
+        except DivergedError as err:
+            _, likely = max(setup.nearest_limit(), drive.nearest_limit())
+            raise DivergedError(
+                f"{setup_path}: {err}; most likely cause, the value nearest its limit: {likely}"
+            ) from None
     wall_s = time.perf_counter() - started
     response = rig.responses(drive, qpos, qvel)[0]
     name = name or f"{drive.name}_{setup.name}"
@@ -195,7 +210,18 @@ def rerun_command() -> list[str]:
     return ["rerun"] if on_path and Path(on_path).resolve() == script.resolve() else [str(script)]
 
 
+def _warn(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one line in the program's voice (``warning: ...``), not Python's two."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    with warnings.catch_warnings():
+        warnings.showwarning = _warn
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     if args.road and args.telemetry:
         print(
@@ -214,6 +240,7 @@ def main(argv: list[str] | None = None) -> int:
                 channel_map=args.channel_map,
                 name=args.name,
                 car=car,
+                max_steps=args.max_steps,
             )
         else:
             drive = read_road_csv(args.road) if args.road else default_lap()
@@ -221,7 +248,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
-        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration, car=car)
+        paths = replay_lap(
+            drive,
+            args.setup,
+            args.out,
+            name=args.name,
+            duration_s=args.duration,
+            car=car,
+            max_steps=args.max_steps,
+        )
     except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
         print(f"error: {args.road or 'the default lap'}: {err}", file=sys.stderr)
         return 2
