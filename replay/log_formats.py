@@ -2,8 +2,8 @@
 
 Each reader returns the file's channels as :class:`Channel` (its own time base, values in the source
 unit, as logged) and, where the format has them, lap-crossing times; :mod:`replay.telemetry` maps them
-onto the project's quantities, converts to SI and resamples. :func:`detect_format` tells the formats
-apart by their first bytes (the extension decides only where the bytes say nothing). Every error is a
+onto the project's quantities, converts to SI and resamples. The ``is_*`` functions tell each format by
+its first bytes (:data:`replay.telemetry.FORMATS` is the registry that uses them). Every error is a
 :class:`TelemetryError` naming the file (and the channel or line), what was expected and what came in:
 a truncated or corrupted binary never reads past its end.
 """
@@ -20,7 +20,6 @@ import numpy as np
 
 from replay.drive import parse_number
 
-SUPPORTED = "MoTeC i2 .ld, MoTeC i2 CSV export, iRacing .ibt, canonical lap CSV (time_s,...), canonical lap MCAP"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LD_MARKER = 0x40
 LD_CHANNEL = struct.Struct("<4I4H4h32s8s12s")
@@ -51,26 +50,37 @@ class Channel:
     values: np.ndarray
 
 
-def detect_format(path: Path) -> str:
-    with path.open("rb") as f:
-        head = f.read(4096)
-    if head.startswith(MCAP_MAGIC):
-        return "mcap"
-    magic = struct.unpack_from("<I", head)[0] if len(head) >= 4 else None
-    if magic == LD_MARKER:
-        return "ld"
-    if magic == IBT_VERSION:
-        return "ibt"
-    if head and b"\0" not in head:
-        rows = [r for r in csv.reader(head.decode("utf-8", "replace").lstrip("\ufeff").splitlines()[:50]) if r]
-        if rows and rows[0][0].strip() == "time_s":
-            return "csv"
-        if any(split_unit(r[0])[0].lower() == "time" for r in rows):
-            return "motec_csv"
-    by_extension = {".ld": "ld", ".ibt": "ibt", ".mcap": "mcap", ".csv": "motec_csv"}
-    if path.suffix.lower() in by_extension:
-        return by_extension[path.suffix.lower()]
-    raise TelemetryError(f"{path}: unknown telemetry format (first bytes {head[:8]!r}); supported: {SUPPORTED}")
+def is_mcap(head: bytes) -> bool:
+    return head.startswith(MCAP_MAGIC)
+
+
+def _first_word(head: bytes) -> int | None:
+    return struct.unpack_from("<I", head)[0] if len(head) >= 4 else None
+
+
+def is_ld(head: bytes) -> bool:
+    return _first_word(head) == LD_MARKER
+
+
+def is_ibt(head: bytes) -> bool:
+    return _first_word(head) == IBT_VERSION
+
+
+def _first_cells(head: bytes) -> list[str]:
+    """The first cell of each of the first 50 non-empty CSV rows; none for a binary file."""
+    if not head or b"\0" in head:
+        return []
+    text = head.decode("utf-8", "replace").lstrip("\ufeff")
+    return [row[0] for row in csv.reader(text.splitlines()[:50]) if row]
+
+
+def is_canonical_csv(head: bytes) -> bool:
+    cells = _first_cells(head)
+    return bool(cells) and cells[0].strip() == "time_s"
+
+
+def is_motec_csv(head: bytes) -> bool:
+    return any(split_unit(cell)[0].lower() == "time" for cell in _first_cells(head))
 
 
 def check_time(source: Path, name: str, time_s: np.ndarray) -> None:

@@ -54,8 +54,9 @@ from replay import lap
 from replay.crg import CrgError, read_crg
 from replay.inputs import BELGIAN_BLOCK_SPEED_MPS
 from replay.log_formats import TelemetryError
+from replay.logged_lap import write_lap_csv, write_lap_mcap
 from replay.setup import BASELINE
-from replay.telemetry import CHANNEL_MAPS, read_telemetry, write_lap_csv, write_lap_mcap
+from replay.telemetry import CHANNEL_MAPS, read_telemetry
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = int(os.environ.get("SEVENPOST_FUZZ_EXAMPLES", "40"))

@@ -391,8 +391,8 @@ def test_docs_inputs_states_the_ranges_the_code_checks():
     """docs/inputs.md tables every range the readers check: each key's row gives the code's range."""
     from learn.space import PARAMETERS, QUARTER_CAR_PARAMETERS
     from replay.drive import COLUMN_RANGES
+    from replay.logged_lap import RANGES as TELEMETRY_RANGES
     from replay.setup import CURVE_RANGES, RANGES
-    from replay.telemetry import RANGES as TELEMETRY_RANGES
 
     rows = [line for line in (pathlib.Path(__file__).parent.parent / "docs" / "inputs.md").read_text().splitlines()]
 

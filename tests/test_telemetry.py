@@ -7,19 +7,8 @@ import struct
 import numpy as np
 import pytest
 
-from replay.telemetry import (
-    CHANNEL_MAPS,
-    G_MPS2,
-    Lap,
-    TelemetryError,
-    read_lap_csv,
-    read_lap_mcap,
-    read_telemetry,
-    select_lap,
-    split_laps,
-    write_lap_csv,
-    write_lap_mcap,
-)
+from replay.logged_lap import Lap, read_lap_csv, read_lap_mcap, write_lap_csv, write_lap_mcap
+from replay.telemetry import CHANNEL_MAPS, G_MPS2, TelemetryError, read_telemetry, select_lap, split_laps
 
 CORNER_NAMES = ("FL", "FR", "RL", "RR")
 
