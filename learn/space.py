@@ -69,10 +69,10 @@ from replay.setup import (
     load_quarter_car_setup,
     load_setup,
     quarter_car_setup_from_dict,
-    real_number,
     setup_from_dict,
+    springs_roll_stiffness_nm_per_rad,
 )
-from replay.tables import Range, Table
+from replay.tables import Range, Table, real_number
 
 DEFAULT_SPACE = Path(__file__).resolve().parent / "space.toml"
 QUARTER_CAR_SPACE = Path(__file__).resolve().parent / "quarter_car_space.toml"
@@ -324,7 +324,8 @@ class SearchSpace:
         for axle_name, axle, t_m in zip(AXLES, self.baseline.axles, self.car.track_m, strict=True):
             k_phi = NAMES.index(f"roll_stiffness_{axle_name}_nm_per_deg")
             rate = NAMES.index(f"spring_rate_{axle_name}_n_per_m")
-            springs_only = values[:, rate] * axle.spring_motion_ratio**2 * t_m**2 / 2 * math.pi / 180  # N m/deg
+            wheel_rate = values[:, rate] * axle.spring_motion_ratio**2
+            springs_only = np.radians(springs_roll_stiffness_nm_per_rad(wheel_rate, t_m))  # N m/rad -> N m/deg
             values[:, k_phi] = np.minimum(np.maximum(values[:, k_phi], (1 + margin) * springs_only), self.upper[k_phi])
         return values
 

@@ -19,7 +19,6 @@ import functools
 import hashlib
 import importlib.resources
 import json
-import math
 import tomllib
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import mujoco
 import numpy as np
 
 from replay.drive import CORNERS
+from replay.tables import real_number
 
 GRAVITY_MPS2 = 9.81
 CARS_DIR = Path(__file__).resolve().parent / "cars"
@@ -270,11 +270,12 @@ def _frozen(values) -> np.ndarray:
 
 
 def _number(source: str, key: str, value, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise CarError(f"{source}: {key}: expected a number, got {value!r}")
-    if not low <= value <= high:
+    number = real_number(value)
+    if number is None:
+        raise CarError(f"{source}: {key}: expected a number, got {value!r:.60}")
+    if not low <= number <= high:
         raise CarError(f"{source}: {key}: expected a number from {low:g} to {high:g}, got {value!r}")
-    return float(value)
+    return number
 
 
 def _check_keys(source: str, where: str, data: dict, allowed: list[str], optional: tuple[str, ...] = ()) -> None:

@@ -83,15 +83,16 @@ def _check_1d(name: str, value: np.ndarray) -> np.ndarray:
     return value
 
 
-def time_axis_problem(time_s: np.ndarray) -> str | None:
-    """Why ``time_s`` (1-D, finite) cannot be a time axis, or None: fewer than 2 samples, or not increasing."""
+def time_axis_problem(time_s: np.ndarray, name: str = "time_s") -> str | None:
+    """Why ``time_s`` (1-D, finite) cannot be a time axis, or None: fewer than 2 samples, or not increasing.
+    The one check of a time axis, for drives, laps and every log format's channels; ``name`` starts the answer."""
     if time_s.size < 2:
-        return f"time_s: expected at least 2 samples, got {time_s.size}"
+        return f"{name}: expected at least 2 samples, got {time_s.size}"
     steps = np.diff(time_s)
     if np.any(steps <= 0):
         i = int(np.flatnonzero(steps <= 0)[0])
         return (
-            f"time_s: expected strictly increasing time, got {time_s[i]:g} then {time_s[i + 1]:g} s "
+            f"{name}: expected strictly increasing time, got {time_s[i]:g} then {time_s[i + 1]:g} s "
             f"at samples {i}-{i + 1}"
         )
     return None

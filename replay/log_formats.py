@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.drive import parse_number
+from replay.drive import parse_number, time_axis_problem
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LD_MARKER = 0x40
@@ -84,15 +84,9 @@ def is_motec_csv(head: bytes) -> bool:
 
 
 def check_time(source: Path, name: str, time_s: np.ndarray) -> None:
-    if time_s.size < 2:
-        raise TelemetryError(f"{source}: {name}: expected at least 2 samples, got {time_s.size}")
-    bad = np.flatnonzero(~(np.diff(time_s) > 0))
-    if bad.size:
-        i = int(bad[0])
-        raise TelemetryError(
-            f"{source}: {name}: expected strictly increasing time, got {time_s[i]:g} then {time_s[i + 1]:g} s "
-            f"at samples {i}-{i + 1}"
-        )
+    problem = time_axis_problem(time_s, name)
+    if problem:
+        raise TelemetryError(f"{source}: {problem}")
 
 
 def _text(raw: bytes) -> str:

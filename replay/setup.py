@@ -25,7 +25,7 @@ import tomli_w
 
 from replay.car import Car
 from replay.files import write_atomically
-from replay.tables import Range, Table, TableError
+from replay.tables import Range, Table, TableError, real_number
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
 BASELINE = SETUPS_DIR / "baseline.toml"
@@ -114,6 +114,12 @@ class CornerSetup:
         return section
 
 
+def springs_roll_stiffness_nm_per_rad(spring_wheel_rate_n_per_m, track_m: float):
+    """Roll stiffness of an axle's springs alone, k_w t^2 / 2 (docs/physics.md section 4): the least k_phi a
+    setup can ask for, since the anti-roll bar adds 2 k_arb t^2 / 2 and its rate cannot be negative."""
+    return spring_wheel_rate_n_per_m * track_m**2 / 2
+
+
 @dataclasses.dataclass(frozen=True)
 class AxleSetup(CornerSetup):
     """One axle's setup: both corners alike, plus what only an axle has.
@@ -178,7 +184,7 @@ class Setup:
         """Raise :class:`SetupError` if a k_phi is below what the springs alone give (a negative ARB)."""
         for axle_name, axle, track_m in zip(AXLES, self.axles, car.track_m, strict=True):
             if axle.arb_wheel_rate_n_per_m(track_m) < 0:
-                springs_only = axle.spring_wheel_rate_n_per_m * track_m**2 / 2
+                springs_only = springs_roll_stiffness_nm_per_rad(axle.spring_wheel_rate_n_per_m, track_m)
                 raise SetupError(
                     f"{source}: {axle_name}.roll_stiffness_nm_per_deg: expected at least "
                     f"{math.radians(springs_only):.1f} N m/deg (what the springs alone give), got "
@@ -284,18 +290,6 @@ def _number(source: str, key: str, value) -> float:
     if not limits.contains(number):
         raise SetupError(f"{source}: {key}: expected a value in {limits}, got {number:g}")
     return number
-
-
-def real_number(value) -> float | None:
-    """``value`` as a finite float if it is a TOML integer or float (not a bool, a string, or beyond a float), else
-    None."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    try:
-        number = float(value)
-    except OverflowError:
-        return None
-    return number if math.isfinite(number) else None
 
 
 def _check_keys(source: str, where: str, data: dict, allowed) -> None:

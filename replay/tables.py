@@ -12,6 +12,7 @@ linearly. Outside the points it does what ``extrapolate`` says, a stated choice:
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Literal
 
 import numpy as np
@@ -19,6 +20,18 @@ import numpy as np
 Extrapolation = Literal["linear", "hold"]
 MAX_POINTS = 64
 """Largest table the compiled callback packs (the paper's curves have 21 points)."""
+
+
+def real_number(value) -> float | None:
+    """``value`` as a finite float if it is a TOML integer or float (not a bool, a string, or beyond a float), else
+    None."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -56,7 +56,7 @@ from replay.logged_lap import (
     read_lap_csv,
     read_lap_mcap,
 )
-from replay.setup import real_number
+from replay.tables import real_number
 
 G_MPS2 = 9.80665
 MAX_GAP_S = 0.05

@@ -176,6 +176,7 @@ def test_aeroloader_limit_scales_with_the_sheet():
         ({"front.track_m": None}, "missing key front.track_m"),
         ({"rig": None}, "missing key rig"),
         ({"sprung.mass_kg": -547.0}, "sprung.mass_kg: expected a number from 50 to 5000, got -547.0"),
+        ({"sprung.mass_kg": 10**400}, "sprung.mass_kg: expected a number, got 1000"),
         ({"rear.unsprung_cog_height_m": 3.5}, "rear.unsprung_cog_height_m: expected a number from 0.1 to 0.6, got 3.5"),
         ({"front.unsprung_mass_kg": "29.4"}, "front.unsprung_mass_kg: expected a number, got '29.4'"),
         ({"rig.post_stroke_m": True}, "rig.post_stroke_m: expected a number, got True"),
