@@ -29,7 +29,7 @@ import numpy as np
 from bench_lap import native_rig
 from mujoco import rollout
 
-from learn import sweep
+from learn import engine, sweep
 from learn.space import SearchSpace, load_space
 from replay import callback
 from replay.rig import CONTROL_SPEC, Rig, rollout_rigs
@@ -48,7 +48,7 @@ def feasible_setups(space: SearchSpace, n: int) -> list:
 
 
 def batched_rigs(setups) -> list[Rig]:
-    n = sweep.CARS_PER_MODEL
+    n = engine.CARS_PER_MODEL
     return [Rig(setups[i : i + n], visuals=False) for i in range(0, len(setups), n)]
 
 
@@ -106,7 +106,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="best of this many rounds")
     parser.add_argument("--lap-samples", type=int, default=100, help="samples of the whole-lap sweep (0: skip)")
     args = parser.parse_args()
-    cores = sweep.cores()
+    cores = engine.cores()
     space = load_space()
     lap = default_lap()
     drive = Rig([space.baseline], visuals=False).prepare(lap, duration_s=args.duration)
@@ -140,7 +140,7 @@ def main() -> None:
 
     rate = car_steps / bare
     print(
-        f"{len(setups)} cars, {sweep.CARS_PER_MODEL} to a model, {args.duration:g} s of the default lap, {cores} cores"
+        f"{len(setups)} cars, {engine.CARS_PER_MODEL} to a model, {args.duration:g} s of the default lap, {cores} cores"
     )
     print(f"  bare engine, native linear elements, rollout threads: {rate:9.0f} car-steps/s  1.00x")
     for name, seconds, steps in (

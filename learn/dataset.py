@@ -46,6 +46,7 @@ import pyarrow.parquet as pq
 
 from learn.models import VehicleModel
 from learn.space import space_from_record
+from replay.drive import Drive
 
 MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/2"
@@ -251,3 +252,20 @@ def read_timeseries(out: Path) -> pa.Table:
     return pq.read_table(Path(out) / "timeseries", schema=timeseries_schema(_space(out).model)).sort_by(
         [("sample_id", "ascending"), ("time_s", "ascending")]
     )
+
+
+def drive_record(drive: Drive, source: str) -> dict:
+    """The manifest's description of the prepared drive: a hash of every sample decides whether chunks match."""
+    arrays = (drive.time_s, drive.road_m, drive.ax_mps2, drive.ay_mps2, drive.speed_mps, drive.body_load_correction)
+    return {
+        "name": drive.name,
+        "source": source,
+        "duration_s": drive.duration_s,
+        "n_steps": int(drive.time_s.size),
+        "sha256": sha256(b"".join(np.ascontiguousarray(a, dtype=np.float64).tobytes() for a in arrays)),
+    }
+
+
+def input_source(name: str) -> str:
+    """How a manifest names the built-in input ``name`` (:func:`learn.features.drive_from_record` reads it back)."""
+    return f"{name} (replay/inputs.py)"

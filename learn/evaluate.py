@@ -12,8 +12,8 @@ import dataclasses
 
 import numpy as np
 
+from learn.engine import CARS_PER_MODEL, SweepContext, cores, plan_chunks, run_local
 from learn.models import VehicleModel
-from learn.sweep import CARS_PER_MODEL, SweepContext, cores, plan_chunks, run_local
 from replay.drive import Drive
 
 
@@ -34,7 +34,7 @@ class Replayed:
 
 def replay_points(space, drive: Drive, values: np.ndarray, *, workers: int | None = None) -> Replayed:
     """Metrics of every point (n, n_parameters) of ``space`` over the prepared ``drive``, simulated as a sweep's
-    chunks (:func:`learn.sweep.run_chunk`) in ``workers`` processes (default: one per core)."""
+    chunks (:func:`learn.engine.run_chunk`) in ``workers`` processes (default: one per core)."""
     values = np.atleast_2d(np.asarray(values, dtype=float))
     chunks = plan_chunks(values, CARS_PER_MODEL)
     workers = min(workers or cores(), len(chunks))

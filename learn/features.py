@@ -38,10 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from learn import dataset
-from learn.dataset import DatasetError
+from learn.dataset import DatasetError, drive_record, input_source
 from learn.models import INDYCAR, PAPER_FEATURES, RICH_CHANNELS, RICH_FEATURES, VehicleModel  # noqa: F401
-from learn.space import NAMES, space_from_record
-from learn.sweep import drive_record, input_source
+from learn.space import NAMES, Space, space_from_record
 from replay.drive import Drive, read_road_csv
 from replay.inputs import INPUTS
 from replay.setup import AXLES, Setup
@@ -143,7 +142,7 @@ class SweepData:
 
     folder: Path
     manifest: dict
-    space: object
+    space: Space
     sample_id: np.ndarray
     parameters: np.ndarray
     metrics: np.ndarray
@@ -207,7 +206,7 @@ def split(n: int, *, seed: int, fractions=(0.70, 0.15, 0.15)) -> dict[str, np.nd
 # -- the space and the drive a sweep was made with ----------------------------------------------------
 
 
-def drive_from_record(record: Mapping, space) -> Drive:
+def drive_from_record(record: Mapping, space: Space) -> Drive:
     """The prepared drive a manifest's ``drive`` describes, rebuilt from its source and checked against its hash."""
     source = record["source"]
     inputs = {input_source(name): build for name, build in INPUTS.items()}

@@ -35,11 +35,11 @@ import numpy as np
 
 from learn import inverse, report
 from learn.closed_loop import PASSES, close_loop
+from learn.engine import simulate
 from learn.evaluate import replay_points, responses
 from learn.features import CURVES, FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
 from learn.inverse import CheckpointError
 from learn.space import space_from_record
-from learn.sweep import simulate
 from replay.setup import SetupError
 
 GOAL_SUGGESTIONS = 5

@@ -50,7 +50,7 @@ import tomllib
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Protocol
 
 import numpy as np
 from scipy.stats import qmc
@@ -237,6 +237,31 @@ def baseline_values(setup: Setup, knee0_mps: float) -> dict[str, float]:
         values[f"roll_centre_height_{name}_m"] = float(axle.roll_centre(0.0))
         values[f"roll_centre_slope_{name}_m_per_m"] = axle.roll_centre.slope_at(0.0)
     return values
+
+
+class Space(Protocol):
+    """What the learning side needs of a search space, whichever vehicle it is for (:class:`SearchSpace` for
+    the IndyCar, :class:`QuarterCarSpace`): its model, its parameters' names and bounds in the sheet's units,
+    the seeded design, the nearest feasible points, and the setup at a point."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def model(self) -> VehicleModel: ...
+
+    @property
+    def names(self) -> tuple[str, ...]: ...
+
+    def baseline_values(self) -> np.ndarray: ...
+
+    def to_dict(self) -> dict: ...
+
+    def sample(self, n: int, *, seed: int) -> np.ndarray: ...
+
+    def feasible(self, values: np.ndarray) -> np.ndarray: ...
+
+    def setup(self, values: np.ndarray | Mapping[str, float], *, name: str = "sample"): ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -584,7 +609,7 @@ def _model_class(source: str, data: Mapping):
     return cls
 
 
-def load_space(path: Path = DEFAULT_SPACE, *, car: Car | None = None) -> SearchSpace | QuarterCarSpace:
+def load_space(path: Path = DEFAULT_SPACE, *, car: Car | None = None) -> Space:
     """Read and check a search-space TOML file; its ``model`` key (default ``indycar``) says whose space it is,
     ``car`` (default: the IndyCar) whose setups an IndyCar space's are."""
     path = Path(path)
@@ -598,7 +623,7 @@ def load_space(path: Path = DEFAULT_SPACE, *, car: Car | None = None) -> SearchS
     return cls.from_dict(data, source=str(path), relative_to=path.parent, **_car_option(str(path), cls, car))
 
 
-def space_from_record(record: Mapping, car: Mapping | None = None) -> SearchSpace | QuarterCarSpace:
+def space_from_record(record: Mapping, car: Mapping | None = None) -> Space:
     """The space a sweep manifest's ``space`` (``to_dict()`` of a space) describes, on the manifest's ``car``
     (:meth:`replay.car.Car.record`; none: the model's own car)."""
     cls = _model_class("sweep manifest", record)

@@ -32,274 +32,43 @@ sample count, a missing file, a folder made by another sweep) exits with status 
 from __future__ import annotations
 
 import argparse
-import ctypes
-import dataclasses
-import math
-import multiprocessing
-import os
-import signal
 import sys
-import threading
 import time
 from collections import Counter
-from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Iterable
 from pathlib import Path
 
-import numpy as np
 import pyarrow as pa
 from tqdm import tqdm
 
 from learn import dataset
-from learn.dataset import DatasetError
+from learn.dataset import DatasetError, drive_record, input_source
+from learn.engine import (
+    CARS_PER_MODEL,
+    ChunkResult,
+    SweepContext,
+    SweepError,
+    cores,
+    plan_chunks,
+    run_local,
+    run_ray,
+)
 from learn.models import INDYCAR, MODELS, VehicleModel
 from learn.space import DEFAULT_SPACES, SpaceError, load_space
-from replay import callback
 from replay.car import CarError, load_car
 from replay.crg import CrgError
 from replay.drive import MAX_STEPS, Drive, DriveError, read_road_csv
 from replay.inputs import INPUTS
-from replay.rig import DivergedError, rollout_rigs
+from replay.rig import DivergedError
 from replay.setup import SetupError
 
-CARS_PER_MODEL = 8
-"""Cars per MjModel: MuJoCo's site transmissions (the aeroloaders) cost O(model size) each, so beyond about
-8-16 cars a bigger model gets slower per car (README, "Setup sweeps")."""
 DEFAULT_OUT = Path("logs") / "sweep"
 MAX_WORK = 10**10
 """The most car-steps (samples x drive steps) a sweep takes on without being told (``--max-work``): about 3 hours
 of one core at this project's rate."""
 
 
-class SweepError(ValueError):
-    """Bad sweep input: the message names the option or file."""
-
-
-@dataclasses.dataclass(frozen=True)
-class CarResult:
-    """What one simulated setup gave: ``status`` ok or diverged, and its metrics and time series when ok."""
-
-    status: str
-    reason: str = ""
-    diverged_time_s: float = math.nan
-    metrics: dict[str, float] | None = None
-    timeseries: dict[str, np.ndarray] | None = None
-
-
-def simulate(
-    setups: Sequence,
-    drive: Drive,
-    *,
-    model: VehicleModel = INDYCAR,
-    timeseries: int | None = None,
-    cars_per_model: int = CARS_PER_MODEL,
-) -> list[CarResult]:
-    """Replay one prepared drive (:meth:`replay.rig.PostRig.prepare`) on every setup of ``model``,
-    ``cars_per_model`` cars to an MjModel.
-
-    A car that diverges is held still and recorded (:func:`replay.rig.rollout_rigs`); the others go on
-    unchanged. ``timeseries``: also keep the decimated time series, every ``timeseries``-th step.
-    """
-    rigs = [model.rig(setups[i : i + cars_per_model], visuals=False) for i in range(0, len(setups), cars_per_model)]
-    results: list[CarResult] = []
-    for size in dict.fromkeys(rig.n_cars for rig in rigs):  # rigs of one size share a rollout call
-        batch = [rig for rig in rigs if rig.n_cars == size]
-        controls = [rig.controls(drive) for rig in batch]
-        states = [rig.initial_state(drive) for rig in batch]
-        rolled = rollout_rigs(batch, controls, states)
-        for rig, (qpos, qvel, diverged) in zip(batch, rolled, strict=True):
-            for car in range(rig.n_cars):
-                if car in diverged:
-                    results.append(CarResult("diverged", diverged[car].reason, diverged[car].time_s))
-                    continue
-                response = rig.response(drive, qpos, qvel, car)
-                series = model.decimated(response, timeseries) if timeseries else None
-                results.append(CarResult("ok", metrics=model.metrics(response), timeseries=series))
-    return results
-
-
-# -- one chunk: the unit of work and of resumption ---------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class SweepContext:
-    """What every chunk of a sweep shares: the space (:mod:`learn.space`, it knows its model), the prepared
-    drive, what to keep."""
-
-    space: object
-    drive: Drive
-    timeseries: int | None = None
-    cars_per_model: int = CARS_PER_MODEL
-
-
-@dataclasses.dataclass(frozen=True)
-class Chunk:
-    """Samples ``ids`` (n,) of the design, with their parameters (n, n_parameters), written as chunk ``index``."""
-
-    index: int
-    ids: np.ndarray
-    parameters: np.ndarray
-
-
-@dataclasses.dataclass(frozen=True)
-class ChunkResult:
-    """A chunk's rows (and time series)."""
-
-    index: int
-    samples: pa.Table
-    timeseries: pa.Table | None
-
-
-def run_chunk(context: SweepContext, chunk: Chunk) -> ChunkResult:
-    """Build each sample's setup (an infeasible one is recorded, not simulated), simulate, tabulate."""
-    setups, reasons = {}, {}
-    for sample_id, values in zip(chunk.ids, chunk.parameters, strict=True):
-        source = f"sample {sample_id}"
-        try:
-            setups[sample_id] = context.space.setup(values, name=source)
-        except SetupError as err:
-            reasons[sample_id] = str(err).removeprefix(source + ": ")
-    model = context.space.model
-    simulated = simulate(
-        list(setups.values()),
-        context.drive,
-        model=model,
-        timeseries=context.timeseries,
-        cars_per_model=context.cars_per_model,
-    )
-    results = dict(zip(setups, simulated, strict=True))
-    results.update({i: CarResult("infeasible", reason) for i, reason in reasons.items()})
-    rows = [results[i] for i in chunk.ids]
-    nan_metrics = dict.fromkeys(model.metric_columns, math.nan)
-    columns = {
-        "sample_id": chunk.ids,
-        "status": [r.status for r in rows],
-        "reason": [r.reason for r in rows],
-        "diverged_time_s": [r.diverged_time_s for r in rows],
-        **{name: chunk.parameters[:, k] for k, name in enumerate(context.space.names)},
-        **{name: [(r.metrics or nan_metrics)[name] for r in rows] for name in model.metric_columns},
-    }
-    samples = pa.table(columns, schema=dataset.sample_schema(context.space))
-    series = None
-    if context.timeseries:
-        kept = [(i, r.timeseries) for i, r in zip(chunk.ids, rows, strict=True) if r.timeseries is not None]
-        series = pa.table(
-            {
-                "sample_id": np.concatenate([np.full(s["time_s"].size, i) for i, s in kept] or [[]]).astype(np.int64),
-                **{c: np.concatenate([s[c] for _, s in kept] or [[]]) for c in ("time_s", *model.timeseries_channels)},
-            },
-            schema=dataset.timeseries_schema(model),
-        )
-    return ChunkResult(chunk.index, samples, series)
-
-
-# -- executors -------------------------------------------------------------------------------------
-
-_WORKER_CONTEXT: SweepContext | None = None
-PR_SET_PDEATHSIG = 1
-"""Linux's prctl option: the signal the kernel sends this process when the thread that forked it dies."""
-
-
-def _init_worker(context: SweepContext, parent_pid: int) -> None:
-    global _WORKER_CONTEXT
-    _die_with_parent(parent_pid)
-    _WORKER_CONTEXT = context
-    callback.compiled_callback()
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """End this worker when the sweep ``parent_pid`` dies, even by SIGKILL, which runs none of its clean-up.
-
-    On Linux the kernel sends SIGKILL (PR_SET_PDEATHSIG; the pool forks its workers from the sweep's main
-    thread); everywhere, a daemon thread exits when the parent changes. A parent that died before either was
-    set up is seen at once."""
-    if sys.platform == "linux":
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != parent_pid:
-        os._exit(1)
-    threading.Thread(target=_exit_when_orphaned, args=(parent_pid,), daemon=True).start()
-
-
-def _exit_when_orphaned(parent_pid: int, poll_s: float = 0.5) -> None:
-    while os.getppid() == parent_pid:
-        time.sleep(poll_s)
-    os._exit(1)
-
-
-def _run_in_worker(chunk: Chunk) -> ChunkResult:
-    return run_chunk(_WORKER_CONTEXT, chunk)
-
-
-def run_local(context: SweepContext, chunks: Sequence[Chunk], workers: int) -> Iterator[ChunkResult]:
-    """Chunks in ``workers`` local processes (forked on Linux, where the compiled callback is inherited)."""
-    if workers == 1 or len(chunks) <= 1:
-        yield from (run_chunk(context, chunk) for chunk in chunks)
-        return
-    callback.compiled_callback()
-    method = "fork" if sys.platform == "linux" else "spawn"
-    pool = ProcessPoolExecutor(
-        min(workers, len(chunks)),
-        mp_context=multiprocessing.get_context(method),
-        initializer=_init_worker,
-        initargs=(context, os.getpid()),
-    )
-    try:
-        for future in as_completed([pool.submit(_run_in_worker, chunk) for chunk in chunks]):
-            yield future.result()
-    finally:
-        pool.shutdown(cancel_futures=True)
-
-
-def run_ray(context: SweepContext, chunks: Sequence[Chunk], address: str) -> Iterator[ChunkResult]:
-    """Chunks as Ray tasks (one CPU each, retried up to 3 times if a worker or node dies) on the cluster at
-    ``address`` (``auto``: the one this machine is part of)."""
-    try:
-        import ray
-    except ImportError:
-        raise SweepError(
-            "--ray: ray is not installed; install the optional extra: pip install -e '.[ray]' (ray==2.61.0)"
-        ) from None
-    try:
-        ray.init(address=address, log_to_driver=False, logging_level="warning")
-    except (ConnectionError, ValueError, RuntimeError) as err:
-        raise SweepError(f"--ray {address}: cannot connect to a Ray cluster ({err})") from None
-    try:
-        task = ray.remote(num_cpus=1, max_retries=3)(run_chunk)
-        shared = ray.put(context)
-        pending = [task.remote(shared, chunk) for chunk in chunks]
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
-    finally:
-        ray.shutdown()
-
-
 # -- the sweep -------------------------------------------------------------------------------------
-
-
-def cores() -> int:
-    """The cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def drive_record(drive: Drive, source: str) -> dict:
-    """The manifest's description of the prepared drive: a hash of every sample decides whether chunks match."""
-    arrays = (drive.time_s, drive.road_m, drive.ax_mps2, drive.ay_mps2, drive.speed_mps, drive.body_load_correction)
-    return {
-        "name": drive.name,
-        "source": source,
-        "duration_s": drive.duration_s,
-        "n_steps": int(drive.time_s.size),
-        "sha256": dataset.sha256(b"".join(np.ascontiguousarray(a, dtype=np.float64).tobytes() for a in arrays)),
-    }
-
-
-def plan_chunks(parameters: np.ndarray, chunk_size: int) -> list[Chunk]:
-    n = parameters.shape[0]
-    return [
-        Chunk(k, np.arange(start, min(start + chunk_size, n)), parameters[start : start + chunk_size])
-        for k, start in enumerate(range(0, n, chunk_size))
-    ]
 
 
 def summary(statuses: Counter, reasons: Counter) -> str:
@@ -445,11 +214,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--max-work", type=int, default=MAX_WORK, help="refuse more car-steps than N (%(default)s)")
     return parser
-
-
-def input_source(name: str) -> str:
-    """How a manifest names the built-in input ``name`` (:func:`learn.features.drive_from_record` reads it back)."""
-    return f"{name} (replay/inputs.py)"
 
 
 def load_space_for(args: argparse.Namespace):

@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from learn import dataset, sweep
+from learn import dataset, engine, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
 from learn.space import NAMES, load_space
 from replay.rig import DivergedError, Rig, rollout_rigs
@@ -64,10 +64,10 @@ def stiff(setup):
 
 def test_a_car_in_a_batch_of_64_gives_the_same_response_as_alone(space, short_drive):
     setups = feasible_setups(space, 64, seed=5)
-    batch = sweep.simulate(setups, short_drive, timeseries=1, cars_per_model=64)
+    batch = engine.simulate(setups, short_drive, timeseries=1, cars_per_model=64)
     assert [r.status for r in batch] == ["ok"] * 64
     for k in (0, 37, 63):
-        [alone] = sweep.simulate([setups[k]], short_drive, timeseries=1)
+        [alone] = engine.simulate([setups[k]], short_drive, timeseries=1)
         for name in METRIC_COLUMNS:
             assert batch[k].metrics[name] == pytest.approx(alone.metrics[name], rel=1e-9, abs=1e-300), name
         for name in TIMESERIES_CHANNELS:
@@ -213,10 +213,10 @@ def test_a_killed_sweep_resumes_with_nothing_lost_or_doubled(tmp_path, space, la
     assert not list(samples.glob(".*"))  # no temporary file left behind
     # the chunks that survived the kill and the ones redone are what an uninterrupted run gives
     design = space.sample(40, seed=6)
-    context = sweep.SweepContext(space, Rig([space.baseline], visuals=False).prepare(lap, duration_s=8.0))
+    context = engine.SweepContext(space, Rig([space.baseline], visuals=False).prepare(lap, duration_s=8.0))
     for index in (0, 9):
-        chunk = sweep.Chunk(index, np.arange(4 * index, 4 * index + 4), design[4 * index : 4 * index + 4])
-        expected = sweep.run_chunk(context, chunk).samples
+        chunk = engine.Chunk(index, np.arange(4 * index, 4 * index + 4), design[4 * index : 4 * index + 4])
+        expected = engine.run_chunk(context, chunk).samples
         assert_same_dataset(table.slice(4 * index, 4), expected)
 
 
@@ -308,7 +308,7 @@ def test_an_unstable_setup_is_recorded_as_diverged_and_the_sweep_goes_on(tmp_pat
     # an ok car of the batch is what it is alone
     ok = next(row for row in rows if row["status"] == "ok")
     drive = Rig([space.baseline], visuals=False).prepare(lap, duration_s=0.5)
-    [alone] = sweep.simulate([space.setup([ok[n] for n in NAMES])], drive)
+    [alone] = engine.simulate([space.setup([ok[n] for n in NAMES])], drive)
     assert alone.metrics["tyre_load_fl_n_peak"] == pytest.approx(ok["tyre_load_fl_n_peak"], rel=1e-9)
 
 
