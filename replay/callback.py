@@ -30,7 +30,7 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-from replay.forces import CarForces
+from replay.forces import ONSET_WIDTH_M, SEPARATION_WIDTH, CarForces
 from replay.tables import MAX_POINTS, Table
 
 MAGIC = 7.0e7 + 2021.0
@@ -45,7 +45,7 @@ N_USERDATA = 15
 
 # rig_parameters = header (magic, n_cars, block size), then one block per car
 HEADER = 3
-TABLE_SIZE = 2 + 2 * MAX_POINTS  # n_points, hold flag, x[MAX_POINTS], y[MAX_POINTS]
+TABLE_SIZE = 2 + 3 * MAX_POINTS  # n_points, hold flag, x[MAX_POINTS], y[MAX_POINTS], knot slopes dydx[MAX_POINTS]
 TABLES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")  # per axle
 T_SPRING, T_BUMP_STOP, T_REBOUND_STOP, T_DAMPER, T_ROLL_CENTRE = range(len(TABLES))
 
@@ -93,6 +93,9 @@ CAR_BLOCK = BlockLayout(
         ("corner_y", 4),
         ("spring_mr", 4),
         ("spring_preload", 4),
+        ("coil_onset", 4),  # force widths of the rounded onsets (CoilSpring.onset_widths_n), N
+        ("bump_onset", 4),
+        ("rebound_onset", 4),
         ("damper_mr", 4),
         ("tyre_k", 4),
         ("tyre_c", 4),
@@ -122,6 +125,9 @@ CAR_BLOCK = BlockLayout(
     CORNER_Y,
     SPRING_MR,
     SPRING_PRELOAD,
+    COIL_ONSET,
+    BUMP_ONSET,
+    REBOUND_ONSET,
     DAMPER_MR,
     TYRE_K,
     TYRE_C,
@@ -158,6 +164,7 @@ def _pack_table(block: np.ndarray, at: int, table: Table) -> None:
     block[at + 1] = 1.0 if table.extrapolate == "hold" else 0.0
     block[at + 2 : at + 2 + n] = table.x
     block[at + 2 + MAX_POINTS : at + 2 + MAX_POINTS + n] = table.y
+    block[at + 2 + 2 * MAX_POINTS : at + 2 + 2 * MAX_POINTS + n] = table.dydx
 
 
 def pack_car(
@@ -181,6 +188,9 @@ def pack_car(
             "corner_y": car.corner_y_m,
             "spring_mr": [s.motion_ratio for s in forces.springs],
             "spring_preload": [s.preload_n for s in forces.springs],
+            "coil_onset": [s.onset_widths_n[0] for s in forces.springs],
+            "bump_onset": [s.onset_widths_n[1] for s in forces.springs],
+            "rebound_onset": [s.onset_widths_n[2] for s in forces.springs],
             "damper_mr": [d.motion_ratio for d in forces.dampers],
             "tyre_k": [t.stiffness_n_per_m for t in forces.tyres],
             "tyre_c": [t.damping_ns_per_m for t in forces.tyres],
@@ -221,6 +231,7 @@ QUARTER_CAR_BLOCK = BlockLayout(
         ("road_input", 1),
         ("spring_mr", 1),
         ("spring_preload", 1),
+        ("onsets", 3),  # coil, bump stop, rebound stop (CoilSpring.onset_widths_n), N
         ("damper_mr", 1),
         ("tyre_k", 1),
         ("tyre_c", 1),
@@ -238,6 +249,7 @@ QUARTER_CAR_BLOCK = BlockLayout(
     QC_ROAD_INPUT,
     QC_SPRING_MR,
     QC_SPRING_PRELOAD,
+    QC_ONSETS,
     QC_DAMPER_MR,
     QC_TYRE_K,
     QC_TYRE_C,
@@ -261,6 +273,7 @@ def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road
             "road_input": float(tyre_on_road_input),
             "spring_mr": forces.spring.motion_ratio,
             "spring_preload": forces.spring.preload_n,
+            "onsets": forces.spring.onset_widths_n,
             "damper_mr": forces.damper.motion_ratio,
             "tyre_k": forces.tyre.stiffness_n_per_m,
             "tyre_c": forces.tyre.damping_ns_per_m,
@@ -283,19 +296,16 @@ def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road
 
 @numba.njit(cache=True)
 def _table(p, at, x):
-    """Piecewise-linear lookup in a packed table (the same formula as numpy.interp + extrapolation)."""
+    """PCHIP lookup in a packed table, with its extrapolation (:meth:`replay.tables.Table.__call__`)."""
     n = int(p[at])
     xs = at + 2
     ys = at + 2 + MAX_POINTS
-    if x <= p[xs]:
-        if p[at + 1] > 0.5 or x == p[xs]:
-            return p[ys]
-        return p[ys] + (p[ys + 1] - p[ys]) / (p[xs + 1] - p[xs]) * (x - p[xs])
-    if x >= p[xs + n - 1]:
-        if p[at + 1] > 0.5 or x == p[xs + n - 1]:
-            return p[ys + n - 1]
-        k = n - 2
-        return p[ys + n - 1] + (p[ys + k + 1] - p[ys + k]) / (p[xs + k + 1] - p[xs + k]) * (x - p[xs + n - 1])
+    ds = at + 2 + 2 * MAX_POINTS
+    hold = p[at + 1] > 0.5
+    if x < p[xs]:
+        return p[ys] if hold else p[ys] + p[ds] * (x - p[xs])
+    if x > p[xs + n - 1]:
+        return p[ys + n - 1] if hold else p[ys + n - 1] + p[ds + n - 1] * (x - p[xs + n - 1])
     lo = 0
     hi = n - 1
     while hi - lo > 1:
@@ -304,19 +314,35 @@ def _table(p, at, x):
             lo = mid
         else:
             hi = mid
-    slope = (p[ys + lo + 1] - p[ys + lo]) / (p[xs + lo + 1] - p[xs + lo])
-    return slope * (x - p[xs + lo]) + p[ys + lo]
+    h = p[xs + lo + 1] - p[xs + lo]
+    t = (x - p[xs + lo]) / h
+    u = 1.0 - t
+    return (p[ys + lo] * (1.0 + 2.0 * t) + h * p[ds + lo] * t) * u * u + (
+        p[ys + lo + 1] * (3.0 - 2.0 * t) - h * p[ds + lo + 1] * u
+    ) * t * t
 
 
 @numba.njit(cache=True)
-def _suspension_force(p, tables_at, spring_mr, spring_preload, damper_mr, s, s_rate):
+def _ramp(x, width):
+    """max(x, 0) with its corner rounded over |x| < width / 2 (:func:`replay.forces.smooth_ramp`)."""
+    if width <= 0.0:
+        return max(x, 0.0)
+    if x >= 0.5 * width:
+        return x
+    t = min(max((x + 0.5 * width) / width, 0.0), 1.0)
+    return width * t * t * t * (1.0 - 0.5 * t)
+
+
+@numba.njit(cache=True)
+def _suspension_force(p, tables_at, spring_mr, spring_preload, onsets_at, onset_stride, damper_mr, s, s_rate):
     """Spring on its perch, bump and rebound stops, damper (:class:`replay.forces.CoilSpring`, :class:`Damper`):
     the force at the wheel, > 0 pushing the body up. ``tables_at``: where the corner's spring, bump-stop,
-    rebound-stop and damper tables start, in that order."""
-    coil = max(spring_preload + _table(p, tables_at + T_SPRING * TABLE_SIZE, spring_mr * s), 0.0)
+    rebound-stop and damper tables start, in that order; ``onsets_at``: where its coil, bump-stop and
+    rebound-stop onset widths are, ``onset_stride`` apart."""
+    coil = _ramp(spring_preload + _table(p, tables_at + T_SPRING * TABLE_SIZE, spring_mr * s), p[onsets_at])
     force = spring_mr * coil
-    force += max(_table(p, tables_at + T_BUMP_STOP * TABLE_SIZE, s), 0.0)
-    force += min(_table(p, tables_at + T_REBOUND_STOP * TABLE_SIZE, s), 0.0)
+    force += _ramp(_table(p, tables_at + T_BUMP_STOP * TABLE_SIZE, s), p[onsets_at + onset_stride])
+    force -= _ramp(-_table(p, tables_at + T_REBOUND_STOP * TABLE_SIZE, s), p[onsets_at + 2 * onset_stride])
     return force + damper_mr * _table(p, tables_at + T_DAMPER * TABLE_SIZE, damper_mr * s_rate)
 
 
@@ -338,8 +364,9 @@ def _tyre_base(road_input, post, i, qpos, qvel, userdata, tau):
 
 @numba.njit(cache=True)
 def _tyre_load(static_n, stiffness, damping, deflection, deflection_rate):
-    """Total tyre load (:class:`replay.forces.Tyre`): pushes, never pulls."""
-    return max(static_n + stiffness * deflection + damping * deflection_rate, 0.0)
+    """Total tyre load, Hunt-Crossley with rounded touchdown and separation (:class:`replay.forces.Tyre`)."""
+    elastic = _ramp(static_n / stiffness + deflection, ONSET_WIDTH_M)
+    return stiffness * elastic * _ramp(1.0 + damping / static_n * deflection_rate, SEPARATION_WIDTH)
 
 
 @numba.njit(cache=True)
@@ -397,6 +424,8 @@ def car_forces(p, b, qpos, qvel, userdata, time, qfrc):
             b + table_slot(j, 0),
             p[b + SPRING_MR + i],
             p[b + SPRING_PRELOAD + i],
+            b + COIL_ONSET + i,
+            BUMP_ONSET - COIL_ONSET,
             p[b + DAMPER_MR + i],
             s,
             s_rate,
@@ -448,7 +477,15 @@ def quarter_car_forces(p, b, qpos, qvel, userdata, time, qfrc):
     tau = time - userdata[UD_STEP_TIME]
     s, s_rate = qpos[travel], qvel[travel]
     qfrc[travel] -= _suspension_force(
-        p, b + QC_TABLES_AT, p[b + QC_SPRING_MR], p[b + QC_SPRING_PRELOAD], p[b + QC_DAMPER_MR], s, s_rate
+        p,
+        b + QC_TABLES_AT,
+        p[b + QC_SPRING_MR],
+        p[b + QC_SPRING_PRELOAD],
+        b + QC_ONSETS,
+        1,
+        p[b + QC_DAMPER_MR],
+        s,
+        s_rate,
     )
     road, road_rate = _tyre_base(p[b + QC_ROAD_INPUT] > 0.5, post, 0, qpos, qvel, userdata, tau)
     tyre = _tyre_load(

@@ -22,15 +22,40 @@ from replay.tables import Table
 N_CAR_DOF = 7
 
 
+ONSET_WIDTH_M = 0.0002
+"""Travel (or tyre deflection) over which a coil going loose, a stop and the tyre's contact come in: 0.2 mm.
+
+Each such onset is a C2 ramp (:func:`smooth_ramp`) in place of a corner, so that RK4 keeps its order
+(docs/tyre_contact.md); outside the width the force is exactly what it was."""
+SEPARATION_WIDTH = 0.1
+"""Width of the tyre's separation in its damping factor 1 + c_t d'/N_static (:class:`Tyre`), dimensionless."""
+
+
+def smooth_ramp(x, width):
+    """max(x, 0) with its corner rounded over |x| < width / 2 by a C2 quartic; max(x, 0) itself for width <= 0.
+
+    With t = (x + width / 2) / width in [0, 1]: width (t^3 - t^4 / 2), whose first derivative is the smoothstep
+    3 t^2 - 2 t^3 and whose second vanishes at both ends. The compiled callback has the same formula (:func:`
+    replay.callback._ramp`).
+    """
+    x = np.asarray(x, dtype=float)
+    if width <= 0:
+        return np.maximum(x, 0.0)
+    t = np.clip((x + 0.5 * width) / width, 0.0, 1.0)
+    return np.where(x >= 0.5 * width, x, width * t * t * t * (1.0 - 0.5 * t))
+
+
 @dataclasses.dataclass(frozen=True)
 class CoilSpring:
     """Coil spring on its perch, with bump and rebound stops, between body and wheel.
 
-    F(s) = MR max(P + F_c(MR s), 0) + max(F_bump(s), 0) + min(F_rebound(s), 0)  [N at the wheel]
+    F(s) = MR R(P + F_c(MR s)) + R(F_bump(s)) - R(-F_rebound(s))  [N at the wheel]
 
     with F_c the coil's force change vs coil compression (its table), P the preload that carries the
     static corner load (P = W_s / MR, so the car sits at design ride height), a coil that can go
-    loose in droop but never pulls, and stops acting on wheel travel.
+    loose in droop but never pulls, and stops acting on wheel travel. R is max(., 0) with its corner
+    rounded (:func:`smooth_ramp`) over :data:`ONSET_WIDTH_M` of wheel travel at each element's rate
+    where it comes in: the coil's at design, the stops' at their first (bump) and last (rebound) points.
     """
 
     coil: Table
@@ -39,9 +64,21 @@ class CoilSpring:
     bump_stop: Table
     rebound_stop: Table
 
+    @property
+    def onset_widths_n(self) -> tuple[float, float, float]:
+        """Force widths of the rounded onsets: coil (at the coil), bump stop, rebound stop, N."""
+        return (
+            ONSET_WIDTH_M * self.motion_ratio * abs(float(self.coil.derivative(0.0))),
+            ONSET_WIDTH_M * abs(float(self.bump_stop.dydx[0])),
+            ONSET_WIDTH_M * abs(float(self.rebound_stop.dydx[-1])),
+        )
+
     def force_n(self, travel_m, velocity_mps=None):
-        coil_n = np.maximum(self.preload_n + self.coil(self.motion_ratio * travel_m), 0.0)
-        stops_n = np.maximum(self.bump_stop(travel_m), 0.0) + np.minimum(self.rebound_stop(travel_m), 0.0)
+        coil_width, bump_width, rebound_width = self.onset_widths_n
+        coil_n = smooth_ramp(self.preload_n + self.coil(self.motion_ratio * travel_m), coil_width)
+        stops_n = smooth_ramp(self.bump_stop(travel_m), bump_width) - smooth_ramp(
+            -self.rebound_stop(travel_m), rebound_width
+        )
         return self.motion_ratio * coil_n + stops_n
 
 
@@ -68,9 +105,17 @@ class AntiRollBar:
 
 @dataclasses.dataclass(frozen=True)
 class Tyre:
-    """N = max(N_static + k_t d + c_t d', 0) [N]: total vertical load, d = road - wheel displacement.
+    """Hunt-Crossley contact: N = k_t R(delta) R(1 + c_t delta' / N_static) [N], total vertical load.
 
-    A tyre pushes but never pulls: with N = 0 the wheel has left the road.
+    delta = N_static / k_t + d is the total deflection (d = road - wheel displacement from design, the
+    argument ``deflection_m``), so without the ramps N = k_t delta + c_t (delta / delta_0) delta' with
+    delta_0 = N_static / k_t: damping that fades with the deflection (Hunt & Crossley 1975). About the
+    static deflection it is exactly N_static + k_t d + c_t d' to first order, today's linear tyre.
+    R is max(., 0) rounded by :func:`smooth_ramp`: over :data:`ONSET_WIDTH_M` of deflection at
+    touchdown, over :data:`SEPARATION_WIDTH` of the damping factor. The load is continuous (C2) and is
+    zero only when the tyre is off the road (delta <= -ONSET_WIDTH_M / 2), or when the wheel rises faster
+    than the tread can follow, d' <= -(1 + SEPARATION_WIDTH / 2) N_static / c_t (about 1 m/s here: a
+    wheel thrown off a kerb). Choice and sources: docs/tyre_contact.md.
     """
 
     stiffness_n_per_m: float
@@ -78,10 +123,10 @@ class Tyre:
     static_load_n: float
 
     def force_n(self, deflection_m, deflection_rate_mps):
-        return np.maximum(
-            self.static_load_n + self.stiffness_n_per_m * deflection_m + self.damping_ns_per_m * deflection_rate_mps,
-            0.0,
-        )
+        k, c, static = self.stiffness_n_per_m, self.damping_ns_per_m, self.static_load_n
+        elastic = smooth_ramp(static / k + np.asarray(deflection_m), ONSET_WIDTH_M)
+        damping_factor = smooth_ramp(1.0 + c / static * np.asarray(deflection_rate_mps), SEPARATION_WIDTH)
+        return k * elastic * damping_factor
 
 
 def corner_elements(

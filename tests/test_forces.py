@@ -11,7 +11,7 @@ import pytest
 
 from replay.car import CAR_XML, Car
 from replay.drive import CORNERS
-from replay.forces import AntiRollBar, CarForces, CoilSpring, Damper, Tyre, wheel_kinematics
+from replay.forces import ONSET_WIDTH_M, AntiRollBar, CarForces, CoilSpring, Damper, Tyre, wheel_kinematics
 from replay.setup import SetupError
 from replay.tables import Table
 
@@ -80,16 +80,20 @@ def test_coil_goes_loose_in_droop_but_never_pulls():
     spring = coil()
     assert spring.force_n(loose_below_m + 0.001) == pytest.approx(MR * (PRELOAD - K_COIL * MR * 0.024))
     assert spring.force_n(loose_below_m + 0.001) > 0
-    for s in (loose_below_m - 1e-6, -0.03, -0.2):
+    # it comes loose over ONSET_WIDTH_M of travel, continuously, and is exactly zero below that
+    assert 0 < spring.force_n(loose_below_m) < MR * K_COIL * MR * ONSET_WIDTH_M
+    for s in (loose_below_m - 0.5 * ONSET_WIDTH_M - 1e-7, -0.03, -0.2):
         assert spring.force_n(s) == 0.0
 
 
 def test_bump_stop_adds_nothing_below_its_gap_and_its_table_above():
     bump = Table("bump", [0.02, 0.03, 0.04], [0.0, 1000.0, 4000.0])  # extrapolates to negative below 0.02
     spring, bare = coil(bump=bump), coil()
-    for s in (-0.02, 0.0, 0.01, 0.0199):
+    for s in (-0.02, 0.0, 0.01, 0.02 - 0.5 * ONSET_WIDTH_M - 1e-7):
         assert spring.force_n(s) == bare.force_n(s)
-    for s, stop_n in ((0.025, 500.0), (0.03, 1000.0), (0.035, 2500.0), (0.05, 7000.0)):
+    # PCHIP knot slopes by hand: 0 at the gap ((2 h + h) 1e5 - h 3e5 = 0), 1.5e5 N/m at 0.03, 4e5 N/m at 0.04;
+    # mid-segment the Hermite cubic is (y0 + y1) / 2 + h (d0 - d1) / 8
+    for s, stop_n in ((0.025, 500.0 - 0.01 * 1.5e5 / 8), (0.03, 1000.0), (0.05, 4000.0 + 4e5 * 0.01)):
         assert spring.force_n(s) - bare.force_n(s) == pytest.approx(stop_n, rel=1e-12)
 
 
@@ -109,18 +113,18 @@ def test_rebound_stop_adds_nothing_above_its_limit_and_pulls_below():
 def test_damper_force_is_mr_times_shaft_force():
     curve = Table("damper", [-1.0, 0.0, 0.5, 1.0], [-1500.0, 0.0, 500.0, 700.0])
     damper = Damper(curve, 1.3)
-    # wheel 0.2 m/s -> shaft 0.26 m/s -> 0.26 x 1000 = 260 N at the shaft -> 338 N at the wheel
-    assert damper.force_n(None, 0.2) == pytest.approx(338.0, rel=1e-12)
-    # shaft 0.52 m/s: 500 + 0.02 x 400 = 508 N -> 660.4 N
-    assert damper.force_n(None, 0.4) == pytest.approx(660.4, rel=1e-12)
-    # rebound: wheel -0.1 -> shaft -0.13 -> -195 N -> -253.5 N
-    assert damper.force_n(None, -0.1) == pytest.approx(-253.5, rel=1e-12)
+    # wheel 0.5 / 1.3 m/s -> shaft 0.5 m/s -> 500 N at the shaft -> 650 N at the wheel
+    assert damper.force_n(None, 0.5 / 1.3) == pytest.approx(650.0, rel=1e-12)
+    # shaft 1.5 m/s, past the table: 700 + 0.5 x the end slope, ((2 h + h) 400 - h 1000) / (2 h) = 100 N s/m
+    assert damper.force_n(None, 1.5 / 1.3) == pytest.approx(1.3 * (700.0 + 0.5 * 100.0), rel=1e-12)
+    # rebound: wheel -1 / 1.3 -> shaft -1 m/s -> -1500 N -> -1950 N
+    assert damper.force_n(None, -1.0 / 1.3) == pytest.approx(-1950.0, rel=1e-12)
     assert damper.force_n(None, 0.0) == 0.0
 
 
 def test_baseline_damper_sign_and_value(forces):
-    # front, wheel 0.1 m/s in bump: shaft 0.0994 m/s, 150 + 0.0494 x 5000 = 397 N, x 0.994 at the wheel
-    assert forces.dampers[0].force_n(None, 0.1) == pytest.approx(0.994 * 397.0, rel=1e-12)
+    # front, wheel 0.1 / 0.994 m/s in bump: shaft 0.1 m/s, the sheet's 400 N, x 0.994 at the wheel
+    assert forces.dampers[0].force_n(None, 0.1 / 0.994) == pytest.approx(0.994 * 400.0, rel=1e-12)
     bump = np.array([f.force_n(None, 0.2) for f in forces.dampers])
     rebound = np.array([f.force_n(None, -0.2) for f in forces.dampers])
     assert np.all(bump > 0) and np.all(rebound < 0)
@@ -137,13 +141,14 @@ def test_anti_roll_bar():
 @pytest.mark.parametrize(
     "deflection_m, rate_mps, load_n",
     [
+        # Hunt-Crossley by hand: (3000 + 294,737 d) (1 + 2000 d' / 3000)
         (0.0, 0.0, 3000.0),
         (0.001, 0.0, 3294.737),
-        (0.001, 0.1, 3494.737),
-        (-0.005, -0.2, 3000.0 - 1473.685 - 400.0),
-        (-0.0102, 0.0, 3000.0 - 3006.3174),  # just past unloading: 0, not -6.3
+        (0.001, 0.1, 3294.737 * (1 + 0.2 / 3)),
+        (-0.005, -0.2, (3000.0 - 1473.685) * (1 - 0.4 / 3)),
+        (-0.0103, 0.0, 0.0),  # 0.12 mm past unloading (over the 0.1 mm half-width of the touchdown): 0
         (-0.05, 0.0, 0.0),  # the wheel is in the air
-        (0.0, -2.0, 0.0),  # lifting fast
+        (0.0, -2.0, 0.0),  # lifting faster than the tread follows (1.5 m/s at 3000 N)
     ],
 )
 def test_tyre_load(deflection_m, rate_mps, load_n):

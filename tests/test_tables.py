@@ -1,15 +1,20 @@
-"""Piecewise-linear tables against hand-computed values, and their validation at construction."""
+"""PCHIP tables against hand-computed knot slopes and scipy's PchipInterpolator, and their validation."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from scipy.interpolate import PchipInterpolator
+
 from replay.tables import MAX_POINTS, Table, TableError
 
 # y rises 10 per unit on [0, 1], 30 per unit on [1, 3] (y = 10, 70 at the ends), then falls 20 per unit.
 X = [0.0, 1.0, 3.0, 4.0]
 Y = [0.0, 10.0, 70.0, 50.0]
+# PCHIP knot slopes by hand: ends ((2 h0 + h1) m0 - h0 m1) / (h0 + h1) = (40 - 30) / 3 and (-80 - 30) / 3;
+# at x = 1 the weighted harmonic mean 9 / (5 / 10 + 4 / 30) = 270 / 19; at x = 3 the chords change sign: 0
+KNOT_SLOPES = [10.0 / 3.0, 270.0 / 19.0, 0.0, -110.0 / 3.0]
 
 
 @pytest.fixture
@@ -28,22 +33,45 @@ def test_at_points(linear, hold, x, y):
     assert hold(x) == pytest.approx(y, abs=1e-12)
 
 
-@pytest.mark.parametrize("x, y", [(0.5, 5.0), (0.25, 2.5), (2.0, 40.0), (1.5, 25.0), (3.5, 60.0), (3.9, 52.0)])
-def test_between_points(linear, hold, x, y):
-    assert linear(x) == pytest.approx(y, abs=1e-12)
-    assert hold(x) == pytest.approx(y, abs=1e-12)
+def test_knot_slopes_by_hand(linear):
+    np.testing.assert_allclose(linear.dydx, KNOT_SLOPES, rtol=1e-14)
+
+
+def test_between_points_is_scipys_pchip(linear, hold):
+    x = np.linspace(0.0, 4.0, 401)
+    reference = PchipInterpolator(X, Y)(x)
+    np.testing.assert_allclose(linear(x), reference, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(hold(x), reference, rtol=0, atol=1e-12)
+    # the midpoint of [1, 3] by hand: (10 + 70) / 2 + h (d0 - d1) / 8 with h = 2
+    assert linear(2.0) == pytest.approx(40.0 + 2.0 * KNOT_SLOPES[1] / 8.0, abs=1e-12)
+
+
+def test_monotone_data_give_a_monotone_c1_curve(linear):
+    x = np.linspace(0.0, 3.0, 3001)  # where the data rise
+    assert np.all(np.diff(linear(x)) >= 0)
+    assert linear(x).max() <= 70.0  # no overshoot before the turn at x = 3
+    eps = 1e-7
+    for knot in X[1:-1]:  # the first derivative is continuous at the knots: no corners
+        left, right = (linear(knot) - linear(knot - eps)) / eps, (linear(knot + eps) - linear(knot)) / eps
+        assert left == pytest.approx(right, abs=1e-4)
+    np.testing.assert_allclose(linear.derivative(np.array(X)), KNOT_SLOPES, atol=1e-12)
+
+
+def test_two_points_are_a_straight_line():
+    table = Table("t", [0.0, 2.0], [1.0, 5.0])
+    np.testing.assert_allclose(table(np.linspace(-1.0, 3.0, 9)), 1.0 + 2.0 * np.linspace(-1.0, 3.0, 9), atol=1e-12)
 
 
 @pytest.mark.parametrize(
     "x, y",
     [
-        (-1.0, -10.0),  # first segment continued: slope 10
-        (-0.5, -5.0),
-        (5.0, 30.0),  # last segment continued: slope -20
-        (6.5, 0.0),
+        (-1.0, -10.0 / 3.0),  # the first knot's slope continued
+        (-0.5, -5.0 / 3.0),
+        (5.0, 50.0 - 110.0 / 3.0),  # the last knot's slope continued
+        (6.5, 50.0 - 2.5 * 110.0 / 3.0),
     ],
 )
-def test_linear_extrapolation_continues_end_segments(linear, x, y):
+def test_linear_extrapolation_continues_end_slopes(linear, x, y):
     assert linear(x) == pytest.approx(y, abs=1e-12)
 
 
@@ -54,7 +82,7 @@ def test_hold_extrapolation_keeps_end_values(hold, x, y):
 
 def test_vectorised_any_shape(linear):
     x = np.array([[-1.0, 0.5], [2.0, 5.0]])
-    np.testing.assert_allclose(linear(x), [[-10.0, 5.0], [40.0, 30.0]], atol=1e-12)
+    np.testing.assert_allclose(linear(x), [[linear(-1.0), linear(0.5)], [linear(2.0), linear(5.0)]], atol=1e-12)
     assert linear(x).shape == (2, 2)
 
 
