@@ -118,7 +118,8 @@ class Response:
 def summary_metrics(response: Response, channels: Sequence[str] | None = None) -> dict[str, dict[str, float]]:
     """Per channel but time (or per one of ``channels``): RMS (about zero, not the mean), peak (largest magnitude),
     and the RMS of its fluctuation in the body band (0-5 Hz), the mid band (5-10 Hz) and the wheel-hop band
-    (10-30 Hz), from the Welch PSD."""
+    (10-30 Hz), from the Welch PSD; a tyre load's also has its wheel's ``flights`` and ``airborne_s``
+    (:func:`flights`)."""
     psd = spectra(response, channels)
     metrics = {}
     for name, values in _selected(response, channels).items():
@@ -130,7 +131,27 @@ def summary_metrics(response: Response, channels: Sequence[str] | None = None) -
             "mid_band_rms": band_rms(freq_hz, power, MID_BAND_HZ),
             "wheel_hop_band_rms": band_rms(freq_hz, power, WHEEL_HOP_BAND_HZ),
         }
+        if name.startswith("tyre_load_") and not name.startswith("tyre_load_variation"):
+            count, airborne_s = flight_count(response.time_s, values)
+            metrics[name].update(flights=float(count), airborne_s=airborne_s)
     return metrics
+
+
+def flight_count(time_s: np.ndarray, tyre_load_n: np.ndarray) -> tuple[int, float]:
+    """A wheel's flights: how many separate spells of zero tyre load (the contact's load is zero only off the road,
+    replay.forces.Tyre), and the time it spent in the air, s (samples at zero load times the step)."""
+    airborne = np.asarray(tyre_load_n) <= 0.0
+    starts = np.count_nonzero(airborne[1:] & ~airborne[:-1]) + int(airborne[0])
+    dt_s = float(time_s[1] - time_s[0]) if time_s.size > 1 else 0.0
+    return int(starts), float(np.count_nonzero(airborne) * dt_s)
+
+
+def flights(response: Response) -> dict[str, np.ndarray]:
+    """Per wheel (fl, fr, rl, rr): ``flights`` (count), ``airborne_s`` and ``airborne_share`` of the run."""
+    counts = [flight_count(response.time_s, response.tyre_load_n[:, i]) for i in range(response.tyre_load_n.shape[1])]
+    airborne_s = np.array([a for _, a in counts])
+    duration_s = float(response.time_s[-1] - response.time_s[0]) + float(response.time_s[1] - response.time_s[0])
+    return {"flights": np.array([n for n, _ in counts]), "airborne_s": airborne_s, "airborne_share": airborne_s / duration_s}
 
 
 def _selected(response: Response, channels: Sequence[str] | None) -> dict[str, np.ndarray]:

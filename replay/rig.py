@@ -52,6 +52,9 @@ BAD_STATE_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADQACC: "acceleration",
 }
 """The warnings with which MuJoCo resets the whole mjData, and what each found bad."""
+PRODUCTION_STEP_S = float(mujoco.MjSpec.from_file(str(RIG_XML)).option.timestep)
+"""The replay's, the sweeps' and the learning's step (mjcf/rig.xml's option): chosen from the accuracy budget of
+bench/bench_convergence.py (tests/test_convergence.py asserts it)."""
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_USERDATA
 """What a row of :meth:`Rig.controls` sets: the actuators' controls and the callback's userdata."""
 
