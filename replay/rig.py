@@ -324,8 +324,10 @@ class PostRig:
     # -- stepping -------------------------------------------------------------------------------
 
     def initial_state(self, drive: Drive, *, car_qpos: np.ndarray | None = None) -> np.ndarray:
-        """Full physics state at t = 0: every post at the drive's first road height and rate, the car at
-        design position on it, or at ``car_qpos`` ((n_car_dof,), :attr:`CAR_JOINTS` order) if given."""
+        """Full physics state at t = 0: every post at the drive's first road height and rate, and the car at rest in
+        its own steady state under the first step's inputs (a_x, a_y, downforce, that road: :meth:`_settle`), or at
+        ``car_qpos`` ((n_car_dof,), :attr:`CAR_JOINTS` order) if given. A car that cannot be settled starts at
+        design position."""
         data = mujoco.MjData(self.model)
         road_rate, _ = callback.road_over_steps(drive.road_m[:4], self.timestep_s)
         n_posts = len(self.POST_JOINTS)
@@ -334,10 +336,41 @@ class PostRig:
             data.qvel[posts] = road_rate[0, :n_posts]
             if car_qpos is not None:
                 data.qpos[car] = car_qpos
+        if car_qpos is None:
+            self._settle(data, self.controls(_first_steps(drive))[0])
         state = np.empty(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
         mujoco.mj_getState(self.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         return state
 
+    def _settle(self, data: mujoco.MjData, control: np.ndarray, *, iterations: int = 8) -> None:
+        """Put every car where its accelerations vanish under ``control`` (one row of :meth:`controls`), at rest:
+        Newton's method on qacc(q) = 0 over the car coordinates, the Jacobian by forward differences. A car whose
+        iteration does not converge (a diverging setup) is put back at design position."""
+        mujoco.mj_setState(self.model, data, control, CONTROL_SPEC)
+        dofs = self.car_qadr.ravel()
+        eps = 1e-7
+        with callback.installed(callback.compiled_callback()[0]):
+            for _ in range(iterations):
+                mujoco.mj_forward(self.model, data)
+                residual = data.qacc[dofs].copy()
+                if not np.all(np.isfinite(residual)) or np.abs(residual).max() < 1e-9:
+                    break
+                jacobian = np.empty((dofs.size, dofs.size))
+                for k, dof in enumerate(dofs):
+                    data.qpos[dof] += eps
+                    mujoco.mj_forward(self.model, data)
+                    jacobian[:, k] = (data.qacc[dofs] - residual) / eps
+                    data.qpos[dof] -= eps
+                try:
+                    data.qpos[dofs] -= np.linalg.solve(jacobian, residual)
+                except np.linalg.LinAlgError:
+                    break
+            mujoco.mj_forward(self.model, data)
+        for car in self.car_qadr:
+            q = data.qpos[car]
+            settled = np.all(np.isfinite(data.qacc[car])) and np.abs(data.qacc[car]).max() < 1e-6
+            if not (settled and np.all(np.abs(q) < self.SANE_LIMITS)):
+                data.qpos[car] = 0.0
     def run(
         self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -558,6 +591,20 @@ def rollout_rigs(
             if progress:
                 progress(stop - start)
     return out
+
+
+def _first_steps(drive: Drive) -> Drive:
+    """The first two samples of a drive (what :meth:`PostRig.controls` needs for its first row)."""
+    keep = slice(0, 2)
+    return dataclasses.replace(
+        drive,
+        time_s=drive.time_s[keep],
+        road_m=drive.road_m[keep],
+        ax_mps2=drive.ax_mps2[keep],
+        ay_mps2=drive.ay_mps2[keep],
+        speed_mps=drive.speed_mps[keep],
+        body_load_correction=drive.body_load_correction[keep],
+    )
 
 
 def _mid_step(values: np.ndarray) -> np.ndarray:

@@ -6,7 +6,9 @@ built in the spirit of that circuit: a closed, clockwise street course of 2.41 k
 corners are 90-degree street corners of 14-35 m radius, except a 180-degree hairpin of 12 m and a
 fast sweeper of 150 m, with long straights of 500 m and 394 m, laid partly on rough concrete
 (parking-lot slabs with expansion joints) and partly on smoother asphalt, with a few bumps and
-kerbs. :data:`TRACK` describes it; :func:`default_lap` drives it.
+kerbs. :data:`TRACK` describes it; :func:`default_lap` drives it. Its road is faded in over the first
+:data:`FADE_IN_S`, and the rig starts the car in its steady state under the lap's first inputs
+(:meth:`replay.rig.PostRig.initial_state`), so that t = 0 carries no transient.
 
 Speed: a quasi-steady-state lap-time simulation on the track's curvature (forward pass limited by
 power and traction, backward pass by braking, both inside a friction ellipse), over a periodic
@@ -21,11 +23,13 @@ braking and top-speed figures, not fitted to any car or taken from published tea
 - mass 730 kg: Table 1's 673.44 kg vehicle plus a driver (DESIGN.md section 3);
 - power 550 kW at the wheels, about 740 hp: the top of the range quoted for IndyCar's 2.2 l
   twin-turbo V6 with push-to-pass;
-- downforce C_L A = 3.0 m^2 and drag C_D A = 1.2 m^2 at air density 1.2 kg/m^3 (a road-course
-  aero kit: about 1.2 g of downforce at 70 m/s, a drag-limited top speed near 91 m/s);
+- downforce C_L A = 1.5 m^2, the baseline setup's (replay/setups/baseline.toml), and drag C_D A =
+  1.2 m^2 at air density 1.2 kg/m^3: about 0.6 g of downforce at 70 m/s. The lap asks of the car
+  no more lateral force than its own tyres and downforce give: a lap driven on more downforce than
+  the rig applies leaves the inside wheels without load in every fast corner;
 - tyre friction mu = 1.5 laterally and 1.6 longitudinally on the normal load m g + downforce, so
   a_y_max(v) = g (mu_lat + k_aero v^2) with k_aero = mu_lat rho C_L A / (2 m g): about 1.5 g at
-  walking pace, 3.3 g at 70 m/s; braking about -4.6 g at 78 m/s with drag;
+  walking pace, 2.4 g at 70 m/s (2.1 g in the 150 m sweeper); braking about -3.3 g from 78 m/s with drag;
 - traction on the driven rear axle, which carries a1 / l = 58.4 % of the load (Table 1).
 
 Road: one absolute height profile per wheel track (left, right) as a function of distance,
@@ -34,10 +38,12 @@ rear wheels at s(t) - wheelbase, i.e. the front road delayed by wheelbase / spee
 and right profiles serve the front (1.70 m track) and rear (1.58 m) axles. The profile is
 
 - an ISO 8608 random profile with displacement PSD Gd(n) = Gd(n0) (n / n0)^-2, n0 = 0.1 cycles/m,
-  the class geometric means Gd(n0) = 16e-6 m^3 (class A, asphalt: a race track is smoother than a
-  public road) and 64e-6 m^3 (class B, the street circuit's concrete), over 0.01-10 cycles/m, by
-  random phases on the lap's own frequency grid (k / lap length, one inverse FFT; seeded). Class A
-  gives 4.0 mm RMS over that band, class B 8.0 mm.
+  Gd(n0) = 8e-6 m^3 on asphalt (half class A's geometric mean: a street circuit's resurfaced
+  asphalt) and 32e-6 m^3 on the concrete (the class A/B boundary), over 0.01-10 cycles/m, by random
+  phases on the lap's own frequency grid (k / lap length, one inverse FFT; seeded): 2.8 and 5.7 mm
+  RMS over that band. At speed this puts the travels' 5-10 Hz and 10-30 Hz levels on those of a
+  logged lap of a permanent circuit (Calder Park, docs/tyre_contact.md); a rougher road threw the
+  lightly loaded inside front wheel off the road all through the corners.
   The class changes over :data:`SURFACE_BLEND_M` so the road has no steps;
 - left/right coherence: the right track takes the left track's phase with weight gamma(n) and an
   independent phase with weight sqrt(1 - gamma^2), so both tracks keep the same PSD and their
@@ -78,7 +84,7 @@ MASS_KG = 730.0
 POWER_W = 550e3
 MU_LAT = 1.5
 MU_LONG = 1.6
-CLA_M2 = 3.0
+CLA_M2 = 1.5
 CDA_M2 = 1.2
 AIR_DENSITY_KGPM3 = 1.2
 REAR_LOAD_SHARE = 1.836 / 3.084
@@ -92,8 +98,8 @@ SPEED_STEP_M = 0.5
 """Distance step of the lap-time simulation."""
 
 N0_CYCLES_PER_M = 0.1
-GD_N0_M3 = {"asphalt": 16e-6, "concrete": 64e-6}
-"""ISO 8608 Gd(n0) per surface: class A (asphalt) and class B (concrete) geometric means, m^3."""
+GD_N0_M3 = {"asphalt": 8e-6, "concrete": 32e-6}
+"""ISO 8608 Gd(n0) per surface, m^3: asphalt in class A (half its geometric mean), concrete at the A/B boundary."""
 BAND_CYCLES_PER_M = (0.01, 10.0)
 COHERENCE_LENGTH_M = 1.0
 ROAD_STEP_M = 0.025
@@ -103,6 +109,9 @@ SEAM_SPACING_M = 17.0
 SEAM_WIDTH_M = 0.3
 SEAM_HEIGHT_M = (0.003, 0.006)
 KERB_RAMP_M = 0.5
+FADE_IN_S = 1.0
+"""The road comes in over the lap's first second (a quintic smoothstep, zero height, rate and acceleration at
+t = 0), as a rig's drive file is faded in: the car starts at rest in its steady state on level posts."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -339,6 +348,8 @@ def default_lap(*, seed: int = 2021, dt_s: float = 0.001) -> Drive:
     road_m = np.column_stack(
         [np.interp(x, road_grid_m, side, period=lap_m) for x in (s_m, s_m - WHEELBASE_M) for side in (left_m, right_m)]
     )
+    fade = np.clip(time_s / FADE_IN_S, 0.0, 1.0)
+    road_m *= (fade**3 * (10.0 - 15.0 * fade + 6.0 * fade**2))[:, None]
     return Drive(
         name="default_lap",
         time_s=time_s,

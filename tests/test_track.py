@@ -8,7 +8,7 @@ import pytest
 from scipy import integrate, signal
 
 from replay.drive import DriveError
-from replay.track import TRACK, Corner, Straight, default_lap, random_profile_m
+from replay.track import FADE_IN_S, TRACK, Corner, Straight, default_lap, random_profile_m
 
 G_MPS2 = 9.81
 WHEELBASE_M = 3.084  # DESIGN.md section 3
@@ -87,9 +87,11 @@ def test_lap_time_and_top_speed(lap):
 def test_accelerations_within_limits(lap):
     ay_g, ax_g = lap.ay_mps2 / G_MPS2, lap.ax_mps2 / G_MPS2
     print(f"peak |a_y| {np.abs(ay_g).max():.2f} g, a_x {ax_g.min():.2f} to {ax_g.max():.2f} g")
-    assert 2.5 <= np.abs(ay_g).max() <= 4.0
-    assert -5.5 <= ax_g.min() and ax_g.max() <= 1.5
-    assert ax_g.min() < -4.0  # braking at high speed reaches a race car's figures
+    # the 150 m sweeper at its grip limit on the baseline's downforce (C_L A 1.5 m^2, 730 kg, mu 1.5):
+    # v^2 = mu g / (1 / R - mu rho C_L A / (2 m)) = 3054 m^2/s^2, a_y = v^2 / R = 20.4 m/s^2 = 2.08 g
+    assert np.abs(ay_g).max() == pytest.approx(2.08, abs=0.03)
+    # braking from the 78 m/s top speed: mu_long (g + 7.5 m/s^2 of downforce) + 6.0 m/s^2 of drag = 3.43 g
+    assert -3.45 <= ax_g.min() < -3.0 and ax_g.max() <= 1.5
 
 
 def test_ax_is_the_derivative_of_speed(lap):
@@ -116,9 +118,9 @@ def test_corner_direction_gives_the_sign_of_ay(lap):
             assert np.all(lap.ay_mps2[middle] > 0.0), f"segment {i}"
 
 
-@pytest.mark.parametrize(("surface", "gd_n0_m3"), [("asphalt", 16e-6), ("concrete", 64e-6)])
+@pytest.mark.parametrize(("surface", "gd_n0_m3"), [("asphalt", 8e-6), ("concrete", 32e-6)])
 def test_road_rms_matches_iso_8608_class(lap, surface, gd_n0_m3):
-    """Class A on asphalt, class B on concrete: Gd(n) = Gd(n0) (n / 0.1)^-2 over 0.01-10 cycles/m."""
+    """Gd(n) = Gd(n0) (n / 0.1)^-2 over 0.01-10 cycles/m, Gd(n0) of the surface (class A, and the A/B boundary)."""
     expected_m = math.sqrt(integrate.quad(lambda n: gd_n0_m3 * (n / 0.1) ** -2, 0.01, 10.0)[0])
     grid_m, road_m = on_distance_grid(lap, 0.05)
     starts_m = segment_starts_m()
@@ -126,7 +128,9 @@ def test_road_rms_matches_iso_8608_class(lap, surface, gd_n0_m3):
     on_surface = np.array([seg.surface == surface for seg in TRACK])[index]
     rms_m = np.sqrt(np.mean(road_m[on_surface] ** 2))
     print(f"{surface}: road RMS {rms_m * 1e3:.1f} mm, ISO 8608 {expected_m * 1e3:.1f} mm")
-    assert expected_m / 2 < rms_m < expected_m * 2
+    # within 30 %: a lap holds only some tens of the longest (50-100 m) wavelengths, which carry most of the RMS;
+    # a factor sqrt(2) in Gd(n0) (half a class) is outside it
+    assert 0.7 * expected_m < rms_m < 1.3 * expected_m
 
 
 def test_concrete_is_one_class_rougher_than_asphalt(lap):
@@ -136,6 +140,14 @@ def test_concrete_is_one_class_rougher_than_asphalt(lap):
     concrete = np.array([seg.surface == "concrete" for seg in TRACK])[index]
     ratio = np.sqrt(np.mean(road_m[concrete] ** 2) / np.mean(road_m[~concrete] ** 2))
     assert 1.5 < ratio < 2.7
+
+
+def test_road_fades_in_from_level_at_rest(lap):
+    assert np.all(lap.road_m[0] == 0.0)
+    rate_mps = np.diff(lap.road_m[:3], axis=0) / DT_S
+    assert np.abs(rate_mps).max() < 1e-6  # the quintic fade starts with zero rate and acceleration
+    full = lap.time_s >= FADE_IN_S
+    assert np.sqrt(np.mean(lap.road_m[full] ** 2)) > 0.002
 
 
 def test_road_mean_near_zero(lap):
