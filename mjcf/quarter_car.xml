@@ -15,7 +15,7 @@
 -->
 <mujoco model="quarter_car">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
+  <option timestep="0.002" integrator="RK4" gravity="0 0 -9.81"/>
   <size nuserdata="15"/>
 
   <default>

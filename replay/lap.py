@@ -20,6 +20,7 @@ naming what was wrong.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -33,7 +34,7 @@ from replay import drive_iteration
 from replay.drive import Drive, DriveError, drive_channels, read_road_csv
 from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
-from replay.rig import DivergedError, Rig
+from replay.rig import PRODUCTION_STEP_S, DivergedError, Rig
 from replay.setup import BASELINE, SetupError, load_setup
 from replay.tables import TableError
 from replay.telemetry import TelemetryError, read_telemetry, select_lap
@@ -49,6 +50,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message}\n")
 
 
+def _step_s(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value <= 0.01:
+        raise argparse.ArgumentTypeError(f"expected a step in seconds, above 0 and at most 0.01, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="python -m replay.lap",
@@ -61,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--road",
         type=Path,
         help="road-profile CSV: header time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m and optionally "
-        "ax_mps2,ay_mps2,speed_mps; any sample rate (resampled to the 1 ms step). Default: the embedded lap.",
+        "ax_mps2,ay_mps2,speed_mps; any sample rate (resampled to the model's step). Default: the embedded lap.",
     )
     parser.add_argument(
         "--telemetry",
@@ -84,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
+    parser.add_argument(
+        "--step", type=_step_s, help="integration step S in seconds (to check convergence). Default: the "
+        f"production step, {PRODUCTION_STEP_S:g} s",
+    )
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
     parser.add_argument(
         "--headless",
@@ -133,11 +148,13 @@ def replay_lap(
     *,
     name: str | None = None,
     duration_s: float | None = None,
+    step_s: float | None = None,
     quiet: bool = False,
 ) -> dict:
-    """Run one setup over one drive and write every output. Returns the written paths by kind."""
+    """Run one setup over one drive and write every output (at ``step_s``, default the production step). Returns the
+    written paths by kind."""
     setup = load_setup(setup_path)
-    rig = Rig([setup])
+    rig = Rig([setup], timestep_s=step_s)
     drive = rig.prepare(drive, duration_s=duration_s)
     started = time.perf_counter()
     with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
@@ -176,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
-        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration)
+        paths = replay_lap(drive, args.setup, args.out, name=args.name, duration_s=args.duration, step_s=args.step)
     except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
         print(f"error: {args.road or 'the default lap'}: {err}", file=sys.stderr)
         return 2

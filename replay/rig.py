@@ -507,8 +507,8 @@ class Rig(PostRig):
         """Car ``car``'s :class:`Response` from the states of :meth:`run`."""
         q = qpos[:, self.qadr[car, :7]]
         v = qvel[:, self.qadr[car, :7]]
-        if self.tyre_on_road_input:
-            post, post_rate = drive.road_m, np.gradient(drive.road_m, self.timestep_s, axis=0)
+        if self.tyre_on_road_input:  # the road and its rate as the callback had them at each step's start
+            post, post_rate = drive.road_m, callback.road_over_steps(drive.road_m, self.timestep_s)[0]
         else:
             post, post_rate = qpos[:, self.qadr[car, 7:]], qvel[:, self.qadr[car, 7:]]
         return response_from_states(self.forces[car], drive, q, v, post, post_rate)

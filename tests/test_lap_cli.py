@@ -32,7 +32,7 @@ from replay.track import default_lap
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DURATION_S = 3.0
-DT_S = 1e-3
+DT_S = 2e-3  # the production step (mjcf/rig.xml)
 ROAD_RATE_HZ = 200.0
 ROAD_DURATION_S = 2.0
 ROAD_AMPLITUDE_M = 0.005
@@ -127,7 +127,7 @@ def test_default_lap_summary_names_the_setup_and_its_scalars(baseline_run):
 def test_default_lap_parquet_has_one_row_per_step(baseline_run):
     _, _, out, _ = baseline_run
     table = pq.read_table(out / "default_lap_baseline.response.parquet")
-    assert table.num_rows == int(round(DURATION_S / DT_S)) + 1 == 3001
+    assert table.num_rows == int(round(DURATION_S / DT_S)) + 1 == 1501
     assert set(RESPONSE_COLUMNS) <= set(table.column_names)
     time_s = table.column("time_s").to_numpy()
     assert time_s[0] == 0.0
@@ -138,6 +138,25 @@ def test_default_lap_parquet_has_one_row_per_step(baseline_run):
         load = table.column(f"tyre_load_{c}_n").to_numpy()
         assert load.min() >= 0.0, c
         assert load.mean() > 1000.0, c  # the car stands on its tyres (static load about 1.6-2.4 kN)
+
+
+def test_step_overrides_the_production_step(tmp_path):
+    out = tmp_path / "out"
+    status, _, _, _ = run_main(["--step", "0.0005", "--duration", "0.5", "--out", str(out), "--headless"])
+    assert status == 0
+    time_s = pq.read_table(out / "default_lap_baseline.response.parquet").column("time_s").to_numpy()
+    np.testing.assert_allclose(np.diff(time_s), 0.0005, rtol=1e-9)
+    assert time_s.size == 1001
+
+
+@pytest.mark.parametrize("step", ["0", "-0.001", "0.5", "two"])
+def test_bad_step_is_one_argparse_error_line(tmp_path, capsys, step):
+    with pytest.raises(SystemExit) as exit_info:
+        lap.main(["--step", step, "--out", str(tmp_path / "out"), "--headless"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.splitlines() == [f"error: argument --step: expected a step in seconds, above 0 and at most 0.01, got {step!r}"]
+    assert not (tmp_path / "out").exists()
 
 
 # -- a road CSV ---------------------------------------------------------------------------------
@@ -151,9 +170,9 @@ def test_road_csv_is_resampled_to_the_step(tmp_path):
     assert "roll_rad" in stdout
     assert set(os.listdir(out)) == output_names("sine_road_baseline")
     table = pq.read_table(out / "sine_road_baseline.response.parquet")
-    assert table.num_rows == int(round(ROAD_DURATION_S / DT_S)) + 1 == 2001
+    assert table.num_rows == int(round(ROAD_DURATION_S / DT_S)) + 1 == 1001
     time_s = table.column("time_s").to_numpy()
-    np.testing.assert_allclose(time_s, np.arange(2001) * DT_S, atol=1e-12)
+    np.testing.assert_allclose(time_s, np.arange(1001) * DT_S, atol=1e-12)
     expected = road_sine_m(time_s)
     for i, c in enumerate(CORNERS):
         # a 2 Hz sine goes through the linear resampling and the 50 Hz rig low-pass unchanged to 1 %
@@ -247,7 +266,7 @@ def damper_x_not_increasing(tmp_path: Path) -> tuple[list[str], str, str]:
 
 
 def duration_past_the_lap(tmp_path: Path) -> tuple[list[str], str, str]:
-    return ["--duration", "100"], "duration_s", "expected a value in (0, 63.458] s, got 100.0"
+    return ["--duration", "100"], "duration_s", "expected a value in (0, 66.512] s, got 100.0"
 
 
 def duration_past_the_road(tmp_path: Path) -> tuple[list[str], str, str]:
@@ -345,7 +364,10 @@ def test_telemetry_identifies_a_drive_that_replays_with_road(tmp_path):
     """A lap CSV made from the default lap's own travels: identify its road, save it, replay it with --road."""
     rig = Rig([load_setup()])
     drive = rig.prepare(default_lap(), duration_s=12.0)
-    qpos, _ = rig.run(drive)
+    qpos, qvel = rig.run(drive)
+    # the kerbs of T1 and T2 throw a wheel off the road: no road is identified under a wheel in the air
+    airborne = (rig.responses(drive, qpos, qvel)[0].tyre_load_n <= 0.0).any(axis=1)
+    on_road = ~np.convolve(airborne, np.ones(501), mode="same").astype(bool)  # and 0.5 s either side
     zeros = np.zeros_like(drive.time_s)
     logged = Lap(
         "synthetic", drive.time_s, drive.ax_mps2, drive.ay_mps2, zeros, drive.speed_mps, qpos[:, rig.qadr[0, 3:7]]
@@ -359,7 +381,7 @@ def test_telemetry_identifies_a_drive_that_replays_with_road(tmp_path):
     assert lap.main(["--road", str(out / "found.drive.csv"), "--out", str(out), "--name", "again", "--headless"]) == 0
     replayed = pq.read_table(out / "again.response.parquet")
     travel = np.column_stack([replayed.column(f"travel_{c}_m").to_numpy() for c in CORNERS])
-    error = np.std(travel - logged.travel_m, axis=0) / np.std(logged.travel_m, axis=0)
+    error = np.std((travel - logged.travel_m)[on_road], axis=0) / np.std(logged.travel_m[on_road], axis=0)
     assert error.max() < 0.15, error  # the saved drive makes the car move as logged (mean removed)
 
 

@@ -1,4 +1,6 @@
-"""The rig against known answers: static loads, roll stiffness, steady load transfer, signs, step size, posts."""
+"""The rig against known answers: static loads, roll stiffness, steady load transfer, signs, posts, a settled start.
+
+The step's accuracy is tests/test_convergence.py's."""
 
 from __future__ import annotations
 
@@ -8,7 +10,6 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import constant_drive, with_axles
-from scipy import interpolate
 
 from replay.car import GRAVITY_MPS2
 from replay.drive import Drive
@@ -147,25 +148,13 @@ def lap_start():
     return Rig([load_setup()]).prepare(default_lap(), duration_s=6.0)
 
 
-def smoothly_resampled(drive: Drive, dt_s: float) -> Drive:
-    """The same drive on a finer grid, the road through a cubic spline (the same smooth input, finer steps)."""
-    time_s = np.arange(int(round(drive.duration_s / dt_s)) + 1) * dt_s
-    linear = drive.resampled(dt_s)
-    return dataclasses.replace(linear, road_m=interpolate.CubicSpline(drive.time_s, drive.road_m)(time_s))
-
-
 CHANNELS = ("heave_m", "pitch_rad", "roll_rad", "travel_m", "tyre_load_n")
 
 
-def test_one_millisecond_rk4_is_within_one_percent_of_a_four_times_finer_step(baseline, lap_start):
-    coarse_rig = Rig([baseline])
-    coarse = coarse_rig.responses(lap_start, *coarse_rig.run(lap_start))[0]
-    fine_rig = Rig([baseline], timestep_s=2.5e-4)
-    fine_drive = smoothly_resampled(lap_start, 2.5e-4)
-    fine = fine_rig.responses(fine_drive, *fine_rig.run(fine_drive))[0]
-    for name in CHANNELS:
-        error = relative_rms(getattr(coarse, name), getattr(fine, name)[::4])
-        assert error < 0.01, f"{name}: {100 * error:.2f} % RMS off the 0.25 ms run"
+POST_TOLERANCE = {"tyre_load_n": 0.015}
+"""The post servos (kp 3e7 N/m on 50 kg: 775 rad/s, omega h = 1.55 at the 2 ms step) integrate with an error of third
+order in the step, 0.003 / 0.013 / 0.10 % of the road's RMS at 0.5 / 1 / 2 ms, which the 295 kN/m tyre turns into
+0.07 / 0.34 / 1.06 % of the tyre load's: 1 % held at 1 ms, not at 2 (measured on this lap_start)."""
 
 
 def test_posts_track_the_road_and_match_an_ideal_road_input(baseline, lap_start):
@@ -176,7 +165,7 @@ def test_posts_track_the_road_and_match_an_ideal_road_input(baseline, lap_start)
     ideal = ideal_rig.responses(lap_start, *ideal_rig.run(lap_start))[0]
     for name in CHANNELS:
         error = relative_rms(getattr(on_posts, name), getattr(ideal, name))
-        assert error < 0.01, f"{name}: {100 * error:.2f} % RMS off the response on the road itself"
+        assert error < POST_TOLERANCE.get(name, 0.01), f"{name}: {100 * error:.2f} % RMS off the response on the road"
 
 
 def kerb_drive(wheelbase_m, *, height_m=0.06, speed_mps=40.0, length_m=2.0, ramp_m=0.3, duration_s=1.5):
@@ -201,6 +190,21 @@ def test_a_60_mm_kerb_at_speed_lifts_a_wheel_without_breaking_anything(baseline)
     assert airborne.any(), "the front-left wheel never left the kerb"
     # it lands again: the wheel is back on the road by the end
     assert response.tyre_load_n[-1, 0] > 0.5 * rig.car.static_tyre_load_n[0]
+
+
+def test_the_car_starts_at_rest_in_its_steady_state(baseline):
+    """Cornering, braking and downforce from t = 0 on: the settled start leaves nothing to ring down (from design
+    position the car would pitch, roll and heave onto its springs: a step at t = 0)."""
+    rig = Rig([baseline])
+    drive = constant_drive(1.0, ax_mps2=-20.0, ay_mps2=15.0, speed_mps=50.0)
+    response = settle(rig, drive)
+    for name in ("heave_m", "pitch_rad", "roll_rad"):
+        values = getattr(response, name)
+        assert abs(values[0]) > 1e-4, f"{name}: the loads should move the body off design"
+        assert np.ptp(values) < 1e-6 * max(abs(values[0]), 1e-3), name
+    np.testing.assert_allclose(response.tyre_load_n, np.broadcast_to(response.tyre_load_n[0], (drive.time_s.size, 4)), rtol=1e-6)
+    from_design = settle(rig, drive, car_qpos=np.zeros(7))
+    assert np.ptp(from_design.pitch_rad) > 100 * np.ptp(response.pitch_rad)
 
 
 def test_downforce_from_speed_loads_the_axles_by_the_aero_balance(baseline):

@@ -1,0 +1,78 @@
+"""The production step against an 8 times finer one on the default lap: the issue's accuracy budget, and the order.
+
+The lap's first 20 s (the fade-in, the start straight, braking into T1 over its kerb, T2 and its
+kerb: both kerbs throw a wheel off the road) are prepared once at the finest step, and each run
+takes the samples at its own times, so that the runs differ by the step alone (bench/bench_convergence.py
+prints the whole lap's table). Errors are on each corner's signal about its mean, against the finest run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from replay.rig import PRODUCTION_STEP_S, Rig
+from replay.setup import load_setup
+from replay.track import default_lap
+
+DURATION_S = 20.0
+FINEST_S = PRODUCTION_STEP_S / 8
+
+
+def dynamic(x: np.ndarray) -> np.ndarray:
+    return x - x.mean(axis=0)
+
+
+def waveform_error(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Per corner: RMS of the difference over the RMS of the reference, both about their means."""
+    return np.sqrt(np.mean((dynamic(x) - dynamic(reference)) ** 2, axis=0) / np.mean(dynamic(reference) ** 2, axis=0))
+
+
+def rms_error(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    return np.abs(np.std(x, axis=0) / np.std(reference, axis=0) - 1.0)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    setup = load_setup()
+    drive = Rig([setup], timestep_s=FINEST_S).prepare(default_lap(dt_s=FINEST_S), duration_s=DURATION_S)
+    out = {}
+    for every in (1, 4, 8):
+        step_s = every * FINEST_S
+        rig = Rig([setup], timestep_s=step_s)
+        coarse = drive.resampled(step_s)
+        out[every] = rig.responses(coarse, *rig.run(coarse))[0]
+    return out
+
+
+def on_grid(runs, every: int, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``every``'s channel and the finest run's at the same times."""
+    ours = getattr(runs[every], name)
+    return ours, getattr(runs[1], name)[::every][: ours.shape[0]]
+
+
+def test_the_production_step_keeps_the_accuracy_budget(runs):
+    load, reference_load = on_grid(runs, 8, "tyre_load_n")
+    travel, reference_travel = on_grid(runs, 8, "travel_m")
+    assert (reference_load == 0.0).any(axis=0)[[0, 1]].all(), "the kerbs no longer lift the front wheels"
+    print(f"at {PRODUCTION_STEP_S * 1e3:g} ms against {FINEST_S * 1e3:g} ms, worst corner:")
+    print(f"  tyre load waveform {100 * waveform_error(load, reference_load).max():.2f} %, "
+          f"RMS {100 * rms_error(load, reference_load).max():.3f} %")
+    print(f"  travel waveform {100 * waveform_error(travel, reference_travel).max():.3f} %, "
+          f"RMS {100 * rms_error(travel, reference_travel).max():.4f} %")
+    assert waveform_error(load, reference_load).max() < 0.05
+    assert rms_error(load, reference_load).max() < 0.01
+    assert waveform_error(travel, reference_travel).max() < 0.005
+    assert rms_error(travel, reference_travel).max() < 0.005
+
+
+def test_the_error_falls_faster_than_first_order(runs):
+    """Halving the step from the production one cuts the tyre-load error by more than 2^1.5 (a clipped load
+    gave 2, first order, on main); the travel's too."""
+    for name in ("tyre_load_n", "travel_m"):
+        coarse = waveform_error(*on_grid(runs, 8, name)).max()
+        half = waveform_error(*on_grid(runs, 4, name)).max()
+        order = np.log2(coarse / half)
+        print(f"{name}: observed order {order:.2f} between {PRODUCTION_STEP_S * 1e3:g} and "
+              f"{PRODUCTION_STEP_S * 500:g} ms")
+        assert order > 1.5
