@@ -97,7 +97,9 @@ def format_table(rows: list[StepError]) -> str:
             for previous, value, a, b in zip(values, values[1:], steps, steps[1:], strict=False):
                 order = np.log(value / previous) / np.log(b.step_s / a.step_s) if previous > 0 and value > 0 else np.nan
                 cells.append(f"{100 * value:.3g} % (order {order:.1f})")
-            lines.append(f"| {label}, {'waveform' if kind == 'waveform' else 'RMS'} error | " + " | ".join(cells) + " |")
+            lines.append(
+                f"| {label}, {'waveform' if kind == 'waveform' else 'RMS'} error | " + " | ".join(cells) + " |"
+            )
     return "\n".join(lines)
 
 

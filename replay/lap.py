@@ -96,7 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
     parser.add_argument(
-        "--step", type=_step_s, help="integration step S in seconds (to check convergence). Default: the "
+        "--step",
+        type=_step_s,
+        help="integration step S in seconds (to check convergence). Default: the "
         f"production step, {PRODUCTION_STEP_S:g} s",
     )
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")

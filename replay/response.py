@@ -151,7 +151,11 @@ def flights(response: Response) -> dict[str, np.ndarray]:
     counts = [flight_count(response.time_s, response.tyre_load_n[:, i]) for i in range(response.tyre_load_n.shape[1])]
     airborne_s = np.array([a for _, a in counts])
     duration_s = float(response.time_s[-1] - response.time_s[0]) + float(response.time_s[1] - response.time_s[0])
-    return {"flights": np.array([n for n, _ in counts]), "airborne_s": airborne_s, "airborne_share": airborne_s / duration_s}
+    return {
+        "flights": np.array([n for n, _ in counts]),
+        "airborne_s": airborne_s,
+        "airborne_share": airborne_s / duration_s,
+    }
 
 
 def _selected(response: Response, channels: Sequence[str] | None) -> dict[str, np.ndarray]:

@@ -371,6 +371,7 @@ class PostRig:
             settled = np.all(np.isfinite(data.qacc[car])) and np.abs(data.qacc[car]).max() < 1e-6
             if not (settled and np.all(np.abs(q) < self.SANE_LIMITS)):
                 data.qpos[car] = 0.0
+
     def run(
         self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,9 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
-def constant_drive(duration_s: float, *, dt_s: float = PRODUCTION_STEP_S, ax_mps2=0.0, ay_mps2=0.0, speed_mps=0.0, road_m=None):
+def constant_drive(
+    duration_s: float, *, dt_s: float = PRODUCTION_STEP_S, ax_mps2=0.0, ay_mps2=0.0, speed_mps=0.0, road_m=None
+):
     """A drive on flat posts (or ``road_m`` (n, 4)) with constant body loads, starting at t = 0."""
     time_s = np.arange(int(round(duration_s / dt_s)) + 1) * dt_s
     n = time_s.size

@@ -56,10 +56,14 @@ def test_the_production_step_keeps_the_accuracy_budget(runs):
     travel, reference_travel = on_grid(runs, 8, "travel_m")
     assert (reference_load == 0.0).any(axis=0)[[0, 1]].all(), "the kerbs no longer lift the front wheels"
     print(f"at {PRODUCTION_STEP_S * 1e3:g} ms against {FINEST_S * 1e3:g} ms, worst corner:")
-    print(f"  tyre load waveform {100 * waveform_error(load, reference_load).max():.2f} %, "
-          f"RMS {100 * rms_error(load, reference_load).max():.3f} %")
-    print(f"  travel waveform {100 * waveform_error(travel, reference_travel).max():.3f} %, "
-          f"RMS {100 * rms_error(travel, reference_travel).max():.4f} %")
+    print(
+        f"  tyre load waveform {100 * waveform_error(load, reference_load).max():.2f} %, "
+        f"RMS {100 * rms_error(load, reference_load).max():.3f} %"
+    )
+    print(
+        f"  travel waveform {100 * waveform_error(travel, reference_travel).max():.3f} %, "
+        f"RMS {100 * rms_error(travel, reference_travel).max():.4f} %"
+    )
     assert waveform_error(load, reference_load).max() < 0.05
     assert rms_error(load, reference_load).max() < 0.01
     assert waveform_error(travel, reference_travel).max() < 0.005
@@ -73,6 +77,7 @@ def test_the_error_falls_faster_than_first_order(runs):
         coarse = waveform_error(*on_grid(runs, 8, name)).max()
         half = waveform_error(*on_grid(runs, 4, name)).max()
         order = np.log2(coarse / half)
-        print(f"{name}: observed order {order:.2f} between {PRODUCTION_STEP_S * 1e3:g} and "
-              f"{PRODUCTION_STEP_S * 500:g} ms")
+        print(
+            f"{name}: observed order {order:.2f} between {PRODUCTION_STEP_S * 1e3:g} and {PRODUCTION_STEP_S * 500:g} ms"
+        )
         assert order > 1.5

@@ -155,7 +155,9 @@ def test_bad_step_is_one_argparse_error_line(tmp_path, capsys, step):
         lap.main(["--step", step, "--out", str(tmp_path / "out"), "--headless"])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert err.splitlines() == [f"error: argument --step: expected a step in seconds, above 0 and at most 0.01, got {step!r}"]
+    assert err.splitlines() == [
+        f"error: argument --step: expected a step in seconds, above 0 and at most 0.01, got {step!r}"
+    ]
     assert not (tmp_path / "out").exists()
 
 

@@ -202,7 +202,9 @@ def test_the_car_starts_at_rest_in_its_steady_state(baseline):
         values = getattr(response, name)
         assert abs(values[0]) > 1e-4, f"{name}: the loads should move the body off design"
         assert np.ptp(values) < 1e-6 * max(abs(values[0]), 1e-3), name
-    np.testing.assert_allclose(response.tyre_load_n, np.broadcast_to(response.tyre_load_n[0], (drive.time_s.size, 4)), rtol=1e-6)
+    np.testing.assert_allclose(
+        response.tyre_load_n, np.broadcast_to(response.tyre_load_n[0], (drive.time_s.size, 4)), rtol=1e-6
+    )
     from_design = settle(rig, drive, car_qpos=np.zeros(7))
     assert np.ptp(from_design.pitch_rad) > 100 * np.ptp(response.pitch_rad)
 

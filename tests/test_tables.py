@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from scipy.interpolate import PchipInterpolator
 
 from replay.tables import MAX_POINTS, Table, TableError
