@@ -344,33 +344,32 @@ class PostRig:
 
     def _settle(self, data: mujoco.MjData, control: np.ndarray, *, iterations: int = 8) -> None:
         """Put every car where its accelerations vanish under ``control`` (one row of :meth:`controls`), at rest:
-        Newton's method on qacc(q) = 0 over the car coordinates, the Jacobian by forward differences. A car whose
-        iteration does not converge (a diverging setup) is put back at design position."""
+        Newton's method on qacc(q) = 0 over each car's coordinates in turn, the Jacobian by forward differences
+        (cars do not interact: each comes out as it would alone). A car whose iteration does not converge (a
+        diverging setup) is put back at design position."""
         mujoco.mj_setState(self.model, data, control, CONTROL_SPEC)
-        dofs = self.car_qadr.ravel()
         eps = 1e-7
         with callback.installed(callback.compiled_callback()[0]):
-            for _ in range(iterations):
-                mujoco.mj_forward(self.model, data)
-                residual = data.qacc[dofs].copy()
-                if not np.all(np.isfinite(residual)) or np.abs(residual).max() < 1e-9:
-                    break
-                jacobian = np.empty((dofs.size, dofs.size))
-                for k, dof in enumerate(dofs):
-                    data.qpos[dof] += eps
+            for dofs in self.car_qadr:
+                for _ in range(iterations):
                     mujoco.mj_forward(self.model, data)
-                    jacobian[:, k] = (data.qacc[dofs] - residual) / eps
-                    data.qpos[dof] -= eps
-                try:
-                    data.qpos[dofs] -= np.linalg.solve(jacobian, residual)
-                except np.linalg.LinAlgError:
-                    break
-            mujoco.mj_forward(self.model, data)
-        for car in self.car_qadr:
-            q = data.qpos[car]
-            settled = np.all(np.isfinite(data.qacc[car])) and np.abs(data.qacc[car]).max() < 1e-6
-            if not (settled and np.all(np.abs(q) < self.SANE_LIMITS)):
-                data.qpos[car] = 0.0
+                    residual = data.qacc[dofs].copy()
+                    if not np.all(np.isfinite(residual)) or np.abs(residual).max() < 1e-9:
+                        break
+                    jacobian = np.empty((dofs.size, dofs.size))
+                    for k, dof in enumerate(dofs):
+                        data.qpos[dof] += eps
+                        mujoco.mj_forward(self.model, data)
+                        jacobian[:, k] = (data.qacc[dofs] - residual) / eps
+                        data.qpos[dof] -= eps
+                    try:
+                        data.qpos[dofs] -= np.linalg.solve(jacobian, residual)
+                    except np.linalg.LinAlgError:
+                        break
+                mujoco.mj_forward(self.model, data)
+                settled = np.all(np.isfinite(data.qacc[dofs])) and np.abs(data.qacc[dofs]).max() < 1e-6
+                if not (settled and np.all(np.abs(data.qpos[dofs]) < self.SANE_LIMITS)):
+                    data.qpos[dofs] = 0.0
 
     def run(
         self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None

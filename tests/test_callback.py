@@ -12,7 +12,7 @@ from conftest import with_axles
 
 from replay import callback
 from replay.drive import Drive
-from replay.rig import Rig
+from replay.rig import PRODUCTION_STEP_S, Rig
 from replay.setup import Aero
 
 
@@ -26,7 +26,7 @@ def other_setups(baseline):
 
 def random_drive(n_steps: int, seed: int = 0) -> Drive:
     rng = np.random.default_rng(seed)
-    time_s = np.arange(n_steps) * 1e-3
+    time_s = np.arange(n_steps) * PRODUCTION_STEP_S
     road = np.cumsum(rng.normal(0.0, 2e-4, (n_steps, 4)), axis=0)
     return Drive(
         "random",

@@ -84,7 +84,7 @@ def test_rig_steps_one_second_with_the_compiled_callback_and_the_car_at_rest(bas
             data.userdata[:] = row[nu:]
             mujoco.mj_step(rig.model, data)
             qpos.append(data.qpos.copy())
-    assert len(qpos) - 1 == 1000
+    assert len(qpos) - 1 == round(ONE_SECOND_S / rig.timestep_s)
     assert data.time == pytest.approx(ONE_SECOND_S)
     assert warnings_raised(data) == {}
     # at rest: the static preloads hold the car at design position (travels, heave, angles, posts)
@@ -219,8 +219,8 @@ def test_aeroloader_sites_sit_on_the_axles(car_model):
     np.testing.assert_allclose(car_model.site("aero_rear_right").pos, [-A2_M, -TRACK_REAR_M / 2, 0], atol=1e-12)
 
 
-def test_rig_option_is_rk4_at_one_millisecond(rig_model):
-    assert rig_model.opt.timestep == pytest.approx(1e-3)
+def test_rig_option_is_rk4_at_two_milliseconds(rig_model):
+    assert rig_model.opt.timestep == pytest.approx(2e-3)  # the production step (tests/test_convergence.py)
     assert rig_model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
 
 
