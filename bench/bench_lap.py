@@ -5,24 +5,32 @@ with the suspension as MuJoCo's own linear elements: joint stiffness and damping
 a fixed tendon per anti-roll bar, a spatial tendon spring per tyre. Ratios, not absolute times,
 are what to compare: the machine is shared and noisy.
 
-    python bench/bench_lap.py [--repeat 3]
+With ``--levels`` it prints instead what the default lap does to the car per corner and band: travel
+RMS beside the Calder log's (``../shared/data/motec_calder_2005.ld``, another car on a permanent
+circuit), tyre-load variation RMS as a share of the mean load, and the flights.
+
+    python bench/bench_lap.py [--repeat 3] [--levels]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
 from mujoco import rollout
+from scipy import signal
 
 from replay import callback
 from replay.car import RIG_XML
 from replay.drive import CORNERS
 from replay.forces import CarForces
+from replay.response import BODY_BAND_HZ, MID_BAND_HZ, WHEEL_HOP_BAND_HZ, band_rms, flights, summary_metrics
 from replay.rig import Rig, batched_model, car_spec
 from replay.setup import load_setup
+from replay.telemetry import CHANNEL_MAPS, read_telemetry, select_lap
 from replay.track import default_lap
 
 
@@ -76,10 +84,52 @@ def time_rollout(model, control, state, repeat):
     return best
 
 
+BANDS = {"body_band_rms": BODY_BAND_HZ, "mid_band_rms": MID_BAND_HZ, "wheel_hop_band_rms": WHEEL_HOP_BAND_HZ}
+"""summary_metrics' band keys: 0-5, 5-10 and 10-30 Hz."""
+CALDER = Path(__file__).resolve().parents[2] / "shared" / "data" / "motec_calder_2005.ld"
+
+
+def welch_band_rms(values: np.ndarray, dt_s: float) -> dict[str, float]:
+    """Band RMS as :func:`replay.response.summary_metrics` takes it (Welch, 4 s segments, mean removed)."""
+    freq_hz, psd = signal.welch(values, fs=1.0 / dt_s, nperseg=int(round(4.0 / dt_s)), detrend="constant")
+    return {name: band_rms(freq_hz, psd, band) for name, band in BANDS.items()}
+
+
+def print_levels() -> None:
+    rig = Rig([load_setup()])
+    drive = rig.prepare(default_lap())
+    response = rig.responses(drive, *rig.run(drive))[0]
+    metrics = summary_metrics(response)
+    log = select_lap(read_telemetry(CALDER, channel_map=CHANNEL_MAPS / "motec_calder_2005.toml"))
+    dt_log = float(log.time_s[1] - log.time_s[0])
+    count = flights(response)
+    print(f"default lap at {rig.timestep_s * 1e3:g} ms, baseline; Calder: fastest lap of {CALDER.name}")
+    print("travel RMS per band, mm (default lap / Calder)")
+    for i, c in enumerate(CORNERS):
+        ours = metrics[f"travel_{c}_m"]
+        theirs = welch_band_rms(log.travel_m[:, i], dt_log)
+        cells = [f"{band[0]:g}-{band[1]:g} Hz {1e3 * ours[k]:.2f} / {1e3 * theirs[k]:.2f}" for k, band in BANDS.items()]
+        print(f"  {c}: " + ", ".join(cells))
+    print("tyre-load variation RMS per band, % of the corner's mean load; flights")
+    for i, c in enumerate(CORNERS):
+        mean_n = float(response.tyre_load_n[:, i].mean())
+        variation = metrics[f"tyre_load_variation_{c}_n"]
+        cells = [f"{band[0]:g}-{band[1]:g} Hz {100 * variation[k] / mean_n:.1f}" for k, band in BANDS.items()]
+        print(
+            f"  {c}: mean {mean_n:.0f} N, all {100 * variation['rms'] / mean_n:.1f}, "
+            + ", ".join(cells)
+            + f"; {count['flights'][i]} flights, {count['airborne_s'][i]:.2f} s in the air"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
+    parser.add_argument("--levels", action="store_true", help="print the lap's levels beside the Calder log's")
     args = parser.parse_args()
+    if args.levels:
+        print_levels()
+        return
 
     started = time.perf_counter()
     rig = Rig([load_setup()])

@@ -1,13 +1,14 @@
 """Sweep throughput, in car-steps per second: the full table-driven model against the bare MuJoCo engine.
 
 The bare engine steps the same batched models (the same cars per model, posts, aeroloaders, RK4 at
-1 ms, controls) with MuJoCo's own linear elements in place of the callback (``bench_lap.native_rig``),
+the production step, controls) with MuJoCo's own linear elements in place of the callback (``bench_lap.native_rig``),
 in ``mujoco.rollout`` threads on every core. Against it, in the same run, on every core:
 
 - the full model in ``mujoco.rollout`` threads (one process) and in worker processes (one per core),
   with the per-chunk divergence checks: the engine with the compiled callback;
 - ``learn.sweep.sweep`` end to end: setups from the design, simulation, metrics, Parquet chunks;
-- a 100-sample sweep of the whole default lap, wall time (``--lap-samples 0`` skips it).
+- a 100-sample sweep of the whole default lap, wall time, and the bare engine on as many cars over the same lap
+  (``--lap-samples 0`` skips it).
 
 A scan over cars per model (one thread) shows why the sweep puts 8 cars in a model. Ratios, not
 absolute rates, are what to compare: the machine is shared and noisy (best of ``--repeat``).
@@ -157,9 +158,16 @@ def main() -> None:
                 samples=args.lap_samples, out=Path(out), drive=lap, drive_source="default lap", space=space, quiet=True
             )
             wall = time.perf_counter() - started
+        simulated = statuses["ok"] + statuses["diverged"]
+        whole = Rig([space.baseline], visuals=False).prepare(lap)
+        lap_rigs = batched_rigs(feasible_setups(space, simulated))
+        lap_controls, lap_states = [r.controls(whole) for r in lap_rigs], [r.initial_state(whole) for r in lap_rigs]
+        bare_wall = best_of(1, lambda: bare_engine(lap_rigs, lap_controls, lap_states, cores))
         print(
-            f"{args.lap_samples}-sample sweep of the whole default lap ({lap.duration_s:.1f} s): {wall:.1f} s wall, "
-            f"{statuses['ok'] + statuses['diverged']} simulated, {statuses['infeasible']} infeasible"
+            f"{args.lap_samples}-sample sweep of the whole default lap ({lap.duration_s:.1f} s, "
+            f"{whole.time_s[1] * 1e3:g} ms step): {wall:.1f} s wall, {simulated} simulated, "
+            f"{statuses['infeasible']} infeasible; the bare engine on as many cars: {bare_wall:.1f} s, "
+            f"{wall / bare_wall:.2f}x"
         )
 
 
