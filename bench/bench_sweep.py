@@ -160,15 +160,22 @@ def main() -> None:
             wall = time.perf_counter() - started
         simulated = statuses["ok"] + statuses["diverged"]
         whole = Rig([space.baseline], visuals=False).prepare(lap)
-        lap_rigs = batched_rigs(feasible_setups(space, simulated))
-        lap_controls, lap_states = [r.controls(whole) for r in lap_rigs], [r.initial_state(whole) for r in lap_rigs]
-        bare_wall = best_of(1, lambda: bare_engine(lap_rigs, lap_controls, lap_states, cores))
+        bare_wall = 0.0
+        for group in _same_size(batched_rigs(feasible_setups(space, simulated))):
+            controls, states = [r.controls(whole) for r in group], [r.initial_state(whole) for r in group]
+            bare_wall += best_of(1, lambda g=group, c=controls, s=states: bare_engine(g, c, s, cores))
         print(
             f"{args.lap_samples}-sample sweep of the whole default lap ({lap.duration_s:.1f} s, "
             f"{whole.time_s[1] * 1e3:g} ms step): {wall:.1f} s wall, {simulated} simulated, "
             f"{statuses['infeasible']} infeasible; the bare engine on as many cars: {bare_wall:.1f} s, "
             f"{wall / bare_wall:.2f}x"
         )
+
+
+def _same_size(rigs: list[Rig]) -> list[list[Rig]]:
+    """The rigs grouped by their number of cars (one rollout call takes models of one size)."""
+    sizes = sorted({r.n_cars for r in rigs}, reverse=True)
+    return [[r for r in rigs if r.n_cars == n] for n in sizes]
 
 
 def _feasible(space, values) -> bool:

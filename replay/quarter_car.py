@@ -235,8 +235,8 @@ class QuarterCarRig(PostRig):
         """Car ``car``'s response from the states of :meth:`run`."""
         heave, travel = self.car_qadr[car]
         road = drive.road_m[:, 0]
-        if self.tyre_on_road_input:
-            post, post_rate = road, np.gradient(road, self.timestep_s)
+        if self.tyre_on_road_input:  # the road and its rate as the callback had them at each step's start
+            post, post_rate = road, callback.road_over_steps(road[:, None], self.timestep_s)[0][:, 0]
         else:
             post, post_rate = qpos[:, self.post_qadr[car, 0]], qvel[:, self.post_qadr[car, 0]]
         forces = self.forces[car]

@@ -131,7 +131,7 @@ class PostRig:
         setups: one setup per car.
         tyre_on_road_input: tyres stand on the road itself, not on the posts (a reference for how
             well the posts track).
-        timestep_s, integrator: override the MJCF's option (1 ms, RK4).
+        timestep_s, integrator: override the MJCF's option (:data:`PRODUCTION_STEP_S`, RK4).
         car_spacing_m: only spreads the cars out visually.
         visuals: keep the drawn-only geoms and lights; a headless sweep drops them.
 
