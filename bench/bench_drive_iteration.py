@@ -60,7 +60,7 @@ def print_misfits(rig: Rig, loads: Drive, result: drive_iteration.IdentifiedDriv
 
 
 def main() -> None:
-    rig = Rig([load_setup()])
+    rig = Rig([load_setup()], timestep_s=drive_iteration.STEP_S)
     lap = rig.prepare(default_lap())
     qpos, qvel = rig.run(lap)
     target = qpos[:, rig.qadr[0, 3:7]]

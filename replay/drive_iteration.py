@@ -46,6 +46,9 @@ from replay.car import GRAVITY_MPS2
 from replay.drive import CORNERS, Drive
 from replay.rig import DivergedError, Rig, rollout_rigs
 
+STEP_S = 0.001
+"""The step the iteration is run at (its rig's): at the 2 ms production step it stalls at 5-6 % where it reaches
+1.0-1.5 % at 1 ms (docs/tyre_contact.md, not diagnosed); the found drive replays at any step."""
 IDENTIFICATION_RMS_M = 0.001
 """Random road added for identification: small enough that the car stays near its operating points."""
 IDENTIFIED_HZ = (0.1, 40.0)

@@ -115,7 +115,7 @@ def drive_from_telemetry(
 ) -> Drive:
     """Find the drive that reproduces a logged lap's travels on the car of ``setup_path``; save it."""
     lap = select_lap(read_telemetry(path, channel_map=channel_map), lap_number)
-    rig = Rig([load_setup(setup_path)])
+    rig = Rig([load_setup(setup_path)], timestep_s=drive_iteration.STEP_S)
     flat = np.zeros((lap.time_s.size, 4))
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
     loads = rig.prepare(Drive(label, lap.time_s, flat, lap.ax_mps2, lap.ay_mps2, lap.speed_mps))

@@ -147,7 +147,7 @@ def test_secant_mix_recovers_a_linear_car_from_its_past_passes():
 @pytest.fixture(scope="module")
 def identified_default_lap(baseline):
     """The issue's case: the drive found for the whole nonlinear car from the default lap's travels alone."""
-    rig = Rig([baseline])
+    rig = Rig([baseline], timestep_s=drive_iteration.STEP_S)
     lap = rig.prepare(default_lap())
     qpos, _ = rig.run(lap)
     loads = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))  # the iteration never sees the road
@@ -181,7 +181,7 @@ def test_the_found_drive_replays_other_setups_as_the_true_road_does(baseline, id
     that road is not the true one (the tests below): its travels' and tyre loads' band RMS within 1 and 2 %
     (measured 0.1-0.4 % and 0.4-1.0 %), its travels in time within 6 % of their RMS (measured 2-5 %)."""
     lap, result = identified_default_lap
-    rig = Rig([scaled_setup(baseline, factor)])
+    rig = Rig([scaled_setup(baseline, factor)], timestep_s=drive_iteration.STEP_S)
     window = drive_iteration.settled_window(lap.time_s)[:, None]
     on_true_road, on_found_drive = (rig.responses(d, *rig.run(d))[0] for d in (lap, result.drive))
     for channel, rms_tolerance in (("travel_m", 0.01), ("tyre_load_n", 0.02)):
@@ -244,7 +244,7 @@ def test_real_motec_lap_comes_as_close_as_this_car_can(shared_data, baseline):
     with pytest.warns(UserWarning, match="Ride Height FL found but not"):
         log = read_telemetry(shared_data / "motec_calder_2005.ld", channel_map=CHANNEL_MAPS / "motec_calder_2005.toml")
     log = select_lap(log)
-    rig = Rig([baseline])
+    rig = Rig([baseline], timestep_s=drive_iteration.STEP_S)
     flat = np.zeros((log.time_s.size, 4))
     loads = rig.prepare(Drive("calder", log.time_s, flat, log.ax_mps2, log.ay_mps2, log.speed_mps))
     target = np.column_stack([np.interp(loads.time_s, log.time_s, log.travel_m[:, i]) for i in range(4)])

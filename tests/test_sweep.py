@@ -25,8 +25,9 @@ from replay.setup import SetupError
 from replay.track import default_lap
 
 ROOT = Path(__file__).resolve().parent.parent
-UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.2e7]\n"
-"""Front anti-roll bars up to 1e8 N/m: the stiffest are beyond RK4's stability at 1 ms, the softest are not."""
+UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 3.0e6]\n"
+"""Front anti-roll bars up to 2.5e7 N/m: the stiffest are beyond RK4's stability at the 2 ms step, the softest are
+not (the limit on a stiffness falls as the step squared: a quarter of what it was at 1 ms)."""
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def feasible_setups(space, n, seed):
 
 
 def stiff(setup):
-    """A tyre of 1e10 N/m: beyond RK4's stability at 1 ms."""
+    """A tyre of 1e10 N/m: beyond RK4's stability at 2 ms."""
     return dataclasses.replace(setup, name="stiff", front=dataclasses.replace(setup.front, tyre_stiffness_n_per_m=1e10))
 
 
@@ -175,7 +176,7 @@ def test_the_dataset_is_plain_parquet(tmp_path, space, lap):
     ok = [i for i, s in zip(table["sample_id"].to_pylist(), table["status"].to_pylist(), strict=True) if s == "ok"]
     assert sorted(set(series["sample_id"].to_pylist())) == sorted(ok)
     per_sample = series.num_rows / len(ok)
-    assert per_sample == 101  # 1 s at 1 ms, every 10th step
+    assert per_sample == 51  # 1 s at 2 ms, every 10th step
     assert set(TIMESERIES_CHANNELS) <= set(series.column_names)
 
 
