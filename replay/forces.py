@@ -114,8 +114,8 @@ class Tyre:
     R is max(., 0) rounded by :func:`smooth_ramp`: over :data:`ONSET_WIDTH_M` of deflection at
     touchdown, over :data:`SEPARATION_WIDTH` of the damping factor. The load is continuous (C2) and is
     zero only when the tyre is off the road (delta <= -ONSET_WIDTH_M / 2), or when the wheel rises faster
-    than the tread can follow, d' <= -(1 + SEPARATION_WIDTH / 2) N_static / c_t (about 1 m/s here: a
-    wheel thrown off a kerb). Choice and sources: docs/tyre_contact.md.
+    than the tread can follow, d' <= -(1 + SEPARATION_WIDTH / 2) N_static / c_t (0.7-1 m/s on the
+    baseline: a wheel thrown off a kerb). Choice and sources: docs/tyre_contact.md.
     """
 
     stiffness_n_per_m: float
