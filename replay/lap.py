@@ -23,6 +23,7 @@ naming what was wrong.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shlex
 import shutil
@@ -41,7 +42,7 @@ from replay.drive import MAX_STEPS, Drive, DriveError, drive_channels, read_road
 from replay.files import append_suffix
 from replay.record import CarGeometry, format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.response import summary_metrics
-from replay.rig import DivergedError, Rig
+from replay.rig import PRODUCTION_STEP_S, DivergedError, Rig
 from replay.setup import BASELINE, SetupError, load_setup
 from replay.tables import TableError
 from replay.telemetry import TelemetryError, read_telemetry, select_lap
@@ -59,6 +60,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {message}\n")
 
 
+def _step_s(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value <= 0.01:
+        raise argparse.ArgumentTypeError(f"expected a step in seconds, above 0 and at most 0.01, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="python -m replay.lap",
@@ -71,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--road",
         type=Path,
         help="road-profile CSV: header time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m and optionally "
-        "ax_mps2,ay_mps2,speed_mps; any sample rate (resampled to the 1 ms step). Default: the embedded lap.",
+        "ax_mps2,ay_mps2,speed_mps; any sample rate (resampled to the model's step). Default: the embedded lap.",
     )
     parser.add_argument(
         "--telemetry",
@@ -100,6 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--max-steps", type=int, default=MAX_STEPS, help="refuse a drive longer than N steps (%(default)s)"
     )
+    parser.add_argument(
+        "--step",
+        type=_step_s,
+        help="integration step S in seconds (to check convergence). Default: the "
+        f"production step, {PRODUCTION_STEP_S:g} s",
+    )
     parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
     parser.add_argument(
         "--headless",
@@ -122,7 +139,7 @@ def drive_from_telemetry(
 ) -> Drive:
     """Find the drive that reproduces a logged lap's travels on the car of ``setup_path``; save it."""
     lap = select_lap(read_telemetry(path, channel_map=channel_map, max_steps=max_steps), lap_number)
-    rig = Rig([load_setup(setup_path, car=car)], car=car)
+    rig = Rig([load_setup(setup_path, car=car)], car=car, timestep_s=drive_iteration.STEP_S)
     flat = np.zeros((lap.time_s.size, 4))
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
     loads = rig.prepare(Drive(label, lap.time_s, flat, lap.ax_mps2, lap.ay_mps2, lap.speed_mps))
@@ -165,15 +182,17 @@ def replay_lap(
     name: str | None = None,
     duration_s: float | None = None,
     max_steps: int = MAX_STEPS,
+    step_s: float | None = None,
     quiet: bool = False,
     car: Car | None = None,
 ) -> dict:
-    """Run one setup over one drive and write every output. Returns the written paths by kind.
+    """Run one setup over one drive and write every output (at ``step_s``, default the production step). Returns the
+    written paths by kind.
 
     A divergence is reported naming the setup file and the value nearest the end of its range, in the setup or
     in the drive: the most likely one to blame."""
     setup = load_setup(setup_path, car=car)
-    rig = Rig([setup], car=car)
+    rig = Rig([setup], car=car, timestep_s=step_s)
     drive = rig.prepare(drive, duration_s=duration_s, max_steps=max_steps)
     started = time.perf_counter()
     with tqdm(total=drive.time_s.size - 1, unit="step", unit_scale=True, desc="replay", disable=quiet) as bar:
@@ -256,6 +275,7 @@ def _main(argv: list[str] | None) -> int:
             duration_s=args.duration,
             car=car,
             max_steps=args.max_steps,
+            step_s=args.step,
         )
     except DriveError as err:  # the drive read fine but cannot be replayed: name where it came from
         print(f"error: {args.road or 'the default lap'}: {err}", file=sys.stderr)

@@ -51,6 +51,9 @@ BAD_STATE_WARNINGS = {
     mujoco.mjtWarning.mjWARN_BADQACC: "acceleration",
 }
 """The warnings with which MuJoCo resets the whole mjData, and what each found bad."""
+PRODUCTION_STEP_S = float(mujoco.MjSpec.from_file(str(RIG_XML)).option.timestep)
+"""The replay's, the sweeps' and the learning's step (mjcf/rig.xml's option): chosen from the accuracy budget of
+bench/bench_convergence.py (tests/test_convergence.py asserts it)."""
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_USERDATA
 """What a row of :meth:`Rig.controls` sets: the actuators' controls and the callback's userdata."""
 
@@ -132,7 +135,7 @@ class PostRig:
         setups: one setup per car.
         tyre_on_road_input: tyres stand on the road itself, not on the posts (a reference for how
             well the posts track).
-        timestep_s, integrator: override the MJCF's option (1 ms, RK4).
+        timestep_s, integrator: override the MJCF's option (:data:`PRODUCTION_STEP_S`, RK4).
         car_spacing_m: only spreads the cars out visually.
         visuals: keep the drawn-only geoms and lights; a headless sweep drops them.
 
@@ -325,8 +328,10 @@ class PostRig:
     # -- stepping -------------------------------------------------------------------------------
 
     def initial_state(self, drive: Drive, *, car_qpos: np.ndarray | None = None) -> np.ndarray:
-        """Full physics state at t = 0: every post at the drive's first road height and rate, the car at
-        design position on it, or at ``car_qpos`` ((n_car_dof,), :attr:`CAR_JOINTS` order) if given."""
+        """Full physics state at t = 0: every post at the drive's first road height and rate, and the car at rest in
+        its own steady state under the first step's inputs (a_x, a_y, downforce, that road: :meth:`_settle`), or at
+        ``car_qpos`` ((n_car_dof,), :attr:`CAR_JOINTS` order) if given. A car that cannot be settled starts at
+        design position."""
         data = mujoco.MjData(self.model)
         road_rate, _ = callback.road_over_steps(drive.road_m[:4], self.timestep_s)
         n_posts = len(self.POST_JOINTS)
@@ -335,9 +340,40 @@ class PostRig:
             data.qvel[posts] = road_rate[0, :n_posts]
             if car_qpos is not None:
                 data.qpos[car] = car_qpos
+        if car_qpos is None:
+            self._settle(data, self.controls(_first_steps(drive))[0])
         state = np.empty(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
         mujoco.mj_getState(self.model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
         return state
+
+    def _settle(self, data: mujoco.MjData, control: np.ndarray, *, iterations: int = 8) -> None:
+        """Put every car where its accelerations vanish under ``control`` (one row of :meth:`controls`), at rest:
+        Newton's method on qacc(q) = 0 over each car's coordinates in turn, the Jacobian by forward differences
+        (cars do not interact: each comes out as it would alone). A car whose iteration does not converge (a
+        diverging setup) is put back at design position."""
+        mujoco.mj_setState(self.model, data, control, CONTROL_SPEC)
+        eps = 1e-7
+        with callback.installed(callback.compiled_callback()[0]):
+            for dofs in self.car_qadr:
+                for _ in range(iterations):
+                    mujoco.mj_forward(self.model, data)
+                    residual = data.qacc[dofs].copy()
+                    if not np.all(np.isfinite(residual)) or np.abs(residual).max() < 1e-9:
+                        break
+                    jacobian = np.empty((dofs.size, dofs.size))
+                    for k, dof in enumerate(dofs):
+                        data.qpos[dof] += eps
+                        mujoco.mj_forward(self.model, data)
+                        jacobian[:, k] = (data.qacc[dofs] - residual) / eps
+                        data.qpos[dof] -= eps
+                    try:
+                        data.qpos[dofs] -= np.linalg.solve(jacobian, residual)
+                    except np.linalg.LinAlgError:
+                        break
+                mujoco.mj_forward(self.model, data)
+                settled = np.all(np.isfinite(data.qacc[dofs])) and np.abs(data.qacc[dofs]).max() < 1e-6
+                if not (settled and np.all(np.abs(data.qpos[dofs]) < self.SANE_LIMITS)):
+                    data.qpos[dofs] = 0.0
 
     def run(
         self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None
@@ -487,8 +523,8 @@ class Rig(PostRig):
         """Car ``car``'s :class:`Response` from the states of :meth:`run`."""
         q = qpos[:, self.car_qadr[car]]
         v = qvel[:, self.car_qadr[car]]
-        if self.tyre_on_road_input:
-            post, post_rate = drive.road_m, np.gradient(drive.road_m, self.timestep_s, axis=0)
+        if self.tyre_on_road_input:  # the road and its rate as the callback had them at each step's start
+            post, post_rate = drive.road_m, callback.road_over_steps(drive.road_m, self.timestep_s)[0]
         else:
             post, post_rate = qpos[:, self.post_qadr[car]], qvel[:, self.post_qadr[car]]
         return response_from_states(self.forces[car], drive, q, v, post, post_rate)
@@ -572,6 +608,20 @@ def rollout_rigs(
             if progress:
                 progress(stop - start)
     return out
+
+
+def _first_steps(drive: Drive) -> Drive:
+    """The first two samples of a drive (what :meth:`PostRig.controls` needs for its first row)."""
+    keep = slice(0, 2)
+    return dataclasses.replace(
+        drive,
+        time_s=drive.time_s[keep],
+        road_m=drive.road_m[keep],
+        ax_mps2=drive.ax_mps2[keep],
+        ay_mps2=drive.ay_mps2[keep],
+        speed_mps=drive.speed_mps[keep],
+        body_load_correction=drive.body_load_correction[keep],
+    )
 
 
 def _mid_step(values: np.ndarray) -> np.ndarray:

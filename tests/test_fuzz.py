@@ -635,11 +635,11 @@ def test_a_diverging_setup_is_one_line_naming_its_file_and_the_likely_key(tmp_pa
 @pytest.mark.parametrize(
     ("command", "arguments", "expected"),
     [
-        (lap.main, ["--max-steps", "100", "--headless"], "301 steps of 0.001 s, more than the limit of 100 (raise it"),
+        (lap.main, ["--max-steps", "100", "--headless"], "151 steps of 0.002 s, more than the limit of 100 (raise it"),
         (
             sweep.main,
             ["--samples", "10", "--max-work", "1000", "--quiet"],
-            "is 3.01e+03 car-steps, more than the limit",
+            "is 1.51e+03 car-steps, more than the limit",
         ),
     ],
     ids=["replay.lap --max-steps", "learn.sweep --max-work"],

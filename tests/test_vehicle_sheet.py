@@ -267,8 +267,8 @@ def test_sweep_simulates_the_car_of_its_sheet(car_sweeps):
     root, _ = car_sweeps
     default, rearward = read_samples(root / "default"), read_samples(root / "rearward")
     assert default["status"].to_pylist()[0] == rearward["status"].to_pylist()[0] == "ok"
-    column = "tyre_load_variation_fl_n_rms"
-    assert not np.isclose(default[column][0].as_py(), rearward[column][0].as_py(), rtol=1e-3)
+    column = "tyre_load_fl_n_rms"  # the COG moved rearward takes static load off the front tyres
+    assert rearward[column][0].as_py() < 0.99 * default[column][0].as_py()
 
 
 def test_sweep_resumes_only_with_the_same_car(car_sweeps, tmp_path, capsys):
