@@ -4,8 +4,8 @@ Every file is written under a temporary name in its own folder and renamed when 
 reader never sees half a file. :func:`write_all` writes the four together or none of them.
 
 Decimation: the parquet file and the rerun time series keep every output step. The MCAP topics
-(default ``every=10``) and the rerun 3D rig (default ``every_3d=10``) keep every 10th step, i.e.
-100 Hz at the 1 ms step: above the body modes (< 5 Hz) and the wheel hop (16-18 Hz), and it keeps a
+(``every``) and the rerun 3D rig (``every_3d``) keep by default the steps nearest :data:`RECORDING_RATE_HZ`
+(every 5th at the 2 ms step): above the body modes (< 5 Hz) and the wheel hop (16-21 Hz), and it keeps a
 65 s lap to a few MB and well under a second per file, where 1 kHz JSON messages take about 3 s and
 tens of MB. Decimation is plain sampling (no anti-alias filter), so the values equal the response's
 at those steps.
@@ -209,14 +209,25 @@ def _json_schema(title: str, names: list[str]) -> bytes:
     return json.dumps(schema).encode()
 
 
-def write_mcap(path: str | Path, response: Response, *, every: int = 10) -> None:
+RECORDING_RATE_HZ = 100.0
+"""The rate of the MCAP topics and of the rerun 3D rig, whatever the integration step."""
+
+
+def recording_every(response: Response) -> int:
+    """The decimation that keeps :data:`RECORDING_RATE_HZ` of ``response``'s steps (at least every step)."""
+    dt_s = float(response.time_s[1] - response.time_s[0])
+    return max(1, round(1.0 / (RECORDING_RATE_HZ * dt_s)))
+
+
+def write_mcap(path: str | Path, response: Response, *, every: int | None = None) -> None:
     """Write ``/inputs`` and ``/response`` topics (JSON messages, zstd chunks) that Foxglove plots.
 
     Args:
         path: output ``.mcap``.
         response: what to write.
-        every: keep every ``every``-th output step (default 10: 100 Hz at 1 ms, see the module docstring).
+        every: keep every ``every``-th output step (default: :data:`RECORDING_RATE_HZ`, see the module docstring).
     """
+    every = recording_every(response) if every is None else every
     channels = response.channels()
     topics = {
         "/inputs": list(INPUT_CHANNELS),
@@ -390,16 +401,17 @@ def _send_rig(rec: rr.RecordingStream, response: Response, geometry: CarGeometry
     rec.send_columns("rig/tyre_load", indexes=[time], columns=arrows.partition(per_corner))
 
 
-def write_rrd(path: str | Path, response: Response, *, car_geometry: CarGeometry, every_3d: int = 10) -> None:
+def write_rrd(path: str | Path, response: Response, *, car_geometry: CarGeometry, every_3d: int | None = None) -> None:
     """Write a rerun recording: time series, the rig in 3D, and the viewer layout, on timeline ``sim_time``.
 
     Args:
         path: output ``.rrd``.
         response: what to write.
         car_geometry: positions and sizes of the drawn car.
-        every_3d: keep every ``every_3d``-th step for the 3D rig (default 10: 100 Hz at 1 ms); the
+        every_3d: keep every ``every_3d``-th step for the 3D rig (default: :data:`RECORDING_RATE_HZ`); the
             time series keep every step.
     """
+    every_3d = recording_every(response) if every_3d is None else every_3d
     _check_every("every_3d", every_3d)
     with atomic_path(Path(path)) as tmp:
         rec = rr.RecordingStream(APP_ID)

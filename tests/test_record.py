@@ -294,3 +294,15 @@ def test_the_quarter_cars_faded_in_sine_has_no_band_above_its_rms():
     metrics = summary_metrics(Record(road_m))["x_m"]
     assert metrics["body_band_rms"] <= metrics["rms"]
     assert metrics["body_band_rms"] == pytest.approx(np.sqrt(np.mean(road_m**2) - road_m.mean() ** 2), rel=1e-4)
+
+
+def test_recordings_keep_100_hz_whatever_the_step(tmp_path):
+    """By default the MCAP topics keep the steps nearest 100 Hz: every 5th at 2 ms, every 10th at 1 ms."""
+    response = make_response()
+    dt_s = float(response.time_s[1] - response.time_s[0])
+    path = tmp_path / "lap.mcap"
+    record.write_mcap(path, response)
+    with path.open("rb") as f:
+        times = [json.loads(m.data)["time_s"] for _, c, m in make_reader(f).iter_messages() if c.topic == "/response"]
+    assert np.diff(times) == pytest.approx(np.full(len(times) - 1, round(0.01 / dt_s) * dt_s))
+    assert round(0.01 / dt_s) * dt_s == pytest.approx(0.01)
