@@ -4,7 +4,7 @@ This is the readable reference of every force the rig applies through its callba
 callback (:mod:`replay.callback`) evaluates the same formulas and is checked against this module.
 All functions take arrays with any leading shape (time, cars) and corners last.
 
-Signs (DESIGN.md section 4): travel s > 0 in bump; a suspension force > 0 pushes the body up and the
+Signs (docs/physics.md section 2): travel s > 0 in bump; a suspension force > 0 pushes the body up and the
 wheel down; tyre deflection > 0 compresses the tyre. Generalised coordinates of one car, in the MJCF's
 order: heave z (m), pitch theta (rad, > 0 nose down), roll phi (rad, > 0 left up), travels s_fl..s_rr.
 """
@@ -234,7 +234,7 @@ class CarForces:
         return float(self.roll_axis_height_m(np.array([axle.roll_centre(0.0) for axle in self.setup.axles])))
 
     def link_and_unsprung_transfer_n(self, ax_mps2, ay_mps2, roll_centre_m: np.ndarray):
-        """Load transfer that bypasses the springs (DESIGN.md section 5): it rolls and pitches nothing.
+        """Load transfer that bypasses the springs (docs/physics.md section 5): it rolls and pitches nothing.
 
         Lateral, axle j: (a_y / t_j) (m_s,j q_j + m_u,j r_j), (..., 2), onto the right wheels when a_y > 0.
         Longitudinal: a_x (m_s b + sum_j m_u,j r_j) / l, (...,), onto the rear axle when a_x > 0.
@@ -256,10 +256,10 @@ class CarForces:
         )
 
     def steady_state_transfer_n(self, ax_mps2, ay_mps2, roll_centre_m: np.ndarray):
-        """Steady-state load transfer (DESIGN.md section 5): lateral per axle (..., 2) and longitudinal (...,), N.
+        """Steady-state load transfer (docs/physics.md section 5): lateral per axle (..., 2) and longitudinal (...,), N.
 
         dW_j = (a_y / t_j) [m_s (h - q_b) k_phi,j / (k_phi,1 + k_phi,2) + m_s,j q_j + m_u,j r_j];
-        dW_long = a_x (m_s h + sum_j m_u,j r_j) / l (DESIGN.md's m a_x h / l, with each unsprung mass
+        dW_long = a_x (m_s h + sum_j m_u,j r_j) / l (the textbook m a_x h / l, with each unsprung mass
         at its own COG height rather than at h). The textbook split of the elastic part assumes rigid
         tyres: with real ones the body rolls on them too, and the axle whose tyres carry more link
         transfer deflects more, which moves a few per cent of the elastic part between the axles.

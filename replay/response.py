@@ -3,7 +3,7 @@
 A :class:`Response` holds time-first arrays in SI, corners in the order fl, fr, rl, rr. It covers
 the paper's Table 3 outputs (roll, pitch, heave, wheel and road displacements) plus suspension
 travel, damper velocity, tyre load and load transfer, both measured from the simulated tyre loads
-and from the steady-state formula of DESIGN.md section 5.
+and from the steady-state formula of docs/physics.md section 5.
 
 Its summary metrics (RMS, peak, band RMS) come from one periodogram of the whole record, so that the
 bands and the RMS add up; the spectra drawn for a reader are Welch PSDs (4 s Hann segments), smoother
@@ -47,7 +47,7 @@ class Response:
             tyre loads, (right - left) / 2, > 0 when load moves to the right wheels (left turn).
         longitudinal_transfer_n: (n,), N, load moved onto the rear axle, > 0 accelerating.
         lateral_transfer_steady_n, longitudinal_transfer_steady_n: the same from the steady-state
-            formula (DESIGN.md section 5) at the measured a_x, a_y and roll-centre heights.
+            formula (docs/physics.md section 5) at the measured a_x, a_y and roll-centre heights.
         ax_mps2, ay_mps2, speed_mps: (n,), the body-load inputs.
     """
 

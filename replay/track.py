@@ -1,7 +1,7 @@
 """The embedded default lap: a synthetic street-circuit lap, generated as a :class:`~replay.drive.Drive`.
 
 The lap is SYNTHETIC: no telemetry went into it. It stands in for the Houston street-circuit
-telemetry of the paper (D'Andrea et al. 2021, DESIGN.md section 1), which is not public, and is
+telemetry of the paper (D'Andrea et al. 2021, docs/physics.md section 1), which is not public, and is
 built in the spirit of that circuit: a closed, clockwise street course of 2.41 km whose nine
 corners are 90-degree street corners of 14-35 m radius, except a 180-degree hairpin of 12 m and a
 fast sweeper of 150 m, with long straights of 500 m and 394 m, laid partly on rough concrete
@@ -20,7 +20,7 @@ a_x = dv/dt of that speed, so a_x has no impulses. a_y = v^2 * curvature, curvat
 Vehicle limits (plausible IndyCar road/street-course numbers, chosen for the resulting lateral,
 braking and top-speed figures, not fitted to any car or taken from published team data):
 
-- mass 730 kg: Table 1's 673.44 kg vehicle plus a driver (DESIGN.md section 3);
+- mass 730 kg: Table 1's 673.44 kg vehicle plus a driver (docs/physics.md section 3);
 - power 550 kW at the wheels, about 740 hp: the top of the range quoted for IndyCar's 2.2 l
   twin-turbo V6 with push-to-pass;
 - downforce C_L A = 1.5 m^2, the baseline setup's (replay/setups/baseline.toml), and drag C_D A =
@@ -78,7 +78,7 @@ from replay.drive import Drive, DriveError
 G_MPS2 = 9.81
 WHEELBASE_M = 3.084
 TRACK_WIDTH_M = (1.70 + 1.58) / 2
-"""Mean of the front and rear track widths (DESIGN.md section 3), m: the left/right spacing of the road."""
+"""Mean of the front and rear track widths (docs/physics.md section 3), m: the left/right spacing of the road."""
 
 MASS_KG = 730.0
 POWER_W = 550e3

@@ -174,7 +174,7 @@ def test_static_keyframe_is_the_design_position(rig_model):
     np.testing.assert_array_equal(key.qvel, np.zeros(rig_model.nv))
 
 
-# -- car data (DESIGN.md Table 1) ---------------------------------------------------------------
+# -- car data (docs/physics.md section 3, the paper's Table 1) ------------------------------------------------
 
 
 @pytest.mark.parametrize("which", ["car", "rig"])

@@ -7,7 +7,7 @@ A = [[0, I], [dqacc/dq, dqacc/dv]] and its eigenvalues are the rig's modes.
 
 Reference side, built here from the car's and the setup's numbers only (no force code of
 ``replay``): the paper's coordinates q = (z, theta, phi, y_fl, y_fr, y_rl, y_rr) with ABSOLUTE wheel
-displacements y_i (DESIGN.md section 5), body corner z_i = z - x_i theta + y_i phi (x_i = a1 front,
+displacements y_i (docs/physics.md section 4), body corner z_i = z - x_i theta + y_i phi (x_i = a1 front,
 -a2 rear; y_i = +-t_j / 2), travel s_i = y_i - z_i, and
 
     V = sum_i k_w,i s_i^2 / 2 + sum_j k_arb,j (s_lj - s_rj)^2 / 2 + sum_i k_t,i y_i^2 / 2,

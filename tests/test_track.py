@@ -11,7 +11,7 @@ from replay.drive import DriveError
 from replay.track import FADE_IN_S, TRACK, Corner, Straight, default_lap, random_profile_m
 
 G_MPS2 = 9.81
-WHEELBASE_M = 3.084  # DESIGN.md section 3
+WHEELBASE_M = 3.084  # docs/physics.md section 3
 DT_S = 0.001
 
 
