@@ -11,7 +11,7 @@ dynamic part of each channel (about its lap mean); the table gives the worst cor
 and the observed order between neighbouring steps, log2 of the ratio of their errors. It also
 counts each wheel's flights (zero tyre load) on the finest run.
 
-    python bench/bench_convergence.py [--steps-ms 0.125 0.25 0.5 1 2] [--duration S]
+    python bench/bench_convergence.py [--steps-ms 0.125 0.25 0.5 1 2 2.5] [--duration S]
 """
 
 from __future__ import annotations
@@ -105,7 +105,9 @@ def format_table(rows: list[StepError]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    default_ms = [0.125 * 2**k for k in range(int(round(np.log2(PRODUCTION_STEP_S / 0.000125))) + 1)]
+    production_ms = PRODUCTION_STEP_S * 1e3
+    default_ms = [0.125 * 2**k for k in range(int(np.log2(production_ms / 0.125) + 1e-9) + 1)]
+    default_ms += [production_ms] if not np.isclose(default_ms[-1], production_ms) else []
     parser.add_argument("--steps-ms", type=float, nargs="+", default=default_ms, help="finest first")
     parser.add_argument("--duration", type=float, help="only the first S seconds of the lap")
     args = parser.parse_args()

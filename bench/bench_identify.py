@@ -22,7 +22,7 @@ from bench_lap import native_controls, native_rig, time_rollout
 
 from replay import identify
 from replay.car import Car
-from replay.indycar.rig import Rig
+from replay.indycar.rig import PRODUCTION_STEP_S, Rig
 from replay.logged_lap import write_lap_csv
 from replay.setup import load_setup
 from replay.telemetry import read_telemetry, select_lap
@@ -67,7 +67,7 @@ def main() -> None:
         result = identify.identify(log, car, load_setup())
         wall_s, cpu_s = time.perf_counter() - started, time.process_time() - started_cpu
         print(
-            f"\n{what}: step {identify.step_s(log) * 1e3:g} ms, {result.rollouts} rollouts, {wall_s:.1f} s wall "
+            f"\n{what}: step {PRODUCTION_STEP_S * 1e3:g} ms, {result.rollouts} rollouts, {wall_s:.1f} s wall "
             f"({wall_s / bare_s:.0f} bare-engine laps), {cpu_s:.1f} s CPU; slow travel error "
             f"{np.round(result.error_pct, 2)} %"
         )

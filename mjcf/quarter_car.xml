@@ -16,7 +16,7 @@
 <mujoco model="quarter_car">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="RK4" gravity="0 0 -9.81"/>
-  <size nuserdata="16"/>
+  <size nuserdata="20"/>
 
   <default>
     <default class="quarter_car">

@@ -12,10 +12,14 @@
 -->
 <mujoco model="seven_post_rig">
   <compiler angle="radian" autolimits="true"/>
-  <!-- RK4 at 2 ms, the accuracy budget of bench/bench_convergence.py (tests/test_convergence.py); implicitfast adds
-       numerical damping (11 % tyre-force error at 1 ms, docs/physics.md section 6) -->
-  <option timestep="0.002" integrator="RK4" gravity="0 0 -9.81"/>
-  <size nuserdata="16"/>
+  <!-- RK4 at 3 ms, the largest step within the accuracy budget of bench/bench_convergence.py
+       (tests/test_convergence.py, docs/tyre_contact.md); implicitfast adds numerical damping (11 % tyre-force error at
+       1 ms, docs/physics.md section 6). Nothing in the rig collides (the tyres are force elements), so collision
+       detection is off. -->
+  <option timestep="0.003" integrator="RK4" gravity="0 0 -9.81">
+    <flag contact="disable"/>
+  </option>
+  <size nuserdata="20"/>
 
   <default>
     <default class="rig">
@@ -24,8 +28,11 @@
         <joint type="slide" axis="0 0 1"/>
         <!-- the pan's top face is the road surface: at z = 0 in design position -->
         <geom type="box" size="0.3 0.22 0.02" pos="0 0 -0.02" rgba="0.5 0.5 0.5 1" group="2" density="0"/>
-        <!-- kp: N/m, kv: N s/m, 0.7 of critical for the 50 kg post; ctrlrange is the post's stroke, m -->
-        <position kp="3e7" kv="54221" ctrlrange="-0.2 0.2"/>
+        <!-- kp: N/m, kv: N s/m, 0.7 of critical for the 50 kg post; ctrlrange is the post's stroke, m. The feed-forward
+             makes the post follow the road; the servo only holds the integration's drift, so it is soft enough
+             (245 rad/s, omega h = 0.74 at the step) that RK4 keeps its order on it: a stiff servo's stages are what
+             the tyre loads' error came from (docs/tyre_contact.md) -->
+        <position kp="3e6" kv="17146" ctrlrange="-0.2 0.2"/>
       </default>
     </default>
   </default>

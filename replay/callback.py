@@ -38,6 +38,7 @@ import numba
 import numpy as np
 from numba import types
 from numba.extending import intrinsic
+from scipy import interpolate
 
 from replay.forces import ONSET_WIDTH_M, SEPARATION_WIDTH
 from replay.tables import MAX_POINTS, Table
@@ -45,9 +46,10 @@ from replay.tables import MAX_POINTS, Table
 UD_STEP_TIME, UD_AX, UD_AY = 0, 1, 2
 UD_ROAD = 3  # 4 values, m, road r_k under fl, fr, rl, rr at the step's start
 UD_ROAD_RATE = 7  # 4 values, m/s, its rate v_k at the step's start
-UD_ROAD_ACCEL = 11  # 4 values, m/s^2, its acceleration a_k over the step: r = r_k + v_k tau + a_k tau^2 / 2
+UD_ROAD_ACCEL = 11  # 4 values, m/s^2, its acceleration a_k at the step's start
 UD_SPEED = 15  # m/s, forward speed over the step (mid-step, as a_x and a_y): an aero map's dynamic pressure
-N_USERDATA = 16
+UD_ROAD_JERK = 16  # 4 values, m/s^3, its jerk j_k over the step: r = r_k + v_k tau + a_k tau^2 / 2 + j_k tau^3 / 6
+N_USERDATA = 20
 
 # rig_parameters = header (magic, n_cars, block size), then one block per car
 HEADER = 3
@@ -110,7 +112,7 @@ def pack_rig(blocks: list[np.ndarray], kind: float, block_size: int) -> np.ndarr
 # The per-corner helpers every kernel is built on.
 
 
-@numba.njit(cache=True)
+@numba.njit
 def packed_interval(p, xs, n, x):
     """The interval ``lo`` of the increasing packed axis ``p[xs : xs + n]`` that holds ``x`` (inside the axis):
     p[xs + lo] <= x <= p[xs + lo + 1], by bisection."""
@@ -125,7 +127,7 @@ def packed_interval(p, xs, n, x):
     return lo
 
 
-@numba.njit(cache=True)
+@numba.njit
 def table_value(p, at, x):
     """PCHIP lookup in a packed table, with its extrapolation (:meth:`replay.tables.Table.__call__`)."""
     n = int(p[at])
@@ -146,7 +148,7 @@ def table_value(p, at, x):
     ) * t * t
 
 
-@numba.njit(cache=True)
+@numba.njit
 def ramp(x, width):
     """max(x, 0) with its corner rounded over |x| < width / 2 (:func:`replay.forces.smooth_ramp`)."""
     if width <= 0.0:
@@ -157,7 +159,7 @@ def ramp(x, width):
     return width * t * t * t * (1.0 - 0.5 * t)
 
 
-@numba.njit(cache=True)
+@numba.njit
 def suspension_force(p, tables_at, spring_mr, spring_preload, onsets_at, onset_stride, damper_mr, s, s_rate):
     """Spring on its perch, bump and rebound stops, damper (:class:`replay.forces.CoilSpring`, :class:`Damper`):
     the force at the wheel, > 0 pushing the body up. ``tables_at``: where the corner's spring, bump-stop,
@@ -170,15 +172,16 @@ def suspension_force(p, tables_at, spring_mr, spring_preload, onsets_at, onset_s
     return force + damper_mr * table_value(p, tables_at + T_DAMPER * TABLE_SIZE, damper_mr * s_rate)
 
 
-@numba.njit(cache=True)
+@numba.njit
 def road_at(i, userdata, tau):
-    """Road height and rate under post ``i`` at ``tau`` into the step: the quadratic of :func:`road_over_steps`."""
-    road_accel = userdata[UD_ROAD_ACCEL + i]
-    rate = userdata[UD_ROAD_RATE + i] + road_accel * tau
-    return userdata[UD_ROAD + i] + (userdata[UD_ROAD_RATE + i] + 0.5 * road_accel * tau) * tau, rate
+    """Road height and rate under post ``i`` at ``tau`` into the step: the cubic of :func:`road_over_steps`."""
+    accel, jerk = userdata[UD_ROAD_ACCEL + i], userdata[UD_ROAD_JERK + i]
+    rate = userdata[UD_ROAD_RATE + i] + (accel + 0.5 * jerk * tau) * tau
+    road = userdata[UD_ROAD + i] + (userdata[UD_ROAD_RATE + i] + (0.5 * accel + jerk * tau / 6.0) * tau) * tau
+    return road, rate
 
 
-@numba.njit(cache=True)
+@numba.njit
 def tyre_base(road_input, post, i, qpos, qvel, userdata, tau):
     """What tyre ``i`` stands on: the post's top face, or the road itself (``road_input``)."""
     if road_input:
@@ -186,18 +189,19 @@ def tyre_base(road_input, post, i, qpos, qvel, userdata, tau):
     return qpos[post], qvel[post]
 
 
-@numba.njit(cache=True)
+@numba.njit
 def tyre_load(static_n, stiffness, damping, deflection, deflection_rate):
     """Total tyre load, Hunt-Crossley with rounded touchdown and separation (:class:`replay.forces.Tyre`)."""
     elastic = ramp(static_n / stiffness + deflection, ONSET_WIDTH_M)
     return stiffness * elastic * ramp(1.0 + damping / static_n * deflection_rate, SEPARATION_WIDTH)
 
 
-@numba.njit(cache=True)
+@numba.njit
 def post_feed_forward(kp, kv, mass, i, userdata, tau):
     """The post servo's feed-forward (:class:`PostServo`): with ctrl = r_k, kp (r - x) + kv (r' - x') + m r'' in all."""
     road, rate = road_at(i, userdata, tau)
-    return kp * (road - userdata[UD_ROAD + i]) + kv * rate + mass * userdata[UD_ROAD_ACCEL + i]
+    accel = userdata[UD_ROAD_ACCEL + i] + userdata[UD_ROAD_JERK + i] * tau
+    return kp * (road - userdata[UD_ROAD + i]) + kv * rate + mass * accel
 
 
 PROBE_WORDS = 32768
@@ -305,7 +309,9 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
     )
     n_adr, n_held = layout.sizes["qadr"], layout.sizes["hold_force"]
     held_at, hold_at = layout.offset["held"], layout.offset["hold_force"]
-    kernel_source = hashlib.sha256(Path(inspect.getfile(kernel.py_func)).read_bytes()).hexdigest()
+    vehicle_package = Path(inspect.getfile(kernel.py_func)).parent
+    sources = sorted(Path(__file__).parent.glob("*.py")) + sorted(vehicle_package.glob("*.py"))
+    kernel_source = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
 
     def passive(model, data):
         header = numba.carray(_pointer_at(model, o_numeric), HEADER)
@@ -331,12 +337,14 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
                 user_at = N_USERDATA + userdata_words_per_car * c
                 vehicle_kernel(p, b, qpos, qvel, userdata, user_at, time, qfrc)  # noqa: F821 (a global, bound below)
 
-    # Cached on disk like the helpers. numba keys a closure's entry on its code and its cells' values (here the
-    # vehicle's kind and the struct offsets found at run time), so the kernel is a global of the function, not a
-    # cell: a dispatcher pickles with an id drawn anew by each process, and no entry would ever be found again.
-    # numba files the entries under the function's name and drops them when this file changes: the name carries
-    # the vehicle's kernel and a hash of its file, so that the vehicles' entries stay apart and an edited kernel
-    # is compiled anew.
+    # Cached on disk, the one compiled function that is: numba keys a closure's entry on its code and its cells'
+    # values (here the vehicle's kind and the struct offsets found at run time), so the kernel is a global of the
+    # function, not a cell: a dispatcher pickles with an id drawn anew by each process, and no entry would ever be
+    # found again. numba files the entries under the function's name and drops them only when the file that defines
+    # the function changes, not when a function it calls or a constant it reads changes in another file; so the
+    # helpers and kernels are not cached themselves (their code is inside this entry), and the name carries the
+    # vehicle's kernel and a hash of every file that may hold its code or constants: this package's modules and the
+    # vehicle's.
     passive = pytypes.FunctionType(
         passive.__code__, {**globals(), "vehicle_kernel": kernel}, passive.__name__, None, passive.__closure__
     )
@@ -349,8 +357,8 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
 class PostServo:
     """The posts' position servo with feed-forward: F = kp (r - x) + kv (r' - x') + m r''.
 
-    Over each step the road is the quadratic r = r_k + v_k tau + a_k tau^2 / 2 through the samples
-    (:func:`road_over_steps`). MuJoCo's position actuator gives kp (r_k - x) - kv x' with ctrl = r_k;
+    Over each step the road is the cubic r = r_k + v_k tau + a_k tau^2 / 2 + j_k tau^3 / 6 of the samples' C2
+    spline (:func:`road_over_steps`). MuJoCo's position actuator gives kp (r_k - x) - kv x' with ctrl = r_k;
     the callback adds the rest, so the post tracks the road whatever the servo's own lag (3 ms at
     kv = 0.7 critical), and in the same way at any step size.
     """
@@ -359,25 +367,29 @@ class PostServo:
     kv_ns_per_m: float
     post_mass_kg: float
 
-    def feed_forward_n(self, rate_mps, accel_mps2, tau_s):
+    def feed_forward_n(self, rate_mps, accel_mps2, jerk_mps3, tau_s):
         return (
-            self.kp_n_per_m * (rate_mps + 0.5 * accel_mps2 * tau_s) * tau_s
-            + self.kv_ns_per_m * (rate_mps + accel_mps2 * tau_s)
-            + self.post_mass_kg * accel_mps2
+            self.kp_n_per_m * (rate_mps + (0.5 * accel_mps2 + jerk_mps3 * tau_s / 6.0) * tau_s) * tau_s
+            + self.kv_ns_per_m * (rate_mps + (accel_mps2 + 0.5 * jerk_mps3 * tau_s) * tau_s)
+            + self.post_mass_kg * (accel_mps2 + jerk_mps3 * tau_s)
         )
 
 
-def road_over_steps(road_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rate v_k and acceleration a_k of the road over each step, both (n_steps, 4).
+def road_over_steps(road_m: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rate v_k, acceleration a_k and jerk j_k of the road over each step, each (n_steps, 4): the cubic
+    r_k + v_k tau + a_k tau^2 / 2 + j_k tau^3 / 6 of the samples' not-a-knot cubic spline.
 
-    a_k is the mean of the three-point second differences at both ends of the step, and v_k is chosen
-    so that the quadratic lands on the next sample: v_k = (r_k+1 - r_k) / dt - a_k dt / 2.
+    The spline is C2: height, rate and acceleration carry on from one step into the next, so the posts' feed-forward
+    has no jump at a step boundary for RK4 to step over (a quadratic per step, C0 in rate, cost the servos third
+    order in the step). After the last sample the road holds still.
     """
-    padded = np.vstack([road_m[:1], road_m, road_m[-1:], road_m[-1:]])
-    second = np.diff(padded, n=2, axis=0) / dt_s**2
-    accel = 0.5 * (second[:-1] + second[1:])
-    chord = np.vstack([np.diff(road_m, axis=0), np.zeros((1, road_m.shape[1]))]) / dt_s
-    return chord - 0.5 * accel * dt_s, accel
+    if road_m.shape[0] < 4:
+        rate = np.vstack([np.diff(road_m, axis=0), np.zeros((1, road_m.shape[1]))]) / dt_s
+        return rate, np.zeros_like(road_m), np.zeros_like(road_m)
+    spline = interpolate.CubicSpline(np.arange(road_m.shape[0]) * dt_s, road_m, axis=0)
+    cubic, quadratic, linear = spline.c[0], spline.c[1], spline.c[2]  # each (n_steps - 1, 4)
+    held = np.zeros((1, road_m.shape[1]))
+    return np.vstack([linear, held]), np.vstack([2.0 * quadratic, held]), np.vstack([6.0 * cubic, held])
 
 
 def python_callback(cars: list[tuple], servo: PostServo):
@@ -395,16 +407,17 @@ def python_callback(cars: list[tuple], servo: PostServo):
             n = len(posts)
             rate = ud[UD_ROAD_RATE : UD_ROAD_RATE + n]
             accel = ud[UD_ROAD_ACCEL : UD_ROAD_ACCEL + n]
+            jerk = ud[UD_ROAD_JERK : UD_ROAD_JERK + n]
             if road_input:
-                road = ud[UD_ROAD : UD_ROAD + n] + (rate + 0.5 * accel * tau) * tau
-                road_rate = rate + accel * tau
+                road = ud[UD_ROAD : UD_ROAD + n] + (rate + (0.5 * accel + jerk * tau / 6.0) * tau) * tau
+                road_rate = rate + (accel + 0.5 * jerk * tau) * tau
             else:
                 road, road_rate = data.qpos[posts], data.qvel[posts]
             qfrc, _ = forces.generalised_force(
                 data.qpos[car_dofs], data.qvel[car_dofs], road, road_rate, ud[UD_AX], ud[UD_AY], speed_mps=ud[UD_SPEED]
             )
             data.qfrc_passive[car_dofs] += qfrc
-            data.qfrc_passive[posts] += servo.feed_forward_n(rate, accel, tau)
+            data.qfrc_passive[posts] += servo.feed_forward_n(rate, accel, jerk, tau)
 
     return passive
 

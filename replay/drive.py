@@ -31,7 +31,7 @@ CORRECTION_COLUMNS = ("heave_correction_n", "pitch_correction_nm", "roll_correct
 
 
 MAX_STEPS = 2_000_000
-"""The most samples a drive may have on its grid (4000 s at the 2 ms step; ``--max-steps`` raises it)."""
+"""The most samples a drive may have on its grid (6000 s at the 3 ms step; ``--max-steps`` raises it)."""
 MAX_CELL_CHARS = 100
 """The longest cell of a road CSV: a number needs far fewer characters."""
 COLUMN_RANGES = {

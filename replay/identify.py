@@ -12,7 +12,7 @@ low-passed at :data:`SLOW_HZ` (docs/identify.md):
   and aero balance; and per corner the travel offset between the log's zero and the model's design
   position, which enters linearly and is projected out of the fit (its optimum is a mean);
 - the model is the rig's: :class:`replay.rig.Rig`, stops, coils going loose and the tyres included, at
-  :func:`replay.slow_response.step_s`; the Jacobian is one rollout of one batched rig, a car per perturbed
+  its production step; the Jacobian is one rollout of one batched rig, a car per perturbed
   parameter;
 - samples where the log's own fast travel shows the road working hard weigh less
   (:func:`replay.slow_response.quiet_road_weight`);
@@ -57,7 +57,7 @@ from replay.identify_fit import (
 )
 from replay.runner import DivergedError
 from replay.setup import BASELINE, SAFE_NAME, SetupError, load_setup
-from replay.slow_response import INDEPENDENT_SHARE, PARAMETERS, SLOW_HZ, IdentifyError, replayed_lap, step_s
+from replay.slow_response import INDEPENDENT_SHARE, PARAMETERS, SLOW_HZ, IdentifyError, replayed_lap
 from replay.tables import TableError
 from replay.telemetry import TelemetryError, read_telemetry, select_lap
 
@@ -79,7 +79,6 @@ __all__ = [
     "r_bound",
     "replayed_lap",
     "sheet_name",
-    "step_s",
     "write_outputs",
 ]
 """What identification offers its callers (replay/lap.py, tests/test_identify.py, bench/), wherever it lives."""

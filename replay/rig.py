@@ -220,10 +220,10 @@ class PostRig:
 
         Step k holds its inputs over [t_k, t_k+1): the post command is the road at t_k (the callback adds
         the servo feed-forward, :class:`replay.callback.PostServo`), a_x, a_y and the speed take their mid-step
-        values, and the userdata carry t_k and the road's quadratic over the step. A rig of fewer than
+        values, and the userdata carry t_k and the road's cubic over the step. A rig of fewer than
         four posts takes the drive's first road columns (a quarter car: the front-left road).
         """
-        road_rate, road_accel = callback.road_over_steps(drive.road_m, self.timestep_s)
+        road_rate, road_accel, road_jerk = callback.road_over_steps(drive.road_m, self.timestep_s)
         control = np.zeros((drive.time_s.size, self.model.nu + self.model.nuserdata))
         for k in range(self.n_cars):
             control[:, self.post_actuators[k]] = drive.road_m[:, : len(self.POST_JOINTS)]
@@ -235,6 +235,7 @@ class PostRig:
         user[:, callback.UD_ROAD : callback.UD_ROAD + 4] = drive.road_m
         user[:, callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = road_rate
         user[:, callback.UD_ROAD_ACCEL : callback.UD_ROAD_ACCEL + 4] = road_accel
+        user[:, callback.UD_ROAD_JERK : callback.UD_ROAD_JERK + 4] = road_jerk
         return control
 
     def prepare(self, drive: Drive, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:
@@ -270,7 +271,7 @@ class PostRig:
         ``car_qpos`` ((n_car_dof,), :attr:`CAR_JOINTS` order) if given. A car that cannot be settled starts at
         design position."""
         data = mujoco.MjData(self.model)
-        road_rate, _ = callback.road_over_steps(drive.road_m[:4], self.timestep_s)
+        road_rate = callback.road_over_steps(drive.road_m, self.timestep_s)[0]
         n_posts = len(self.POST_JOINTS)
         for car, posts in zip(self.car_qadr, self.post_qadr, strict=True):
             data.qpos[posts] = drive.road_m[0, :n_posts]

@@ -36,8 +36,6 @@ SAMPLE_S = 0.1
 the uncertainty accounts for (:data:`INDEPENDENT_SHARE`)."""
 INDEPENDENT_SHARE = 2 * SLOW_HZ * SAMPLE_S
 """Independent samples per residual sample of a signal band-limited to SLOW_HZ."""
-FLAT_ROAD_STEP_S = 2 * PRODUCTION_STEP_S
-"""The identification's step on a flat road (:func:`step_s`)."""
 SETTLE_S = 2.0
 """The first seconds are left out of the fit: the logged car was moving, the replayed one starts at rest."""
 END_S = 1.0
@@ -165,7 +163,7 @@ class SlowLog:
             )
         road = np.zeros((lap.time_s.size, 4)) if lap.road_m is None else lap.road_m
         loads = Drive(Path(lap.source).stem, lap.time_s, road, lap.ax_mps2, lap.ay_mps2, lap.speed_mps)
-        loads = Rig([load_setup()], timestep_s=step_s(lap), visuals=False).prepare(loads)
+        loads = Rig([load_setup()], timestep_s=PRODUCTION_STEP_S, visuals=False).prepare(loads)
         t = loads.time_s
         every = int(round(SAMPLE_S / (t[1] - t[0])))
         samples = np.flatnonzero((t >= SETTLE_S) & (t <= t[-1] - END_S))[::every]
@@ -205,13 +203,6 @@ class SlowLog:
         """(4,) the log's travel less the model's, per corner (weighted means): how far the log's zero is from the
         model's design position, in travel."""
         return self.mean_m(self.travel_m) - self.mean_m(simulated_m)
-
-
-def step_s(lap) -> float:
-    """The identification's step: the rig's production step where the lap has a road to replay (the posts move);
-    on a flat road, where the posts stand still, twice it (the slow travels differ by far less than
-    :data:`replay.identify_fit.PRECISION`, docs/identify.md) at well under half the cost."""
-    return PRODUCTION_STEP_S if lap.road_m is not None else FLAT_ROAD_STEP_S
 
 
 def quiet_road_weight(travel_m: np.ndarray, dt_s: float) -> np.ndarray:

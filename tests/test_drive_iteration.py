@@ -196,8 +196,9 @@ def test_the_found_drive_replays_other_setups_as_the_true_road_does(baseline, id
 
 def test_the_road_under_an_airborne_wheel_leaves_no_trace_in_the_travels(baseline):
     """Why no iteration can give the default lap's road within 5 %: where a wheel flies (over kerbs, 3-5 %
-    of the lap at the front) any road below it gives the same travels, to the last bit. Here the road
-    dips 20 mm under every flight of 80 ms or more, back 40 ms before the landing (the post servo's lag)."""
+    of the lap at the front) any road below it gives the same travels, to 0.1 nm (the road's spline carries a
+    change a few samples beyond it, shrinking 0.27 times a sample). Here the road dips 20 mm under every flight of
+    160 ms or more, from 40 ms after its take-off to 80 ms before its landing (the post servo's lag)."""
     rig = Rig([baseline])
     lap = rig.prepare(default_lap())
     qpos, qvel = rig.run(lap)
@@ -206,11 +207,11 @@ def test_the_road_under_an_airborne_wheel_leaves_no_trace_in_the_travels(baselin
     for corner in range(4):
         edges = np.diff(np.r_[0, airborne[:, corner].astype(int), 0])
         for takeoff, landing in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
-            if landing - takeoff >= 80:
-                rows = np.arange(takeoff + 10, landing - 40)
+            if (landing - takeoff) * rig.timestep_s >= 0.160:
+                rows = np.arange(takeoff + round(0.040 / rig.timestep_s), landing - round(0.080 / rig.timestep_s))
                 road[rows, corner] -= 0.020 * np.sin(np.pi * (rows - rows[0]) / rows.size) ** 2
     other_qpos, _ = rig.run(dataclasses.replace(lap, road_m=road))
-    np.testing.assert_allclose(rig.travel_m(other_qpos), rig.travel_m(qpos), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rig.travel_m(other_qpos), rig.travel_m(qpos), rtol=0, atol=1e-10)
     band = (0.5, 20.0)
     true_road = drive_iteration.band_passed(lap.road_m, rig.timestep_s, band)
     other_road = drive_iteration.band_passed(road, rig.timestep_s, band)

@@ -654,17 +654,17 @@ def test_a_diverging_setup_is_one_line_naming_its_file_and_the_likely_key(tmp_pa
 @pytest.mark.parametrize(
     ("command", "arguments", "expected"),
     [
-        (lap.main, ["--max-steps", "100", "--headless"], "151 steps of 0.002 s, more than the limit of 100 (raise it"),
+        (lap.main, ["--max-steps", "50", "--headless"], "101 steps of 0.003 s, more than the limit of 50 (raise it"),
         (
             sweep.main,
-            ["--samples", "10", "--max-work", "1000", "--quiet"],
-            "is 1.51e+03 car-steps, more than the limit",
+            ["--samples", "10", "--max-work", "500", "--quiet"],
+            "is 1.01e+03 car-steps, more than the limit",
         ),
     ],
     ids=["replay.lap --max-steps", "learn.sweep --max-work"],
 )
 def test_size_limits_are_named_with_their_option(tmp_path, tiny_road, command, arguments, expected):
-    """The tiny road is 301 steps: beyond a limit of 100 steps, or 10 samples of it beyond 1000 car-steps."""
+    """The tiny road (0.3 s) is 101 steps: beyond a limit of 50 steps, or 10 samples of it beyond 500 car-steps."""
     out = tmp_path / "out"
     status, stderr = run_main(command, ["--road", str(tiny_road), *arguments, "--out", str(out)], out)
     verdict, line = judge(status, stderr, out, set(), lap_outputs_finite)

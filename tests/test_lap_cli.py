@@ -34,7 +34,7 @@ from replay.track import default_lap
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DURATION_S = 3.0
-DT_S = 2e-3  # the production step (mjcf/rig.xml)
+DT_S = 3e-3  # the production step (mjcf/rig.xml)
 ROAD_RATE_HZ = 200.0
 ROAD_DURATION_S = 2.0
 ROAD_AMPLITUDE_M = 0.005
@@ -134,7 +134,7 @@ def test_default_lap_summary_names_the_setup_and_its_scalars(baseline_run):
 def test_default_lap_parquet_has_one_row_per_step(baseline_run):
     _, _, out, _ = baseline_run
     table = pq.read_table(out / "default_lap_baseline.response.parquet")
-    assert table.num_rows == int(round(DURATION_S / DT_S)) + 1 == 1501
+    assert table.num_rows == int(round(DURATION_S / DT_S)) + 1 == 1001
     assert set(RESPONSE_COLUMNS) <= set(table.column_names)
     time_s = table.column("time_s").to_numpy()
     assert time_s[0] == 0.0
@@ -179,9 +179,9 @@ def test_road_csv_is_resampled_to_the_step(tmp_path):
     assert "roll_rad" in stdout
     assert set(os.listdir(out)) == output_names("sine_road_baseline")
     table = pq.read_table(out / "sine_road_baseline.response.parquet")
-    assert table.num_rows == int(round(ROAD_DURATION_S / DT_S)) + 1 == 1001
+    assert table.num_rows == int(ROAD_DURATION_S / DT_S + 1e-9) + 1 == 667  # the steps that fit in the road
     time_s = table.column("time_s").to_numpy()
-    np.testing.assert_allclose(time_s, np.arange(1001) * DT_S, atol=1e-12)
+    np.testing.assert_allclose(time_s, np.arange(667) * DT_S, atol=1e-12)
     expected = road_sine_m(time_s)
     for i, c in enumerate(CORNERS):
         # a 2 Hz sine goes through the linear resampling and the 50 Hz rig low-pass unchanged to 1 %

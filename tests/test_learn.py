@@ -31,6 +31,7 @@ from learn.features import (
 from learn.inverse import CheckpointError, SetupMap
 from learn.metrics import METRIC_CHANNELS
 from learn.space import NAMES, load_space, space_from_record
+from replay.indycar.rig import PRODUCTION_STEP_S
 from replay.setup import SetupError
 from replay.track import default_lap
 
@@ -301,7 +302,7 @@ def test_sweep_data_rebuilds_its_space_and_drive(tiny_sweep):
     space = space_from_record(data.manifest["space"])
     assert np.array_equal(space.lower, load_space().lower)
     drive = drive_from_record(data.manifest["drive"], space)
-    assert drive.duration_s == pytest.approx(2.0)
+    assert drive.duration_s == pytest.approx(2.0, abs=PRODUCTION_STEP_S)  # the steps that fit in 2 s
     with pytest.raises(FeatureError, match="not the one the sweep was made with"):
         drive_from_record({**data.manifest["drive"], "duration_s": 1.5}, space)
 

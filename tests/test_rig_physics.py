@@ -152,9 +152,9 @@ CHANNELS = ("heave_m", "pitch_rad", "roll_rad", "travel_m", "tyre_load_n")
 
 
 POST_TOLERANCE = {"tyre_load_n": 0.015}
-"""The post servos (kp 3e7 N/m on 50 kg: 775 rad/s, omega h = 1.55 at the 2 ms step) integrate with an error of third
-order in the step, 0.003 / 0.013 / 0.10 % of the road's RMS at 0.5 / 1 / 2 ms, which the 295 kN/m tyre turns into
-0.07 / 0.34 / 1.06 % of the tyre load's: 1 % held at 1 ms, not at 2 (measured on this lap_start)."""
+"""The post servos (kp 3e6 N/m on 50 kg: 245 rad/s, omega h = 0.74 at the 3 ms step) track the road within 0.0004 /
+0.008 / 0.04 % of its RMS at 1 / 2 / 3 ms, which the 295 kN/m tyre turns into 0.62 / 0.80 / 1.02 % of the tyre
+load's fluctuation (measured on this lap_start)."""
 
 
 def test_posts_track_the_road_and_match_an_ideal_road_input(baseline, lap_start):

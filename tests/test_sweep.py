@@ -20,15 +20,15 @@ import pytest
 from learn import dataset, engine, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
 from learn.space import NAMES, load_space
-from replay.indycar.rig import Rig
+from replay.indycar.rig import PRODUCTION_STEP_S, Rig
 from replay.runner import DivergedError, rollout_rigs
 from replay.setup import SetupError
 from replay.track import default_lap
 
 ROOT = Path(__file__).resolve().parent.parent
-UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 3.0e6]\n"
-"""Front anti-roll bars up to 2.5e7 N/m: the stiffest are beyond RK4's stability at the 2 ms step, the softest are
-not (the limit on a stiffness falls as the step squared: a quarter of what it was at 1 ms)."""
+UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.3e6]\n"
+"""Front anti-roll bars up to 1.1e7 N/m: the stiffest are beyond RK4's stability at the production step, the
+softest are not (the limit on a stiffness falls as the step squared)."""
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,7 @@ def feasible_setups(space, n, seed):
 
 
 def stiff(setup):
-    """A tyre of 1e10 N/m: beyond RK4's stability at 2 ms."""
+    """A tyre of 1e10 N/m: beyond RK4's stability at the production step."""
     return dataclasses.replace(setup, name="stiff", front=dataclasses.replace(setup.front, tyre_stiffness_n_per_m=1e10))
 
 
@@ -177,7 +177,7 @@ def test_the_dataset_is_plain_parquet(tmp_path, space, lap):
     ok = [i for i, s in zip(table["sample_id"].to_pylist(), table["status"].to_pylist(), strict=True) if s == "ok"]
     assert sorted(set(series["sample_id"].to_pylist())) == sorted(ok)
     per_sample = series.num_rows / len(ok)
-    assert per_sample == 51  # 1 s at 2 ms, every 10th step
+    assert per_sample == round(1.0 / PRODUCTION_STEP_S) // 10 + 1  # 1 s (both ends) at the step, every 10th
     assert set(TIMESERIES_CHANNELS) <= set(series.column_names)
 
 
@@ -272,9 +272,9 @@ def test_a_corrupted_last_chunk_is_found_and_redone(tmp_path, space, lap, capsys
     data = bytearray(last.read_bytes())
     if damage == "truncated":
         data = data[: len(data) // 2]
-    else:
-        middle = len(data) // 3
-        data[middle : middle + 8] = bytes(b ^ 0xFF for b in data[middle : middle + 8])
+    else:  # the middle third: data pages (their checksums) and page headers alike, wherever a small chunk puts them
+        third = slice(len(data) // 3, 2 * len(data) // 3)
+        data[third] = bytes(b ^ 0xFF for b in data[third])
     last.write_bytes(bytes(data))
     capsys.readouterr()
     run_sweep(out, space, lap)

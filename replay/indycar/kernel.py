@@ -148,12 +148,12 @@ CAR_BLOCK = BlockLayout(
 ) = CAR_BLOCK.offset.values()
 
 
-@numba.njit(cache=True)
+@numba.njit
 def table_slot(axle, table):
     return TABLES_AT + (axle * len(TABLES) + table) * TABLE_SIZE
 
 
-@numba.njit(cache=True)
+@numba.njit
 def corner_table_slot(corner):
     """Where corner ``corner``'s spring, bump-stop, rebound-stop and damper tables start."""
     return CORNER_TABLES_AT + corner * len(CORNER_TABLES) * TABLE_SIZE
@@ -225,7 +225,7 @@ def pack_heave(block: np.ndarray, forces: CarForces) -> None:
             pack_table(block, table_slot(axle, T_HEAVE_STOP), element.setup.bump_stop)
 
 
-@numba.njit(cache=True)
+@numba.njit
 def heave_stop_forces(p, b, qpos, qfrc):
     """Each axle's packer / heave bump stop on its mean travel, MR R(F_stop(x)) / 2 on each wheel (:meth:`
     replay.indycar.forces.CarForces.heave_stop_force_n`); an axle without one (a table of no points) is skipped."""
@@ -257,7 +257,7 @@ def pack_aero_map(block: np.ndarray, aero_map: AeroMap, car, cog_height_m: float
         block[at : at + AERO_MAP_MAX_POINTS**2] = padded.ravel()
 
 
-@numba.njit(cache=True)
+@numba.njit
 def grid_cell(p, at, n, x):
     """The cell of a packed grid axis holding ``x`` (clamped into the axis) and the fraction across it
     (:func:`replay.aero_map._grid_cell`)."""
@@ -269,7 +269,7 @@ def grid_cell(p, at, n, x):
     return lo, (x - p[at + lo]) / (p[at + lo + 1] - p[at + lo])
 
 
-@numba.njit(cache=True)
+@numba.njit
 def bilinear(p, at, i, t, j, u):
     """A packed grid at cell (i, j) and fractions (t, u), as lerps (:func:`replay.aero_map.bilinear`)."""
     g00 = p[at + i * AERO_MAP_MAX_POINTS + j]
@@ -281,7 +281,7 @@ def bilinear(p, at, i, t, j, u):
     return low + u * (high - low)
 
 
-@numba.njit(cache=True)
+@numba.njit
 def aero_map_force(p, b, z, st, ct, cp, road_front, road_rear, speed, qfrc, heave, pitch):
     """Add the aero map's downforce at the car's own ride heights (:meth:`CarForces.aero_map_force`)."""
     tilt = ct * cp - 1.0
@@ -299,7 +299,7 @@ def aero_map_force(p, b, z, st, ct, cp, road_front, road_rear, speed, qfrc, heav
     qfrc[pitch] += (front * x_f + rear * x_r) * cp
 
 
-@numba.njit(cache=True)
+@numba.njit
 def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
     """Add one car's suspension, tyre, load-transfer and aero-map forces (:class:`replay.indycar.forces.CarForces`),
     and its aeroloaders' from ``userdata[aero_at:]`` (:func:`replay.indycar.forces.aeroloader_generalised_force`),

@@ -94,7 +94,7 @@ def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road
     return block
 
 
-@numba.njit(cache=True)
+@numba.njit
 def quarter_car_forces(p, b, qpos, qvel, userdata, user_at, time, qfrc):
     """Add one quarter car's spring, stops, damper and tyre forces to ``qfrc``
     (:class:`replay.quarter_car.forces.QuarterCarForces`). A quarter car has no userdata words of its own:
