@@ -56,9 +56,8 @@ from replay.runner import DivergedError
 
 STEP_S = 0.001
 """The step the iteration is run at (its rig's); the found drive replays at any step. It stays finer than the
-production step because at 2 ms the Anderson mixing slows the nonlinear default lap and the drive it finds
-carries less well to other setups, while without the mixing a linear car does not converge (measured:
-docs/results.md, "Drive-file iteration")."""
+production step: at the production step the iteration matches the default lap's travels about as well, but the
+drive it finds carries less well to other setups (measured: docs/results.md, "Drive-file iteration")."""
 MAX_ITERATIONS = 8
 TRAVEL_BAND_HZ = (0.2, 30.0)
 """Band in which travels are matched: from the slowest a 4 s Welch segment resolves past the wheel hop
