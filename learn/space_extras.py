@@ -1,5 +1,5 @@
-"""Optional groups of search-space parameters beyond the paper's: heave elements, inerters, the aero map and the
-wedge (issue 15).
+"""Optional groups of search-space parameters beyond the paper's: heave elements, inerters, the aero map, the
+wedge and heave inerters (issue 15).
 
 A space file names the groups it adds, in the order its parameters follow the paper's (``extras = ["heave",
 "inerters"]``, ``learn/space_heave.toml``; ``extras = ["aero_map", "wedge"]``, ``learn/space_aero.toml``); the
@@ -11,6 +11,8 @@ how a point's values make a setup (:func:`apply`):
   the element) and ``heave_packer_gap_{axle}_m`` (the baseline's heave stop moved to that first contact). The
   baseline sheet must have a heave element with a stop on both axles (``replay/setups/heave.toml``).
 - ``inerters``: the corner inerters' ``inerter_{axle}_kg`` (at the inerter); the baseline must have them.
+- ``heave_inerters``: the heave inerters' ``heave_inerter_{axle}_kg`` (at the heave element); the baseline must have
+  a heave element on both axles, with or without an inerter (0 is no inerter, so its bounds are the space file's).
 - ``aero_map``: a planar map about the static ride heights h_k,static (COG height less the vehicle sheet's
   ``floor_below_cog_m``), (Cl A)_k = max(0, level_k + slope_k (h_k - h_k,static)) on a grid of
   h_k,static +- :data:`MAP_HALF_SPAN_M`, front on the front ride height, rear on the rear. Its baseline is the
@@ -59,6 +61,10 @@ INERTERS = tuple(
     Parameter(f"inerter_{axle}_kg", f"{axle} corner inerter, at the inerter, kg", RANGES["inerter_kg"])
     for axle in AXLES
 )
+HEAVE_INERTERS = tuple(
+    Parameter(f"heave_inerter_{axle}_kg", f"{axle} heave inerter, at the heave element, kg", RANGES["heave_inerter_kg"])
+    for axle in AXLES
+)
 MAP_HALF_SPAN_M = 0.05
 """The aero map's grid reaches this far above and below each static ride height (the map holds beyond it)."""
 SLOPE = Range(-50.0, 50.0, "m^2/m")
@@ -93,7 +99,7 @@ WEDGE = (
         for axle in AXLES
     ),
 )
-GROUPS = {"heave": HEAVE, "inerters": INERTERS, "aero_map": AERO_MAP, "wedge": WEDGE}
+GROUPS = {"heave": HEAVE, "inerters": INERTERS, "aero_map": AERO_MAP, "wedge": WEDGE, "heave_inerters": HEAVE_INERTERS}
 """The optional parameter groups a space file may name in ``extras``, each added after the paper's parameters."""
 
 
@@ -119,6 +125,11 @@ def check_extras(source: str, extras, baseline: Setup) -> tuple[str, ...]:
                 f'{source}: extras: "inerters" varies the baseline\'s corner inerters, but its '
                 f"{axle_name}.inerter_kg is {axle.inerter_kg:g}"
             )
+        if "heave_inerters" in extras and axle.heave is None:
+            raise SpaceError(
+                f'{source}: extras: "heave_inerters" varies the inerters on the baseline\'s heave elements, but its '
+                f"{axle_name} axle has no heave element"
+            )
     if "aero_map" in extras and not isinstance(baseline.aero, Aero):
         raise SpaceError(f"{source}: extras: aero_map is built around the baseline's constant [aero], which it lacks")
     return tuple(extras)
@@ -134,6 +145,8 @@ def baseline_values(extras, baseline: Setup) -> dict[str, float]:
             values[f"heave_packer_gap_{name}_m"] = float(axle.heave.bump_stop.x[0])
         if "inerters" in extras:
             values[f"inerter_{name}_kg"] = axle.inerter_kg
+        if "heave_inerters" in extras:
+            values[f"heave_inerter_{name}_kg"] = axle.heave.inerter_kg
         if "wedge" in extras:
             values[f"arb_preload_{name}_n"] = axle.arb_preload_n
     if "aero_map" in extras:
@@ -178,7 +191,8 @@ def apply(extras, setup: Setup, values: Mapping[str, float], car: Car) -> Setup:
 
 
 def _axle(extras, axle: AxleSetup, name: str, values: Mapping[str, float]) -> AxleSetup:
-    """``axle`` (the ``name`` one) with what the ``extras`` set on it at a point: heave element, inerters, preload."""
+    """``axle`` (the ``name`` one) with what the ``extras`` set on it at a point: heave element, inerters, preload,
+    heave inerter."""
     fields = {}
     if "heave" in extras:
         fields["heave"] = dataclasses.replace(
@@ -191,4 +205,7 @@ def _axle(extras, axle: AxleSetup, name: str, values: Mapping[str, float]) -> Ax
         fields["inerter_kg"] = values[f"inerter_{name}_kg"]
     if "wedge" in extras:
         fields["arb_preload_n"] = values[f"arb_preload_{name}_n"]
+    if "heave_inerters" in extras:
+        heave = fields.get("heave", axle.heave)
+        fields["heave"] = dataclasses.replace(heave, inerter_kg=values[f"heave_inerter_{name}_kg"])
     return dataclasses.replace(axle, **fields)

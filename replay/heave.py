@@ -20,25 +20,30 @@ class HeaveSetup:
         motion_ratio: MR, heave-element travel / mean wheel travel.
         spring_rate_n_per_m, damping_ns_per_m: the linear third spring and damper, at the element.
         bump_stop: force at the element vs its compression, zero below its first point (the packer gap); or None.
+        inerter_kg: the heave inerter b_3 on the element's own travel x, at the element (0: none).
     """
 
     motion_ratio: float = 1.0
     spring_rate_n_per_m: float = 0.0
     damping_ns_per_m: float = 0.0
     bump_stop: Table | None = None
+    inerter_kg: float = 0.0
 
     def to_dict(self) -> dict:
-        """The element's keys of an axle's section (TOML-ready)."""
+        """The element's keys of an axle's section (TOML-ready); the inerter's only where there is one."""
         out = {f"heave_{key}": getattr(self, key) for key in _HEAVE_SCALARS}
         if self.bump_stop is not None:
             out[_HEAVE_STOP_KEY] = self.bump_stop.points()
+        if self.inerter_kg > 0:
+            out["heave_inerter_kg"] = self.inerter_kg
         return out
 
 
 INERTER_KEYS = ("inerter_kg", "inerter_motion_ratio")
-_HEAVE_SCALARS = ("motion_ratio", "spring_rate_n_per_m", "damping_ns_per_m")  # each "heave_" + this
+_HEAVE_SCALARS = ("motion_ratio", "spring_rate_n_per_m", "damping_ns_per_m")  # each "heave_" + this, always written
+_HEAVE_READ = (*_HEAVE_SCALARS, "inerter_kg")
 _HEAVE_STOP_KEY = "heave_bump_stop_force_n_vs_compression_m"
-HEAVE_KEYS = (*(f"heave_{key}" for key in _HEAVE_SCALARS), _HEAVE_STOP_KEY)
+HEAVE_KEYS = (*(f"heave_{key}" for key in _HEAVE_READ), _HEAVE_STOP_KEY)
 HEAVE_AND_INERTER_KEYS = (*INERTER_KEYS, *HEAVE_KEYS)
 """An axle section's optional keys that this module reads (absent: none)."""
 
@@ -52,7 +57,7 @@ def heave_and_inerter_fields(source: str, axle_name: str, data: dict, corner: di
         return fields
     heave = {
         key: sheet_number(source, f"{axle_name}.heave_{key}", data[f"heave_{key}"])
-        for key in _HEAVE_SCALARS
+        for key in _HEAVE_READ
         if f"heave_{key}" in data
     }
     if _HEAVE_STOP_KEY in data:

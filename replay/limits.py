@@ -25,6 +25,7 @@ RANGES = {
     "heave_motion_ratio": Range(0.25, 2.0, ""),
     "heave_spring_rate_n_per_m": Range(0.0, 2e6, "N/m"),
     "heave_damping_ns_per_m": Range(0.0, 2e4, "N s/m"),
+    "heave_inerter_kg": Range(0.0, 1000.0, "kg"),
     "cl_a_m2": Range(0.0, 10.0, "m^2"),
     "front_share": Range(0.0, 1.0, ""),
     "air_density_kg_per_m3": Range(0.5, 1.5, "kg/m^3"),

@@ -122,6 +122,7 @@ def rollout_rigs(
                         rigs[b].hold(car)
                         states[b, 1 + rigs[b].car_qadr[car]] = 0.0
                         states[b, 1 + nq + rigs[b].car_qadr[car]] = 0.0
+                        rigs[b].follow(states[b, 1 : 1 + nq], states[b, 1 + nq : 1 + 2 * nq])
                     again.append(b)
                 pending = again
             if progress:
@@ -169,10 +170,11 @@ def _divergences(rig: PostRig, states, start: int, reset: int | None, control, i
     for warning, what in BAD_STATE_WARNINGS.items():
         if data.warning[warning].number:
             dof = data.warning[warning].lastinfo
-            car = int(np.flatnonzero((rig.qadr == dof).any(axis=1))[0])
+            name = rig.model.joint(rig.model.dof_jntid[dof]).name
+            car = next(k for k, prefix in enumerate(rig.prefixes) if name.startswith(prefix))
             row = _reset_row(alone[0], start, dt)
             time_s = (start + 1 + (row or 0)) * dt
-            joint = rig.model.joint(rig.model.dof_jntid[dof]).name.removeprefix(rig.prefixes[car])
+            joint = name.removeprefix(rig.prefixes[car])
             reason = f"MuJoCo found a bad {what} of {joint} and reset the model"
             if car not in found or found[car].time_s > time_s:
                 found[car] = Divergence(car, time_s, reason)

@@ -1,17 +1,20 @@
-"""Heave (third) elements and corner inerters on the IndyCar, against a linear model of this file's own.
+"""Heave (third) elements, heave inerters and corner inerters on the IndyCar, against a linear model of this
+file's own.
 
 The reference is tests/test_modes.py's linear 7-DOF model (built from the car's and the setup's numbers
 only, no force code of ``replay``) with the new elements added by hand, in the paper's coordinates:
 
     V += sum_j k_3,j x_j^2 / 2,  R += sum_j c_3,j x_j'^2 / 2,  x_j = MR_3,j (s_lj + s_rj) / 2,
+    T += sum_j b_3,j x_j'^2 / 2  (a heave inerter on the element's travel),
     T += sum_i b_i MR_b,i^2 s_i'^2 / 2  (a corner inerter on the travel, body to wheel).
 
-Checked: the sheet's keys (optional, validated), MuJoCo's tendon spring and damper on both travels, the static
-heave and roll stiffness on the rig (settled under an applied load), the linearised modes and the simulated
-frequency response against the reference, the heave stop in the kernel against the reference forces, and the
-paper's car (no keys) untouched. Found on the way, and pinned here: MuJoCo 4.0.1 projects a fixed tendon's
-armature onto the mass matrix's tree sparsity, which drops the coupling between the two sibling travel joints,
-so a heave inerter cannot be that armature (docs/physics.md section 4b).
+Checked: the sheet's keys (optional, validated), MuJoCo's tendon spring and damper on both travels, the heave
+inerter's rack and tie (the coupling of the two travels, the constraint's residual over a lap), the static heave
+and roll stiffness on the rig (settled under an applied load), the linearised modes and the simulated frequency
+response against the reference, in heave and in roll, the heave stop in the kernel against the reference forces,
+and the paper's car (no keys) untouched. Why the heave inerter has a coordinate of its own, pinned here: MuJoCo
+4.0.1 projects a fixed tendon's armature onto the mass matrix's tree sparsity, which drops the coupling between
+the two sibling travel joints, so a heave inerter cannot be that armature (docs/physics.md section 4b).
 """
 
 from __future__ import annotations
@@ -43,10 +46,12 @@ from replay.indycar.rig import Rig, car_spec
 from replay.inputs import sine_drive
 from replay.quarter_car.frf import phasor
 from replay.runner import rollout_rigs
-from replay.setup import BASELINE, SETUPS_DIR, HeaveSetup, SetupError, load_setup, setup_from_dict
+from replay.setup import AXLES, BASELINE, SETUPS_DIR, HeaveSetup, SetupError, load_setup, setup_from_dict
 from replay.tables import Table
+from replay.track import default_lap
 
 HEAVE_SHEET = SETUPS_DIR / "heave.toml"
+HEAVE_INERTER_SHEET = SETUPS_DIR / "heave_inerter.toml"
 OPTIONAL_KEYS = (
     "inerter_kg",
     "inerter_motion_ratio",
@@ -58,13 +63,24 @@ OPTIONAL_KEYS = (
 FRONT_HEAVE = HeaveSetup(motion_ratio=0.9, spring_rate_n_per_m=80000.0, damping_ns_per_m=2500.0)
 REAR_HEAVE = HeaveSetup(motion_ratio=1.1, spring_rate_n_per_m=50000.0, damping_ns_per_m=1500.0)
 INERTERS = ((12.0, 0.8), (20.0, 1.1))  # (b at the inerter kg, its motion ratio) front, rear
+HEAVE_INERTERS_KG = (25.0, 40.0)  # b_3 at the heave element, front, rear
+NO_INERTERS = ((0.0, 1.0), (0.0, 1.0))
 
 
-def with_elements(setup, heave=(FRONT_HEAVE, REAR_HEAVE), inerters=INERTERS):
+def with_elements(setup, heave=(FRONT_HEAVE, REAR_HEAVE), inerters=INERTERS, heave_inerters_kg=(0.0, 0.0)):
     axles = {}
-    for name, axle, element, (b_kg, mr) in zip(("front", "rear"), setup.axles, heave, inerters, strict=True):
+    for name, axle, element, (b_kg, mr), b3_kg in zip(
+        ("front", "rear"), setup.axles, heave, inerters, heave_inerters_kg, strict=True
+    ):
+        if element is not None:
+            element = dataclasses.replace(element, inerter_kg=b3_kg)
         axles[name] = dataclasses.replace(axle, heave=element, inerter_kg=b_kg, inerter_motion_ratio=mr)
     return dataclasses.replace(setup, **axles)
+
+
+def all_elements(setup):
+    """``setup`` with heave elements, heave inerters and corner inerters."""
+    return with_elements(setup, heave_inerters_kg=HEAVE_INERTERS_KG)
 
 
 def reference_with_elements(car, setup):
@@ -85,6 +101,7 @@ def reference_with_elements(car, setup):
             dx = axle.heave.motion_ratio * (ds[2 * j] + ds[2 * j + 1]) / 2
             K = K + axle.heave.spring_rate_n_per_m * np.outer(dx, dx)
             C = C + axle.heave.damping_ns_per_m * np.outer(dx, dx)
+            M = M + axle.heave.inerter_kg * np.outer(dx, dx)
     return M, K, C
 
 
@@ -102,6 +119,14 @@ def test_the_heave_sheet_is_the_baseline_plus_its_optional_keys():
     }
 
 
+def test_the_heave_inerter_sheet_is_the_heave_sheet_plus_its_inerters():
+    ours, heave = load_setup(HEAVE_INERTER_SHEET).to_dict(), load_setup(HEAVE_SHEET).to_dict()
+    assert [ours[axle].pop("heave_inerter_kg") for axle in ("front", "rear")] == [20.0, 30.0]
+    assert {k: v for k, v in ours.items() if k not in ("name", "description")} == {
+        k: v for k, v in heave.items() if k not in ("name", "description")
+    }
+
+
 def test_optional_keys_round_trip_and_absent_keys_add_nothing(tmp_path):
     setup = load_setup(HEAVE_SHEET)
     setup.write(tmp_path / "heave.toml")
@@ -114,6 +139,12 @@ def test_optional_keys_round_trip_and_absent_keys_add_nothing(tmp_path):
     block = rig.model.numeric_data[callback.HEADER : callback.HEADER + kernel.CAR_BLOCK.size]
     stops = [block[kernel.table_slot(j, kernel.T_HEAVE_STOP) :][: callback.TABLE_SIZE] for j in range(2)]
     assert not np.any(block[kernel.HEAVE_MR : kernel.HEAVE_STOP_ONSET + 2]) and not np.any(stops)
+    for setup in (baseline, load_setup(HEAVE_SHEET)):  # no heave inerter: no rack, no tie, MuJoCo's default solver
+        model = Rig([setup]).model
+        assert (
+            model.nq == 11 and model.neq == 0 and "rack" not in " ".join(model.body(i).name for i in range(model.nbody))
+        )
+        assert model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and model.opt.disableflags == 0
 
 
 @pytest.mark.parametrize(
@@ -121,6 +152,7 @@ def test_optional_keys_round_trip_and_absent_keys_add_nothing(tmp_path):
     [
         ("heave_motion_ratio", 3.0, r"front.heave_motion_ratio: expected a value in \[0.25, 2\], got 3"),
         ("inerter_kg", -1.0, r"front.inerter_kg: expected a value in \[0, 1000\] kg, got -1"),
+        ("heave_inerter_kg", 1001.0, r"front.heave_inerter_kg: expected a value in \[0, 1000\] kg, got 1001"),
         ("heave_spring_rate_n_per_m", "80e3", r"front.heave_spring_rate_n_per_m: expected a number"),
         (
             "heave_bump_stop_force_n_vs_compression_m",
@@ -177,10 +209,11 @@ def test_a_corner_inerter_is_its_travel_joints_armature_b_mr_squared():
 
 
 def test_mujoco_drops_a_tendon_armatures_coupling_of_sibling_travels():
-    """Why the heave inerter is not the heave tendon's armature: MuJoCo 4.0.1 adds a tendon's armature b J^T J to
-    the mass matrix only where the kinematic tree has entries, and the two travel joints are siblings (children
-    of the chassis), so the b MR^2 / 4 between them is lost: it would be two corner inerters, not a heave one.
-    If this fails, MuJoCo keeps the coupling and the heave inerter can become that armature."""
+    """Why the heave inerter has a coordinate of its own, not the heave tendon's armature: MuJoCo 4.0.1 adds a
+    tendon's armature b J^T J to the mass matrix only where the kinematic tree has entries, and the two travel
+    joints are siblings (children of the chassis), so the b MR^2 / 4 between them is lost: it would be two corner
+    inerters, not a heave one. If this fails, MuJoCo keeps the coupling and the heave inerter could become that
+    armature (no rack, no tie, no constraint solver)."""
     spec = car_spec(load_setup(), Rig([load_setup()]).car, visuals=False)
     tendon = spec.add_tendon(name="heave_inerter", armature=10.0)
     for corner in ("fl", "fr"):
@@ -193,6 +226,74 @@ def test_mujoco_drops_a_tendon_armatures_coupling_of_sibling_travels():
     fl, fr = (model.joint(f"{c}_travel").dofadr[0] for c in ("fl", "fr"))
     assert full[fl, fl] == pytest.approx(model.body_mass[model.body("fl_wheel").id] + 10.0 / 4)
     assert full[fl, fr] == 0.0  # the physical inerter has 10 / 4 here
+
+
+def test_the_heave_inerters_rack_is_its_armature_on_a_massless_body_tied_to_the_axle():
+    rig = Rig([load_setup(HEAVE_INERTER_SHEET)], visuals=False)
+    model = rig.model
+    assert model.nq == 13 and model.neq == 2 and rig.rack_qadr.size == 2
+    np.testing.assert_array_equal(model.dof_armature[rig.rack_qadr], [20.0, 30.0])
+    racks = [model.jnt_bodyid[model.dof_jntid[dof]] for dof in rig.rack_qadr]
+    assert np.all(model.body_mass[racks] <= 1e-12) and np.all(
+        model.body_parentid[racks] == model.body("car0/chassis").id
+    )
+    data = mujoco.MjData(model)
+    data.qpos[rig.travel_qadr[0]] = [0.004, -0.001, 0.002, 0.003]
+    rig.follow(data.qpos, data.qvel)
+    np.testing.assert_allclose(data.qpos[rig.rack_qadr], [0.0015, 0.0025], rtol=1e-15)  # MR 1: the mean travels
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_tendon(model, data)
+    ties = [model.tendon(f"car0/{axle}_heave_tie").id for axle in ("front", "rear")]
+    np.testing.assert_allclose(data.ten_length[ties], 0.0, atol=1e-18)
+
+
+def test_a_heave_inerter_couples_the_two_travels_by_b3_mr_squared_over_4():
+    """A force on one front travel at rest: its acceleration response is M^-1 of the car's mass matrix with the
+    heave inerter's b_3 MR_3^2 / 4 on the (fl, fr) block, off-diagonal included (to the tie's leak 1 - 0.9999),
+    not the armature's (diagonal only, the pinned test above)."""
+    b3_kg, mr = 25.0, 0.9
+    bare = with_elements(load_setup(), heave=(HeaveSetup(mr), None), inerters=NO_INERTERS)
+    inerter = with_elements(
+        load_setup(), heave=(HeaveSetup(mr), None), inerters=NO_INERTERS, heave_inerters_kg=(b3_kg, 0)
+    )
+    rigs = [Rig([bare], visuals=False), Rig([inerter], visuals=False)]
+    response = []
+    for rig in rigs:
+        data = mujoco.MjData(rig.model)
+        accelerations = []
+        for force_n in (0.0, 100.0):
+            data.qfrc_applied[rig.travel_qadr[0, 0]] = force_n
+            with callback.installed(None):
+                mujoco.mj_forward(rig.model, data)
+            accelerations.append(data.qacc[rig.car_qadr[0]].copy())
+        response.append(accelerations[1] - accelerations[0])
+    rig = rigs[0]
+    data = mujoco.MjData(rig.model)
+    mujoco.mj_forward(rig.model, data)
+    full = np.zeros((rig.model.nv, rig.model.nv))
+    mujoco.mj_fullM(rig.model, data, full)
+    mass = full[np.ix_(rig.car_qadr[0], rig.car_qadr[0])]
+    force = np.zeros(N)
+    force[3] = 100.0
+    coupled, diagonal = mass.copy(), mass.copy()
+    coupled[3:5, 3:5] += b3_kg * mr**2 / 4
+    diagonal[[3, 4], [3, 4]] += b3_kg * mr**2 / 4
+    np.testing.assert_allclose(response[1], np.linalg.solve(coupled, force), rtol=1e-3, atol=1e-9)
+    assert abs(np.linalg.solve(diagonal, force)[4] / response[1][4] - 1) > 0.5  # the coupling is what it has
+    assert abs(response[0][4] / response[1][4] - 1) > 0.1  # and the inerter is there
+
+
+def test_the_tie_holds_over_a_lap_to_a_micrometre():
+    """The rack's residual x_3 - MR_3 (s_l + s_r) / 2 over the default lap: the tie leaks 1e-4 of the free relative
+    acceleration (below 1000 m/s^2 even on the stops) into a reference of stiffness 1 / (2 steps)^2, so it stays
+    below 1e-4 x 1000 x (4 ms)^2 = 1.6e-6 m; asked: 1e-6 m, while the rack moves by millimetres."""
+    rig = Rig([load_setup(HEAVE_INERTER_SHEET)], visuals=False)
+    qpos, _ = rig.run(rig.prepare(default_lap()))
+    rack = qpos[:, rig.rack_qadr]
+    residual = rack - rig.rack_half_motion_ratio * qpos[:, rig.rack_wheel_qadr].sum(axis=-1)
+    assert np.abs(residual).max() < 1e-6
+    assert np.abs(rack).max() > 5e-3
 
 
 # -- statics on the rig -------------------------------------------------------------------------------------------
@@ -231,6 +332,14 @@ def test_static_heave_stiffness_is_two_wheel_rates_plus_the_third_springs(motion
     assert np.max(np.abs((down - up)[5:7])) < 1e-3 * front_travel[0]  # the rear carries none of it
 
 
+def test_a_heave_inerter_carries_no_static_load():
+    """The rack's own mass is MuJoCo's least: the car settles where it does without the inerter, under load too."""
+    rigs = [Rig([setup], visuals=False) for setup in (load_setup(HEAVE_SHEET), load_setup(HEAVE_INERTER_SHEET))]
+    for load_n in (0.0, 500.0):
+        without, with_inerter = (settled_travels(rig, aero_front_n=load_n) for rig in rigs)
+        np.testing.assert_allclose(with_inerter, without, rtol=0, atol=1e-12)
+
+
 def test_a_third_spring_leaves_the_roll_stiffness_as_it_was():
     """A pure roll moment: the body rolls by the same angle with and without third springs (they act on
     s_l + s_r only), and that angle is the axles' k_phi, each in series with its tyres' k_t t^2 / 2, in
@@ -258,7 +367,7 @@ MODE_TOLERANCE = 0.01
 
 @pytest.fixture(scope="module")
 def linearised():
-    setup = with_elements(damped_setup())
+    setup = all_elements(damped_setup())
     rig = Rig([setup])
     return rig, {
         "compiled": linearise(rig, rig.compiled_callback()[0]),
@@ -279,15 +388,21 @@ def test_modes_with_heave_elements_and_inerters_match_the_reference_within_1_per
     )
     print(f"\n{which} callback: mujoco, reference, error\n{table}")
     assert np.all(error < MODE_TOLERANCE), table
-    # the elements move the modes by more than the tolerance: the reference without them would fail
-    bare = np.linalg.eigvals(state_matrix(*reference_matrices(car, damped_setup())))
-    _, bare_cols = matched(mujoco_values, bare)
-    assert np.max(np.abs(mujoco_values - bare[bare_cols]) / np.abs(bare[bare_cols])) > 10 * MODE_TOLERANCE
+    # the elements, and the heave inerters alone, move the modes by more than the tolerance: the reference without
+    # them would fail
+    for without in (damped_setup(), with_elements(damped_setup())):
+        bare = np.linalg.eigvals(state_matrix(*reference_with_elements(car, without)))
+        _, bare_cols = matched(mujoco_values, bare)
+        assert np.max(np.abs(mujoco_values - bare[bare_cols]) / np.abs(bare[bare_cols])) > 5 * MODE_TOLERANCE
 
 
-def reference_heave_response(car, setup, freq_hz: np.ndarray) -> np.ndarray:
-    """(n_freq, 4) complex travel per unit road displacement, every post in phase: (K + i w C - w^2 M) q =
-    (k_t + i w c_t) r on each wheel, s_i = y_i - z_i."""
+IN_PHASE, ROLL = np.ones(4), np.array([1.0, -1.0, 1.0, -1.0])
+"""Post drives: every post in phase (heave), the left posts against the right (roll)."""
+
+
+def reference_response(car, setup, freq_hz: np.ndarray, posts=IN_PHASE) -> np.ndarray:
+    """(n_freq, 4) complex travel per unit road displacement, post i driven by posts[i] times it:
+    (K + i w C - w^2 M) q = (k_t + i w c_t) r_i on each wheel, s_i = y_i - z_i."""
     M, K, C = reference_with_elements(car, setup)
     road = np.zeros(N, dtype=complex)
     out = np.empty((freq_hz.size, 4), dtype=complex)
@@ -295,7 +410,7 @@ def reference_heave_response(car, setup, freq_hz: np.ndarray) -> np.ndarray:
         w = 2 * np.pi * f
         for i in range(4):
             axle = setup.axles[i // 2]
-            road[3 + i] = axle.tyre_stiffness_n_per_m + 1j * w * axle.tyre_damping_ns_per_m
+            road[3 + i] = posts[i] * (axle.tyre_stiffness_n_per_m + 1j * w * axle.tyre_damping_ns_per_m)
         q = np.linalg.solve(K + 1j * w * C - w**2 * M, road)
         for i in range(4):
             x = car.corner_x_m[i]
@@ -303,17 +418,15 @@ def reference_heave_response(car, setup, freq_hz: np.ndarray) -> np.ndarray:
     return out
 
 
-def test_the_inerters_frequency_response_matches_the_closed_form():
-    """The rig stepped (RK4, compiled callback, Hunt-Crossley tyres) under a 1 mm sine on every post against the
-    reference's closed-form transfer function: body modes, wheel hop and above it, where an inerter acts most."""
-    setup = with_elements(damped_setup())
-    freq_hz = np.array([2.0, 8.0, 14.0, 19.0, 26.0])
+def stepped_sine_response(setup, freq_hz: np.ndarray, posts=IN_PHASE) -> np.ndarray:
+    """(n_freq, 4) complex travel per unit post displacement of the rig stepped (RK4, compiled callback,
+    Hunt-Crossley tyres) under a 1 mm sine on each post i times posts[i], from its last whole periods."""
     settle_s, fit_s = 4.0, 2.0
     rigs = [Rig([setup], visuals=False) for _ in freq_hz]
-    drives = [
-        rig.prepare(sine_drive(f, 1e-3, settle_s + fit_s, dt_s=rig.timestep_s))
-        for rig, f in zip(rigs, freq_hz, strict=True)
-    ]
+    drives = []
+    for rig, f in zip(rigs, freq_hz, strict=True):
+        sine = sine_drive(f, 1e-3, settle_s + fit_s, dt_s=rig.timestep_s)
+        drives.append(rig.prepare(dataclasses.replace(sine, road_m=sine.road_m * posts)))
     rolled = rollout_rigs(
         rigs,
         [rig.controls(d) for rig, d in zip(rigs, drives, strict=True)],
@@ -326,11 +439,48 @@ def test_the_inerters_frequency_response_matches_the_closed_form():
         t = drive.time_s[inside]
         post = phasor(t, qpos[inside, rig.post_qadr[0, 0]], f)
         measured[k] = [phasor(t, qpos[inside, dof], f) / post for dof in rig.travel_qadr[0]]
-    closed = reference_heave_response(rigs[0].car, setup, freq_hz)
+    return measured
+
+
+FRF_HZ = np.array([2.0, 8.0, 14.0, 19.0, 26.0])
+"""Body modes, wheel hop and above it, where an inerter acts most."""
+
+
+def test_the_inerters_frequency_response_in_heave_matches_the_closed_form():
+    """Every post in phase: the stepped rig against the reference's closed-form transfer function, with heave
+    inerters, corner inerters and heave elements, within 1 %; without either kind of inerter the reference is far
+    from what the rig does."""
+    setup = all_elements(damped_setup())
+    measured = stepped_sine_response(setup, FRF_HZ)
+    car = Rig([setup]).car
+    closed = reference_response(car, setup, FRF_HZ)
     np.testing.assert_allclose(np.abs(measured), np.abs(closed), rtol=0.01)
     np.testing.assert_allclose(np.angle(measured / closed), 0.0, atol=0.01)
-    without = reference_heave_response(rigs[0].car, with_elements(setup, inerters=((0, 1), (0, 1))), freq_hz)
-    assert np.max(np.abs(np.abs(without) / np.abs(closed) - 1)) > 0.1  # the inerters are what it sees
+    no_corner_inerters = with_elements(damped_setup(), inerters=NO_INERTERS, heave_inerters_kg=HEAVE_INERTERS_KG)
+    for without in (no_corner_inerters, with_elements(damped_setup())):
+        other = reference_response(car, without, FRF_HZ)
+        assert np.max(np.abs(np.abs(other) / np.abs(closed) - 1)) > 0.1  # each kind of inerter is what it sees
+
+
+def test_a_heave_inerter_adds_nothing_in_roll():
+    """The left posts against the right: s_l + s_r stays 0 (to second order), so the rack stays still and the car
+    rolls as it does without heave inerters, to round-off; the reference agrees within 1 %, and the corner inerters
+    do act. Without tyre damping: the Hunt-Crossley tyre's load-proportional damping c delta delta' has the same
+    sign left and right, so it would put a real heave at twice the frequency (30 um here), on which the heave
+    inerter rightly acts."""
+    damped = damped_setup()
+    undamped_tyres = [dataclasses.replace(axle, tyre_damping_ns_per_m=0.0) for axle in damped.axles]
+    base = dataclasses.replace(damped, **dict(zip(AXLES, undamped_tyres, strict=True)))
+    setup = all_elements(base)
+    freq_hz = FRF_HZ[[1, 3]]
+    measured = stepped_sine_response(setup, freq_hz, ROLL)
+    without = stepped_sine_response(with_elements(base), freq_hz, ROLL)
+    np.testing.assert_allclose(measured, without, rtol=1e-7)
+    car = Rig([setup]).car
+    closed = reference_response(car, setup, freq_hz, ROLL)
+    np.testing.assert_allclose(np.abs(measured), np.abs(closed), rtol=0.01)
+    no_corner_inerters = reference_response(car, with_elements(base, inerters=NO_INERTERS), freq_hz, ROLL)
+    assert np.max(np.abs(np.abs(no_corner_inerters) / np.abs(closed) - 1)) > 0.05
 
 
 # -- the heave stop ------------------------------------------------------------------------------------------------
@@ -371,18 +521,20 @@ HEAVE_SPACE = Path(__file__).resolve().parent.parent / "learn" / "space_heave.to
 def test_the_heave_space_varies_the_heave_sheets_elements():
     space = load_space(HEAVE_SPACE)
     extra = space.names[len(NAMES) :]
-    assert space.names[: len(NAMES)] == NAMES and len(extra) == 8
+    assert space.names[: len(NAMES)] == NAMES and len(extra) == 10
     values = dict(zip(space.names, space.baseline_values(), strict=True))
     sheet = load_setup(HEAVE_SHEET)
     assert values["heave_spring_rate_front_n_per_m"] == sheet.front.heave.spring_rate_n_per_m
     assert values["heave_packer_gap_rear_m"] == sheet.rear.heave.bump_stop.x[0]
     assert values["inerter_rear_kg"] == sheet.rear.inerter_kg
+    assert values["heave_inerter_front_kg"] == 0.0  # the heave sheet has none: the space's bounds start there
     at_baseline = space.setup(space.baseline_values())
     for axle, ours in zip(at_baseline.axles, sheet.axles, strict=True):
         assert axle.heave == ours.heave and axle.inerter_kg == ours.inerter_kg
     point = dict(values, heave_packer_gap_front_m=0.01, inerter_front_kg=3.0, heave_damping_rear_ns_per_m=700.0)
-    setup = space.setup(point)
+    setup = space.setup(dict(point, heave_inerter_rear_kg=12.0))
     assert setup.front.heave.bump_stop.x[0] == pytest.approx(0.01) and setup.front.inerter_kg == 3.0
+    assert setup.rear.heave.inerter_kg == 12.0 and setup.front.heave.inerter_kg == 0.0
     np.testing.assert_allclose(np.diff(setup.front.heave.bump_stop.x), np.diff(sheet.front.heave.bump_stop.x))
     assert setup.rear.heave.damping_ns_per_m == 700.0
     again = space_from_record(space.to_dict())
@@ -392,9 +544,16 @@ def test_the_heave_space_varies_the_heave_sheets_elements():
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ('extras = ["heave", "wings"]', r"extras: expected a list of heave, inerters, aero_map, wedge, got"),
+        (
+            'extras = ["heave", "wings"]',
+            r"extras: expected a list of heave, inerters, aero_map, wedge, heave_inerters, got",
+        ),
         ('baseline = "baseline"\nextras = ["heave"]', r"its front axle has no heave element"),
         ('baseline = "baseline"\nextras = ["inerters"]', r"its front.inerter_kg is 0"),
+        (
+            'baseline = "baseline"\nextras = ["heave_inerters"]',
+            r"inerters on the baseline's heave elements, but its front",
+        ),
     ],
 )
 def test_a_space_naming_extras_its_baseline_lacks_is_refused(tmp_path, text, message):
@@ -407,7 +566,7 @@ def test_a_space_naming_extras_its_baseline_lacks_is_refused(tmp_path, text, mes
 def test_a_sweep_of_the_heave_space_carries_its_parameters(tmp_path):
     out = tmp_path / "sweep"
     assert (
-        sweep.main(["--space", str(HEAVE_SPACE), "--samples", "4", "--duration", "0.3", "--out", str(out), "--quiet"])
+        sweep.main(["--space", str(HEAVE_SPACE), "--samples", "8", "--duration", "0.3", "--out", str(out), "--quiet"])
         == 0
     )
     table = dataset.read_samples(out)
@@ -415,7 +574,8 @@ def test_a_sweep_of_the_heave_space_carries_its_parameters(tmp_path):
     values = np.column_stack([table[n].to_numpy() for n in space.names])
     assert np.all((values >= space.lower) & (values <= space.upper))
     assert np.ptp(table["heave_spring_rate_front_n_per_m"].to_numpy()) > 0
-    assert table["status"].to_pylist().count("ok") >= 3
+    assert np.ptp(table["heave_inerter_rear_kg"].to_numpy()) > 0
+    assert table["status"].to_pylist().count("ok") >= 4
 
 
 def test_a_replay_with_every_element_is_the_python_references_and_touches_the_packers():
@@ -449,8 +609,11 @@ def test_fuzz_heave_sheets(tmp_path, tiny_road):  # noqa: F811 (the fixture impo
     """tests/test_fuzz.py's contract on sheets with every optional key: accepted with finite outputs, or refused
     in one line naming the file and the key."""
     rng = np.random.default_rng(15)
-    base = tomllib.loads(HEAVE_SHEET.read_text())
-    cases = [toml_case(rng, base) for _ in range(EXAMPLES)] + [HEAVE_SHEET.read_bytes()]
+    base = tomllib.loads(HEAVE_INERTER_SHEET.read_text())  # every optional key, the heave inerter's too
+    cases = [toml_case(rng, base) for _ in range(EXAMPLES)] + [
+        HEAVE_SHEET.read_bytes(),
+        HEAVE_INERTER_SHEET.read_bytes(),
+    ]
 
     def argv(path, out):
         return ["--setup", str(path), "--road", str(tiny_road), "--duration", "0.05", "--headless", "--out", str(out)]

@@ -174,6 +174,7 @@ def linearise(rig: Rig, passive) -> Linearised:
             data.qpos[dofs] += dq
         if dv is not None:
             data.qvel[dofs] += dv
+        rig.follow(data.qpos, data.qvel)  # a heave inerter's rack where its tie holds: the constrained car's modes
         mujoco.mj_forward(model, data)
         return data.qacc[dofs].copy()
 

@@ -22,10 +22,11 @@ from replay.indycar.forces import CarForces, aeroloader_generalised_force, wheel
 from replay.platform import aero_ride_height_m, axle_downforce_n
 from replay.response import Response
 from replay.rig import PostRig, mid_step
-from replay.setup import AXLES, Aero, Setup
+from replay.setup import AXLES, Aero, HeaveSetup, Setup
 
 RIG_XML = mjcf_path("rig.xml")
 CAR_JOINTS = ("heave", "pitch", "roll", *(f"{c}_travel" for c in CORNERS))
+AXLE_CORNERS = (CORNERS[:2], CORNERS[2:])
 POST_JOINTS = tuple(f"{c}_post" for c in CORNERS)
 SANE_LIMITS = np.array([0.5, 0.5, 0.5, 0.25, 0.25, 0.25, 0.25])
 """Largest magnitude of each car coordinate (CAR_JOINTS: m, rad, rad, m x 4) that is still a car on a rig: beyond
@@ -56,20 +57,34 @@ def car_spec(setup: Setup, car: Car, *, visuals: bool = True) -> mujoco.MjSpec:
     return spec
 
 
+HEAVE_INERTER_SOLREF = (2 * PRODUCTION_STEP_S, 1.0)
+"""The heave inerter's tie (an equality constraint), its reference: time constant two production steps, the shortest
+MuJoCo's ``refsafe`` keeps (it raises a shorter one to two steps of whatever step the rig runs), critically damped.
+With :data:`HEAVE_INERTER_SOLIMP` it only decays what the impedance leaks (docs/physics.md section 4b)."""
+HEAVE_INERTER_SOLIMP = (mujoco.mjMAXIMP, mujoco.mjMAXIMP, 0.001, 0.5, 2.0)
+"""The tie's impedance: MuJoCo's largest, at any residual, so that the tie leaks 1 - 0.9999 of the free motion."""
+TIE_SOLVER_ITERATIONS = 3
+"""Gauss-Seidel sweeps over a model's ties: a tie couples to its car's other axle's through the chassis by at most
+7e-4 of its own weight (A_fr^2 / (A_ff A_rr) over the sheet's ranges), so each sweep cuts the error by that."""
+RACK_MASS_KG = mujoco.mjMINVAL
+"""A heave-inerter rack's own mass and inertia (kg, kg m^2): the least MuJoCo compiles for a moving body."""
+
+
 def add_heave_and_inerters(spec: mujoco.MjSpec, setup: Setup) -> None:
     """The setup's corner inerters and heave elements as MuJoCo's own elements (docs/physics.md section 4b).
 
     A corner inerter b (at MR) is its travel joint's armature b MR^2: the wheel slides along the body's z, so the
     joint's rate is the inerter's relative velocity. An axle's linear third spring and damper are a fixed tendon
     x = MR (s_l + s_r) / 2 on its travel joints, with stiffness k and damping c at the element and zero spring
-    length: MuJoCo applies -J^T (k x + c x') to both travels (its heave stop is the kernel's). An axle without an
-    element gets nothing, so the paper's car's model is what it was.
+    length: MuJoCo applies -J^T (k x + c x') to both travels (its heave stop is the kernel's). A heave inerter is
+    the element's own coordinate (:func:`add_heave_inerter`). An axle without an element gets nothing, so the
+    paper's car's model is what it was.
     """
     for i, corner in enumerate(CORNERS):
         axle = setup.axles[i // 2]
         if axle.inerter_kg > 0:
             spec.joint(f"{corner}_travel").armature = axle.inerter_wheel_kg
-    for axle_name, axle, (left, right) in zip(AXLES, setup.axles, (CORNERS[:2], CORNERS[2:]), strict=True):
+    for axle_name, axle, wheels in zip(AXLES, setup.axles, AXLE_CORNERS, strict=True):
         if axle.heave is None:
             continue
         heave = axle.heave
@@ -79,8 +94,39 @@ def add_heave_and_inerters(spec: mujoco.MjSpec, setup: Setup) -> None:
             damping=[heave.damping_ns_per_m, 0.0, 0.0],
         )
         tendon.springlength = [0.0, 0.0]  # the element is free at design position (not MuJoCo's default -1)
-        for corner in (left, right):
+        for corner in wheels:
             tendon.wrap_joint(f"{corner}_travel", heave.motion_ratio / 2)
+        if heave.inerter_kg > 0:
+            add_heave_inerter(spec, axle_name, heave, wheels)
+
+
+def add_heave_inerter(spec: mujoco.MjSpec, axle_name: str, heave: HeaveSetup, wheels: tuple[str, str]) -> None:
+    """The axle's heave inerter b_3 on the element's own travel x_3: a rack body on the chassis, sliding along its
+    z, whose joint's armature is b_3, tied to the axle by a fixed tendon x_3 - MR/2 s_l - MR/2 s_r held at 0 (a
+    tendon equality). Its kinetic energy b_3 x_3'^2 / 2 is then the heave inerter's, coupling of the two travels
+    included (a tendon's armature would drop it, docs/physics.md section 4b)."""
+    rack = spec.body("chassis").add_body(
+        name=f"{axle_name}_heave_rack",
+        pos=[spec.body(f"{wheels[0]}_wheel").pos[0], 0.0, 0.0],
+        mass=RACK_MASS_KG,
+        inertia=[RACK_MASS_KG] * 3,
+        explicitinertial=True,
+    )
+    rack.add_joint(
+        name=f"{axle_name}_heave_rack", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1], armature=heave.inerter_kg
+    )
+    tie = spec.add_tendon(name=f"{axle_name}_heave_tie")
+    tie.wrap_joint(f"{axle_name}_heave_rack", 1.0)
+    for corner in wheels:
+        tie.wrap_joint(f"{corner}_travel", -heave.motion_ratio / 2)
+    spec.add_equality(
+        name=f"{axle_name}_heave_tie",
+        type=mujoco.mjtEq.mjEQ_TENDON,
+        objtype=mujoco.mjtObj.mjOBJ_TENDON,
+        name1=f"{axle_name}_heave_tie",
+        solref=HEAVE_INERTER_SOLREF,
+        solimp=HEAVE_INERTER_SOLIMP,
+    )
 
 
 class Rig(PostRig):
@@ -90,7 +136,10 @@ class Rig(PostRig):
 
     ``aero_columns`` (n_cars, 3): the columns of :meth:`controls` that hold each car's aeroloader forces, front /
     rear left / rear right, in the userdata (:data:`replay.indycar.kernel.AEROLOADER_WORDS`): the compiled callback
-    applies them at their sites."""
+    applies them at their sites.
+
+    ``rack_qadr`` (n_racks,): the qpos (= dof) addresses of every car's heave-inerter racks, ``rack_wheel_qadr``
+    (n_racks, 2) the travels each follows and ``rack_half_motion_ratio`` its MR_3 / 2 (:meth:`follow`)."""
 
     XML = RIG_XML
     CAR_JOINTS = CAR_JOINTS
@@ -107,6 +156,22 @@ class Rig(PostRig):
         super().__init__(setups, **options)
         first = self.model.nu + callback.N_USERDATA + kernel.AEROLOADER_WORDS * np.arange(self.n_cars)
         self.aero_columns = first[:, None] + np.arange(kernel.AEROLOADER_WORDS)
+        racks = [
+            (prefix, axle_name, wheels, axle.heave.motion_ratio / 2)
+            for prefix, setup in zip(self.prefixes, self.setups, strict=True)
+            for axle_name, axle, wheels in zip(AXLES, setup.axles, AXLE_CORNERS, strict=True)
+            if axle.heave is not None and axle.heave.inerter_kg > 0
+        ]
+        joint = self.model.joint
+        self.rack_qadr = np.array([joint(f"{p}{axle}_heave_rack").qposadr[0] for p, axle, _, _ in racks], dtype=int)
+        self.rack_wheel_qadr = np.array(
+            [[joint(f"{p}{c}_travel").qposadr[0] for c in wheels] for p, _, wheels, _ in racks], dtype=int
+        ).reshape(-1, 2)
+        self.rack_half_motion_ratio = np.array([half for *_, half in racks])
+        if racks:  # the ties are the model's only constraints: the cheapest exact solver, nothing else to find
+            self.model.opt.solver = mujoco.mjtSolver.mjSOL_PGS
+            self.model.opt.iterations = TIE_SOLVER_ITERATIONS
+            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_ISLAND
 
     def spec(self, setup: Setup, *, visuals: bool) -> mujoco.MjSpec:
         return car_spec(setup, self.car, visuals=visuals)
@@ -119,6 +184,11 @@ class Rig(PostRig):
         """(n_cars, 4) addresses of each car's suspension travels, fl, fr, rl, rr."""
         first = self.CAR_JOINTS.index("fl_travel")
         return self.qadr[:, first : first + len(CORNERS)]
+
+    def follow(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Each heave-inerter rack where its tie holds, x_3 = MR_3 / 2 (s_l + s_r) and its rate, in place."""
+        for q in (qpos, qvel):
+            q[..., self.rack_qadr] = self.rack_half_motion_ratio * q[..., self.rack_wheel_qadr].sum(axis=-1)
 
     def travel_m(self, qpos: np.ndarray, car: int = 0) -> np.ndarray:
         """(n_steps, 4) suspension travels of car ``car``, m, > 0 in bump, from the states of :meth:`run`."""
