@@ -12,8 +12,9 @@
   centre; they are visual only (no contacts: the tyres are force elements of the callback).
 
   No spring, damper, stop or tyre is modelled natively: replay/callback.py applies them all from
-  the setup sheet. A setup's optional heave springs and dampers (a fixed tendon per axle) and corner
-  inerters (the travel joints' armature) are added by replay/indycar/rig.py. Units: m, kg, kg m^2.
+  the setup sheet. A setup's optional heave springs and dampers (a fixed tendon per axle), heave inerters (a
+  rack body tied to the axle by a tendon equality) and corner inerters (the travel joints' armature) are added by
+  replay/indycar/rig.py. Units: m, kg, kg m^2.
 
   This file is the template of every car: the vehicle sheet (replay/cars/indycar.toml by default,
   docs/vehicle_sheet.md) sets the chassis mass and inertia, each wheel's position and mass, the
