@@ -6,8 +6,9 @@ tendon per anti-roll bar, a spatial tendon spring per tyre; and the aeroloaders'
 the full model's callback applies at their sites, as its cheapest native equivalent: a motor on
 each of heave, pitch and roll (joint transmissions, no site Jacobians), at the design angles.
 Ratios, not absolute times, are what to compare: the machine is shared and noisy. A row times the car
-with every optional element (``replay/setups/heave.toml``: heave springs, dampers and stops, corner
-inerters) on the same lap, against today's model in the same run.
+with the optional elements (``replay/setups/heave.toml``: heave springs, dampers and stops, corner
+inerters) on the same lap, against today's model in the same run, and one with heave inerters added
+(``replay/setups/heave_inerter.toml``: a rack and a tie per axle, the model's only constraints).
 
 With ``--levels`` it prints instead what the default lap does to the car per corner and band: travel
 RMS beside the Calder log's (``../shared/data/motec_calder_2005.ld``, another car on a permanent
@@ -172,7 +173,8 @@ def main() -> None:
     state = rig.initial_state(drive)
     rig.run(drive)  # compile the callback once before timing
 
-    best, elements_s = best_runs([rig, Rig([load_setup(SETUPS_DIR / "heave.toml")])], drive, args.repeat)
+    elements = [Rig([load_setup(SETUPS_DIR / f"{name}.toml")]) for name in ("heave", "heave_inerter")]
+    best, elements_s, heave_inerters_s = best_runs([rig, *elements], drive, args.repeat)
     qpos, qvel = rig.run(drive)
     started = time.perf_counter()
     rig.responses(drive, qpos, qvel)
@@ -193,6 +195,10 @@ def main() -> None:
     print(
         f"  + heave elements and inerters       : {elements_s:6.3f} s  ({n_steps / elements_s:9.0f} steps/s)  "
         f"{elements_s / native_s:.2f}x  ({elements_s / best:.2f}x the full model)"
+    )
+    print(
+        f"  + heave inerters                    : {heave_inerters_s:6.3f} s  ({n_steps / heave_inerters_s:9.0f} "
+        f"steps/s)  {heave_inerters_s / native_s:.2f}x  ({heave_inerters_s / best:.2f}x the full model)"
     )
     print(
         f"  full model, Python callback         : {n_steps / python_steps_per_s:6.1f} s  "

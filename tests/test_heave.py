@@ -296,6 +296,24 @@ def test_the_tie_holds_over_a_lap_to_a_micrometre():
     assert np.abs(rack).max() > 5e-3
 
 
+def test_eight_cars_with_and_without_heave_inerters_each_replay_as_alone():
+    """A batched rig of 8 cars, heave-inerter cars among the others: every car's coordinates and racks are where its
+    rig alone has them (the addresses hold past a rack), to round-off: a batch puts each car elsewhere in the world,
+    and the ties, solved together, couple to nothing outside their car."""
+    sheets = [load_setup(path) for path in (HEAVE_INERTER_SHEET, HEAVE_SHEET, BASELINE, HEAVE_INERTER_SHEET)] * 2
+    batch = Rig(sheets, visuals=False)
+    assert batch.rack_qadr.size == 8
+    drive = batch.prepare(sine_drive(6.0, 0.002, 1.0, dt_s=batch.timestep_s))
+    qpos, _ = batch.run(drive)
+    for k, setup in enumerate(sheets[:4]):
+        alone = Rig([setup], visuals=False)
+        own, _ = alone.run(drive)
+        np.testing.assert_allclose(qpos[:, batch.car_qadr[k]], own[:, alone.car_qadr[0]], rtol=0, atol=1e-9)
+        racks = batch.rack_qadr[np.isin(batch.rack_wheel_qadr[:, 0], batch.travel_qadr[k])]
+        np.testing.assert_allclose(qpos[:, racks], own[:, alone.rack_qadr], rtol=0, atol=1e-9)
+    assert np.abs(qpos[:, batch.rack_qadr]).max() > 1e-3  # the racks move
+
+
 # -- statics on the rig -------------------------------------------------------------------------------------------
 
 

@@ -64,8 +64,10 @@ With :data:`HEAVE_INERTER_SOLIMP` it only decays what the impedance leaks (docs/
 HEAVE_INERTER_SOLIMP = (mujoco.mjMAXIMP, mujoco.mjMAXIMP, 0.001, 0.5, 2.0)
 """The tie's impedance: MuJoCo's largest, at any residual, so that the tie leaks 1 - 0.9999 of the free motion."""
 TIE_SOLVER_ITERATIONS = 3
-"""Gauss-Seidel sweeps over a model's ties: a tie couples to its car's other axle's through the chassis by at most
-7e-4 of its own weight (A_fr^2 / (A_ff A_rr) over the sheet's ranges), so each sweep cuts the error by that."""
+"""Gauss-Seidel (PGS) sweeps over a model's ties, its only constraints: a tie couples to its car's other one through
+the chassis by at most 7e-4 of its own weight (A_fr^2 / (A_ff A_rr) over the sheet's ranges), so each sweep cuts
+the error by that. Always this many from zero (no warm start, no tolerance to stop on: those decide over the whole
+model, so a car's neighbours would change its result), no contacts (no geom collides) and no islands to find."""
 RACK_MASS_KG = mujoco.mjMINVAL
 """A heave-inerter rack's own mass and inertia (kg, kg m^2): the least MuJoCo compiles for a moving body."""
 
@@ -168,10 +170,12 @@ class Rig(PostRig):
             [[joint(f"{p}{c}_travel").qposadr[0] for c in wheels] for p, _, wheels, _ in racks], dtype=int
         ).reshape(-1, 2)
         self.rack_half_motion_ratio = np.array([half for *_, half in racks])
-        if racks:  # the ties are the model's only constraints: the cheapest exact solver, nothing else to find
+        if racks:
             self.model.opt.solver = mujoco.mjtSolver.mjSOL_PGS
             self.model.opt.iterations = TIE_SOLVER_ITERATIONS
-            self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_ISLAND
+            self.model.opt.tolerance = 0.0  # every sweep, always
+            off = mujoco.mjtDisableBit
+            self.model.opt.disableflags |= off.mjDSBL_WARMSTART | off.mjDSBL_CONTACT | off.mjDSBL_ISLAND
 
     def spec(self, setup: Setup, *, visuals: bool) -> mujoco.MjSpec:
         return car_spec(setup, self.car, visuals=visuals)
