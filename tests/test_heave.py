@@ -296,6 +296,24 @@ def test_the_tie_holds_over_a_lap_to_a_micrometre():
     assert np.abs(rack).max() > 5e-3
 
 
+@pytest.mark.parametrize("step_s", [0.002, 0.003])
+def test_the_tie_is_as_hard_as_the_step_allows(step_s):
+    """At the production step and at 3 ms: impedance 0.9999 and a critically damped reference of two steps
+    (MuJoCo's refsafe raises the sheet's 4 ms to 6 ms at 3 ms), and the tie holds on the lap's first 20 s."""
+    rig = Rig([load_setup(HEAVE_INERTER_SHEET)], visuals=False, timestep_s=step_s)
+    data = mujoco.MjData(rig.model)
+    with callback.installed(None):
+        mujoco.mj_forward(rig.model, data)
+    stiffness, damping, impedance = data.efc_KBIP[:, :3].T
+    tau_s, d = 2 * step_s, mujoco.mjMAXIMP
+    np.testing.assert_allclose(impedance, d, rtol=1e-12)
+    np.testing.assert_allclose(stiffness, 1 / (d * tau_s) ** 2, rtol=1e-9)
+    np.testing.assert_allclose(damping, 2 / (d * tau_s), rtol=1e-9)
+    qpos, _ = rig.run(rig.prepare(default_lap(), duration_s=20.0))
+    residual = qpos[:, rig.rack_qadr] - rig.rack_half_motion_ratio * qpos[:, rig.rack_wheel_qadr].sum(axis=-1)
+    assert np.abs(residual).max() < 1e-6
+
+
 def test_eight_cars_with_and_without_heave_inerters_each_replay_as_alone():
     """A batched rig of 8 cars, heave-inerter cars among the others: every car's coordinates and racks are where its
     rig alone has them (the addresses hold past a rack), to round-off: a batch puts each car elsewhere in the world,
