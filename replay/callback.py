@@ -36,6 +36,7 @@ from pathlib import Path
 import mujoco
 import numba
 import numpy as np
+from llvmlite import binding as llvm_binding
 from numba import types
 from numba.extending import intrinsic
 from scipy import interpolate
@@ -235,6 +236,18 @@ def _pointer_at(typingctx, base, offset):
 
 
 @intrinsic
+def _size_at(typingctx, base, offset):
+    """The int64 (MuJoCo's ``mjtSize``) stored at byte ``offset`` of the struct at ``base``."""
+    sig = types.int64(base, offset)
+
+    def codegen(context, builder, signature, args):
+        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+        return builder.load(builder.inttoptr(address, context.get_value_type(types.CPointer(types.int64))))
+
+    return sig, codegen
+
+
+@intrinsic
 def _double_at(typingctx, base, offset):
     """The double stored at byte ``offset`` of the struct at ``base``."""
     sig = types.float64(base, offset)
@@ -246,13 +259,19 @@ def _double_at(typingctx, base, offset):
     return sig, codegen
 
 
+DATA_FIELDS = ("qpos", "qvel", "qfrc_passive", "qfrc_bias", "qfrc_applied", "userdata")
+"""The mjData arrays the compiled callbacks read or write."""
+
+
 def _struct_offsets() -> dict[str, int]:
-    """Offsets of the fields the compiled callback reads, found on three probes of two models: for each field the
+    """Offsets of the fields the compiled callbacks read, found on three probes of two models: for each field the
     offsets at which every probe holds its own pointer (or its own time), of which the first run of adjacent
-    words ends at the field, so that a copy of a value lying past a struct's end is not taken for it."""
+    words ends at the field, so that a copy of a value lying past a struct's end is not taken for it; and mjModel's
+    ``nv`` (an int64 ``mjtSize``), the first word that holds each probe's (a ball joint makes it differ from nq)."""
     xml = """<mujoco><size nuserdata="3"/><custom><numeric name="p" size="2"/></custom>
       <worldbody><body><joint type="slide"/><geom size="0.1"/></body>
-      <body><joint type="slide"/><geom size="0.1"/></body></worldbody></mujoco>"""
+      <body><joint type="slide"/><geom size="0.1"/></body>
+      <body><joint type="ball"/><geom size="0.1"/></body></worldbody></mujoco>"""
     probes, common = [], None
     for k, extra_dof in enumerate((0, 1, 1)):
         model = mujoco.MjModel.from_xml_string(
@@ -261,18 +280,19 @@ def _struct_offsets() -> dict[str, int]:
         data = mujoco.MjData(model)
         data.time = 1234.5678 + k
         probes.append((model, data))  # all alive while probing: no probe reuses another's memory
-        hits = _pointer_hits(
-            data._address,
-            {"qpos": data.qpos, "qvel": data.qvel, "qfrc_passive": data.qfrc_passive, "userdata": data.userdata},
-        )
+        hits = _pointer_hits(data._address, {name: getattr(data, name) for name in DATA_FIELDS})
         hits.update(_pointer_hits(model._address, {"numeric_data": model.numeric_data}))
         doubles = np.ctypeslib.as_array((ctypes.c_double * PROBE_WORDS).from_address(data._address))
         hits["time"] = set((np.flatnonzero(doubles == data.time) * 8).tolist())
+        sizes = np.ctypeslib.as_array((ctypes.c_int64 * PROBE_WORDS).from_address(model._address))
+        hits["nv"] = set((np.flatnonzero(sizes == model.nv) * 8).tolist())
         common = hits if common is None else {name: common[name] & offsets for name, offsets in hits.items()}
     missing = [name for name, offsets in common.items() if not offsets]
     if missing:
         raise RuntimeError(f"mjData/mjModel field {missing[0]}: no offset common to the probe structs")
-    return {name: _last_of_first_run(offsets) for name, offsets in common.items()}
+    offsets = {name: _last_of_first_run(offsets) for name, offsets in common.items()}
+    offsets["nv"] = min(common["nv"])  # mjModel's sizes come first: nq, then nv
+    return offsets
 
 
 def _last_of_first_run(offsets: set[int], gap_bytes: int = 64) -> int:
@@ -309,9 +329,6 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
     )
     n_adr, n_held = layout.sizes["qadr"], layout.sizes["hold_force"]
     held_at, hold_at = layout.offset["held"], layout.offset["hold_force"]
-    vehicle_package = Path(inspect.getfile(kernel.py_func)).parent
-    sources = sorted(Path(__file__).parent.glob("*.py")) + sorted(vehicle_package.glob("*.py"))
-    kernel_source = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
 
     def passive(model, data):
         header = numba.carray(_pointer_at(model, o_numeric), HEADER)
@@ -337,20 +354,93 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
                 user_at = N_USERDATA + userdata_words_per_car * c
                 vehicle_kernel(p, b, qpos, qvel, userdata, user_at, time, qfrc)  # noqa: F821 (a global, bound below)
 
-    # Cached on disk, the one compiled function that is: numba keys a closure's entry on its code and its cells'
-    # values (here the vehicle's kind and the struct offsets found at run time), so the kernel is a global of the
-    # function, not a cell: a dispatcher pickles with an id drawn anew by each process, and no entry would ever be
-    # found again. numba files the entries under the function's name and drops them only when the file that defines
-    # the function changes, not when a function it calls or a constant it reads changes in another file; so the
-    # helpers and kernels are not cached themselves (their code is inside this entry), and the name carries the
-    # vehicle's kernel and a hash of every file that may hold its code or constants: this package's modules and the
-    # vehicle's.
-    passive = pytypes.FunctionType(
-        passive.__code__, {**globals(), "vehicle_kernel": kernel}, passive.__name__, None, passive.__closure__
+    return _cached_cfunc(passive, kernel)
+
+
+def compile_control(kind: float, kernel):
+    """The numba cfunc ``void(const mjModel*, mjData*)`` for ``mjcb_control`` that runs ``kernel`` on a model whose
+    header names ``kind`` (any other model is left alone); returns its ctypes pointer and the cfunc, as
+    :func:`compile_passive` does.
+
+    MuJoCo calls it after the passive forces (this vehicle's passive callback included), the bias forces and the
+    mass matrix's factorisation, and before it sums ``qfrc_passive - qfrc_bias + qfrc_applied + qfrc_actuator``
+    and solves for the accelerations: ``kernel(model, data, p, n_cars, block_size, nv, qfrc_passive, qfrc_bias,
+    qfrc_applied)`` may add to ``qfrc_passive`` a force computed from all of them (:func:`solve_mass`)."""
+    off = _struct_offsets()
+    o_numeric, o_nv = off["numeric_data"], off["nv"]
+    o_passive, o_bias, o_applied = off["qfrc_passive"], off["qfrc_bias"], off["qfrc_applied"]
+
+    def control(model, data):
+        header = numba.carray(_pointer_at(model, o_numeric), HEADER)
+        if header[0] != kind:
+            return
+        n_cars, block_size = int(header[1]), int(header[2])
+        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * block_size)
+        nv = _size_at(model, o_nv)
+        passive = numba.carray(_pointer_at(data, o_passive), nv)
+        bias = numba.carray(_pointer_at(data, o_bias), nv)
+        applied = numba.carray(_pointer_at(data, o_applied), nv)
+        vehicle_kernel(model, data, p, n_cars, block_size, nv, passive, bias, applied)  # noqa: F821 (bound below)
+
+    return _cached_cfunc(control, kernel)
+
+
+def _cached_cfunc(function, kernel):
+    """``function(model, data)`` as a cfunc calling ``kernel`` (its global ``vehicle_kernel``): ctypes pointer, cfunc.
+
+    Cached on disk, the one compiled function that is: numba keys a closure's entry on its code and its cells'
+    values (here the vehicle's kind and the struct offsets found at run time), so the kernel is a global of the
+    function, not a cell: a dispatcher pickles with an id drawn anew by each process, and no entry would ever be
+    found again. numba files the entries under the function's name and drops them only when the file that defines
+    the function changes, not when a function it calls or a constant it reads changes in another file; so the
+    helpers and kernels are not cached themselves (their code is inside this entry), and the name carries the
+    vehicle's kernel and a hash of every file that may hold its code or constants: this package's modules and the
+    vehicle's."""
+    vehicle_package = Path(inspect.getfile(kernel.py_func)).parent
+    sources = sorted(Path(__file__).parent.glob("*.py")) + sorted(vehicle_package.glob("*.py"))
+    kernel_source = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
+    name = function.__name__
+    function = pytypes.FunctionType(
+        function.__code__, {**globals(), "vehicle_kernel": kernel}, name, None, function.__closure__
     )
-    passive.__qualname__ = f"compile_passive.{kernel.__name__}_{kernel_source[:16]}"
-    cfunc = numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)(passive)
+    function.__qualname__ = f"compile_{name}.{kernel.__name__}_{kernel_source[:16]}"
+    cfunc = numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)(function)
     return ctypes.cast(cfunc.address, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)), cfunc
+
+
+def _mujoco_library() -> Path:
+    """The MuJoCo shared library that the ``mujoco`` package loaded (it ships beside the package's modules)."""
+    package = Path(mujoco.__file__).parent
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll"):
+        found = sorted(package.glob(pattern))
+        if found:
+            return found[0]
+    raise RuntimeError(f"{package}: expected MuJoCo's shared library (libmujoco) there, found none")
+
+
+llvm_binding.load_library_permanently(str(_mujoco_library()))  # mj_solveM's symbol, resolved by name on linking
+_mj_solve_m = types.ExternalFunction(
+    "mj_solveM",
+    types.void(types.voidptr, types.voidptr, types.CPointer(types.float64), types.CPointer(types.float64), types.int32),
+)
+
+
+@intrinsic
+def _array_data(typingctx, array):
+    """The data pointer of a contiguous float64 array."""
+    sig = types.CPointer(types.float64)(array)
+
+    def codegen(context, builder, signature, args):
+        return context.make_array(signature.args[0])(context, builder, args[0]).data
+
+    return sig, codegen
+
+
+@numba.njit
+def solve_mass(model, data, x, n):
+    """``x`` (n nv-vectors, one after another) becomes M^-1 x, in place, with the mass matrix's factorisation of the
+    current position (MuJoCo's ``mj_solveM``: sparse, O(nv) a vector)."""
+    _mj_solve_m(model, data, _array_data(x), _array_data(x), np.int32(n))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -444,11 +534,14 @@ def warnings_silenced():
 
 
 @contextlib.contextmanager
-def installed(callback):
-    """Install ``callback`` as mjcb_passive for the duration of the block, then restore the previous one."""
-    previous = mujoco.get_mjcb_passive()
-    mujoco.set_mjcb_passive(callback)
+def installed(passive, control=None):
+    """Install ``passive`` as mjcb_passive and ``control`` as mjcb_control (None: none) for the duration of the
+    block, then restore the previous ones."""
+    previous = mujoco.get_mjcb_passive(), mujoco.get_mjcb_control()
+    mujoco.set_mjcb_passive(passive)
+    mujoco.set_mjcb_control(control)
     try:
         yield
     finally:
-        mujoco.set_mjcb_passive(previous)
+        mujoco.set_mjcb_passive(previous[0])
+        mujoco.set_mjcb_control(previous[1])

@@ -157,11 +157,10 @@ class PostRig:
         """The vehicle's compiled callback: (ctypes pointer, cfunc), compiled once per process."""
         raise NotImplementedError
 
-    def follow(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Put every coordinate that an equality constraint ties to the cars' own (:attr:`car_qadr`) where the
-        constraint holds, in ``qpos`` and ``qvel`` (..., nq) in place: a state set from the cars' coordinates alone
-        must not start with the constraint violated. None here (a heave inerter's rack:
-        :meth:`replay.indycar.rig.Rig.follow`)."""
+    def callbacks(self, *, compiled: bool = True) -> tuple:
+        """(passive, control): what :func:`replay.callback.installed` installs for this rig's rollouts, the compiled
+        callbacks (their pointers) or the plain-Python references; a vehicle without a control callback has None."""
+        return (self.compiled_callback()[0] if compiled else self.python_callback()), None
 
     @property
     def car_qadr(self) -> np.ndarray:
@@ -284,7 +283,6 @@ class PostRig:
             data.qvel[posts] = road_rate[0, :n_posts]
             if car_qpos is not None:
                 data.qpos[car] = car_qpos
-        self.follow(data.qpos, data.qvel)
         if car_qpos is None:
             self._settle(data, self.controls(_first_steps(drive))[0])
         state = np.empty(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
@@ -298,10 +296,9 @@ class PostRig:
         diverging setup) is put back at design position."""
         mujoco.mj_setState(self.model, data, control, CONTROL_SPEC)
         eps = 1e-7
-        with callback.installed(self.compiled_callback()[0]):
+        with callback.installed(*self.callbacks()):
             for dofs in self.car_qadr:
                 for _ in range(iterations):
-                    self.follow(data.qpos, data.qvel)
                     mujoco.mj_forward(self.model, data)
                     residual = data.qacc[dofs].copy()
                     if not np.all(np.isfinite(residual)) or np.abs(residual).max() < 1e-9:
@@ -309,7 +306,6 @@ class PostRig:
                     jacobian = np.empty((dofs.size, dofs.size))
                     for k, dof in enumerate(dofs):
                         data.qpos[dof] += eps
-                        self.follow(data.qpos, data.qvel)
                         mujoco.mj_forward(self.model, data)
                         jacobian[:, k] = (data.qacc[dofs] - residual) / eps
                         data.qpos[dof] -= eps
@@ -317,12 +313,10 @@ class PostRig:
                         data.qpos[dofs] -= np.linalg.solve(jacobian, residual)
                     except np.linalg.LinAlgError:
                         break
-                self.follow(data.qpos, data.qvel)
                 mujoco.mj_forward(self.model, data)
                 settled = np.all(np.isfinite(data.qacc[dofs])) and np.abs(data.qacc[dofs]).max() < 1e-6
                 if not (settled and np.all(np.abs(data.qpos[dofs]) < self.SANE_LIMITS)):
                     data.qpos[dofs] = 0.0
-                self.follow(data.qpos, data.qvel)
 
     def run(
         self, drive: Drive, *, compiled: bool = True, progress: Callable[[int], None] | None = None

@@ -94,8 +94,7 @@ def rollout_rigs(
     datas = [mujoco.MjData(rigs[0].model) for _ in range(max(1, min(threads, len(rigs))))]
     for rig in rigs:
         rig.release()
-    passive = rigs[0].compiled_callback()[0] if compiled else rigs[0].python_callback()
-    with callback.warnings_silenced(), callback.installed(passive):
+    with callback.warnings_silenced(), callback.installed(*rigs[0].callbacks(compiled=compiled)):
         for start in range(0, n_steps - 1, CHUNK_STEPS):
             stop = min(start + CHUNK_STEPS, n_steps - 1)
             pending = list(range(len(rigs)))
@@ -122,7 +121,6 @@ def rollout_rigs(
                         rigs[b].hold(car)
                         states[b, 1 + rigs[b].car_qadr[car]] = 0.0
                         states[b, 1 + nq + rigs[b].car_qadr[car]] = 0.0
-                        rigs[b].follow(states[b, 1 : 1 + nq], states[b, 1 + nq : 1 + 2 * nq])
                     again.append(b)
                 pending = again
             if progress:

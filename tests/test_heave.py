@@ -9,12 +9,14 @@ only, no force code of ``replay``) with the new elements added by hand, in the p
     T += sum_i b_i MR_b,i^2 s_i'^2 / 2  (a corner inerter on the travel, body to wheel).
 
 Checked: the sheet's keys (optional, validated), MuJoCo's tendon spring and damper on both travels, the heave
-inerter's rack and tie (the coupling of the two travels, the constraint's residual over a lap), the static heave
-and roll stiffness on the rig (settled under an applied load), the linearised modes and the simulated frequency
-response against the reference, in heave and in roll, the heave stop in the kernel against the reference forces,
-and the paper's car (no keys) untouched. Why the heave inerter has a coordinate of its own, pinned here: MuJoCo
-4.0.1 projects a fixed tendon's armature onto the mass matrix's tree sparsity, which drops the coupling between
-the two sibling travel joints, so a heave inerter cannot be that armature (docs/physics.md section 4b).
+inerter's control callback (compiled against its plain-Python reference and both against the mass matrix with
+b_3 C C^T added, the coupling of the two travels, a batch against each car alone, nothing at all without heave
+inerters), the static heave and roll stiffness on the rig (settled under an applied load), the linearised modes
+and the simulated frequency response against the reference, in heave and in roll, the heave stop in the kernel
+against the reference forces, and the paper's car (no keys) untouched. Why the heave inerter is a control
+callback, pinned here: MuJoCo 4.0.1 projects a fixed tendon's armature onto the mass matrix's tree sparsity,
+which drops the coupling between the two sibling travel joints, so a heave inerter cannot be that armature
+(docs/physics.md section 4b).
 """
 
 from __future__ import annotations
@@ -42,13 +44,22 @@ from learn.space import NAMES, SpaceError, load_space, space_from_record
 from replay import callback, lap
 from replay.indycar import kernel
 from replay.indycar.forces import CarForces
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig, car_spec
+from replay.indycar.rig import Rig, car_spec
 from replay.inputs import sine_drive
 from replay.quarter_car.frf import phasor
+from replay.quarter_car.rig import QuarterCarRig
 from replay.runner import rollout_rigs
-from replay.setup import AXLES, BASELINE, SETUPS_DIR, HeaveSetup, SetupError, load_setup, setup_from_dict
+from replay.setup import (
+    AXLES,
+    BASELINE,
+    SETUPS_DIR,
+    HeaveSetup,
+    SetupError,
+    load_quarter_car_setup,
+    load_setup,
+    setup_from_dict,
+)
 from replay.tables import Table
-from replay.track import default_lap
 
 HEAVE_SHEET = SETUPS_DIR / "heave.toml"
 HEAVE_INERTER_SHEET = SETUPS_DIR / "heave_inerter.toml"
@@ -139,11 +150,9 @@ def test_optional_keys_round_trip_and_absent_keys_add_nothing(tmp_path):
     block = rig.model.numeric_data[callback.HEADER : callback.HEADER + kernel.CAR_BLOCK.size]
     stops = [block[kernel.table_slot(j, kernel.T_HEAVE_STOP) :][: callback.TABLE_SIZE] for j in range(2)]
     assert not np.any(block[kernel.HEAVE_MR : kernel.HEAVE_STOP_ONSET + 2]) and not np.any(stops)
-    for setup in (baseline, load_setup(HEAVE_SHEET)):  # no heave inerter: no rack, no tie, MuJoCo's default solver
+    for setup in (baseline, load_setup(HEAVE_SHEET), load_setup(HEAVE_INERTER_SHEET)):  # no coordinate, no constraint
         model = Rig([setup]).model
-        assert (
-            model.nq == 11 and model.neq == 0 and "rack" not in " ".join(model.body(i).name for i in range(model.nbody))
-        )
+        assert model.nq == model.nv == 11 and model.neq == 0 and model.nbody == 10
         assert model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and model.opt.disableflags == 0
 
 
@@ -213,7 +222,7 @@ def test_mujoco_drops_a_tendon_armatures_coupling_of_sibling_travels():
     tendon's armature b J^T J to the mass matrix only where the kinematic tree has entries, and the two travel
     joints are siblings (children of the chassis), so the b MR^2 / 4 between them is lost: it would be two corner
     inerters, not a heave one. If this fails, MuJoCo keeps the coupling and the heave inerter could become that
-    armature (no rack, no tie, no constraint solver)."""
+    armature (no control callback)."""
     spec = car_spec(load_setup(), Rig([load_setup()]).car, visuals=False)
     tendon = spec.add_tendon(name="heave_inerter", armature=10.0)
     for corner in ("fl", "fr"):
@@ -228,30 +237,96 @@ def test_mujoco_drops_a_tendon_armatures_coupling_of_sibling_travels():
     assert full[fl, fr] == 0.0  # the physical inerter has 10 / 4 here
 
 
-def test_the_heave_inerters_rack_is_its_armature_on_a_massless_body_tied_to_the_axle():
+def test_a_heave_inerter_is_in_the_model_only_as_its_block_words():
+    """The heave-inerter sheet's model is the heave sheet's, word for word, but for the two words of b_3 in the
+    callback's block: the inerter is no body, joint, armature or constraint of the model."""
+    models = [Rig([load_setup(path)], visuals=False).model for path in (HEAVE_SHEET, HEAVE_INERTER_SHEET)]
+    at = callback.HEADER + kernel.HEAVE_INERTER
+    differ = np.flatnonzero(models[0].numeric_data != models[1].numeric_data)
+    np.testing.assert_array_equal(differ, [at, at + 1])
+    np.testing.assert_array_equal(models[1].numeric_data[differ], [20.0, 30.0])
+    models[1].numeric_data[differ] = 0.0
+    buffers = []
+    for model in models:
+        buffer = np.empty(mujoco.mj_sizeModel(model), dtype=np.uint8)
+        mujoco.mj_saveModel(model, None, buffer)
+        buffers.append(buffer)
+    np.testing.assert_array_equal(buffers[0], buffers[1])
+
+
+def random_states(rig, rng, n=10):
+    """``n`` random states (travels into the stops, wheels off the posts) with random applied forces."""
+    for _ in range(n):
+        data = mujoco.MjData(rig.model)
+        data.qpos[:] = rng.normal(0.0, 0.02, rig.model.nq)
+        data.qvel[:] = rng.normal(0.0, 0.5, rig.model.nv)
+        data.qfrc_applied[:] = rng.normal(0.0, 100.0, rig.model.nv)
+        data.userdata[:] = rng.normal(0.0, 10.0, rig.model.nuserdata)
+        yield data
+
+
+def accelerations(rig, data, callbacks):
+    with callback.installed(*callbacks):
+        mujoco.mj_forward(rig.model, data)
+    return data.qacc.copy(), data.qfrc_passive.copy()
+
+
+def test_the_control_callback_gives_the_acceleration_with_the_heave_inerters_mass():
+    """Three cars (heave inerters front and rear; none; the rear only) at random states: the compiled control
+    callback's forces are the plain-Python reference's to round-off, and both give the accelerations that solve
+    (M + sum_j b_j c_j c_j^T) a = f, with MuJoCo's own M and f, c_j = MR_j / 2 on axle j's travels (exact); a car
+    without heave inerters is left as it is, bit for bit."""
+    rear_only = with_elements(load_setup(), inerters=NO_INERTERS, heave_inerters_kg=(0.0, 40.0))
+    setups = [load_setup(HEAVE_INERTER_SHEET), load_setup(HEAVE_SHEET), rear_only]
+    rig = Rig(setups, visuals=False)
+    compiled, reference = rig.callbacks(), rig.callbacks(compiled=False)
+    for data in random_states(rig, np.random.default_rng(15)):
+        state = data.qpos.copy(), data.qvel.copy()
+        fast, fast_passive = accelerations(rig, data, compiled)
+        data.qpos[:], data.qvel[:] = state
+        slow, slow_passive = accelerations(rig, data, reference)
+        np.testing.assert_allclose(fast_passive, slow_passive, rtol=0, atol=1e-12 * np.abs(slow_passive).max())
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12 * np.abs(slow).max())
+        data.qpos[:], data.qvel[:] = state
+        without, _ = accelerations(rig, data, (compiled[0], None))
+        mass = np.zeros((rig.model.nv, rig.model.nv))
+        mujoco.mj_fullM(rig.model, data, mass)
+        force = data.qfrc_passive - data.qfrc_bias + data.qfrc_applied  # the passive callback's alone
+        for dofs, setup in zip(rig.car_qadr, setups, strict=True):
+            true_mass = mass[np.ix_(dofs, dofs)].copy()
+            for j, axle in enumerate(setup.axles):
+                c = np.zeros(N)
+                c[3 + 2 * j : 5 + 2 * j] = axle.heave.motion_ratio / 2
+                true_mass += axle.heave.inerter_kg * np.outer(c, c)
+            expected = np.linalg.solve(true_mass, force[dofs])
+            np.testing.assert_allclose(fast[dofs], expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+        np.testing.assert_array_equal(fast[rig.car_qadr[1]], without[rig.car_qadr[1]])  # no inerter: untouched
+        for car in (0, 2):
+            assert np.abs(fast[rig.car_qadr[car]] - without[rig.car_qadr[car]]).max() > 1.0  # the inerters act
+
+
+def test_the_control_callback_leaves_other_models_and_a_held_car_alone():
+    """A model of the quarter car (another vehicle's header) and a held car: qacc as without the control callback,
+    bit for bit."""
+    quarter = QuarterCarRig([load_quarter_car_setup()])
     rig = Rig([load_setup(HEAVE_INERTER_SHEET)], visuals=False)
-    model = rig.model
-    assert model.nq == 13 and model.neq == 2 and rig.rack_qadr.size == 2
-    np.testing.assert_array_equal(model.dof_armature[rig.rack_qadr], [20.0, 30.0])
-    racks = [model.jnt_bodyid[model.dof_jntid[dof]] for dof in rig.rack_qadr]
-    assert np.all(model.body_mass[racks] <= 1e-12) and np.all(
-        model.body_parentid[racks] == model.body("car0/chassis").id
-    )
-    data = mujoco.MjData(model)
-    data.qpos[rig.travel_qadr[0]] = [0.004, -0.001, 0.002, 0.003]
-    rig.follow(data.qpos, data.qvel)
-    np.testing.assert_allclose(data.qpos[rig.rack_qadr], [0.0015, 0.0025], rtol=1e-15)  # MR 1: the mean travels
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    mujoco.mj_tendon(model, data)
-    ties = [model.tendon(f"car0/{axle}_heave_tie").id for axle in ("front", "rear")]
-    np.testing.assert_allclose(data.ten_length[ties], 0.0, atol=1e-18)
+    rig.hold(0)
+    for model in (quarter.model, rig.model):
+        data = mujoco.MjData(model)
+        data.qpos[:] = 0.01
+        data.qvel[:] = 0.3
+        results = []
+        for control in (Rig([load_setup(HEAVE_INERTER_SHEET)]).callbacks()[1], None):
+            with callback.installed(None, control):
+                mujoco.mj_forward(model, data)
+            results.append(data.qacc.copy())
+        np.testing.assert_array_equal(results[0], results[1])
 
 
 def test_a_heave_inerter_couples_the_two_travels_by_b3_mr_squared_over_4():
     """A force on one front travel at rest: its acceleration response is M^-1 of the car's mass matrix with the
-    heave inerter's b_3 MR_3^2 / 4 on the (fl, fr) block, off-diagonal included (to the tie's leak 1 - 0.9999),
-    not the armature's (diagonal only, the pinned test above)."""
+    heave inerter's b_3 MR_3^2 / 4 on the (fl, fr) block, off-diagonal included, not the armature's (diagonal
+    only, the pinned test above)."""
     b3_kg, mr = 25.0, 0.9
     bare = with_elements(load_setup(), heave=(HeaveSetup(mr), None), inerters=NO_INERTERS)
     inerter = with_elements(
@@ -264,7 +339,7 @@ def test_a_heave_inerter_couples_the_two_travels_by_b3_mr_squared_over_4():
         accelerations = []
         for force_n in (0.0, 100.0):
             data.qfrc_applied[rig.travel_qadr[0, 0]] = force_n
-            with callback.installed(None):
+            with callback.installed(None, rig.callbacks()[1]):  # MuJoCo's own passive forces and the inerter's
                 mujoco.mj_forward(rig.model, data)
             accelerations.append(data.qacc[rig.car_qadr[0]].copy())
         response.append(accelerations[1] - accelerations[0])
@@ -279,59 +354,25 @@ def test_a_heave_inerter_couples_the_two_travels_by_b3_mr_squared_over_4():
     coupled, diagonal = mass.copy(), mass.copy()
     coupled[3:5, 3:5] += b3_kg * mr**2 / 4
     diagonal[[3, 4], [3, 4]] += b3_kg * mr**2 / 4
-    np.testing.assert_allclose(response[1], np.linalg.solve(coupled, force), rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(response[1], np.linalg.solve(coupled, force), rtol=1e-10, atol=1e-12)
     assert abs(np.linalg.solve(diagonal, force)[4] / response[1][4] - 1) > 0.5  # the coupling is what it has
     assert abs(response[0][4] / response[1][4] - 1) > 0.1  # and the inerter is there
 
 
-def test_the_tie_holds_over_a_lap_to_a_micrometre():
-    """The rack's residual x_3 - MR_3 (s_l + s_r) / 2 over the default lap: the tie leaks 1e-4 of the free relative
-    acceleration (below 1000 m/s^2 even on the stops) into a reference of stiffness 1 / (2 steps)^2, so it stays
-    below 1e-4 x 1000 x (4 ms)^2 = 1.6e-6 m; asked: 1e-6 m, while the rack moves by millimetres."""
-    rig = Rig([load_setup(HEAVE_INERTER_SHEET)], visuals=False)
-    qpos, _ = rig.run(rig.prepare(default_lap()))
-    rack = qpos[:, rig.rack_qadr]
-    residual = rack - rig.rack_half_motion_ratio * qpos[:, rig.rack_wheel_qadr].sum(axis=-1)
-    assert np.abs(residual).max() < 1e-6
-    assert np.abs(rack).max() > 5e-3
-
-
-@pytest.mark.parametrize("step_s", [PRODUCTION_STEP_S, 4 / 3 * PRODUCTION_STEP_S])
-def test_the_tie_is_as_hard_as_the_step_allows(step_s):
-    """At the production step and a third above it: impedance 0.9999 and a critically damped reference of two steps
-    (MuJoCo's refsafe raises the model's two production steps to two of a longer step), and the tie holds on the lap's
-    first 20 s."""
-    rig = Rig([load_setup(HEAVE_INERTER_SHEET)], visuals=False, timestep_s=step_s)
-    data = mujoco.MjData(rig.model)
-    with callback.installed(None):
-        mujoco.mj_forward(rig.model, data)
-    stiffness, damping, impedance = data.efc_KBIP[:, :3].T
-    tau_s, d = 2 * step_s, mujoco.mjMAXIMP
-    np.testing.assert_allclose(impedance, d, rtol=1e-12)
-    np.testing.assert_allclose(stiffness, 1 / (d * tau_s) ** 2, rtol=1e-9)
-    np.testing.assert_allclose(damping, 2 / (d * tau_s), rtol=1e-9)
-    qpos, _ = rig.run(rig.prepare(default_lap(), duration_s=20.0))
-    residual = qpos[:, rig.rack_qadr] - rig.rack_half_motion_ratio * qpos[:, rig.rack_wheel_qadr].sum(axis=-1)
-    assert np.abs(residual).max() < 1e-6
-
-
 def test_eight_cars_with_and_without_heave_inerters_each_replay_as_alone():
-    """A batched rig of 8 cars, heave-inerter cars among the others: every car's coordinates and racks are where its
-    rig alone has them (the addresses hold past a rack), to 10 nm: a batch puts each car elsewhere in the world, whose
-    round-off the stiff ties amplify (1.6e-9 m measured), and the ties, solved together, couple to nothing outside
-    their car."""
+    """A batched rig of 8 cars, heave-inerter cars among the others: every car's coordinates are where its rig alone
+    has them, to round-off (a batch puts each car elsewhere in the world): the control callback's one solve over the
+    whole model couples no car to another, and a car without heave inerters is as it is without the callback."""
     sheets = [load_setup(path) for path in (HEAVE_INERTER_SHEET, HEAVE_SHEET, BASELINE, HEAVE_INERTER_SHEET)] * 2
     batch = Rig(sheets, visuals=False)
-    assert batch.rack_qadr.size == 8
     drive = batch.prepare(sine_drive(6.0, 0.002, 1.0, dt_s=batch.timestep_s))
     qpos, _ = batch.run(drive)
     for k, setup in enumerate(sheets[:4]):
         alone = Rig([setup], visuals=False)
         own, _ = alone.run(drive)
-        np.testing.assert_allclose(qpos[:, batch.car_qadr[k]], own[:, alone.car_qadr[0]], rtol=0, atol=1e-8)
-        racks = batch.rack_qadr[np.isin(batch.rack_wheel_qadr[:, 0], batch.travel_qadr[k])]
-        np.testing.assert_allclose(qpos[:, racks], own[:, alone.rack_qadr], rtol=0, atol=1e-8)
-    assert np.abs(qpos[:, batch.rack_qadr]).max() > 1e-3  # the racks move
+        np.testing.assert_allclose(qpos[:, batch.car_qadr[k]], own[:, alone.car_qadr[0]], rtol=0, atol=1e-12)
+    heave_only = qpos[:, batch.travel_qadr[1]]
+    assert np.abs(qpos[:, batch.travel_qadr[0]] - heave_only).max() > 0.02 * np.abs(heave_only).max()  # inerters act
 
 
 # -- statics on the rig -------------------------------------------------------------------------------------------
@@ -371,7 +412,8 @@ def test_static_heave_stiffness_is_two_wheel_rates_plus_the_third_springs(motion
 
 
 def test_a_heave_inerter_carries_no_static_load():
-    """The rack's own mass is MuJoCo's least: the car settles where it does without the inerter, under load too."""
+    """An inerter's force is its mass times an acceleration, zero at rest: the car settles where it does without the
+    inerter, under load too."""
     rigs = [Rig([setup], visuals=False) for setup in (load_setup(HEAVE_SHEET), load_setup(HEAVE_INERTER_SHEET))]
     for load_n in (0.0, 500.0):
         without, with_inerter = (settled_travels(rig, aero_front_n=load_n) for rig in rigs)
@@ -408,8 +450,8 @@ def linearised():
     setup = all_elements(damped_setup())
     rig = Rig([setup])
     return rig, {
-        "compiled": linearise(rig, rig.compiled_callback()[0]),
-        "python": linearise(rig, rig.python_callback()),
+        "compiled": linearise(rig, rig.callbacks()),
+        "python": linearise(rig, rig.callbacks(compiled=False)),
     }
 
 
@@ -501,8 +543,8 @@ def test_the_inerters_frequency_response_in_heave_matches_the_closed_form():
 
 
 def test_a_heave_inerter_adds_nothing_in_roll():
-    """The left posts against the right: s_l + s_r stays 0 (to second order), so the rack stays still and the car
-    rolls as it does without heave inerters, to round-off; the reference agrees within 1 %, and the corner inerters
+    """The left posts against the right: s_l + s_r stays 0 (to second order), so the heave inerters do not act and
+    the car rolls as it does without them, to round-off; the reference agrees within 1 %, and the corner inerters
     do act. Without tyre damping: the Hunt-Crossley tyre's load-proportional damping c delta delta' has the same
     sign left and right, so it would put a real heave at twice the frequency (30 um here), on which the heave
     inerter rightly acts."""

@@ -157,7 +157,9 @@ class Linearised:
     dqacc_dv: np.ndarray
 
 
-def linearise(rig: Rig, passive) -> Linearised:
+def linearise(rig: Rig, callbacks) -> Linearised:
+    """The rig's car 0 linearised at design position by central differences of mj_forward's qacc, with ``callbacks``
+    ((passive, control), :meth:`replay.rig.PostRig.callbacks`) installed: the heave inerters' control callback too."""
     model = rig.model
     data = mujoco.MjData(model)
     dofs = rig.qadr[0, :N]
@@ -174,11 +176,10 @@ def linearise(rig: Rig, passive) -> Linearised:
             data.qpos[dofs] += dq
         if dv is not None:
             data.qvel[dofs] += dv
-        rig.follow(data.qpos, data.qvel)  # a heave inerter's rack where its tie holds: the constrained car's modes
         mujoco.mj_forward(model, data)
         return data.qacc[dofs].copy()
 
-    with callback.installed(passive):
+    with callback.installed(*callbacks):
         at_rest = qacc()
         dq = np.zeros((N, N))
         dv = np.zeros((N, N))
@@ -252,20 +253,20 @@ def matrices_report(lin: Linearised, car, M_ref, K_ref, C_ref) -> str:
 CALLBACKS = ("compiled", "python")
 
 
-def _passive(rig: Rig, which: str):
-    return rig.compiled_callback()[0] if which == "compiled" else rig.python_callback()
+def _callbacks(rig: Rig, which: str):
+    return rig.callbacks(compiled=which == "compiled")
 
 
 @pytest.fixture(scope="module")
 def undamped():
     rig = Rig([undamped_setup()])
-    return rig, {which: linearise(rig, _passive(rig, which)) for which in CALLBACKS}
+    return rig, {which: linearise(rig, _callbacks(rig, which)) for which in CALLBACKS}
 
 
 @pytest.fixture(scope="module")
 def damped():
     rig = Rig([damped_setup()])
-    return rig, {which: linearise(rig, _passive(rig, which)) for which in CALLBACKS}
+    return rig, {which: linearise(rig, _callbacks(rig, which)) for which in CALLBACKS}
 
 
 # -- tests ------------------------------------------------------------------------------------------------

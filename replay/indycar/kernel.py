@@ -22,6 +22,7 @@ import numpy as np
 
 from replay.callback import (
     CORNER_TABLES,
+    HEADER,
     TABLE_SIZE,
     UD_AX,
     UD_AY,
@@ -29,11 +30,13 @@ from replay.callback import (
     UD_STEP_TIME,
     BlockLayout,
     PostServo,
+    compile_control,
     compile_passive,
     pack_table,
     packed_interval,
     post_feed_forward,
     ramp,
+    solve_mass,
     suspension_force,
     table_value,
     tyre_base,
@@ -99,6 +102,9 @@ CAR_BLOCK = BlockLayout(
         # asymmetric setups
         ("corner_tables", 4 * len(CORNER_TABLES) * TABLE_SIZE),  # fl, fr, rl, rr, each in the order of CORNER_TABLES
         ("arb_preload", 2),  # N at the wheel, > 0 loading the left
+        #
+        # heave inerters (the control callback's)
+        ("heave_inerter", 2),  # per axle, b_3 at the heave element, kg (0: none)
     )
 )
 (
@@ -145,6 +151,7 @@ CAR_BLOCK = BlockLayout(
     AERO_CL_A_REAR,
     CORNER_TABLES_AT,
     ARB_PRELOAD,
+    HEAVE_INERTER,
 ) = CAR_BLOCK.offset.values()
 
 
@@ -216,11 +223,14 @@ def pack_car(
 
 
 def pack_heave(block: np.ndarray, forces: CarForces) -> None:
-    """The heave stops of an axle with a heave element (:class:`replay.indycar.forces.HeaveElement`) into ``block``:
-    its table in the axle's :data:`TABLES`, its motion ratio and onset width."""
+    """Each heave element (:class:`replay.indycar.forces.HeaveElement`) into ``block``: its motion ratio, its
+    heave inerter b_3, and its stop's table in the axle's :data:`TABLES` with its onset width."""
     for axle, element in enumerate(forces.heave):
-        if element is not None and element.setup.bump_stop is not None:
-            block[HEAVE_MR + axle] = element.setup.motion_ratio
+        if element is None:
+            continue
+        block[HEAVE_MR + axle] = element.setup.motion_ratio
+        block[HEAVE_INERTER + axle] = element.setup.inerter_kg
+        if element.setup.bump_stop is not None:
             block[HEAVE_STOP_ONSET + axle] = element.stop_onset_width_n
             pack_table(block, table_slot(axle, T_HEAVE_STOP), element.setup.bump_stop)
 
@@ -406,6 +416,69 @@ def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
         aero_map_force(
             p, b, z, st, ct, cp, road_front_sum / 2, road_rear_sum / 2, userdata[UD_SPEED], qfrc, heave, pitch
         )
+
+
+@numba.njit
+def has_heave_inerters(p, b):
+    """Whether the car whose block starts at ``p[b]`` has a heave inerter and moves (is not held)."""
+    return p[b + HELD] < 0.5 and (p[b + HEAVE_INERTER] > 0.0 or p[b + HEAVE_INERTER + 1] > 0.0)
+
+
+@numba.njit
+def heave_inerter_forces(model, data, p, n_cars, block_size, nv, qfrc_passive, qfrc_bias, qfrc_applied):
+    """Add each car's heave-inerter forces -C lambda to ``qfrc_passive``, so that MuJoCo's M^-1 of the summed forces
+    is the acceleration of the car with them (docs/physics.md section 4b).
+
+    Axle j's inerter b_j acts on x_j = c_j . q, c_j = MR_j / 2 on its two travels: the true mass matrix is
+    M + C B C^T and, with f = qfrc_passive - qfrc_bias + qfrc_applied (no actuator acts on a car's dofs), the
+    inerters' forces are lambda = B C^T qacc, which solve (I + B C^T M^-1 C) lambda = B C^T M^-1 f (Woodbury):
+    2 x 2 per car. M is block-diagonal over the cars, so one solve of f and of the sums over cars of the front and
+    the rear columns gives every car's M^-1 f and M^-1 C at once: three sparse solves of nv, whatever the cars."""
+    moving = False
+    for c in range(n_cars):
+        moving = moving or has_heave_inerters(p, HEADER + c * block_size)
+    if not moving:
+        return
+    work = np.zeros(3 * nv)  # f, then the front columns, then the rear ones
+    for i in range(nv):
+        work[i] = qfrc_passive[i] - qfrc_bias[i] + qfrc_applied[i]
+    for c in range(n_cars):
+        b = HEADER + c * block_size
+        if has_heave_inerters(p, b):
+            for j in range(2):
+                half = 0.5 * p[b + HEAVE_MR + j]
+                work[(1 + j) * nv + int(p[b + QADR + 3 + 2 * j])] = half
+                work[(1 + j) * nv + int(p[b + QADR + 4 + 2 * j])] = half
+    solve_mass(model, data, work, 3)
+    for c in range(n_cars):
+        b = HEADER + c * block_size
+        if not has_heave_inerters(p, b):
+            continue
+        # g_j = c_j . M^-1 f and A_jk = c_j . M^-1 c_k
+        g = np.zeros(2)
+        a = np.zeros((2, 2))
+        for j in range(2):
+            half = 0.5 * p[b + HEAVE_MR + j]
+            for side in range(2):
+                dof = int(p[b + QADR + 3 + 2 * j + side])
+                g[j] += half * work[dof]
+                a[j, 0] += half * work[nv + dof]
+                a[j, 1] += half * work[2 * nv + dof]
+        b_f, b_r = p[b + HEAVE_INERTER], p[b + HEAVE_INERTER + 1]
+        m00, m01, m10, m11 = 1.0 + b_f * a[0, 0], b_f * a[0, 1], b_r * a[1, 0], 1.0 + b_r * a[1, 1]
+        determinant = m00 * m11 - m01 * m10  # >= 1: B C^T M^-1 C has no negative eigenvalue
+        force_f = (b_f * g[0] * m11 - m01 * b_r * g[1]) / determinant
+        force_r = (m00 * b_r * g[1] - m10 * b_f * g[0]) / determinant
+        for j, force in ((0, force_f), (1, force_r)):
+            half = 0.5 * p[b + HEAVE_MR + j]
+            qfrc_passive[int(p[b + QADR + 3 + 2 * j])] -= half * force
+            qfrc_passive[int(p[b + QADR + 4 + 2 * j])] -= half * force
+
+
+@functools.cache
+def compiled_control():
+    """The IndyCar's heave-inerter control cfunc and its ctypes pointer (:func:`replay.callback.compile_control`)."""
+    return compile_control(KIND, heave_inerter_forces)
 
 
 @functools.cache

@@ -22,7 +22,7 @@ from replay.indycar.forces import CarForces, aeroloader_generalised_force, wheel
 from replay.platform import aero_ride_height_m, axle_downforce_n
 from replay.response import Response
 from replay.rig import PostRig, mid_step
-from replay.setup import AXLES, Aero, HeaveSetup, Setup
+from replay.setup import AXLES, Aero, Setup
 
 RIG_XML = mjcf_path("rig.xml")
 CAR_JOINTS = ("heave", "pitch", "roll", *(f"{c}_travel" for c in CORNERS))
@@ -57,21 +57,6 @@ def car_spec(setup: Setup, car: Car, *, visuals: bool = True) -> mujoco.MjSpec:
     return spec
 
 
-HEAVE_INERTER_SOLREF = (2 * PRODUCTION_STEP_S, 1.0)
-"""The heave inerter's tie (an equality constraint), its reference: time constant two production steps, the shortest
-MuJoCo's ``refsafe`` keeps (it raises a shorter one to two steps of whatever step the rig runs), critically damped.
-With :data:`HEAVE_INERTER_SOLIMP` it only decays what the impedance leaks (docs/physics.md section 4b)."""
-HEAVE_INERTER_SOLIMP = (mujoco.mjMAXIMP, mujoco.mjMAXIMP, 0.001, 0.5, 2.0)
-"""The tie's impedance: MuJoCo's largest, at any residual, so that the tie leaks 1 - 0.9999 of the free motion."""
-TIE_SOLVER_ITERATIONS = 3
-"""Gauss-Seidel (PGS) sweeps over a model's ties, its only constraints: a tie couples to its car's other one through
-the chassis by at most 7e-4 of its own weight (A_fr^2 / (A_ff A_rr) over the sheet's ranges), so each sweep cuts
-the error by that. Always this many from zero (no warm start, no tolerance to stop on: those decide over the whole
-model, so a car's neighbours would change its result), no contacts (no geom collides) and no islands to find."""
-RACK_MASS_KG = mujoco.mjMINVAL
-"""A heave-inerter rack's own mass and inertia (kg, kg m^2): the least MuJoCo compiles for a moving body."""
-
-
 def add_heave_and_inerters(spec: mujoco.MjSpec, setup: Setup) -> None:
     """The setup's corner inerters and heave elements as MuJoCo's own elements (docs/physics.md section 4b).
 
@@ -79,8 +64,8 @@ def add_heave_and_inerters(spec: mujoco.MjSpec, setup: Setup) -> None:
     joint's rate is the inerter's relative velocity. An axle's linear third spring and damper are a fixed tendon
     x = MR (s_l + s_r) / 2 on its travel joints, with stiffness k and damping c at the element and zero spring
     length: MuJoCo applies -J^T (k x + c x') to both travels (its heave stop is the kernel's). A heave inerter is
-    the element's own coordinate (:func:`add_heave_inerter`). An axle without an element gets nothing, so the
-    paper's car's model is what it was.
+    no element of the model: the control callback adds its mass (:func:`replay.indycar.kernel.heave_inerter_forces`).
+    An axle without an element gets nothing, so the paper's car's model is what it was.
     """
     for i, corner in enumerate(CORNERS):
         axle = setup.axles[i // 2]
@@ -98,37 +83,6 @@ def add_heave_and_inerters(spec: mujoco.MjSpec, setup: Setup) -> None:
         tendon.springlength = [0.0, 0.0]  # the element is free at design position (not MuJoCo's default -1)
         for corner in wheels:
             tendon.wrap_joint(f"{corner}_travel", heave.motion_ratio / 2)
-        if heave.inerter_kg > 0:
-            add_heave_inerter(spec, axle_name, heave, wheels)
-
-
-def add_heave_inerter(spec: mujoco.MjSpec, axle_name: str, heave: HeaveSetup, wheels: tuple[str, str]) -> None:
-    """The axle's heave inerter b_3 on the element's own travel x_3: a rack body on the chassis, sliding along its
-    z, whose joint's armature is b_3, tied to the axle by a fixed tendon x_3 - MR/2 s_l - MR/2 s_r held at 0 (a
-    tendon equality). Its kinetic energy b_3 x_3'^2 / 2 is then the heave inerter's, coupling of the two travels
-    included (a tendon's armature would drop it, docs/physics.md section 4b)."""
-    rack = spec.body("chassis").add_body(
-        name=f"{axle_name}_heave_rack",
-        pos=[spec.body(f"{wheels[0]}_wheel").pos[0], 0.0, 0.0],
-        mass=RACK_MASS_KG,
-        inertia=[RACK_MASS_KG] * 3,
-        explicitinertial=True,
-    )
-    rack.add_joint(
-        name=f"{axle_name}_heave_rack", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1], armature=heave.inerter_kg
-    )
-    tie = spec.add_tendon(name=f"{axle_name}_heave_tie")
-    tie.wrap_joint(f"{axle_name}_heave_rack", 1.0)
-    for corner in wheels:
-        tie.wrap_joint(f"{corner}_travel", -heave.motion_ratio / 2)
-    spec.add_equality(
-        name=f"{axle_name}_heave_tie",
-        type=mujoco.mjtEq.mjEQ_TENDON,
-        objtype=mujoco.mjtObj.mjOBJ_TENDON,
-        name1=f"{axle_name}_heave_tie",
-        solref=HEAVE_INERTER_SOLREF,
-        solimp=HEAVE_INERTER_SOLIMP,
-    )
 
 
 class Rig(PostRig):
@@ -138,10 +92,7 @@ class Rig(PostRig):
 
     ``aero_columns`` (n_cars, 3): the columns of :meth:`controls` that hold each car's aeroloader forces, front /
     rear left / rear right, in the userdata (:data:`replay.indycar.kernel.AEROLOADER_WORDS`): the compiled callback
-    applies them at their sites.
-
-    ``rack_qadr`` (n_racks,): the qpos (= dof) addresses of every car's heave-inerter racks, ``rack_wheel_qadr``
-    (n_racks, 2) the travels each follows and ``rack_half_motion_ratio`` its MR_3 / 2 (:meth:`follow`)."""
+    applies them at their sites."""
 
     XML = RIG_XML
     CAR_JOINTS = CAR_JOINTS
@@ -158,24 +109,6 @@ class Rig(PostRig):
         super().__init__(setups, **options)
         first = self.model.nu + callback.N_USERDATA + kernel.AEROLOADER_WORDS * np.arange(self.n_cars)
         self.aero_columns = first[:, None] + np.arange(kernel.AEROLOADER_WORDS)
-        racks = [
-            (prefix, axle_name, wheels, axle.heave.motion_ratio / 2)
-            for prefix, setup in zip(self.prefixes, self.setups, strict=True)
-            for axle_name, axle, wheels in zip(AXLES, setup.axles, AXLE_CORNERS, strict=True)
-            if axle.heave is not None and axle.heave.inerter_kg > 0
-        ]
-        joint = self.model.joint
-        self.rack_qadr = np.array([joint(f"{p}{axle}_heave_rack").qposadr[0] for p, axle, _, _ in racks], dtype=int)
-        self.rack_wheel_qadr = np.array(
-            [[joint(f"{p}{c}_travel").qposadr[0] for c in wheels] for p, _, wheels, _ in racks], dtype=int
-        ).reshape(-1, 2)
-        self.rack_half_motion_ratio = np.array([half for *_, half in racks])
-        if racks:
-            self.model.opt.solver = mujoco.mjtSolver.mjSOL_PGS
-            self.model.opt.iterations = TIE_SOLVER_ITERATIONS
-            self.model.opt.tolerance = 0.0  # every sweep, always
-            off = mujoco.mjtDisableBit
-            self.model.opt.disableflags |= off.mjDSBL_WARMSTART | off.mjDSBL_CONTACT | off.mjDSBL_ISLAND
 
     def spec(self, setup: Setup, *, visuals: bool) -> mujoco.MjSpec:
         return car_spec(setup, self.car, visuals=visuals)
@@ -188,11 +121,6 @@ class Rig(PostRig):
         """(n_cars, 4) addresses of each car's suspension travels, fl, fr, rl, rr."""
         first = self.CAR_JOINTS.index("fl_travel")
         return self.qadr[:, first : first + len(CORNERS)]
-
-    def follow(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Each heave-inerter rack where its tie holds, x_3 = MR_3 / 2 (s_l + s_r) and its rate, in place."""
-        for q in (qpos, qvel):
-            q[..., self.rack_qadr] = self.rack_half_motion_ratio * q[..., self.rack_wheel_qadr].sum(axis=-1)
 
     def travel_m(self, qpos: np.ndarray, car: int = 0) -> np.ndarray:
         """(n_steps, 4) suspension travels of car ``car``, m, > 0 in bump, from the states of :meth:`run`."""
@@ -211,6 +139,40 @@ class Rig(PostRig):
                 data.qfrc_passive[dofs[:3]] += aeroloader_generalised_force(forces.car, pitch_rad, roll_rad, aero_n)
 
         return passive
+
+    def python_control(self):
+        """The plain-Python reference of the control callback: ``mjcb_control(m, d)`` adding each car's heave-inerter
+        forces, from the mass matrix itself: the car's acceleration a solves (M + C B C^T) a = f, f the forces summed
+        so far, and the inerters push with -C B C^T a (what :func:`replay.indycar.kernel.heave_inerter_forces` gets by
+        Woodbury's identity)."""
+        cars = []
+        for dofs, setup in zip(self.car_qadr, self.setups, strict=True):
+            columns = np.zeros((len(CAR_JOINTS), 2))  # c_j = MR_j / 2 on the axle's travels
+            inerters_kg = np.zeros(2)
+            for j, axle in enumerate(setup.axles):
+                if axle.heave is not None:
+                    columns[3 + 2 * j : 5 + 2 * j, j] = axle.heave.motion_ratio / 2
+                    inerters_kg[j] = axle.heave.inerter_kg
+            if inerters_kg.any():
+                cars.append((dofs, columns @ np.diag(inerters_kg) @ columns.T))
+
+        def control(model, data):
+            if not cars:
+                return
+            mass = np.zeros((model.nv, model.nv))
+            mujoco.mj_fullM(model, data, mass)
+            force = data.qfrc_passive - data.qfrc_bias + data.qfrc_applied
+            for dofs, added_mass in cars:
+                acceleration = np.linalg.solve(mass[np.ix_(dofs, dofs)] + added_mass, force[dofs])
+                data.qfrc_passive[dofs] -= added_mass @ acceleration
+
+        return control
+
+    def callbacks(self, *, compiled: bool = True):
+        """:meth:`PostRig.callbacks`, with the heave inerters' control callback."""
+        if compiled:
+            return self.compiled_callback()[0], kernel.compiled_control()[0]
+        return self.python_callback(), self.python_control()
 
     def block(self, forces: CarForces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:
         return kernel.pack_car(
