@@ -236,6 +236,19 @@ def _pointer_at(typingctx, base, offset):
 
 
 @intrinsic
+def _ints_at(typingctx, base, offset):
+    """The int* stored at byte ``offset`` of the struct at ``base``."""
+    sig = types.CPointer(types.int32)(base, offset)
+
+    def codegen(context, builder, signature, args):
+        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+        pointer_type = context.get_value_type(types.CPointer(types.CPointer(types.int32)))
+        return builder.load(builder.inttoptr(address, pointer_type))
+
+    return sig, codegen
+
+
+@intrinsic
 def _size_at(typingctx, base, offset):
     """The int64 (MuJoCo's ``mjtSize``) stored at byte ``offset`` of the struct at ``base``."""
     sig = types.int64(base, offset)
@@ -259,8 +272,10 @@ def _double_at(typingctx, base, offset):
     return sig, codegen
 
 
-DATA_FIELDS = ("qpos", "qvel", "qfrc_passive", "qfrc_bias", "qfrc_applied", "userdata")
+DATA_FIELDS = ("qpos", "qvel", "qfrc_passive", "qfrc_bias", "qfrc_applied", "userdata", "qLD", "qLDiagInv")
 """The mjData arrays the compiled callbacks read or write."""
+MODEL_FIELDS = ("numeric_data", "M_rownnz", "M_rowadr", "M_colind")
+"""The mjModel arrays they read."""
 
 
 def _struct_offsets() -> dict[str, int]:
@@ -281,7 +296,7 @@ def _struct_offsets() -> dict[str, int]:
         data.time = 1234.5678 + k
         probes.append((model, data))  # all alive while probing: no probe reuses another's memory
         hits = _pointer_hits(data._address, {name: getattr(data, name) for name in DATA_FIELDS})
-        hits.update(_pointer_hits(model._address, {"numeric_data": model.numeric_data}))
+        hits.update(_pointer_hits(model._address, {name: getattr(model, name) for name in MODEL_FIELDS}))
         doubles = np.ctypeslib.as_array((ctypes.c_double * PROBE_WORDS).from_address(data._address))
         hits["time"] = set((np.flatnonzero(doubles == data.time) * 8).tolist())
         sizes = np.ctypeslib.as_array((ctypes.c_int64 * PROBE_WORDS).from_address(model._address))
@@ -364,11 +379,19 @@ def compile_control(kind: float, kernel):
 
     MuJoCo calls it after the passive forces (this vehicle's passive callback included), the bias forces and the
     mass matrix's factorisation, and before it sums ``qfrc_passive - qfrc_bias + qfrc_applied + qfrc_actuator``
-    and solves for the accelerations: ``kernel(model, data, p, n_cars, block_size, nv, qfrc_passive, qfrc_bias,
-    qfrc_applied)`` may add to ``qfrc_passive`` a force computed from all of them (:func:`solve_mass`)."""
+    and solves for the accelerations: ``kernel(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, qfrc_applied,
+    factor)`` may add to ``qfrc_passive`` a force computed from all of them, ``factor`` the mass matrix's L^T D L
+    factorisation (:func:`solve_tree`)."""
     off = _struct_offsets()
     o_numeric, o_nv = off["numeric_data"], off["nv"]
     o_passive, o_bias, o_applied = off["qfrc_passive"], off["qfrc_bias"], off["qfrc_applied"]
+    o_ld, o_diag_inv, o_rownnz, o_rowadr, o_colind = (
+        off["qLD"],
+        off["qLDiagInv"],
+        off["M_rownnz"],
+        off["M_rowadr"],
+        off["M_colind"],
+    )
 
     def control(model, data):
         header = numba.carray(_pointer_at(model, o_numeric), HEADER)
@@ -380,9 +403,43 @@ def compile_control(kind: float, kernel):
         passive = numba.carray(_pointer_at(data, o_passive), nv)
         bias = numba.carray(_pointer_at(data, o_bias), nv)
         applied = numba.carray(_pointer_at(data, o_applied), nv)
-        vehicle_kernel(model, data, p, n_cars, block_size, nv, passive, bias, applied)  # noqa: F821 (bound below)
+        rownnz = numba.carray(_ints_at(model, o_rownnz), nv)
+        rowadr = numba.carray(_ints_at(model, o_rowadr), nv)
+        n_factor = rowadr[nv - 1] + rownnz[nv - 1]
+        factor = (
+            numba.carray(_pointer_at(data, o_ld), n_factor),
+            numba.carray(_pointer_at(data, o_diag_inv), nv),
+            rownnz,
+            rowadr,
+            numba.carray(_ints_at(model, o_colind), n_factor),
+        )
+        vehicle_kernel(data, p, n_cars, block_size, passive, bias, applied, factor)  # noqa: F821 (bound below)
 
     return _cached_cfunc(control, kernel)
+
+
+@numba.njit
+def solve_tree(factor, first, n, x, n_vectors):
+    """``x`` (``n_vectors`` vectors of ``n``, one after another) becomes M^-1 x, in place, on the dofs
+    ``first .. first + n - 1``, whole kinematic trees (no dof of theirs has an ancestor outside them): M is
+    block-diagonal over trees, so this is MuJoCo's ``mj_solveLD`` on their rows of the factorisation ``factor`` =
+    (qLD, qLDiagInv, M_rownnz, M_rowadr, M_colind) of the current position, each row's diagonal last."""
+    ld, diag_inv, rownnz, rowadr, colind = factor
+    for i in range(n - 1, -1, -1):  # x <- L^-T x
+        start = rowadr[first + i]
+        for adr in range(start, start + rownnz[first + i] - 1):
+            j = colind[adr] - first
+            for v in range(n_vectors):
+                x[v * n + j] -= ld[adr] * x[v * n + i]
+    for i in range(n):  # x <- D^-1 x
+        for v in range(n_vectors):
+            x[v * n + i] *= diag_inv[first + i]
+    for i in range(n):  # x <- L^-1 x
+        start = rowadr[first + i]
+        for adr in range(start, start + rownnz[first + i] - 1):
+            j = colind[adr] - first
+            for v in range(n_vectors):
+                x[v * n + i] -= ld[adr] * x[v * n + j]
 
 
 def _cached_cfunc(function, kernel):
@@ -418,29 +475,29 @@ def _mujoco_library() -> Path:
     raise RuntimeError(f"{package}: expected MuJoCo's shared library (libmujoco) there, found none")
 
 
-llvm_binding.load_library_permanently(str(_mujoco_library()))  # mj_solveM's symbol, resolved by name on linking
-_mj_solve_m = types.ExternalFunction(
-    "mj_solveM",
-    types.void(types.voidptr, types.voidptr, types.CPointer(types.float64), types.CPointer(types.float64), types.int32),
-)
-
-
-@intrinsic
-def _array_data(typingctx, array):
-    """The data pointer of a contiguous float64 array."""
-    sig = types.CPointer(types.float64)(array)
-
-    def codegen(context, builder, signature, args):
-        return context.make_array(signature.args[0])(context, builder, args[0]).data
-
-    return sig, codegen
+llvm_binding.load_library_permanently(str(_mujoco_library()))  # its stack's symbols, resolved by name on linking
+_DOUBLES = types.CPointer(types.float64)
+_mj_mark_stack = types.ExternalFunction("mj_markStack", types.void(types.voidptr))
+_mj_free_stack = types.ExternalFunction("mj_freeStack", types.void(types.voidptr))
+_mj_stack_alloc_num = types.ExternalFunction("mj_stackAllocNum", _DOUBLES(types.voidptr, types.uintp))
 
 
 @numba.njit
-def solve_mass(model, data, x, n):
-    """``x`` (n nv-vectors, one after another) becomes M^-1 x, in place, with the mass matrix's factorisation of the
-    current position (MuJoCo's ``mj_solveM``: sparse, O(nv) a vector)."""
-    _mj_solve_m(model, data, _array_data(x), _array_data(x), np.int32(n))
+def mark_stack(data):
+    """Mark mjData's stack (MuJoCo's ``mj_markStack``): what :func:`stack_doubles` takes after it is freed by
+    :func:`free_stack`. A callback's scratch space without a heap allocation."""
+    _mj_mark_stack(data)
+
+
+@numba.njit
+def free_stack(data):
+    _mj_free_stack(data)
+
+
+@numba.njit
+def stack_doubles(data, n):
+    """``n`` doubles on mjData's stack (between :func:`mark_stack` and :func:`free_stack`), as an array."""
+    return numba.carray(_mj_stack_alloc_num(data, n), n)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -137,10 +137,12 @@ CACHE_PROBE = """
 import mujoco
 import numpy as np
 from replay import callback
+from replay.indycar import kernel
 from replay.indycar.rig import Rig
 from replay.quarter_car.rig import QuarterCarRig
 from replay.setup import load_quarter_car_setup, load_setup
 
+print(kernel.compiled_control()[1].cache_hits)
 for rig in (Rig([load_setup()]), QuarterCarRig([load_quarter_car_setup()])):
     hits = rig.compiled_callback()[1].cache_hits
     forces = []
@@ -156,29 +158,37 @@ for rig in (Rig([load_setup()]), QuarterCarRig([load_quarter_car_setup()])):
 
 
 def test_each_vehicles_callback_comes_from_numbas_cache_in_a_new_process():
-    """A new process (a sweep's worker, a learn command) loads each vehicle's cfunc from the disk cache instead of
-    compiling it, and the vehicles' entries do not collide: what each loads computes its own vehicle's forces."""
+    """A new process (a sweep's worker, a learn command) loads each vehicle's cfunc and the IndyCar's control cfunc
+    from the disk cache instead of compiling them, and the entries do not collide: what each vehicle's passive one
+    loads computes its own vehicle's forces."""
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     runs = [
         subprocess.run([sys.executable, "-c", CACHE_PROBE], capture_output=True, text=True, env=env, timeout=300)
         for _ in range(2)  # the first compiles what it does not find yet
     ]
     assert runs[1].returncode == 0, runs[1].stderr
-    assert runs[1].stdout.split() == ["1", "True", "1", "True"]
+    assert runs[1].stdout.split() == ["1", "1", "True", "1", "True"]
 
 
-def test_installed_restores_the_previous_callback():
+def test_installed_restores_the_previous_callbacks(baseline):
     def previous(model, data):
         pass
 
+    def previous_control(model, data):
+        pass
+
+    callbacks = Rig([baseline]).callbacks()  # before: compiling a model runs the installed callbacks
     mujoco.set_mjcb_passive(previous)
+    mujoco.set_mjcb_control(previous_control)
     try:
-        with pytest.raises(RuntimeError), callback.installed(Rig.compiled_callback()[0]):
+        with pytest.raises(RuntimeError), callback.installed(*callbacks):
             assert mujoco.get_mjcb_passive() is not previous
+            assert mujoco.get_mjcb_control() is not previous_control
             raise RuntimeError("a failing replay")
-        assert mujoco.get_mjcb_passive() is previous
+        assert mujoco.get_mjcb_passive() is previous and mujoco.get_mjcb_control() is previous_control
     finally:
         mujoco.set_mjcb_passive(None)
+        mujoco.set_mjcb_control(None)
 
 
 def test_struct_offsets_hold_the_fields_of_another_model(baseline):
@@ -191,9 +201,10 @@ def test_struct_offsets_hold_the_fields_of_another_model(baseline):
     def word(address, offset, kind=ctypes.c_uint64):
         return kind.from_address(address + offset).value
 
-    for name in ("qpos", "qvel", "qfrc_passive", "userdata"):
+    for name in callback.DATA_FIELDS:
         assert word(data._address, offsets[name]) == getattr(data, name).ctypes.data, name
     assert word(model._address, offsets["numeric_data"]) == model.numeric_data.ctypes.data
+    assert word(model._address, offsets["nv"], ctypes.c_int64) == model.nv == 22
     assert word(data._address, offsets["time"], ctypes.c_double) == 42.125
 
 

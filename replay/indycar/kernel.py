@@ -32,11 +32,14 @@ from replay.callback import (
     PostServo,
     compile_control,
     compile_passive,
+    free_stack,
+    mark_stack,
     pack_table,
     packed_interval,
     post_feed_forward,
     ramp,
-    solve_mass,
+    solve_tree,
+    stack_doubles,
     suspension_force,
     table_value,
     tyre_base,
@@ -45,6 +48,8 @@ from replay.callback import (
 from replay.indycar.forces import CarForces
 from replay.setup import AERO_MAP_MAX_POINTS, AeroMap
 
+N_CAR_DOF = 7
+"""A car's own dofs: heave, pitch, roll, the four travels (then its posts), one kinematic tree."""
 KIND = 7.0e7 + 2021.0
 """First word of ``rig_parameters`` for a model of IndyCars: :func:`compiled_callback` leaves any other model alone."""
 AEROLOADER_WORDS = 3
@@ -179,6 +184,8 @@ def pack_car(
     ``hold_force`` (7,) is what keeps the car at rest at design position once it is held (:data:`HELD`).
     """
     car, setup = forces.car, forces.setup
+    if not np.array_equal(qadr[:N_CAR_DOF], qadr[0] + np.arange(N_CAR_DOF)):
+        raise ValueError(f"qadr: expected the car's dofs one after another, got {qadr[:N_CAR_DOF]}")
     block = CAR_BLOCK.pack(
         {
             "qadr": qadr,
@@ -425,54 +432,57 @@ def has_heave_inerters(p, b):
 
 
 @numba.njit
-def heave_inerter_forces(model, data, p, n_cars, block_size, nv, qfrc_passive, qfrc_bias, qfrc_applied):
+def heave_inerter_forces(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, qfrc_applied, factor):
     """Add each car's heave-inerter forces -C lambda to ``qfrc_passive``, so that MuJoCo's M^-1 of the summed forces
     is the acceleration of the car with them (docs/physics.md section 4b).
 
     Axle j's inerter b_j acts on x_j = c_j . q, c_j = MR_j / 2 on its two travels: the true mass matrix is
     M + C B C^T and, with f = qfrc_passive - qfrc_bias + qfrc_applied (no actuator acts on a car's dofs), the
-    inerters' forces are lambda = B C^T qacc, which solve (I + B C^T M^-1 C) lambda = B C^T M^-1 f (Woodbury):
-    2 x 2 per car. M is block-diagonal over the cars, so one solve of f and of the sums over cars of the front and
-    the rear columns gives every car's M^-1 f and M^-1 C at once: three sparse solves of nv, whatever the cars."""
+    inerters' forces are lambda = B C^T qacc, which solve (I + B A) lambda = B g with A = C^T M^-1 C and
+    g = C^T M^-1 f (Woodbury): 2 x 2 per car. M is block-diagonal over the cars' trees, so M^-1 f and M^-1 C come
+    from the car's own rows of MuJoCo's factorisation of M (:func:`replay.callback.solve_tree`)."""
     moving = False
     for c in range(n_cars):
         moving = moving or has_heave_inerters(p, HEADER + c * block_size)
     if not moving:
         return
-    work = np.zeros(3 * nv)  # f, then the front columns, then the rear ones
-    for i in range(nv):
-        work[i] = qfrc_passive[i] - qfrc_bias[i] + qfrc_applied[i]
-    for c in range(n_cars):
-        b = HEADER + c * block_size
-        if has_heave_inerters(p, b):
-            for j in range(2):
-                half = 0.5 * p[b + HEAVE_MR + j]
-                work[(1 + j) * nv + int(p[b + QADR + 3 + 2 * j])] = half
-                work[(1 + j) * nv + int(p[b + QADR + 4 + 2 * j])] = half
-    solve_mass(model, data, work, 3)
+    mark_stack(data)
+    work = stack_doubles(data, 3 * N_CAR_DOF)  # f, the front column, the rear column on the car's dofs
     for c in range(n_cars):
         b = HEADER + c * block_size
         if not has_heave_inerters(p, b):
             continue
-        # g_j = c_j . M^-1 f and A_jk = c_j . M^-1 c_k
-        g = np.zeros(2)
-        a = np.zeros((2, 2))
+        first = int(p[b + QADR])  # the car's dofs are first .. first + 6 (pack_car checks)
+        for i in range(N_CAR_DOF):
+            dof = first + i
+            work[i] = qfrc_passive[dof] - qfrc_bias[dof] + qfrc_applied[dof]
+            work[N_CAR_DOF + i] = 0.0
+            work[2 * N_CAR_DOF + i] = 0.0
         for j in range(2):
             half = 0.5 * p[b + HEAVE_MR + j]
-            for side in range(2):
-                dof = int(p[b + QADR + 3 + 2 * j + side])
-                g[j] += half * work[dof]
-                a[j, 0] += half * work[nv + dof]
-                a[j, 1] += half * work[2 * nv + dof]
+            work[(1 + j) * N_CAR_DOF + 3 + 2 * j] = half
+            work[(1 + j) * N_CAR_DOF + 4 + 2 * j] = half
+        solve_tree(factor, first, N_CAR_DOF, work, 3)
+        # g_j = c_j . M^-1 f, A_jk = c_j . M^-1 c_k
+        g_f = g_r = a_ff = a_fr = a_rf = a_rr = 0.0
+        for side in range(2):
+            front, rear = 3 + side, 5 + side
+            half_f, half_r = 0.5 * p[b + HEAVE_MR], 0.5 * p[b + HEAVE_MR + 1]
+            g_f += half_f * work[front]
+            a_ff += half_f * work[N_CAR_DOF + front]
+            a_fr += half_f * work[2 * N_CAR_DOF + front]
+            g_r += half_r * work[rear]
+            a_rf += half_r * work[N_CAR_DOF + rear]
+            a_rr += half_r * work[2 * N_CAR_DOF + rear]
         b_f, b_r = p[b + HEAVE_INERTER], p[b + HEAVE_INERTER + 1]
-        m00, m01, m10, m11 = 1.0 + b_f * a[0, 0], b_f * a[0, 1], b_r * a[1, 0], 1.0 + b_r * a[1, 1]
-        determinant = m00 * m11 - m01 * m10  # >= 1: B C^T M^-1 C has no negative eigenvalue
-        force_f = (b_f * g[0] * m11 - m01 * b_r * g[1]) / determinant
-        force_r = (m00 * b_r * g[1] - m10 * b_f * g[0]) / determinant
-        for j, force in ((0, force_f), (1, force_r)):
-            half = 0.5 * p[b + HEAVE_MR + j]
-            qfrc_passive[int(p[b + QADR + 3 + 2 * j])] -= half * force
-            qfrc_passive[int(p[b + QADR + 4 + 2 * j])] -= half * force
+        m_ff, m_fr, m_rf, m_rr = 1.0 + b_f * a_ff, b_f * a_fr, b_r * a_rf, 1.0 + b_r * a_rr
+        determinant = m_ff * m_rr - m_fr * m_rf  # >= 1: B C^T M^-1 C has no negative eigenvalue
+        front_n = (b_f * g_f * m_rr - m_fr * b_r * g_r) / determinant
+        rear_n = (m_ff * b_r * g_r - m_rf * b_f * g_f) / determinant
+        for side in range(2):
+            qfrc_passive[first + 3 + side] -= 0.5 * p[b + HEAVE_MR] * front_n
+            qfrc_passive[first + 5 + side] -= 0.5 * p[b + HEAVE_MR + 1] * rear_n
+    free_stack(data)
 
 
 @functools.cache
