@@ -8,7 +8,7 @@ each of heave, pitch and roll (joint transmissions, no site Jacobians), at the d
 Ratios, not absolute times, are what to compare: the machine is shared and noisy. A row times the car
 with the optional elements (``replay/setups/heave.toml``: heave springs, dampers and stops, corner
 inerters) on the same lap, against today's model in the same run, and one with heave inerters added
-(``replay/setups/heave_inerter.toml``: a rack and a tie per axle, the model's only constraints).
+(``replay/setups/heave_inerter.toml``: the control callback's mass correction, docs/physics.md section 4b).
 
 With ``--levels`` it prints instead what the default lap does to the car per corner and band: travel
 RMS beside the Calder log's (``../shared/data/motec_calder_2005.ld``, another car on a permanent

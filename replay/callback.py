@@ -16,10 +16,15 @@ blocks follow, and a callback leaves a model of any other vehicle alone. The pla
 (:func:`python_callback`) evaluates the vehicle's reference forces and is what the compiled one must
 match to round-off.
 
-Callbacks are global: install them only through :func:`installed`, which restores the previous one
-(a rig installs its own vehicle's callback for its rollouts). A block's ``held`` flag makes the
-compiled callback hold that car still instead (a sweep's diverged car, :meth:`replay.rig.PostRig.hold`);
-the plain-Python reference has no such state.
+A vehicle may also have a control callback (:func:`compile_control`, ``mjcb_control``), which MuJoCo calls
+once the passive and bias forces are known and the mass matrix is factorised, before it solves for the
+accelerations: for forces that depend on the acceleration, such as the IndyCar's heave inerters. It reads the
+factorisation's rows through the same found offsets and takes its scratch space from mjData's own stack.
+
+Callbacks are global: install them only through :func:`installed`, which restores the previous ones
+(a rig installs its own vehicle's callbacks for its rollouts, :meth:`replay.rig.PostRig.callbacks`). A
+block's ``held`` flag makes the compiled callbacks hold that car still instead (a sweep's diverged car,
+:meth:`replay.rig.PostRig.hold`); the plain-Python reference has no such state.
 """
 
 from __future__ import annotations

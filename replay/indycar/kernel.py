@@ -11,6 +11,10 @@ shared words (:data:`AEROLOADER_WORDS` a car), and it adds their generalised for
 (:func:`replay.indycar.forces.aeroloader_generalised_force`). MuJoCo's site actuators would do the
 same, but a site transmission costs O(model size), paid for every aeroloader of every car of a batched
 sweep's model.
+
+The heave inerters are the control callback's (:func:`heave_inerter_forces`, :func:`compiled_control`): their
+force is a mass times the acceleration, which the passive callback cannot know, so it adds the force that makes
+MuJoCo's acceleration that of the car with their mass (docs/physics.md section 4b).
 """
 
 from __future__ import annotations
