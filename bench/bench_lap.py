@@ -9,12 +9,13 @@ Ratios, not absolute times, are what to compare: the machine is shared and noisy
 with the optional elements (``replay/setups/heave.toml``: heave springs, dampers and stops, corner
 inerters) on the same lap, against today's model in the same run, and one with heave inerters added
 (``replay/setups/heave_inerter.toml``: the control callback's mass correction, docs/physics.md section 4b).
+``--cars N`` puts N cars of each kind in one model, as a sweep's batch does.
 
 With ``--levels`` it prints instead what the default lap does to the car per corner and band: travel
 RMS beside the Calder log's (``../shared/data/motec_calder_2005.ld``, another car on a permanent
 circuit), tyre-load variation RMS as a share of the mean load, and the flights.
 
-    python bench/bench_lap.py [--repeat 3] [--levels]
+    python bench/bench_lap.py [--repeat 3] [--cars 8] [--levels]
 """
 
 from __future__ import annotations
@@ -159,13 +160,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
     parser.add_argument("--levels", action="store_true", help="print the lap's levels beside the Calder log's")
+    parser.add_argument("--cars", type=int, default=1, help="cars in one model, alike (Python callback: one car)")
     args = parser.parse_args()
     if args.levels:
         print_levels()
         return
 
     started = time.perf_counter()
-    rig = Rig([load_setup()])
+    rig = Rig([load_setup()] * args.cars)
     drive = rig.prepare(default_lap())
     prepare_s = time.perf_counter() - started
     control = rig.controls(drive)
@@ -173,7 +175,7 @@ def main() -> None:
     state = rig.initial_state(drive)
     rig.run(drive)  # compile the callback once before timing
 
-    elements = [Rig([load_setup(SETUPS_DIR / f"{name}.toml")]) for name in ("heave", "heave_inerter")]
+    elements = [Rig([load_setup(SETUPS_DIR / f"{name}.toml")] * args.cars) for name in ("heave", "heave_inerter")]
     best, elements_s, heave_inerters_s = best_runs([rig, *elements], drive, args.repeat)
     qpos, qvel = rig.run(drive)
     started = time.perf_counter()
@@ -183,12 +185,10 @@ def main() -> None:
     native = native_rig(rig)
     native_s = time_rollout(native, native_controls(rig, native, control), state, args.repeat)
 
-    short = 2000
-    started = time.perf_counter()
-    rig.rollout(control[:short], state, compiled=False)
-    python_steps_per_s = (short - 1) / (time.perf_counter() - started)
-
-    print(f"default lap: {drive.duration_s:.1f} s, {n_steps} steps of {rig.timestep_s * 1e3:g} ms, RK4, one car")
+    print(
+        f"default lap: {drive.duration_s:.1f} s, {n_steps} steps of {rig.timestep_s * 1e3:g} ms, RK4, "
+        f"{args.cars} car{'s' * (args.cars > 1)} in the model"
+    )
     print(f"  bare engine, native linear elements : {native_s:6.3f} s  ({n_steps / native_s:9.0f} steps/s)  1.00x")
     ratio = best / native_s
     print(f"  full model, compiled callback       : {best:6.3f} s  ({n_steps / best:9.0f} steps/s)  {ratio:.2f}x")
@@ -200,10 +200,16 @@ def main() -> None:
         f"  + heave inerters                    : {heave_inerters_s:6.3f} s  ({n_steps / heave_inerters_s:9.0f} "
         f"steps/s)  {heave_inerters_s / native_s:.2f}x  ({heave_inerters_s / best:.2f}x the full model)"
     )
-    print(
-        f"  full model, Python callback         : {n_steps / python_steps_per_s:6.1f} s  "
-        f"({python_steps_per_s:9.0f} steps/s)  {n_steps / python_steps_per_s / native_s:.0f}x  (timed on {short} steps)"
-    )
+    if args.cars == 1:
+        short = 2000
+        started = time.perf_counter()
+        rig.rollout(control[:short], state, compiled=False)
+        python_steps_per_s = (short - 1) / (time.perf_counter() - started)
+        print(
+            f"  full model, Python callback         : {n_steps / python_steps_per_s:6.1f} s  "
+            f"({python_steps_per_s:9.0f} steps/s)  {n_steps / python_steps_per_s / native_s:.0f}x  "
+            f"(timed on {short} steps)"
+        )
     print(f"  lap generation and drive preparation: {prepare_s:6.3f} s; responses from the states: {responses_s:.3f} s")
 
 

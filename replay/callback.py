@@ -386,7 +386,7 @@ def compile_control(kind: float, kernel):
     mass matrix's factorisation, and before it sums ``qfrc_passive - qfrc_bias + qfrc_applied + qfrc_actuator``
     and solves for the accelerations: ``kernel(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, qfrc_applied,
     factor)`` may add to ``qfrc_passive`` a force computed from all of them, ``factor`` the mass matrix's L^T D L
-    factorisation (:func:`solve_tree`)."""
+    factorisation (:func:`half_solve_tree`)."""
     off = _struct_offsets()
     o_numeric, o_nv = off["numeric_data"], off["nv"]
     o_passive, o_bias, o_applied = off["qfrc_passive"], off["qfrc_bias"], off["qfrc_applied"]
@@ -424,27 +424,22 @@ def compile_control(kind: float, kernel):
 
 
 @numba.njit
-def solve_tree(factor, first, n, x, n_vectors):
-    """``x`` (``n_vectors`` vectors of ``n``, one after another) becomes M^-1 x, in place, on the dofs
-    ``first .. first + n - 1``, whole kinematic trees (no dof of theirs has an ancestor outside them): M is
-    block-diagonal over trees, so this is MuJoCo's ``mj_solveLD`` on their rows of the factorisation ``factor`` =
-    (qLD, qLDiagInv, M_rownnz, M_rowadr, M_colind) of the current position, each row's diagonal last."""
-    ld, diag_inv, rownnz, rowadr, colind = factor
-    for i in range(n - 1, -1, -1):  # x <- L^-T x
+def half_solve_tree(factor, first, n, x):
+    """``x`` (three vectors of ``n``, one after another) becomes L^-T x, in place, on the dofs
+    ``first .. first + n - 1``, whole kinematic trees (no dof of theirs has an ancestor outside them), with
+    MuJoCo's factorisation M = L^T D L of the current position, ``factor`` = (qLD, qLDiagInv, M_rownnz, M_rowadr,
+    M_colind), each row's diagonal last (``mj_solveLD``'s first pass, the three vectors together). M is
+    block-diagonal over trees, so u^T M^-1 v = sum_i (L^-T u)_i (L^-T v)_i / D_i on those dofs alone: half a solve
+    per vector."""
+    ld, _, rownnz, rowadr, colind = factor
+    for i in range(n - 1, -1, -1):
+        x_0, x_1, x_2 = x[i], x[n + i], x[2 * n + i]
         start = rowadr[first + i]
         for adr in range(start, start + rownnz[first + i] - 1):
             j = colind[adr] - first
-            for v in range(n_vectors):
-                x[v * n + j] -= ld[adr] * x[v * n + i]
-    for i in range(n):  # x <- D^-1 x
-        for v in range(n_vectors):
-            x[v * n + i] *= diag_inv[first + i]
-    for i in range(n):  # x <- L^-1 x
-        start = rowadr[first + i]
-        for adr in range(start, start + rownnz[first + i] - 1):
-            j = colind[adr] - first
-            for v in range(n_vectors):
-                x[v * n + i] -= ld[adr] * x[v * n + j]
+            x[j] -= ld[adr] * x_0
+            x[n + j] -= ld[adr] * x_1
+            x[2 * n + j] -= ld[adr] * x_2
 
 
 def _cached_cfunc(function, kernel):

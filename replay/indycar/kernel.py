@@ -37,12 +37,12 @@ from replay.callback import (
     compile_control,
     compile_passive,
     free_stack,
+    half_solve_tree,
     mark_stack,
     pack_table,
     packed_interval,
     post_feed_forward,
     ramp,
-    solve_tree,
     stack_doubles,
     suspension_force,
     table_value,
@@ -443,8 +443,8 @@ def heave_inerter_forces(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, q
     Axle j's inerter b_j acts on x_j = c_j . q, c_j = MR_j / 2 on its two travels: the true mass matrix is
     M + C B C^T and, with f = qfrc_passive - qfrc_bias + qfrc_applied (no actuator acts on a car's dofs), the
     inerters' forces are lambda = B C^T qacc, which solve (I + B A) lambda = B g with A = C^T M^-1 C and
-    g = C^T M^-1 f (Woodbury): 2 x 2 per car. M is block-diagonal over the cars' trees, so M^-1 f and M^-1 C come
-    from the car's own rows of MuJoCo's factorisation of M (:func:`replay.callback.solve_tree`)."""
+    g = C^T M^-1 f (Woodbury): 2 x 2 per car. M is block-diagonal over the cars' trees, so A and g come from the
+    car's own rows of MuJoCo's factorisation of M (:func:`replay.callback.half_solve_tree`)."""
     moving = False
     for c in range(n_cars):
         moving = moving or has_heave_inerters(p, HEADER + c * block_size)
@@ -466,18 +466,19 @@ def heave_inerter_forces(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, q
             half = 0.5 * p[b + HEAVE_MR + j]
             work[(1 + j) * N_CAR_DOF + 3 + 2 * j] = half
             work[(1 + j) * N_CAR_DOF + 4 + 2 * j] = half
-        solve_tree(factor, first, N_CAR_DOF, work, 3)
-        # g_j = c_j . M^-1 f, A_jk = c_j . M^-1 c_k
-        g_f = g_r = a_ff = a_fr = a_rf = a_rr = 0.0
-        for side in range(2):
-            front, rear = 3 + side, 5 + side
-            half_f, half_r = 0.5 * p[b + HEAVE_MR], 0.5 * p[b + HEAVE_MR + 1]
-            g_f += half_f * work[front]
-            a_ff += half_f * work[N_CAR_DOF + front]
-            a_fr += half_f * work[2 * N_CAR_DOF + front]
-            g_r += half_r * work[rear]
-            a_rf += half_r * work[N_CAR_DOF + rear]
-            a_rr += half_r * work[2 * N_CAR_DOF + rear]
+        half_solve_tree(factor, first, N_CAR_DOF, work)
+        # g_j = c_j . M^-1 f and A_jk = c_j . M^-1 c_k as sums of (L^-T u)_i (L^-T v)_i / D_i
+        diag_inv = factor[1]
+        g_f = g_r = a_ff = a_fr = a_rr = 0.0
+        for i in range(N_CAR_DOF):
+            f_i, front_i, rear_i = work[i], work[N_CAR_DOF + i], work[2 * N_CAR_DOF + i]
+            weight = diag_inv[first + i]
+            g_f += front_i * weight * f_i
+            g_r += rear_i * weight * f_i
+            a_ff += front_i * weight * front_i
+            a_fr += front_i * weight * rear_i
+            a_rr += rear_i * weight * rear_i
+        a_rf = a_fr
         b_f, b_r = p[b + HEAVE_INERTER], p[b + HEAVE_INERTER + 1]
         m_ff, m_fr, m_rf, m_rr = 1.0 + b_f * a_ff, b_f * a_fr, b_r * a_rf, 1.0 + b_r * a_rr
         determinant = m_ff * m_rr - m_fr * m_rf  # >= 1: B C^T M^-1 C has no negative eigenvalue
