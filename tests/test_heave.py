@@ -316,7 +316,7 @@ def test_the_control_callback_leaves_other_models_and_a_held_car_alone():
         data.qpos[:] = 0.01
         data.qvel[:] = 0.3
         results = []
-        for control in (Rig([load_setup(HEAVE_INERTER_SHEET)]).callbacks()[1], None):
+        for control in (rig.callbacks()[1], None):
             with callback.installed(None, control):
                 mujoco.mj_forward(model, data)
             results.append(data.qacc.copy())
@@ -659,12 +659,12 @@ def test_a_sweep_of_the_heave_space_carries_its_parameters(tmp_path):
 
 
 def test_a_replay_with_every_element_is_the_python_references_and_touches_the_packers():
-    """The heave sheet with the aero-map example's map, per-corner sections and wedge, and an ARB preload, at
-    60 m/s on a hard 4 Hz heave road: the compiled callback's replay (the heave stops in the axles' tables beside
-    the per-corner tables) is the plain-Python reference's to round-off, and the heave stops did act (compression
-    beyond both packer gaps)."""
+    """The heave-inerter sheet with the aero-map example's map, per-corner sections and wedge, and an ARB preload,
+    at 60 m/s on a hard 4 Hz heave road: the compiled callbacks' replay (the heave stops in the axles' tables beside
+    the per-corner tables, the heave inerters) is the plain-Python references' to round-off, and the heave stops
+    did act (compression beyond both packer gaps)."""
     example = load_setup(SETUPS_DIR / "aero_map_example.toml")
-    heave = load_setup(HEAVE_SHEET)
+    heave = load_setup(HEAVE_INERTER_SHEET)
     setup = dataclasses.replace(
         heave,
         aero=example.aero,
@@ -672,7 +672,7 @@ def test_a_replay_with_every_element_is_the_python_references_and_touches_the_pa
         front=dataclasses.replace(heave.front, arb_preload_n=300.0),
     )
     setup = setup_from_dict(setup.to_dict(), source="every element")
-    assert example.corners and setup.spring_perch_offset_m.any() and setup.rear.heave is not None
+    assert example.corners and setup.spring_perch_offset_m.any() and setup.rear.heave.inerter_kg > 0
     rig = Rig([setup], visuals=False)
     road = sine_drive(4.0, 0.03, 1.0, fade_s=0.1, dt_s=rig.timestep_s)
     drive = rig.prepare(dataclasses.replace(road, speed_mps=np.full_like(road.time_s, 60.0)))
