@@ -16,10 +16,15 @@ blocks follow, and a callback leaves a model of any other vehicle alone. The pla
 (:func:`python_callback`) evaluates the vehicle's reference forces and is what the compiled one must
 match to round-off.
 
-Callbacks are global: install them only through :func:`installed`, which restores the previous one
-(a rig installs its own vehicle's callback for its rollouts). A block's ``held`` flag makes the
-compiled callback hold that car still instead (a sweep's diverged car, :meth:`replay.rig.PostRig.hold`);
-the plain-Python reference has no such state.
+A vehicle may also have a control callback (:func:`compile_control`, ``mjcb_control``), which MuJoCo calls
+once the passive and bias forces are known and the mass matrix is factorised, before it solves for the
+accelerations: for forces that depend on the acceleration, such as the IndyCar's heave inerters. It reads the
+factorisation's rows through the same found offsets and takes its scratch space from mjData's own stack.
+
+Callbacks are global: install them only through :func:`installed`, which restores the previous ones
+(a rig installs its own vehicle's callbacks for its rollouts, :meth:`replay.rig.PostRig.callbacks`). A
+block's ``held`` flag makes the compiled callbacks hold that car still instead (a sweep's diverged car,
+:meth:`replay.rig.PostRig.hold`); the plain-Python reference has no such state.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from pathlib import Path
 import mujoco
 import numba
 import numpy as np
+from llvmlite import binding as llvm_binding
 from numba import types
 from numba.extending import intrinsic
 from scipy import interpolate
@@ -235,6 +241,31 @@ def _pointer_at(typingctx, base, offset):
 
 
 @intrinsic
+def _ints_at(typingctx, base, offset):
+    """The int* stored at byte ``offset`` of the struct at ``base``."""
+    sig = types.CPointer(types.int32)(base, offset)
+
+    def codegen(context, builder, signature, args):
+        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+        pointer_type = context.get_value_type(types.CPointer(types.CPointer(types.int32)))
+        return builder.load(builder.inttoptr(address, pointer_type))
+
+    return sig, codegen
+
+
+@intrinsic
+def _size_at(typingctx, base, offset):
+    """The int64 (MuJoCo's ``mjtSize``) stored at byte ``offset`` of the struct at ``base``."""
+    sig = types.int64(base, offset)
+
+    def codegen(context, builder, signature, args):
+        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+        return builder.load(builder.inttoptr(address, context.get_value_type(types.CPointer(types.int64))))
+
+    return sig, codegen
+
+
+@intrinsic
 def _double_at(typingctx, base, offset):
     """The double stored at byte ``offset`` of the struct at ``base``."""
     sig = types.float64(base, offset)
@@ -246,13 +277,21 @@ def _double_at(typingctx, base, offset):
     return sig, codegen
 
 
+DATA_FIELDS = ("qpos", "qvel", "qfrc_passive", "qfrc_bias", "qfrc_applied", "userdata", "qLD", "qLDiagInv")
+"""The mjData arrays the compiled callbacks read or write."""
+MODEL_FIELDS = ("numeric_data", "M_rownnz", "M_rowadr", "M_colind")
+"""The mjModel arrays they read."""
+
+
 def _struct_offsets() -> dict[str, int]:
-    """Offsets of the fields the compiled callback reads, found on three probes of two models: for each field the
+    """Offsets of the fields the compiled callbacks read, found on three probes of two models: for each field the
     offsets at which every probe holds its own pointer (or its own time), of which the first run of adjacent
-    words ends at the field, so that a copy of a value lying past a struct's end is not taken for it."""
+    words ends at the field, so that a copy of a value lying past a struct's end is not taken for it; and mjModel's
+    ``nv`` (an int64 ``mjtSize``), the first word that holds each probe's (a ball joint makes it differ from nq)."""
     xml = """<mujoco><size nuserdata="3"/><custom><numeric name="p" size="2"/></custom>
       <worldbody><body><joint type="slide"/><geom size="0.1"/></body>
-      <body><joint type="slide"/><geom size="0.1"/></body></worldbody></mujoco>"""
+      <body><joint type="slide"/><geom size="0.1"/></body>
+      <body><joint type="ball"/><geom size="0.1"/></body></worldbody></mujoco>"""
     probes, common = [], None
     for k, extra_dof in enumerate((0, 1, 1)):
         model = mujoco.MjModel.from_xml_string(
@@ -261,18 +300,19 @@ def _struct_offsets() -> dict[str, int]:
         data = mujoco.MjData(model)
         data.time = 1234.5678 + k
         probes.append((model, data))  # all alive while probing: no probe reuses another's memory
-        hits = _pointer_hits(
-            data._address,
-            {"qpos": data.qpos, "qvel": data.qvel, "qfrc_passive": data.qfrc_passive, "userdata": data.userdata},
-        )
-        hits.update(_pointer_hits(model._address, {"numeric_data": model.numeric_data}))
+        hits = _pointer_hits(data._address, {name: getattr(data, name) for name in DATA_FIELDS})
+        hits.update(_pointer_hits(model._address, {name: getattr(model, name) for name in MODEL_FIELDS}))
         doubles = np.ctypeslib.as_array((ctypes.c_double * PROBE_WORDS).from_address(data._address))
         hits["time"] = set((np.flatnonzero(doubles == data.time) * 8).tolist())
+        sizes = np.ctypeslib.as_array((ctypes.c_int64 * PROBE_WORDS).from_address(model._address))
+        hits["nv"] = set((np.flatnonzero(sizes == model.nv) * 8).tolist())
         common = hits if common is None else {name: common[name] & offsets for name, offsets in hits.items()}
     missing = [name for name, offsets in common.items() if not offsets]
     if missing:
         raise RuntimeError(f"mjData/mjModel field {missing[0]}: no offset common to the probe structs")
-    return {name: _last_of_first_run(offsets) for name, offsets in common.items()}
+    offsets = {name: _last_of_first_run(offsets) for name, offsets in common.items()}
+    offsets["nv"] = min(common["nv"])  # mjModel's sizes come first: nq, then nv
+    return offsets
 
 
 def _last_of_first_run(offsets: set[int], gap_bytes: int = 64) -> int:
@@ -309,9 +349,6 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
     )
     n_adr, n_held = layout.sizes["qadr"], layout.sizes["hold_force"]
     held_at, hold_at = layout.offset["held"], layout.offset["hold_force"]
-    vehicle_package = Path(inspect.getfile(kernel.py_func)).parent
-    sources = sorted(Path(__file__).parent.glob("*.py")) + sorted(vehicle_package.glob("*.py"))
-    kernel_source = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
 
     def passive(model, data):
         header = numba.carray(_pointer_at(model, o_numeric), HEADER)
@@ -337,20 +374,130 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
                 user_at = N_USERDATA + userdata_words_per_car * c
                 vehicle_kernel(p, b, qpos, qvel, userdata, user_at, time, qfrc)  # noqa: F821 (a global, bound below)
 
-    # Cached on disk, the one compiled function that is: numba keys a closure's entry on its code and its cells'
-    # values (here the vehicle's kind and the struct offsets found at run time), so the kernel is a global of the
-    # function, not a cell: a dispatcher pickles with an id drawn anew by each process, and no entry would ever be
-    # found again. numba files the entries under the function's name and drops them only when the file that defines
-    # the function changes, not when a function it calls or a constant it reads changes in another file; so the
-    # helpers and kernels are not cached themselves (their code is inside this entry), and the name carries the
-    # vehicle's kernel and a hash of every file that may hold its code or constants: this package's modules and the
-    # vehicle's.
-    passive = pytypes.FunctionType(
-        passive.__code__, {**globals(), "vehicle_kernel": kernel}, passive.__name__, None, passive.__closure__
+    return _cached_cfunc(passive, kernel)
+
+
+def compile_control(kind: float, kernel):
+    """The numba cfunc ``void(const mjModel*, mjData*)`` for ``mjcb_control`` that runs ``kernel`` on a model whose
+    header names ``kind`` (any other model is left alone); returns its ctypes pointer and the cfunc, as
+    :func:`compile_passive` does.
+
+    MuJoCo calls it after the passive forces (this vehicle's passive callback included), the bias forces and the
+    mass matrix's factorisation, and before it sums ``qfrc_passive - qfrc_bias + qfrc_applied + qfrc_actuator``
+    and solves for the accelerations: ``kernel(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, qfrc_applied,
+    factor)`` may add to ``qfrc_passive`` a force computed from all of them, ``factor`` the mass matrix's L^T D L
+    factorisation (:func:`half_solve_tree`)."""
+    off = _struct_offsets()
+    o_numeric, o_nv = off["numeric_data"], off["nv"]
+    o_passive, o_bias, o_applied = off["qfrc_passive"], off["qfrc_bias"], off["qfrc_applied"]
+    o_ld, o_diag_inv, o_rownnz, o_rowadr, o_colind = (
+        off["qLD"],
+        off["qLDiagInv"],
+        off["M_rownnz"],
+        off["M_rowadr"],
+        off["M_colind"],
     )
-    passive.__qualname__ = f"compile_passive.{kernel.__name__}_{kernel_source[:16]}"
-    cfunc = numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)(passive)
+
+    def control(model, data):
+        header = numba.carray(_pointer_at(model, o_numeric), HEADER)
+        if header[0] != kind:
+            return
+        n_cars, block_size = int(header[1]), int(header[2])
+        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * block_size)
+        nv = _size_at(model, o_nv)
+        passive = numba.carray(_pointer_at(data, o_passive), nv)
+        bias = numba.carray(_pointer_at(data, o_bias), nv)
+        applied = numba.carray(_pointer_at(data, o_applied), nv)
+        rownnz = numba.carray(_ints_at(model, o_rownnz), nv)
+        rowadr = numba.carray(_ints_at(model, o_rowadr), nv)
+        n_factor = rowadr[nv - 1] + rownnz[nv - 1]
+        factor = (
+            numba.carray(_pointer_at(data, o_ld), n_factor),
+            numba.carray(_pointer_at(data, o_diag_inv), nv),
+            rownnz,
+            rowadr,
+            numba.carray(_ints_at(model, o_colind), n_factor),
+        )
+        vehicle_kernel(data, p, n_cars, block_size, passive, bias, applied, factor)  # noqa: F821 (bound below)
+
+    return _cached_cfunc(control, kernel)
+
+
+@numba.njit
+def half_solve_tree(factor, first, n, x):
+    """``x`` (three vectors of ``n``, one after another) becomes L^-T x, in place, on the dofs
+    ``first .. first + n - 1``, whole kinematic trees (no dof of theirs has an ancestor outside them), with
+    MuJoCo's factorisation M = L^T D L of the current position, ``factor`` = (qLD, qLDiagInv, M_rownnz, M_rowadr,
+    M_colind), each row's diagonal last (``mj_solveLD``'s first pass, the three vectors together). M is
+    block-diagonal over trees, so u^T M^-1 v = sum_i (L^-T u)_i (L^-T v)_i / D_i on those dofs alone: half a solve
+    per vector."""
+    ld, _, rownnz, rowadr, colind = factor
+    for i in range(n - 1, -1, -1):
+        x_0, x_1, x_2 = x[i], x[n + i], x[2 * n + i]
+        start = rowadr[first + i]
+        for adr in range(start, start + rownnz[first + i] - 1):
+            j = colind[adr] - first
+            x[j] -= ld[adr] * x_0
+            x[n + j] -= ld[adr] * x_1
+            x[2 * n + j] -= ld[adr] * x_2
+
+
+def _cached_cfunc(function, kernel):
+    """``function(model, data)`` as a cfunc calling ``kernel`` (its global ``vehicle_kernel``): ctypes pointer, cfunc.
+
+    Cached on disk, the one compiled function that is: numba keys a closure's entry on its code and its cells'
+    values (here the vehicle's kind and the struct offsets found at run time), so the kernel is a global of the
+    function, not a cell: a dispatcher pickles with an id drawn anew by each process, and no entry would ever be
+    found again. numba files the entries under the function's name and drops them only when the file that defines
+    the function changes, not when a function it calls or a constant it reads changes in another file; so the
+    helpers and kernels are not cached themselves (their code is inside this entry), and the name carries the
+    vehicle's kernel and a hash of every file that may hold its code or constants: this package's modules and the
+    vehicle's."""
+    vehicle_package = Path(inspect.getfile(kernel.py_func)).parent
+    sources = sorted(Path(__file__).parent.glob("*.py")) + sorted(vehicle_package.glob("*.py"))
+    kernel_source = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
+    name = function.__name__
+    function = pytypes.FunctionType(
+        function.__code__, {**globals(), "vehicle_kernel": kernel}, name, None, function.__closure__
+    )
+    function.__qualname__ = f"compile_{name}.{kernel.__name__}_{kernel_source[:16]}"
+    cfunc = numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)(function)
     return ctypes.cast(cfunc.address, ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)), cfunc
+
+
+def _mujoco_library() -> Path:
+    """The MuJoCo shared library that the ``mujoco`` package loaded (it ships beside the package's modules)."""
+    package = Path(mujoco.__file__).parent
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll"):
+        found = sorted(package.glob(pattern))
+        if found:
+            return found[0]
+    raise RuntimeError(f"{package}: expected MuJoCo's shared library (libmujoco) there, found none")
+
+
+llvm_binding.load_library_permanently(str(_mujoco_library()))  # its stack's symbols, resolved by name on linking
+_DOUBLES = types.CPointer(types.float64)
+_mj_mark_stack = types.ExternalFunction("mj_markStack", types.void(types.voidptr))
+_mj_free_stack = types.ExternalFunction("mj_freeStack", types.void(types.voidptr))
+_mj_stack_alloc_num = types.ExternalFunction("mj_stackAllocNum", _DOUBLES(types.voidptr, types.uintp))
+
+
+@numba.njit
+def mark_stack(data):
+    """Mark mjData's stack (MuJoCo's ``mj_markStack``): what :func:`stack_doubles` takes after it is freed by
+    :func:`free_stack`. A callback's scratch space without a heap allocation."""
+    _mj_mark_stack(data)
+
+
+@numba.njit
+def free_stack(data):
+    _mj_free_stack(data)
+
+
+@numba.njit
+def stack_doubles(data, n):
+    """``n`` doubles on mjData's stack (between :func:`mark_stack` and :func:`free_stack`), as an array."""
+    return numba.carray(_mj_stack_alloc_num(data, n), n)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -444,11 +591,14 @@ def warnings_silenced():
 
 
 @contextlib.contextmanager
-def installed(callback):
-    """Install ``callback`` as mjcb_passive for the duration of the block, then restore the previous one."""
-    previous = mujoco.get_mjcb_passive()
-    mujoco.set_mjcb_passive(callback)
+def installed(passive, control=None):
+    """Install ``passive`` as mjcb_passive and ``control`` as mjcb_control (None: none) for the duration of the
+    block, then restore the previous ones."""
+    previous = mujoco.get_mjcb_passive(), mujoco.get_mjcb_control()
+    mujoco.set_mjcb_passive(passive)
+    mujoco.set_mjcb_control(control)
     try:
         yield
     finally:
-        mujoco.set_mjcb_passive(previous)
+        mujoco.set_mjcb_passive(previous[0])
+        mujoco.set_mjcb_control(previous[1])

@@ -11,6 +11,10 @@ shared words (:data:`AEROLOADER_WORDS` a car), and it adds their generalised for
 (:func:`replay.indycar.forces.aeroloader_generalised_force`). MuJoCo's site actuators would do the
 same, but a site transmission costs O(model size), paid for every aeroloader of every car of a batched
 sweep's model.
+
+The heave inerters are the control callback's (:func:`heave_inerter_forces`, :func:`compiled_control`): their
+force is a mass times the acceleration, which the passive callback cannot know, so it adds the force that makes
+MuJoCo's acceleration that of the car with their mass (docs/physics.md section 4b).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 
 from replay.callback import (
     CORNER_TABLES,
+    HEADER,
     TABLE_SIZE,
     UD_AX,
     UD_AY,
@@ -29,11 +34,16 @@ from replay.callback import (
     UD_STEP_TIME,
     BlockLayout,
     PostServo,
+    compile_control,
     compile_passive,
+    free_stack,
+    half_solve_tree,
+    mark_stack,
     pack_table,
     packed_interval,
     post_feed_forward,
     ramp,
+    stack_doubles,
     suspension_force,
     table_value,
     tyre_base,
@@ -42,6 +52,8 @@ from replay.callback import (
 from replay.indycar.forces import CarForces
 from replay.setup import AERO_MAP_MAX_POINTS, AeroMap
 
+N_CAR_DOF = 7
+"""A car's own dofs: heave, pitch, roll, the four travels (then its posts), one kinematic tree."""
 KIND = 7.0e7 + 2021.0
 """First word of ``rig_parameters`` for a model of IndyCars: :func:`compiled_callback` leaves any other model alone."""
 AEROLOADER_WORDS = 3
@@ -99,6 +111,9 @@ CAR_BLOCK = BlockLayout(
         # asymmetric setups
         ("corner_tables", 4 * len(CORNER_TABLES) * TABLE_SIZE),  # fl, fr, rl, rr, each in the order of CORNER_TABLES
         ("arb_preload", 2),  # N at the wheel, > 0 loading the left
+        #
+        # heave inerters (the control callback's)
+        ("heave_inerter", 2),  # per axle, b_3 at the heave element, kg (0: none)
     )
 )
 (
@@ -145,6 +160,7 @@ CAR_BLOCK = BlockLayout(
     AERO_CL_A_REAR,
     CORNER_TABLES_AT,
     ARB_PRELOAD,
+    HEAVE_INERTER,
 ) = CAR_BLOCK.offset.values()
 
 
@@ -172,6 +188,8 @@ def pack_car(
     ``hold_force`` (7,) is what keeps the car at rest at design position once it is held (:data:`HELD`).
     """
     car, setup = forces.car, forces.setup
+    if not np.array_equal(qadr[:N_CAR_DOF], qadr[0] + np.arange(N_CAR_DOF)):
+        raise ValueError(f"qadr: expected the car's dofs one after another, got {qadr[:N_CAR_DOF]}")
     block = CAR_BLOCK.pack(
         {
             "qadr": qadr,
@@ -216,11 +234,14 @@ def pack_car(
 
 
 def pack_heave(block: np.ndarray, forces: CarForces) -> None:
-    """The heave stops of an axle with a heave element (:class:`replay.indycar.forces.HeaveElement`) into ``block``:
-    its table in the axle's :data:`TABLES`, its motion ratio and onset width."""
+    """Each heave element (:class:`replay.indycar.forces.HeaveElement`) into ``block``: its motion ratio, its
+    heave inerter b_3, and its stop's table in the axle's :data:`TABLES` with its onset width."""
     for axle, element in enumerate(forces.heave):
-        if element is not None and element.setup.bump_stop is not None:
-            block[HEAVE_MR + axle] = element.setup.motion_ratio
+        if element is None:
+            continue
+        block[HEAVE_MR + axle] = element.setup.motion_ratio
+        block[HEAVE_INERTER + axle] = element.setup.inerter_kg
+        if element.setup.bump_stop is not None:
             block[HEAVE_STOP_ONSET + axle] = element.stop_onset_width_n
             pack_table(block, table_slot(axle, T_HEAVE_STOP), element.setup.bump_stop)
 
@@ -406,6 +427,73 @@ def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
         aero_map_force(
             p, b, z, st, ct, cp, road_front_sum / 2, road_rear_sum / 2, userdata[UD_SPEED], qfrc, heave, pitch
         )
+
+
+@numba.njit
+def has_heave_inerters(p, b):
+    """Whether the car whose block starts at ``p[b]`` has a heave inerter and moves (is not held)."""
+    return p[b + HELD] < 0.5 and (p[b + HEAVE_INERTER] > 0.0 or p[b + HEAVE_INERTER + 1] > 0.0)
+
+
+@numba.njit
+def heave_inerter_forces(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, qfrc_applied, factor):
+    """Add each car's heave-inerter forces -C lambda to ``qfrc_passive``, so that MuJoCo's M^-1 of the summed forces
+    is the acceleration of the car with them (docs/physics.md section 4b).
+
+    Axle j's inerter b_j acts on x_j = c_j . q, c_j = MR_j / 2 on its two travels: the true mass matrix is
+    M + C B C^T and, with f = qfrc_passive - qfrc_bias + qfrc_applied (no actuator acts on a car's dofs), the
+    inerters' forces are lambda = B C^T qacc, which solve (I + B A) lambda = B g with A = C^T M^-1 C and
+    g = C^T M^-1 f (Woodbury): 2 x 2 per car. M is block-diagonal over the cars' trees, so A and g come from the
+    car's own rows of MuJoCo's factorisation of M (:func:`replay.callback.half_solve_tree`)."""
+    moving = False
+    for c in range(n_cars):
+        moving = moving or has_heave_inerters(p, HEADER + c * block_size)
+    if not moving:
+        return
+    mark_stack(data)
+    work = stack_doubles(data, 3 * N_CAR_DOF)  # f, the front column, the rear column on the car's dofs
+    for c in range(n_cars):
+        b = HEADER + c * block_size
+        if not has_heave_inerters(p, b):
+            continue
+        first = int(p[b + QADR])  # the car's dofs are first .. first + 6 (pack_car checks)
+        for i in range(N_CAR_DOF):
+            dof = first + i
+            work[i] = qfrc_passive[dof] - qfrc_bias[dof] + qfrc_applied[dof]
+            work[N_CAR_DOF + i] = 0.0
+            work[2 * N_CAR_DOF + i] = 0.0
+        for j in range(2):
+            half = 0.5 * p[b + HEAVE_MR + j]
+            work[(1 + j) * N_CAR_DOF + 3 + 2 * j] = half
+            work[(1 + j) * N_CAR_DOF + 4 + 2 * j] = half
+        half_solve_tree(factor, first, N_CAR_DOF, work)
+        # g_j = c_j . M^-1 f and A_jk = c_j . M^-1 c_k as sums of (L^-T u)_i (L^-T v)_i / D_i
+        diag_inv = factor[1]
+        g_f = g_r = a_ff = a_fr = a_rr = 0.0
+        for i in range(N_CAR_DOF):
+            f_i, front_i, rear_i = work[i], work[N_CAR_DOF + i], work[2 * N_CAR_DOF + i]
+            weight = diag_inv[first + i]
+            g_f += front_i * weight * f_i
+            g_r += rear_i * weight * f_i
+            a_ff += front_i * weight * front_i
+            a_fr += front_i * weight * rear_i
+            a_rr += rear_i * weight * rear_i
+        a_rf = a_fr
+        b_f, b_r = p[b + HEAVE_INERTER], p[b + HEAVE_INERTER + 1]
+        m_ff, m_fr, m_rf, m_rr = 1.0 + b_f * a_ff, b_f * a_fr, b_r * a_rf, 1.0 + b_r * a_rr
+        determinant = m_ff * m_rr - m_fr * m_rf  # >= 1: B C^T M^-1 C has no negative eigenvalue
+        front_n = (b_f * g_f * m_rr - m_fr * b_r * g_r) / determinant
+        rear_n = (m_ff * b_r * g_r - m_rf * b_f * g_f) / determinant
+        for side in range(2):
+            qfrc_passive[first + 3 + side] -= 0.5 * p[b + HEAVE_MR] * front_n
+            qfrc_passive[first + 5 + side] -= 0.5 * p[b + HEAVE_MR + 1] * rear_n
+    free_stack(data)
+
+
+@functools.cache
+def compiled_control():
+    """The IndyCar's heave-inerter control cfunc and its ctypes pointer (:func:`replay.callback.compile_control`)."""
+    return compile_control(KIND, heave_inerter_forces)
 
 
 @functools.cache
