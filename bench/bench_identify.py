@@ -71,7 +71,7 @@ def main() -> None:
             f"({wall_s / bare_s:.0f} bare-engine laps), {cpu_s:.1f} s CPU; slow travel error "
             f"{np.round(result.error_pct, 2)} %"
         )
-        for e in result.estimates[: len(identify.PARAMETERS)]:
+        for e in result.estimates[: len(truth)]:
             off = 100 * (e.identified / truth[e.name] - 1)
             print(
                 f"  {e.name:34s} {e.identified:11.5g} +- {e.uncertainty:9.3g} R {e.r_bound:.4f} {e.verdict:27s} "

@@ -9,8 +9,14 @@ low-passed at :data:`SLOW_HZ` (docs/identify.md):
 
 - parameters (:data:`PARAMETERS`): roll stiffness per axle (the anti-roll bar follows, given the springs),
   spring rate per axle (the coil's curve scaled), COG height, static front weight share (COG x), Cl A
-  and aero balance; and per corner the travel offset between the log's zero and the model's design
-  position, which enters linearly and is projected out of the fit (its optimum is a mean);
+  and aero balance; per axle the log's travel per wheel travel (:data:`TRAVEL_GAINS`: a pot on the damper
+  reads the wheel's travel times a motion ratio), which scales the model's travels; and per corner the
+  travel offset between the log's zero and the model's design position, which enters linearly and is
+  projected out of the fit (its optimum is a mean);
+- a wheel the log shows on the road (its travel keeps the road's roughness) must keep some of its static
+  load in the model: lifting it is penalised (:func:`replay.identify_fit.lift_residual`), since a car that
+  reaches the log's travels by lifting a wheel is not the logged car; and the sheet's stops are moved out
+  to the log's own travel extremes where they sit inside them (:func:`replay.slow_response.stops_outside_log`);
 - the model is the rig's: :class:`replay.rig.Rig`, stops, coils going loose and the tyres included, at
   :func:`replay.slow_response.step_s`; the Jacobian is one rollout of one batched rig, a car per perturbed
   parameter;
@@ -37,6 +43,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from replay.car import DEFAULT_CAR, CarError, load_car
@@ -48,6 +55,7 @@ from replay.identify_fit import (
     MIN_SPEED_MPS,
     PRIOR_SPREAD,
     ROUNDS,
+    TRAVEL_GAINS,
     Identification,
     Start,
     correlation_samples,
@@ -70,6 +78,7 @@ __all__ = [
     "Identification",
     "IdentifyError",
     "Start",
+    "TRAVEL_GAINS",
     "correlation_samples",
     "format_report",
     "identify",
@@ -122,6 +131,12 @@ def format_report(identification: Identification) -> str:
     for label, values in (("start", identification.start_error_pct), ("identified", identification.error_pct)):
         corners = ", ".join(f"{c} {v:.1f} %" for c, v in zip(CORNERS, values, strict=True))
         lines.append(f"slow travel error ({label}, below {SLOW_HZ:g} Hz): {corners}")
+    gains = identification.travel_gain
+    if np.any(gains != 1.0):
+        lines.append(
+            f"the log reads {gains[0]:.3g} (front) and {gains[2]:.3g} (rear) times the identified car's wheel travel: "
+            f"with these sheets as --car and --setup, give travel_*_m a scale of 1/gain in the channel map"
+        )
     if not identification.settled:
         lines.append(f"note: the residual noise still moved after {ROUNDS} fits: the uncertainties are rough")
     return "\n".join(lines)
@@ -143,6 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="how far the logged car may be from the starting one, a share of each value (%(default)s): a parameter "
         "is determined where the log narrows this to R_bound >= 0.99",
     )
+    parser.add_argument(
+        "--fit-travel-gains",
+        action="store_true",
+        help="the log's travels are not the wheel's (pots on the dampers, motion ratios the channel map does not "
+        "know): fit the log's travel per wheel travel per axle too",
+    )
     parser.add_argument("--out", type=Path, default=Path("logs"), help="output folder (%(default)s)")
     return parser
 
@@ -155,7 +176,9 @@ def main(argv: list[str] | None = None) -> int:
             setup = load_setup(args.setup, car=car)
             lap = select_lap(read_telemetry(args.telemetry, channel_map=args.channel_map), args.lap)
             started = time.perf_counter()
-            identification = identify(lap, car, setup, prior_spread=args.prior_spread, progress=print)
+            identification = identify(
+                lap, car, setup, prior_spread=args.prior_spread, fit_travel_gains=args.fit_travel_gains, progress=print
+            )
         except (TelemetryError, SetupError, CarError, TableError, DriveError, IdentifyError, DivergedError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2

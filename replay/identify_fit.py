@@ -30,6 +30,7 @@ from replay.slow_response import (
     Parameter,
     SlowLog,
     simulate,
+    stops_outside_log,
 )
 from replay.tables import Table, TableError
 
@@ -49,6 +50,21 @@ ROUNDS = 3
 """Fits at most: each with the prior weighed against the residual noise the one before it left (the first against
 the floor, :data:`PRECISION`), until that noise moves by less than :data:`NOISE_SETTLED`."""
 NOISE_SETTLED = 0.1
+TRAVEL_GAINS = ("front.travel_gain", "rear.travel_gain")
+"""Fitted with the sheets' parameters where asked (``fit_travel_gains``): the log's travel per wheel travel, per
+axle. A pot on the damper reads the wheel's travel times its motion ratio, which a channel map may not know. A gain
+scales the model's travels as an offset shifts them, so it costs no rollout. On a flat road only the tyres' compliance
+tells a gain from the stiffnesses (a car twice as stiff whose pots read twice the wheel travel has the same slow
+travels, not the same body modes), so a log whose map gives the wheel travel is better left without them."""
+GAIN_LIMITS = (0.2, 5.0)
+"""The gains a fit may take: a motion ratio is rarely outside 0.4-1.5, and a wrong unit is a factor of 10 or more."""
+LIFT_MARGIN = 0.05
+"""The tyre load, as a share of its static load, below which a replayed wheel the log shows on the road is taken as
+lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too."""
+LIFT_WEIGHT = 10.0
+"""A wheel the log shows on the road (:func:`replay.slow_response.on_road`) whose slow load the model takes to
+nothing costs as ten slow-RMS travel errors at that sample: a constraint, not a trade. The penalty rises from zero
+at :data:`LIFT_MARGIN`."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,17 +119,23 @@ class Estimate:
 
 @dataclasses.dataclass(frozen=True)
 class Identification:
-    """The identified car and setup, every estimate (the parameters, then the four travel offsets), and the slow
-    travel error per corner, % of the log's slow RMS, before and after."""
+    """The identified car and setup, the log's travel per wheel travel at each corner (:data:`TRAVEL_GAINS`), every
+    estimate (the parameters, the gains, then the four travel offsets), and the slow travel error per corner, % of
+    the log's slow RMS, before and after."""
 
     car: Car
     setup: Setup
+    travel_gain: np.ndarray
     estimates: tuple[Estimate, ...]
     start_error_pct: np.ndarray
     error_pct: np.ndarray
     rollouts: int
     settled: bool
     """The residual noise the prior is weighed against settled (else it still moved after :data:`ROUNDS` fits)."""
+
+    def wheel_travel_lap(self, lap):
+        """``lap`` with its travels divided by the gains: the wheel travels the identified car's model moves."""
+        return dataclasses.replace(lap, travel_m=lap.travel_m / self.travel_gain)
 
     def report(self) -> dict:
         """The JSON report."""
@@ -132,35 +154,55 @@ class Identification:
 
 
 class _Fit:
-    """The log, the start, and the rollouts spent: slow travels of candidates and their Jacobian."""
+    """The log, the start, and the rollouts spent: slow travels and tyre loads of candidates, their residuals and
+    Jacobian. A point x is the sheets' log factors, then the travel gains' where they are fitted
+    (:data:`TRAVEL_GAINS`)."""
 
-    def __init__(self, log: SlowLog, start: Start):
+    def __init__(self, log: SlowLog, start: Start, gains: tuple[str, ...]):
         self.log, self.start = log, start
-        self.bounds = np.array([_log_bounds(p, p.value(start.car, start.setup)) for p in start.parameters]).T
+        self.n_sheet = len(start.parameters)
+        sheet_bounds = [_log_bounds(p, p.value(start.car, start.setup)) for p in start.parameters]
+        self.bounds = np.array(sheet_bounds + [tuple(np.log(GAIN_LIMITS))] * len(gains)).T
         self.rollouts = 0
-        self._simulated: dict[bytes, np.ndarray] = {}
+        self._simulated: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self._jacobians: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
-    def simulated(self, points: list[np.ndarray]) -> list[np.ndarray]:
-        """Slow travels (n_samples, 4) at each point (log factors), from the cache where it was simulated."""
-        todo = [x for x in points if x.tobytes() not in self._simulated]
+    def gain(self, x: np.ndarray) -> np.ndarray:
+        """(4,) the log's travel per wheel travel at each corner (:data:`TRAVEL_GAINS`; 1 where they are not fitted)."""
+        return np.exp(x[self.n_sheet :])[[0, 0, 1, 1]] if x.size > self.n_sheet else np.ones(4)
+
+    def simulated(self, points: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """At each point: the slow travels as the log reads them (gains applied) and the slow tyre load shares, both
+        (n_samples, 4), from the cache where that car was simulated."""
+        todo = {x[: self.n_sheet].tobytes(): x[: self.n_sheet] for x in points}
+        todo = {key: x for key, x in todo.items() if key not in self._simulated}
         if todo:
-            candidates = [self.start.candidate(x) for x in todo]
+            candidates = [self.start.candidate(x) for x in todo.values()]
             self.rollouts += len({json.dumps(car.to_dict(), sort_keys=True) for car, _ in candidates})
-            for x, travel in zip(todo, simulate(self.log, candidates), strict=True):
-                self._simulated[x.tobytes()] = travel
-        return [self._simulated[x.tobytes()] for x in points]
+            travels, shares = simulate(self.log, candidates)
+            for key, travel, share in zip(todo, travels, shares, strict=True):
+                self._simulated[key] = travel, share
+        out = []
+        for x in points:
+            travel, share = self._simulated[x[: self.n_sheet].tobytes()]
+            out.append((travel * self.gain(x), share))
+        return out
+
+    def travel_m(self, x: np.ndarray) -> np.ndarray:
+        return self.simulated([x])[0][0]
 
     def residual(self, x: np.ndarray) -> np.ndarray:
+        """The travel residual (:meth:`SlowLog.residual`), then the lift penalty (:func:`lift_residual`)."""
         try:
-            return self.log.residual(self.simulated([x])[0])
+            travel, share = self.simulated([x])[0]
         except (DivergedError, SetupError, CarError, TableError):  # a trial point that is no car: the step shrinks
-            return np.full(self.log.samples.size * 4, np.nan)
+            return np.full(self.log.samples.size * 8, np.nan)
+        return np.concatenate([self.log.residual(travel), lift_residual(share, self.log.on_road)])
 
     def jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """d residual / d log factor (n_samples * 4, n) and d mean simulated travel / d log factor (4, n), m, by
-        one-sided differences of :data:`FD_STEP` (down where up would leave the bounds): the perturbed cars in one
-        batched rig."""
+        """d residual / d log factor (n_samples * 8, n: travel rows, then lift rows) and d mean travel / d log factor
+        (4, n), m, by one-sided differences of :data:`FD_STEP` (down where up would leave the bounds): the perturbed
+        cars in one batched rig."""
         if x.tobytes() not in self._jacobians:
             self._jacobians[x.tobytes()] = self._differences(x)
         return self._jacobians[x.tobytes()]
@@ -173,15 +215,21 @@ class _Fit:
             moved[j] += step
             points.append(moved)
         try:
-            base, *moved = self.simulated(points)
+            self.simulated(points)
         except (DivergedError, SetupError, CarError) as err:
             raise IdentifyError(f"{self.log.source}: a car {FD_STEP:.0%} from the fitted one: {err}") from None
-        r0 = self.log.residual(base)
-        jac = np.column_stack([(self.log.residual(m) - r0) / h for m, h in zip(moved, steps, strict=True)])
+        r0, mean0 = self.residual(x), self.log.mean_m(self.travel_m(x))
+        jac = np.column_stack([(self.residual(m) - r0) / h for m, h in zip(points[1:], steps, strict=True)])
         mean = np.column_stack(
-            [(self.log.mean_m(m) - self.log.mean_m(base)) / h for m, h in zip(moved, steps, strict=True)]
+            [(self.log.mean_m(self.travel_m(m)) - mean0) / h for m, h in zip(points[1:], steps, strict=True)]
         )
         return jac, mean
+
+
+def lift_residual(load_share: np.ndarray, on_road: np.ndarray) -> np.ndarray:
+    """(n_samples * 4,) :data:`LIFT_WEIGHT` (1 - share / :data:`LIFT_MARGIN`) where a wheel the log shows on the road
+    has a slow tyre load below LIFT_MARGIN of its static one, else 0."""
+    return (LIFT_WEIGHT * np.clip(1.0 - load_share / LIFT_MARGIN, 0.0, None) * on_road).ravel()
 
 
 def posterior(
@@ -228,10 +276,12 @@ def identify(
     setup: Setup,
     *,
     prior_spread: float = PRIOR_SPREAD,
+    fit_travel_gains: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Fit what ``lap``'s slow response determines of ``car`` and ``setup`` (module docstring); ``prior_spread``
-    is every parameter's, relative to its start: how far from the starting car the logged one may be."""
+    is every parameter's, relative to its start: how far from the starting car the logged one may be.
+    ``fit_travel_gains``: the log's travels are not the wheel's (damper pots): fit :data:`TRAVEL_GAINS` too."""
     say = progress or (lambda line: None)
     has_speed = float(np.max(lap.speed_mps)) >= MIN_SPEED_MPS
     if setup.aero is not None and not has_speed:
@@ -241,8 +291,13 @@ def identify(
         )
     parameters = tuple(p for p in PARAMETERS if not p.aero or (setup.aero is not None and has_speed))
     log = SlowLog.from_lap(lap)
-    fit = _Fit(log, Start(car, setup, parameters))
-    x = np.zeros(len(parameters))
+    setup = stops_outside_log(car, setup, lap)
+    stops = ", ".join(f"{a.rebound_stop.x[0] * 1e3:.0f} to {a.bump_stop.x[-1] * 1e3:.0f} mm" for a in setup.axles)
+    say(f"stroke (front, rear), spanning the log's travels: {stops}")
+    gains = TRAVEL_GAINS if fit_travel_gains else ()
+    fit = _Fit(log, Start(car, setup, parameters), gains)
+    n_travel = log.samples.size * 4  # the travel residual's rows; the lift penalty's follow
+    x = np.zeros(len(parameters) + len(gains))
     if not np.all(np.isfinite(fit.residual(x))):
         raise IdentifyError(f"{lap.source}: the starting car ({car.source}, {setup.name}) diverges on the log's loads")
     noise = PRECISION**2 / INDEPENDENT_SHARE  # sigma^2 tau at its floor: the first fit all but unregularised
@@ -250,29 +305,31 @@ def identify(
         x = _least_squares(fit, x, math.sqrt(noise) / prior_spread, prior_spread)
         jac, mean_jac = fit.jacobian(x)
         residual = fit.residual(x)
-        covariance, variance, tau = posterior(jac, residual, len(parameters), prior_spread)
+        covariance, variance, tau = posterior(jac[:n_travel], residual[:n_travel], x.size, prior_spread)
         settled = abs(variance * tau / noise - 1) < NOISE_SETTLED
         noise = variance * tau
+        lift = residual[n_travel:]
         say(
-            f"fit {round_number}: slow travel error {np.round(log.error_pct(fit.simulated([x])[0]), 1)} %, "
-            f"correlated over {tau * SAMPLE_S:.1f} s"
+            f"fit {round_number}: slow travel error {np.round(log.error_pct(fit.travel_m(x)), 1)} %, "
+            f"correlated over {tau * SAMPLE_S:.1f} s; lift penalty {float(lift @ lift):.3g}"
         )
         if settled:
             break
-    determined = r_bound(covariance, prior_spread) >= DETERMINED_R
-    identified_car, identified_setup = fit.start.candidate(x)
-    simulated = fit.simulated([x])[0]
+    identified_car, identified_setup = fit.start.candidate(x[: len(parameters)])
+    simulated = fit.travel_m(x)
     at_limit = (x - fit.bounds[0] < FD_STEP) | (fit.bounds[1] - x < FD_STEP)
-    estimates = _estimates(
-        parameters, car, setup, identified_car, identified_setup, covariance, determined & ~at_limit, prior_spread
-    )
-    estimates = [dataclasses.replace(e, at_limit=bool(a)) for e, a in zip(estimates, at_limit, strict=True)]
+    names = [p.name for p in parameters] + list(gains)
+    units = [p.unit for p in parameters] + [""] * len(gains)
+    starts = [p.value(car, setup) for p in parameters] + [1.0] * len(gains)
+    values = [p.value(identified_car, identified_setup) for p in parameters] + list(np.exp(x[len(parameters) :]))
+    estimates = _estimates(names, units, starts, values, covariance, at_limit, prior_spread)
     estimates += _offset_estimates(log, simulated, covariance, mean_jac, variance * tau)
     return Identification(
         car=identified_car,
         setup=identified_setup,
+        travel_gain=fit.gain(x),
         estimates=tuple(estimates),
-        start_error_pct=log.error_pct(fit.simulated([np.zeros(x.size)])[0]),
+        start_error_pct=log.error_pct(fit.travel_m(np.zeros(x.size))),
         error_pct=log.error_pct(simulated),
         rollouts=fit.rollouts,
         settled=settled,
@@ -312,29 +369,29 @@ def _log_bounds(parameter: Parameter, start: float) -> tuple[float, float]:
     return math.log(low / start), math.log(high / start)
 
 
-def _estimates(
-    parameters, car, setup, identified_car, identified_setup, covariance, determined, prior_spread
-) -> list[Estimate]:
+def _estimates(names, units, starts, values, covariance, at_limit, prior_spread) -> list[Estimate]:
+    """One estimate per fitted log factor: ``values`` identified from ``starts``, each with its uncertainty, R_bound,
+    verdict (determined only off its range's ends) and the quantity it trades against most in ``covariance``."""
     std = np.sqrt(np.diag(covariance))
     correlation = covariance / np.outer(std, std)
     bound = r_bound(covariance, prior_spread)
     out = []
-    for j, parameter in enumerate(parameters):
+    for j, name in enumerate(names):
         others = np.abs(correlation[j]).copy()
         others[j] = -1.0
-        k = int(np.argmax(others)) if len(parameters) > 1 else j
-        value = parameter.value(identified_car, identified_setup)
+        k = int(np.argmax(others))
         out.append(
             Estimate(
-                name=parameter.name,
-                unit=parameter.unit,
-                start=parameter.value(car, setup),
-                identified=value,
-                uncertainty=value * std[j],
+                name=name,
+                unit=units[j],
+                start=float(starts[j]),
+                identified=float(values[j]),
+                uncertainty=float(values[j] * std[j]),
                 r_bound=float(bound[j]),
-                determined=bool(determined[j]),
-                trades_against=parameters[k].name if k != j else "",
-                correlation=float(correlation[j, k]) if k != j else 0.0,
+                determined=bool(bound[j] >= DETERMINED_R and not at_limit[j]),
+                trades_against=names[k],
+                correlation=float(correlation[j, k]),
+                at_limit=bool(at_limit[j]),
             )
         )
     return out

@@ -111,6 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"vehicle sheet (TOML): the car's fixed data; with --telemetry, see --setup. Default: {DEFAULT_CAR}",
     )
     parser.add_argument(
+        "--fit-travel-gains",
+        action="store_true",
+        help="with --telemetry, where the car is identified: the log's travels are not the wheel's (pots on the "
+        "dampers): fit its travel per wheel travel per axle too (python -m replay.identify --help)",
+    )
+    parser.add_argument(
         "--tie-rear-road",
         action="store_true",
         help="with --telemetry: the rear wheels' road is the front wheels' a wheelbase later, so that the found "
@@ -144,17 +150,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def identified_sheets(lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path) -> tuple[Car, Path]:
+def identified_sheets(
+    lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path, fit_travel_gains: bool = False
+) -> tuple[Car, Path, Lap]:
     """Identify the logged car from ``lap``, starting from ``car`` and ``setup``; write its sheets and report into
-    ``out_dir`` as ``<name>.car.toml`` etc. The identified car and its setup sheet's path."""
-    identification = identify.named(identify.identify(lap, car, setup), identify.sheet_name(log_path), log_path)
+    ``out_dir`` as ``<name>.car.toml`` etc. The identified car, its setup sheet's path, and the lap in its wheel
+    travels (the identified travel gains taken out)."""
+    identification = identify.identify(lap, car, setup, fit_travel_gains=fit_travel_gains)
+    identification = identify.named(identification, identify.sheet_name(log_path), log_path)
     paths = identify.write_outputs(identification, out_dir, name)
     determined = sum(e.determined for e in identification.estimates)
     print(
         f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
         f"travel error {np.round(identification.error_pct, 1)} %): wrote {', '.join(map(str, paths.values()))}"
     )
-    return identification.car, paths["setup.toml"]
+    return identification.car, paths["setup.toml"], identification.wheel_travel_lap(lap)
 
 
 def drive_from_telemetry(
@@ -167,6 +177,7 @@ def drive_from_telemetry(
     name: str | None,
     car: Car | None = None,
     identify_car: bool = False,
+    fit_travel_gains: bool = False,
     tie_rear_road: bool = False,
     vertical_acceleration_weight: float = 0.0,
     max_steps: int = MAX_STEPS,
@@ -183,8 +194,8 @@ def drive_from_telemetry(
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
     setup_path = setup_path or BASELINE
     if identify_car:
-        car, setup_path = identified_sheets(
-            lap, car or Car.default(), load_setup(setup_path, car=car), out_dir, name or label, path
+        car, setup_path, lap = identified_sheets(
+            lap, car or Car.default(), load_setup(setup_path, car=car), out_dir, name or label, path, fit_travel_gains
         )
     with tqdm(total=drive_iteration.MAX_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
 
@@ -309,6 +320,7 @@ def _main(argv: list[str] | None) -> int:
                 name=args.name,
                 car=car,
                 identify_car=not (args.car and args.setup),
+                fit_travel_gains=args.fit_travel_gains,
                 tie_rear_road=args.tie_rear_road,
                 vertical_acceleration_weight=args.vertical_acceleration_weight,
                 max_steps=args.max_steps,

@@ -21,7 +21,7 @@ from replay.car import Car
 from replay.drive import CORNERS, Drive
 from replay.indycar.rig import PRODUCTION_STEP_S, Rig
 from replay.logged_lap import Lap
-from replay.setup import Setup, load_setup
+from replay.setup import Setup, load_setup, setup_from_dict
 
 SLOW_HZ = 1.0
 """Low-pass of simulated and logged travels: more than an octave below the lowest body mode (the baseline's heave
@@ -42,6 +42,16 @@ SETTLE_S = 2.0
 """The first seconds are left out of the fit: the logged car was moving, the replayed one starts at rest."""
 END_S = 1.0
 """The last second is left out: the zero-phase low-pass sees the record's end."""
+AIRBORNE_ACTIVITY = 0.1
+"""A wheel in the air has no road under it: where a corner's travel RMS in :data:`ROAD_BAND_HZ` over
+:data:`AIRBORNE_WINDOW_S` falls below this share of its median, the log does not show that wheel on the road."""
+AIRBORNE_WINDOW_S = 0.2
+"""The window over which a wheel's contact with the road is judged (:func:`on_road`): a few wheel-hop periods."""
+
+
+STOP_PERCENTILE = 99.9
+"""The log's travel extremes (:func:`stops_outside_log`) are its 0.1 and 99.9 percentiles about the median: a
+single spike (a kerb, a logger's glitch) is not where the car's stroke ends."""
 
 
 class IdentifyError(ValueError):
@@ -146,6 +156,7 @@ class SlowLog:
         travel_m: (n_samples, 4) the log's slow travels there.
         scale_m: (4,) each corner's slow travel RMS about its mean: residuals are in these units.
         weight: (n_samples,) each sample's weight in the fit, mean 1 (:func:`quiet_road_weight`).
+        on_road: (n_samples, 4) where the log shows each wheel on the road (:func:`on_road`).
     """
 
     source: str
@@ -154,6 +165,7 @@ class SlowLog:
     travel_m: np.ndarray
     scale_m: np.ndarray
     weight: np.ndarray
+    on_road: np.ndarray
 
     @classmethod
     def from_lap(cls, lap) -> SlowLog:
@@ -170,7 +182,7 @@ class SlowLog:
         every = int(round(SAMPLE_S / (t[1] - t[0])))
         samples = np.flatnonzero((t >= SETTLE_S) & (t <= t[-1] - END_S))[::every]
         travel = np.column_stack([np.interp(t, lap.time_s, lap.travel_m[:, i]) for i in range(4)])
-        slow = slow_travel_m(travel, t[1] - t[0])[samples]
+        slow = slow_part(travel, t[1] - t[0])[samples]
         scale = slow.std(axis=0)
         if np.any(scale < 1e-5):
             c = int(np.argmin(scale))
@@ -178,7 +190,9 @@ class SlowLog:
                 f"{lap.source}: travel_{CORNERS[c]}_m: expected a travel that moves with the loads, got "
                 f"{scale[c] * 1e3:.3g} mm RMS below {SLOW_HZ:g} Hz"
             )
-        return cls(lap.source, loads, samples, slow, scale, quiet_road_weight(travel, t[1] - t[0])[samples])
+        dt = t[1] - t[0]
+        weight, wheels_on_road = quiet_road_weight(travel, dt)[samples], on_road(travel, dt)[samples]
+        return cls(lap.source, loads, samples, slow, scale, weight, wheels_on_road)
 
     @property
     def step_s(self) -> float:
@@ -207,6 +221,29 @@ class SlowLog:
         return self.mean_m(self.travel_m) - self.mean_m(simulated_m)
 
 
+def stops_outside_log(car: Car, setup: Setup, lap) -> Setup:
+    """``setup`` with each axle's stops moved out so that its stroke spans the log's travel: the bump stop's curve
+    ending at or beyond the log's bump extreme, the droop limiter's beginning at or beyond its droop extreme
+    (:data:`STOP_PERCENTILE`, about the median, over the axle's corners).
+
+    A suspension's travel ends where its stops do: where the log's travel goes beyond the end of the sheet's stop
+    curves, the sheet's stroke is not the logged car's, and a model that keeps it would fit its springs (or a wheel
+    it lifts) to a stop the logged car never had. Each curve keeps its shape and length; a stroke the log stays
+    inside is kept where the sheet has it."""
+    about_median = lap.travel_m - np.median(lap.travel_m, axis=0)
+    droop_m = np.percentile(about_median, 100 - STOP_PERCENTILE, axis=0)
+    bump_m = np.percentile(about_median, STOP_PERCENTILE, axis=0)
+    data = setup.to_dict()
+    for j, axle in enumerate(("front", "rear")):
+        bump = data[axle]["bump_stop_force_n_vs_travel_m"]
+        shift = max(float(bump_m[2 * j : 2 * j + 2].max()) - bump[-1][0], 0.0)
+        data[axle]["bump_stop_force_n_vs_travel_m"] = [[x + shift, f] for x, f in bump]
+        rebound = data[axle]["rebound_stop_force_n_vs_travel_m"]
+        shift = min(float(droop_m[2 * j : 2 * j + 2].min()) - rebound[0][0], 0.0)
+        data[axle]["rebound_stop_force_n_vs_travel_m"] = [[x + shift, f] for x, f in rebound]
+    return setup_from_dict(data, source=setup.name, car=car)
+
+
 def step_s(lap) -> float:
     """The identification's step: the rig's production step where the lap has a road to replay (the posts move);
     on a flat road, where the posts stand still, twice it (the slow travels differ by far less than
@@ -226,26 +263,41 @@ def quiet_road_weight(travel_m: np.ndarray, dt_s: float) -> np.ndarray:
     return weight / weight.mean()
 
 
-def slow_travel_m(travel_m: np.ndarray, dt_s: float) -> np.ndarray:
-    """Travels (n, 4) on a step of ``dt_s``, low-passed at :data:`SLOW_HZ` (zero-phase 4th-order Butterworth)."""
+def on_road(travel_m: np.ndarray, dt_s: float) -> np.ndarray:
+    """(n, 4) where the log shows each wheel on the road: its own travel RMS in :data:`ROAD_BAND_HZ` over
+    :data:`AIRBORNE_WINDOW_S` is at least :data:`AIRBORNE_ACTIVITY` of its median (a wheel in the air hangs on its
+    spring and damper, and the road's roughness leaves its travel)."""
+    sos = signal.butter(4, ROAD_BAND_HZ, btype="bandpass", fs=1.0 / dt_s, output="sos")
+    fast = signal.sosfiltfilt(sos, travel_m, axis=0)
+    activity = np.sqrt(ndimage.uniform_filter1d(fast**2, int(round(AIRBORNE_WINDOW_S / dt_s)), axis=0))
+    return activity >= AIRBORNE_ACTIVITY * np.median(activity, axis=0)
+
+
+def slow_part(values: np.ndarray, dt_s: float) -> np.ndarray:
+    """Travels or tyre loads (n, 4) on a step of ``dt_s``, low-passed at :data:`SLOW_HZ` (zero-phase 4th-order
+    Butterworth)."""
     sos = signal.butter(4, SLOW_HZ, fs=1.0 / dt_s, output="sos")
-    return signal.sosfiltfilt(sos, travel_m, axis=0)
+    return signal.sosfiltfilt(sos, values, axis=0)
 
 
-def simulate(log: SlowLog, cars_and_setups: list[tuple[Car, Setup]]) -> np.ndarray:
-    """(n_candidates, n_samples, 4) slow travels of each candidate replaying the log's loads: the candidates of one
-    car in one batched rig, one rollout each car."""
+def simulate(log: SlowLog, cars_and_setups: list[tuple[Car, Setup]]) -> tuple[np.ndarray, np.ndarray]:
+    """(n_candidates, n_samples, 4) slow travels of each candidate replaying the log's loads, and its slow tyre loads
+    as shares of the static ones: the candidates of one car in one batched rig, one rollout each car."""
     out = np.empty((len(cars_and_setups), log.samples.size, 4))
+    load_share = np.empty_like(out)
     by_car: dict[str, list[int]] = {}
     for k, (car, _) in enumerate(cars_and_setups):
         by_car.setdefault(json.dumps(car.to_dict(), sort_keys=True), []).append(k)
     for members in by_car.values():
         car = cars_and_setups[members[0]][0]
         rig = Rig([cars_and_setups[k][1] for k in members], car=car, timestep_s=log.step_s, visuals=False)
-        qpos, _ = rig.run(log.loads)
+        qpos, qvel = rig.run(log.loads)
         for i, k in enumerate(members):
-            out[k] = slow_travel_m(rig.travel_m(qpos, i), log.step_s)[log.samples]
-    return out
+            out[k] = slow_part(rig.travel_m(qpos, i), log.step_s)[log.samples]
+            response = rig.response(log.loads, qpos, qvel, i)
+            slow_load = slow_part(response.tyre_load_n, log.step_s)[log.samples]
+            load_share[k] = slow_load / response.static_tyre_load_n
+    return out, load_share
 
 
 def replayed_lap(car: Car, setup: Setup, drive: Drive, source: str = "replayed") -> Lap:

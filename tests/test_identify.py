@@ -1,8 +1,9 @@
 """Identification of the logged car from its own log (replay/identify.py, issue 14 items 3 and 4).
 
-The check of the issue: change the IndyCar's setup, replay the default lap on it, write what a logger would
-have recorded as a log, and identify from the unchanged sheets. The lap is cut to its first 30 s to keep the
-test short: every parameter is still determined there (docs/identify.md). Then the whole of it, as
+The check of the issue: change the IndyCar's setup, replay the default lap on it, write what a logger whose pots
+read the wheel travel times a gain per axle would have recorded as a log, and identify from the unchanged sheets.
+The lap is cut to its first 45 s to keep the test short: every parameter is still determined there
+(docs/identify.md). Then on 30 s, as
 ``python -m replay.lap --telemetry`` does it: identification, and drive-file iteration on the identified car.
 """
 
@@ -12,12 +13,13 @@ import copy
 import dataclasses
 import json
 import math
+import types
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from replay import drive_iteration, identify, lap
+from replay import drive_iteration, identify, identify_fit, lap, slow_response
 from replay.car import Car, load_car
 from replay.drive import CORNERS
 from replay.indycar.rig import PRODUCTION_STEP_S
@@ -35,7 +37,18 @@ FACTORS = {
     "aero.front_share": 0.9,
 }
 """The logged car: the IndyCar baseline with these changed by these factors (the issue's up to +-30 %)."""
+GAINS = {"front.travel_gain": 0.85, "rear.travel_gain": 1.15}
+"""Its logger's travel per wheel travel (pots on the dampers, motion ratios the map does not know)."""
 LAP_S = 30.0
+IDENTIFY_LAP_S = 45.0
+"""Identification alone gets the lap's first 45 s: with the travel gains fitted too, on 30 s the rear roll stiffness
+lands 0.5 % from the logged car's but at R_bound 0.986, not determined (0.996 on 45 s)."""
+
+
+def _read_by_pots(lap):
+    """``lap`` as a logger whose pots read GAINS times the wheel travel records it."""
+    gain = np.array([GAINS["front.travel_gain"]] * 2 + [GAINS["rear.travel_gain"]] * 2)
+    return dataclasses.replace(lap, travel_m=lap.travel_m * gain)
 
 
 def _changed_setup(car: Car):
@@ -54,18 +67,18 @@ def _changed_setup(car: Car):
 def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
     car = Car.default()
     logged_setup = _changed_setup(car)
-    drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=LAP_S)
+    drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=IDENTIFY_LAP_S)
     log = tmp_path / "changed_indycar.csv"
-    write_lap_csv(identify.replayed_lap(car, logged_setup, drive, str(log)), log)
+    write_lap_csv(_read_by_pots(identify.replayed_lap(car, logged_setup, drive, str(log))), log)
 
-    assert identify.main(["--telemetry", str(log), "--out", str(tmp_path / "out")]) == 0
+    assert identify.main(["--telemetry", str(log), "--fit-travel-gains", "--out", str(tmp_path / "out")]) == 0
     capsys.readouterr()
     out = tmp_path / "out"
     report = json.loads((out / "changed_indycar_identified.identify.json").read_text())
     found = {p["name"]: p for p in report["parameters"]}
-    truth = {p.name: p.value(car, logged_setup) for p in identify.PARAMETERS}
+    truth = {p.name: p.value(car, logged_setup) for p in identify.PARAMETERS} | GAINS
     determined = {name for name, p in found.items() if p["verdict"] == "determined"}
-    assert set(FACTORS) <= determined, f"not determined: {sorted(set(FACTORS) - determined)}"
+    assert set(FACTORS) | set(GAINS) <= determined, f"not determined: {sorted(set(FACTORS) - determined)}"
     for name in determined:
         if name.startswith("travel_offset"):  # the log's zero is the design position: offsets ~ 0
             assert abs(found[name]["identified"]) < 0.1e-3, name
@@ -141,3 +154,39 @@ def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_w
     _, error_pct = drive_iteration.windowed_error_pct(target, travel, drive_iteration.settled_window(time_s))
     print(np.round(error_pct, 2))
     assert error_pct.max() < 2.0, error_pct
+
+
+def test_a_wheel_the_log_shows_on_the_road_is_penalised_for_lifting():
+    share = np.array([[1.0, identify_fit.LIFT_MARGIN, identify_fit.LIFT_MARGIN / 2, 0.0]])
+    on_road = np.ones_like(share, dtype=bool)
+    assert identify_fit.lift_residual(share, on_road) == pytest.approx([0.0, 0.0, identify_fit.LIFT_WEIGHT / 2, 10])
+    # where the log shows the wheel in the air, the model may lift it
+    assert identify_fit.lift_residual(share, ~on_road) == pytest.approx(np.zeros(4))
+
+
+def test_a_wheel_whose_travel_loses_the_roads_roughness_is_off_the_road():
+    dt = 0.001
+    travel = 0.002 * np.random.default_rng(2).standard_normal((6000, 4))
+    travel[2000:3500, 1] = 0.0  # fr hangs still for 1.5 s: no road under it
+    on_road = slow_response.on_road(travel, dt)
+    assert on_road[:, [0, 2, 3]].all()
+    assert not on_road[2150:3350, 1].any() and on_road[:1850, 1].all() and on_road[3650:, 1].all()
+
+
+def test_a_stroke_the_logs_travel_passes_moves_out_to_it_and_the_others_stay():
+    car, setup = Car.default(), load_setup()
+    u = np.linspace(0.0, 1.0, 10000)
+    travel = np.zeros((u.size, 4))
+    travel[:, 0] = 0.08 * u**2  # fl: 60 mm above its median, past the end of the front bump stop (45 mm)
+    travel[:, 2] = -0.10 * u**2  # rl: 75 mm below its median, past the rear droop limiter's end (-65 mm)
+    moved = slow_response.stops_outside_log(car, setup, types.SimpleNamespace(travel_m=travel))
+    extreme = np.percentile(
+        travel - np.median(travel, axis=0), [100 - slow_response.STOP_PERCENTILE, slow_response.STOP_PERCENTILE], axis=0
+    )
+    assert moved.front.bump_stop.x[-1] == pytest.approx(extreme[1, 0])
+    assert moved.front.bump_stop.x[-1] > 0.055
+    assert np.diff(moved.front.bump_stop.x) == pytest.approx(np.diff(setup.front.bump_stop.x))  # its shape kept
+    assert moved.rear.rebound_stop.x[0] == pytest.approx(extreme[0, 2])
+    assert moved.rear.rebound_stop.x[0] < -0.07
+    assert moved.front.rebound_stop.x == pytest.approx(setup.front.rebound_stop.x)
+    assert moved.rear.bump_stop.x == pytest.approx(setup.rear.bump_stop.x)
