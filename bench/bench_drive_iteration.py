@@ -155,10 +155,12 @@ def whole_band_pct(found: drive_iteration.LoggedDrive) -> tuple[np.ndarray, np.n
 
 
 def print_error_by_band(found: drive_iteration.LoggedDrive) -> None:
-    """The whole-band error's RMS in each of ERROR_BANDS_HZ, % of the log's whole travel RMS: where it lies."""
+    """The whole-band error's RMS in each of ERROR_BANDS_HZ, % of the log's whole travel RMS: where it lies. The
+    error is taken about its mean, as the whole-band error is (the logger's zero is no travel error)."""
     dt, target = found.rig.timestep_s, found.target_travel_m
     window = drive_iteration.settled_window(found.loads.time_s)
     error = target - found.result.simulated_travel_m
+    error -= window @ error / window.sum()
     scale = drive_iteration.windowed_error_pct(target, np.zeros_like(target), window)[0]
     for band in ERROR_BANDS_HZ:
         in_band = drive_iteration.band_passed(error, dt, band)
