@@ -190,3 +190,35 @@ def test_a_stroke_the_logs_travel_passes_moves_out_to_it_and_the_others_stay():
     assert moved.rear.rebound_stop.x[0] < -0.07
     assert moved.front.rebound_stop.x == pytest.approx(setup.front.rebound_stop.x)
     assert moved.rear.bump_stop.x == pytest.approx(setup.rear.bump_stop.x)
+
+
+def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_travels(tmp_path, capsys):
+    """``replay.lap --fit-travel-gains`` on a log whose pots read GAINS times the wheel travel: the drive is found
+    for the log's travels divided by the identified gains, so the replayed (wheel) travels times those gains are
+    the log's, RMS for RMS (had it chased the log's own travels, they would be off by the gains, 15 %). On 12 s of
+    flat road the gains are not determined (identified 1.01 / 1.27 for 0.85 / 1.15) and the replay comes to 1.9-3.4 %
+    over the whole band, not the 2 % of the log read as wheel travel: the gains trade against the stiffnesses, and a
+    car with the wrong scale has the wrong body modes (docs/identify.md)."""
+    car = Car.default()
+    drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=12.0)
+    logged = dataclasses.replace(identify.replayed_lap(car, _changed_setup(car), drive, "gained"), road_m=None)
+    logged = _read_by_pots(logged)
+    log = tmp_path / "gained.csv"
+    write_lap_csv(logged, log)
+    out = tmp_path / "out"
+    argv = ["--telemetry", str(log), "--out", str(out), "--name", "found", "--headless", "--fit-travel-gains"]
+    assert lap.main([*argv, "--step", str(drive_iteration.STEP_S)]) == 0
+    capsys.readouterr()
+    report = json.loads((out / "found.identify.json").read_text())
+    gains = {p["name"]: p["identified"] for p in report["parameters"]}
+    corner_gain = np.array([gains["front.travel_gain"]] * 2 + [gains["rear.travel_gain"]] * 2)
+    replayed = pq.read_table(out / "found.response.parquet")
+    time_s = replayed.column("time_s").to_numpy()
+    travel = np.column_stack([replayed.column(f"travel_{c}_m").to_numpy() for c in CORNERS]) * corner_gain
+    target = np.column_stack([np.interp(time_s, logged.time_s, logged.travel_m[:, i]) for i in range(4)])
+    window = drive_iteration.settled_window(time_s)
+    _, error_pct = drive_iteration.windowed_error_pct(target, travel, window)
+    scale_target, scale_replayed = (drive_iteration.windowed_error_pct(v, 0 * v, window)[0] for v in (target, travel))
+    print(np.round(corner_gain, 3), np.round(error_pct, 2))
+    assert scale_replayed == pytest.approx(scale_target, rel=0.03)
+    assert error_pct.max() < 5.0, error_pct
