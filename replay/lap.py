@@ -160,9 +160,11 @@ def identified_sheets(
     identification = identify.named(identification, identify.sheet_name(log_path), log_path)
     paths = identify.write_outputs(identification, out_dir, name)
     determined = sum(e.determined for e in identification.estimates)
+    gain = identification.travel_gain
+    read = f", the log reading {gain[0]:.3g} / {gain[2]:.3g} times its wheel travel" if fit_travel_gains else ""
     print(
         f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
-        f"travel error {np.round(identification.error_pct, 1)} %): wrote {', '.join(map(str, paths.values()))}"
+        f"travel error {np.round(identification.error_pct, 1)} %{read}): wrote {', '.join(map(str, paths.values()))}"
     )
     return identification.car, paths["setup.toml"], identification.wheel_travel_lap(lap)
 
