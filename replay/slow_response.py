@@ -198,6 +198,17 @@ class SlowLog:
     def step_s(self) -> float:
         return float(self.loads.time_s[1] - self.loads.time_s[0])
 
+    def least_load_n(self, tyre_load_n: np.ndarray) -> np.ndarray:
+        """(n_samples, 4) the least tyre load about each sample (over :data:`SAMPLE_S`) that the lift penalty judges.
+        On a flat road, the load itself: there is no road to hop over, so a wheel that lifts there is lifted by the
+        loads and the body's answer to them, for as long as the log's travels would show. On the log's own road (a
+        synthetic log) its slow part only: a wheel hopping over the road for a few hundredths of a second is the
+        logged car's own, and its travels do not show it (:func:`on_road` judges over :data:`AIRBORNE_WINDOW_S`)."""
+        if np.any(self.loads.road_m):
+            return slow_part(tyre_load_n, self.step_s)[self.samples]
+        window = int(round(SAMPLE_S / self.step_s))
+        return ndimage.minimum_filter1d(tyre_load_n, window, axis=0)[self.samples]
+
     def mean_m(self, travel_m: np.ndarray) -> np.ndarray:
         """(4,) the weighted mean of slow travels (n_samples, 4)."""
         return self.weight @ travel_m / self.weight.sum()
@@ -281,8 +292,9 @@ def slow_part(values: np.ndarray, dt_s: float) -> np.ndarray:
 
 
 def simulate(log: SlowLog, cars_and_setups: list[tuple[Car, Setup]]) -> tuple[np.ndarray, np.ndarray]:
-    """(n_candidates, n_samples, 4) slow travels of each candidate replaying the log's loads, and its slow tyre loads
-    as shares of the static ones: the candidates of one car in one batched rig, one rollout each car."""
+    """(n_candidates, n_samples, 4) slow travels of each candidate replaying the log's loads, and its least tyre loads
+    (:meth:`SlowLog.least_load_n`) as shares of the static ones: the candidates of one car in one batched rig, one
+    rollout each car."""
     out = np.empty((len(cars_and_setups), log.samples.size, 4))
     load_share = np.empty_like(out)
     by_car: dict[str, list[int]] = {}
@@ -295,8 +307,7 @@ def simulate(log: SlowLog, cars_and_setups: list[tuple[Car, Setup]]) -> tuple[np
         for i, k in enumerate(members):
             out[k] = slow_part(rig.travel_m(qpos, i), log.step_s)[log.samples]
             response = rig.response(log.loads, qpos, qvel, i)
-            slow_load = slow_part(response.tyre_load_n, log.step_s)[log.samples]
-            load_share[k] = slow_load / response.static_tyre_load_n
+            load_share[k] = log.least_load_n(response.tyre_load_n) / response.static_tyre_load_n
     return out, load_share
 
 
