@@ -196,7 +196,7 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
     """``replay.lap --fit-travel-gains`` on a log whose pots read GAINS times the wheel travel: the drive is found
     for the log's travels divided by the identified gains, so the replayed (wheel) travels times those gains are
     the log's, RMS for RMS (had it chased the log's own travels, they would be off by the gains, 15 %). On 12 s of
-    flat road the gains are not determined (identified 1.01 / 1.27 for 0.85 / 1.15) and the replay comes to 1.9-3.4 %
+    flat road the gains are not determined (identified 1.01 / 1.27 for 0.85 / 1.15) and the replay comes to 1.5-2.6 %
     over the whole band, not the 2 % of the log read as wheel travel: the gains trade against the stiffnesses, and a
     car with the wrong scale has the wrong body modes (docs/identify.md)."""
     car = Car.default()
