@@ -227,54 +227,29 @@ def _pointer_hits(struct_address: int, arrays: dict[str, np.ndarray]) -> dict[st
     return {name: set((np.flatnonzero(words == array.ctypes.data) * 8).tolist()) for name, array in arrays.items()}
 
 
-@intrinsic
-def _pointer_at(typingctx, base, offset):
-    """The double* stored at byte ``offset`` of the struct at ``base``."""
-    sig = types.CPointer(types.float64)(base, offset)
+def _value_at(name: str, value_type):
+    """A numba intrinsic ``name(base, offset)``: the ``value_type`` stored at byte ``offset`` of the struct at
+    ``base``."""
 
-    def codegen(context, builder, signature, args):
-        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
-        pointer_type = context.get_value_type(types.CPointer(types.CPointer(types.float64)))
-        return builder.load(builder.inttoptr(address, pointer_type))
+    def value_at(typingctx, base, offset):
+        def codegen(context, builder, signature, args):
+            address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
+            return builder.load(builder.inttoptr(address, context.get_value_type(types.CPointer(value_type))))
 
-    return sig, codegen
+        return value_type(base, offset), codegen
 
-
-@intrinsic
-def _ints_at(typingctx, base, offset):
-    """The int* stored at byte ``offset`` of the struct at ``base``."""
-    sig = types.CPointer(types.int32)(base, offset)
-
-    def codegen(context, builder, signature, args):
-        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
-        pointer_type = context.get_value_type(types.CPointer(types.CPointer(types.int32)))
-        return builder.load(builder.inttoptr(address, pointer_type))
-
-    return sig, codegen
+    value_at.__name__ = value_at.__qualname__ = name
+    return intrinsic(value_at)
 
 
-@intrinsic
-def _size_at(typingctx, base, offset):
-    """The int64 (MuJoCo's ``mjtSize``) stored at byte ``offset`` of the struct at ``base``."""
-    sig = types.int64(base, offset)
-
-    def codegen(context, builder, signature, args):
-        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
-        return builder.load(builder.inttoptr(address, context.get_value_type(types.CPointer(types.int64))))
-
-    return sig, codegen
-
-
-@intrinsic
-def _double_at(typingctx, base, offset):
-    """The double stored at byte ``offset`` of the struct at ``base``."""
-    sig = types.float64(base, offset)
-
-    def codegen(context, builder, signature, args):
-        address = builder.add(builder.ptrtoint(args[0], context.get_value_type(types.intp)), args[1])
-        return builder.load(builder.inttoptr(address, context.get_value_type(types.CPointer(types.float64))))
-
-    return sig, codegen
+_pointer_at = _value_at("_pointer_at", types.CPointer(types.float64))
+"""The double* stored at byte ``offset`` of the struct at ``base``."""
+_ints_at = _value_at("_ints_at", types.CPointer(types.int32))
+"""The int* stored at byte ``offset`` of the struct at ``base``."""
+_size_at = _value_at("_size_at", types.int64)
+"""The int64 (MuJoCo's ``mjtSize``) stored at byte ``offset`` of the struct at ``base``."""
+_double_at = _value_at("_double_at", types.float64)
+"""The double stored at byte ``offset`` of the struct at ``base``."""
 
 
 DATA_FIELDS = ("qpos", "qvel", "qfrc_passive", "qfrc_bias", "qfrc_applied", "userdata", "qLD", "qLDiagInv")
