@@ -138,8 +138,6 @@ REAL_LOGS = {
     "iracing_w13_pitlane.ibt": None,
 }
 """The real logs in ../shared/data and the channel map each is read with (None: the format's shipped one)."""
-DAMPER_POTS = {"motec_calder_2005.ld"}
-"""The logs whose travels are damper positions ("Susp Pos"), identified with --fit-travel-gains."""
 ERROR_BANDS_HZ = ((0.0, 0.2), (0.2, 2.0), (2.0, 10.0), (10.0, 30.0), (30.0, 50.0))
 """Where the whole-band error is broken down: below the in-band check, body, mid, wheel hop, above."""
 
@@ -194,12 +192,12 @@ def print_what_no_road_undoes(found: drive_iteration.LoggedDrive) -> None:
 
 
 def identified_and_iterated(
-    lap, name: str, fit_travel_gains: bool = False
+    lap, name: str
 ) -> tuple[drive_iteration.LoggedDrive, identify.Identification, float, float]:
-    """What replay.lap --telemetry [--fit-travel-gains] does: identify from the IndyCar's sheets, iterate on the
-    identified car; wall and CPU seconds for both."""
+    """What replay.lap --telemetry does: identify from the IndyCar's sheets (the travel gains too where the log's
+    channel map asks for them), iterate on the identified car; wall and CPU seconds for both."""
     started, started_cpu = time.perf_counter(), time.process_time()
-    identification = identify.identify(lap, Car.default(), load_setup(), fit_travel_gains=fit_travel_gains)
+    identification = identify.identify(lap, Car.default(), load_setup())
     wheel_lap = identification.wheel_travel_lap(lap)
     found = drive_iteration.identify_logged_drive(wheel_lap, identification.car, identification.setup, name)
     return found, identification, time.perf_counter() - started, time.process_time() - started_cpu
@@ -234,9 +232,7 @@ def whole_band() -> None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 log = read_telemetry(log_path, channel_map=CHANNEL_MAPS / map_name if map_name else None)
-                found, identification, wall_s, _ = identified_and_iterated(
-                    select_lap(log), log_path.stem, log_name in DAMPER_POTS
-                )
+                found, identification, wall_s, _ = identified_and_iterated(select_lap(log), log_path.stem)
         except (TelemetryError, identify.IdentifyError) as err:
             print(f"{log_name}: refused: {str(err).split('; closest names')[0]}")
             continue

@@ -71,9 +71,28 @@ class MapEntry:
 
 KEYS = ("channels", "unit", "sign", "zero", "scale", "offset")
 """The keys of a channel-map entry."""
-TABLES = ("constants", "log")
-"""A channel map's tables that are not quantities: named numbers for ``scale``/``offset`` expressions, and what
-a per-car map's log says about its car (``vehicle``, ``venue``, ``driver``; ``layers_on``: the map it goes on)."""
+TABLES = ("constants", "log", "travel")
+"""A channel map's tables that are not quantities: named numbers for ``scale``/``offset`` expressions, what
+a per-car map's log says about its car (``vehicle``, ``venue``, ``driver``; ``layers_on``: the map it goes on),
+and what its travel channels read (:data:`TRAVEL_KEYS`)."""
+TRAVEL_KEYS = ("fit_gains",)
+"""The ``[travel]`` table's keys. ``fit_gains = true``: the travel channels read each wheel's travel times a
+gain the map does not know (pots on the dampers, their motion ratio unknown), so identification fits one per
+axle, as ``--fit-travel-gains`` asks (docs/identify.md)."""
+
+
+def travel_gains_fitted(layers: list[tuple[str, dict]]) -> bool:
+    """Whether the layers' ``[travel]`` tables, the last winning, say ``fit_gains = true``."""
+    fitted = False
+    for label, layer in layers:
+        table = layer.get("travel", {}) if isinstance(layer, dict) else {}
+        if not isinstance(table, dict) or set(table) - set(TRAVEL_KEYS):
+            raise TelemetryError(f"{label}: travel: expected a table of {', '.join(TRAVEL_KEYS)}, got {table!r:.40}")
+        value = table.get("fit_gains", fitted)
+        if not isinstance(value, bool):
+            raise TelemetryError(f"{label}: travel.fit_gains: expected true or false, got {value!r:.40}")
+        fitted = value
+    return fitted
 
 
 def merge_channel_map(layers: list[tuple[str, dict]]) -> dict[str, MapEntry]:
@@ -93,7 +112,7 @@ def merge_channel_map(layers: list[tuple[str, dict]]) -> dict[str, MapEntry]:
                             f"{label}: constants.{name}: expected a name (not pi) = a finite number, got {value!r:.40}"
                         )
                     constants[name] = float(value)
-            elif q != "log":
+            elif q not in ("log", "travel"):
                 merged[q] = {**merged.get(q, {}), **e}
                 labels[q] = label
     return {q: _entry(labels[q], q, e, constants) for q, e in merged.items()}

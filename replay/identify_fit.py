@@ -281,7 +281,8 @@ def identify(
 ) -> Identification:
     """Fit what ``lap``'s slow response determines of ``car`` and ``setup`` (module docstring); ``prior_spread``
     is every parameter's, relative to its start: how far from the starting car the logged one may be.
-    ``fit_travel_gains``: the log's travels are not the wheel's (damper pots): fit :data:`TRAVEL_GAINS` too."""
+    ``fit_travel_gains``, or a channel map that says so (``lap.fit_travel_gains``): the log's travels are not the
+    wheel's (damper pots): fit :data:`TRAVEL_GAINS` too."""
     say = progress or (lambda line: None)
     has_speed = float(np.max(lap.speed_mps)) >= MIN_SPEED_MPS
     if setup.aero is not None and not has_speed:
@@ -294,7 +295,7 @@ def identify(
     setup = stops_outside_log(car, setup, lap)
     stops = ", ".join(f"{a.rebound_stop.x[0] * 1e3:.0f} to {a.bump_stop.x[-1] * 1e3:.0f} mm" for a in setup.axles)
     say(f"stroke (front, rear), spanning the log's travels: {stops}")
-    gains = TRAVEL_GAINS if fit_travel_gains else ()
+    gains = TRAVEL_GAINS if fit_travel_gains or lap.fit_travel_gains else ()
     fit = _Fit(log, Start(car, setup, parameters), gains)
     n_travel = log.samples.size * 4  # the travel residual's rows; the lift penalty's follow
     x = np.zeros(len(parameters) + len(gains))

@@ -161,7 +161,8 @@ def identified_sheets(
     paths = identify.write_outputs(identification, out_dir, name)
     determined = sum(e.determined for e in identification.estimates)
     gain = identification.travel_gain
-    read = f", the log reading {gain[0]:.3g} / {gain[2]:.3g} times its wheel travel" if fit_travel_gains else ""
+    fitted = fit_travel_gains or lap.fit_travel_gains
+    read = f", the log reading {gain[0]:.3g} / {gain[2]:.3g} times its wheel travel" if fitted else ""
     print(
         f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
         f"travel error {np.round(identification.error_pct, 1)} %{read}): wrote {', '.join(map(str, paths.values()))}"

@@ -81,6 +81,8 @@ class Lap:
         lap_number: (n,) or None: which lap each sample belongs to, where the logger marks laps.
         channel_map: project quantity -> the source's channel name it was read from.
         units: project quantity -> the source's unit it was converted from.
+        fit_travel_gains: the channel map says the travels read wheel travel times a gain it does not know
+            (its ``[travel]`` table, replay/channel_map.py), so identification fits one per axle.
     """
 
     source: str
@@ -95,6 +97,7 @@ class Lap:
     lap_number: np.ndarray | None = None
     channel_map: dict[str, str] = dataclasses.field(default_factory=dict)
     units: dict[str, str] = dataclasses.field(default_factory=dict)
+    fit_travel_gains: bool = False
 
     def __post_init__(self):
         src = self.source

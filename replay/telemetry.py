@@ -51,7 +51,15 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from replay import log_formats, log_sanity
-from replay.channel_map import CHANNEL_MAPS, UNITS, MapEntry, merge_channel_map, read_map, shipped_map
+from replay.channel_map import (
+    CHANNEL_MAPS,
+    UNITS,
+    MapEntry,
+    merge_channel_map,
+    read_map,
+    shipped_map,
+    travel_gains_fitted,
+)
 from replay.channel_map import KEYS as KEYS
 from replay.channel_map import TABLES as TABLES
 from replay.drive import MAX_STEPS, DriveError, check_steps
@@ -167,7 +175,16 @@ def read_telemetry(
     cmap = merge_channel_map(layers)
     if log_format.timed_by_map:
         channels = _retime(path, channels, cmap)
-    lap = _to_lap(path, channels, crossings, cmap, dt_s, max_steps, scan_spikes=log_format.channel_map is not None)
+    lap = _to_lap(
+        path,
+        channels,
+        crossings,
+        cmap,
+        dt_s,
+        max_steps,
+        scan_spikes=log_format.channel_map is not None,
+        fit_travel_gains=travel_gains_fitted(layers),
+    )
     hint = f"; {car_map[1]}: its shipped map is {CHANNEL_MAPS / car_map[0]}" if car_map else ""
     log_sanity.check_travel_signs(lap, {q: cmap[q].sign for q in TRAVEL}, hint=hint)
     return lap
@@ -219,6 +236,7 @@ def _to_lap(
     max_steps: int,
     *,
     scan_spikes: bool,
+    fit_travel_gains: bool,
 ) -> Lap:
     """The mapped channels in SI on the grid; a logger's (not the project's own) single-sample spikes bridged."""
     picked = {
@@ -274,6 +292,7 @@ def _to_lap(
         lap_number=lap_number,
         channel_map={q: ch.name for q, ch in used.items()} | ({"lap_number": marker} if marker else {}),
         units={q: cmap[q].unit for q in used},
+        fit_travel_gains=fit_travel_gains,
     )
 
 

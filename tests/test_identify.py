@@ -193,7 +193,9 @@ def test_a_stroke_the_logs_travel_passes_moves_out_to_it_and_the_others_stay():
 
 
 def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_travels(tmp_path, capsys):
-    """``replay.lap --fit-travel-gains`` on a log whose pots read GAINS times the wheel travel: the drive is found
+    """``replay.lap`` on a log whose pots read GAINS times the wheel travel, its channel map saying so (``[travel]
+    fit_gains``, as ``--fit-travel-gains`` does, which test_identifies_a_changed_indycar_from_its_own_log takes): the
+    drive is found
     for the log's travels divided by the identified gains, so the replayed (wheel) travels times those gains are
     the log's, RMS for RMS (had it chased the log's own travels, they would be off by the gains, 15 %). On 12 s of
     flat road the gains are not determined (identified 1.01 / 1.27 for 0.85 / 1.15) and the replay comes to 1.5-2.6 %
@@ -206,7 +208,9 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
     log = tmp_path / "gained.csv"
     write_lap_csv(logged, log)
     out = tmp_path / "out"
-    argv = ["--telemetry", str(log), "--out", str(out), "--name", "found", "--headless", "--fit-travel-gains"]
+    pots = tmp_path / "pots.toml"  # what a per-car map says of pots on the dampers: the same as --fit-travel-gains
+    pots.write_text("[travel]\nfit_gains = true\n")
+    argv = ["--telemetry", str(log), "--out", str(out), "--name", "found", "--headless", "--channel-map", str(pots)]
     assert lap.main([*argv, "--step", str(drive_iteration.STEP_S)]) == 0
     capsys.readouterr()
     report = json.loads((out / "found.identify.json").read_text())

@@ -250,6 +250,18 @@ def test_a_log_whose_header_names_its_car_gets_the_per_car_map(tmp_path):
     assert read_telemetry(path).travel_m[:, 0].max() == pytest.approx(0.020, abs=2e-4)
 
 
+def test_a_map_that_says_its_pots_are_on_the_dampers_asks_for_the_travel_gains(tmp_path):
+    """``[travel] fit_gains = true`` in any layer sets the lap's ``fit_travel_gains`` (the last layer wins); a value
+    that is not a boolean, or a key the table does not have, is refused naming it."""
+    path = write_ld(tmp_path / "pots.ld", motec_channels())
+    assert not read_telemetry(path).fit_travel_gains
+    assert read_telemetry(path, channel_map={"travel": {"fit_gains": True}}).fit_travel_gains
+    with pytest.raises(TelemetryError, match=r"travel.fit_gains: expected true or false, got 'yes'"):
+        read_telemetry(path, channel_map={"travel": {"fit_gains": "yes"}})
+    with pytest.raises(TelemetryError, match=r"travel: expected a table of fit_gains, got \{'gain': 2\}"):
+        read_telemetry(path, channel_map={"travel": {"gain": 2}})
+
+
 def test_ibt_header_names_the_car(shared_data):
     from replay.log_formats import ibt_metadata, ld_metadata
 
@@ -277,6 +289,7 @@ def test_calder_with_the_generic_map_is_refused_and_by_its_header_gets_its_own(s
         caught[0].message
     )
     assert select_lap(lap).duration_s == pytest.approx(63.68, abs=0.03)
+    assert lap.fit_travel_gains  # its "Susp Pos" are damper pots whose motion ratios the map does not know
 
 
 def test_docs_inputs_tables_the_channel_map_keys_and_the_checks():
