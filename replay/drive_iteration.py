@@ -59,6 +59,10 @@ STEP_S = 0.001
 production step: at the production step the iteration matches the default lap's travels about as well, but the
 drive it finds carries less well to other setups (measured: docs/results.md, "Drive-file iteration")."""
 MAX_ITERATIONS = 8
+WHOLE_BAND_ITERATIONS = 14
+"""The passes a whole-band iteration may take (:func:`identify_logged_drive`): its slow part, which the body loads
+carry, still falls after 8 (on the default lap logged from a changed IndyCar, by a tenth a pass at pass 8, to
+docs/results.md's figure at 14), and a pass is a small part of identification's cost."""
 TRAVEL_BAND_HZ = (0.2, 30.0)
 """Band in which travels are matched: from the slowest a 4 s Welch segment resolves past the wheel hop
 (21 Hz on the baseline; at 20 Hz the band left 75 % of the default lap's 20-30 Hz travel unmatched)."""
@@ -312,6 +316,7 @@ def identify_logged_drive(
         loads,
         target,
         band_hz=WHOLE_BAND_HZ,
+        max_iterations=WHOLE_BAND_ITERATIONS,
         progress=progress,
         tie_rear_road=tie_rear_road,
         vertical_acceleration_mps2=on_rig_step(lap.az_mps2) if has_az else None,

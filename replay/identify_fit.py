@@ -58,9 +58,12 @@ tells a gain from the stiffnesses (a car twice as stiff whose pots read twice th
 travels, not the same body modes), so a log whose map gives the wheel travel is better left without them."""
 GAIN_LIMITS = (0.2, 5.0)
 """The gains a fit may take: a motion ratio is rarely outside 0.4-1.5, and a wrong unit is a factor of 10 or more."""
-LIFT_MARGIN = 0.05
+LIFT_MARGIN = 0.08
 """The tyre load, as a share of its static load, below which a replayed wheel the log shows on the road is taken as
-lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too."""
+lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too,
+and on a flat road some to spare, as the road it is then driven over adds its own dynamic load. It stays under
+what a car that keeps its wheels down reaches on a flat road (the changed IndyCar of tests/test_identify.py, 9 %
+at its fronts on the default lap), so that the logged car itself is never penalised (docs/identify.md, step 3a)."""
 LIFT_WEIGHT = 10.0
 """A wheel the log shows on the road (:func:`replay.slow_response.on_road`) whose slow load the model takes to
 nothing costs as ten slow-RMS travel errors at that sample: a constraint, not a trade. The penalty rises from zero

@@ -200,7 +200,7 @@ def drive_from_telemetry(
         car, setup_path, lap = identified_sheets(
             lap, car or Car.default(), load_setup(setup_path, car=car), out_dir, name or label, path, fit_travel_gains
         )
-    with tqdm(total=drive_iteration.MAX_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
+    with tqdm(total=drive_iteration.WHOLE_BAND_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
 
         def show(iteration):
             bar.update()
