@@ -142,16 +142,6 @@ ERROR_BANDS_HZ = ((0.0, 0.2), (0.2, 2.0), (2.0, 10.0), (10.0, 30.0), (30.0, 50.0
 """Where the whole-band error is broken down: below the in-band check, body, mid, wheel hop, above."""
 
 
-def whole_band_pct(found: drive_iteration.LoggedDrive) -> tuple[np.ndarray, np.ndarray]:
-    """Per corner, the travel error as % of the log's travel RMS (each about its mean, the first 2 s left out):
-    over the whole band with nothing filtered, and in 0.2-30 Hz (issue 14's two checks)."""
-    dt, target, simulated = found.rig.timestep_s, found.target_travel_m, found.result.simulated_travel_m
-    window = drive_iteration.settled_window(found.loads.time_s)
-    whole = drive_iteration.windowed_error_pct(target, simulated, window)[1]
-    band = [drive_iteration.band_passed(v, dt, drive_iteration.TRAVEL_BAND_HZ) for v in (target, simulated)]
-    return whole, drive_iteration.windowed_error_pct(*band, window)[1]
-
-
 def print_error_by_band(found: drive_iteration.LoggedDrive) -> None:
     """The whole-band error's RMS in each of ERROR_BANDS_HZ, % of the log's whole travel RMS: where it lies. The
     error is taken about its mean, as the whole-band error is (the logger's zero is no travel error)."""
@@ -216,7 +206,7 @@ def whole_band() -> None:
         write_lap_csv(logged, path)
         lap = select_lap(read_telemetry(path))
     found, identification, wall_s, cpu_s = identified_and_iterated(lap, "changed_indycar")
-    whole, band = whole_band_pct(found)
+    whole, band = found.travel_error_pct()
     print(
         f"known car, {lap.duration_s:.1f} s default lap, road withheld: identification ({identification.rollouts} "
         f"rollouts) and {len(found.result.history) - 1} passes in {wall_s:.1f} s wall = {wall_s / bare_s:.0f}x one "
@@ -236,7 +226,7 @@ def whole_band() -> None:
         except (TelemetryError, identify.IdentifyError) as err:
             print(f"{log_name}: refused: {str(err).split('; closest names')[0]}")
             continue
-        whole, band = whole_band_pct(found)
+        whole, band = found.travel_error_pct()
         print(f"{log_name}: {wall_s:.1f} s; identified {[e.name for e in identification.estimates if e.determined]}")
         print(f"  travel error per corner, whole band {np.round(whole, 1)} %, 0.2-30 Hz {np.round(band, 1)} %")
         print_error_by_band(found)

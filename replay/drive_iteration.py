@@ -288,6 +288,14 @@ class LoggedDrive:
     target_travel_m: np.ndarray
     result: IdentifiedDrive
 
+    def travel_error_pct(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per corner, the found drive's travel error as % of the log's travel RMS (each about its mean, the first
+        2 s left out): over the whole band with nothing filtered, and in :data:`TRAVEL_BAND_HZ`."""
+        dt, target, simulated = self.rig.timestep_s, self.target_travel_m, self.result.simulated_travel_m
+        window = settled_window(self.loads.time_s)
+        band = [band_passed(v, dt, TRAVEL_BAND_HZ) for v in (target, simulated)]
+        return windowed_error_pct(target, simulated, window)[1], windowed_error_pct(*band, window)[1]
+
 
 def identify_logged_drive(
     lap,

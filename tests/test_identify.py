@@ -226,3 +226,22 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
     print(np.round(corner_gain, 3), np.round(error_pct, 2))
     assert scale_replayed == pytest.approx(scale_target, rel=0.03)
     assert error_pct.max() < 5.0, error_pct
+
+
+def test_the_calder_log_replays_on_the_car_identified_from_it(shared_data):
+    """Issue 14's check on a real log, as ``python -m replay.lap --telemetry motec_calder_2005.ld`` runs it: its
+    shipped map (picked from the log's header) fits the damper pots' gains, and the drive found on the identified
+    car reproduces the log's travels within 10 % of their RMS over the whole band and 5 % in 0.2-30 Hz at every
+    corner (on the IndyCar's sheets unidentified, 72-88 % and 22-31 %; docs/results.md)."""
+    from replay.telemetry import read_telemetry, select_lap
+
+    with pytest.warns(UserWarning, match="motec_calder_2005.toml applied"):
+        logged = select_lap(read_telemetry(shared_data / "motec_calder_2005.ld"))
+    identification = identify.identify(logged, Car.default(), load_setup())
+    assert {e.name for e in identification.estimates} >= set(identify_fit.TRAVEL_GAINS)
+    found = drive_iteration.identify_logged_drive(
+        identification.wheel_travel_lap(logged), identification.car, identification.setup, "calder"
+    )
+    whole, in_band = found.travel_error_pct()
+    print(np.round(whole, 2), np.round(in_band, 2))
+    assert whole.max() < 10.0 and in_band.max() < 5.0, (whole, in_band)
