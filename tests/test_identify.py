@@ -18,6 +18,7 @@ import types
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from test_telemetry import write_ibt
 
 from replay import drive_iteration, identify, identify_fit, lap, slow_response
 from replay.car import Car, load_car
@@ -244,4 +245,68 @@ def test_the_calder_log_replays_on_the_car_identified_from_it(shared_data):
     )
     whole, in_band = found.travel_error_pct()
     print(np.round(whole, 2), np.round(in_band, 2))
+    assert whole.max() < 10.0 and in_band.max() < 5.0, (whole, in_band)
+
+
+def _a_gt_car() -> tuple[Car, object]:
+    """A car the project has not seen: a front-engined GT, twice the IndyCar's sprung mass (1150 kg), its weight
+    on the front (55 %), stiffer springs and bars, stronger dampers, a higher COG and little aero."""
+    data = Car.default().to_dict()
+    data["name"] = "gt"
+    data["sprung"].update(
+        mass_kg=1150.0,
+        roll_inertia_kgm2=380.0,
+        pitch_inertia_kgm2=1700.0,
+        yaw_inertia_kgm2=1900.0,
+        cog_to_front_axle_m=1.20,
+        cog_to_rear_axle_m=1.50,
+    )
+    data["front"].update(track_m=1.62, unsprung_mass_kg=45.0)
+    data["rear"].update(track_m=1.60, unsprung_mass_kg=48.0)
+    car = Car.from_dict(data, source="gt")
+    setup = copy.deepcopy(load_setup().to_dict())
+    for axle, spring, roll in (("front", 1.3, 1.4), ("rear", 1.8, 1.3)):
+        setup[axle]["roll_stiffness_nm_per_deg"] *= roll
+        for curve, factor in (("spring_force_n_vs_compression_m", spring), ("damper_force_n_vs_velocity_mps", 1.4)):
+            setup[axle][curve] = [[x, y * factor] for x, y in setup[axle][curve]]
+    setup |= {"cog_height_m": 0.42, "aero": setup["aero"] | {"cl_a_m2": 0.9, "front_share": 0.45}}
+    return car, setup_from_dict(setup, car=car)
+
+
+def test_an_unseen_car_logged_by_iracing_replays_on_the_car_identified_from_it(tmp_path):
+    """A GT car (:func:`_a_gt_car`) on 40 s of the default lap, logged as iRacing logs: 60 Hz, shock deflections at
+    motion ratios 0.62 / 0.70 about a 40 mm zero, a vertical acceleration with gravity in it, a -5.7 g lateral
+    sample and a lap marker that never changes. ``replay.lap --telemetry`` (its calls) identifies it from the
+    IndyCar's sheets (the shock deflections' gains fitted, as the shipped iRacing map asks) and finds a drive that
+    reproduces the log within issue 14's 10 % over the whole band and 5 % in 0.2-30 Hz at every corner."""
+    from replay.telemetry import read_telemetry, select_lap
+
+    car, setup = _a_gt_car()
+    logged = identify.replayed_lap(car, setup, default_lap().resampled(PRODUCTION_STEP_S, duration_s=40.0), "gt")
+    time_s = np.arange(0.0, logged.time_s[-1], 1 / 60)
+
+    def at_60_hz(values):
+        return np.interp(time_s, logged.time_s, values)
+
+    columns = {"SessionTime": ("s", 300.0 + time_s)}
+    for i, (name, motion_ratio) in enumerate(zip(("LF", "RF", "LR", "RR"), (0.62, 0.62, 0.70, 0.70), strict=True)):
+        columns[f"{name}shockDefl"] = ("m", 0.04 + motion_ratio * at_60_hz(logged.travel_m[:, i]))
+    lateral = at_60_hz(logged.ay_mps2)
+    lateral[1234] = -5.7 * 9.80665
+    columns |= {
+        "LatAccel": ("m/s^2", lateral),
+        "LongAccel": ("m/s^2", at_60_hz(logged.ax_mps2)),
+        "VertAccel": ("m/s^2", at_60_hz(logged.az_mps2) + 9.80665),
+        "Speed": ("m/s", at_60_hz(logged.speed_mps)),
+        "Lap": ("", np.full(time_s.size, 7)),
+    }
+    with pytest.warns(UserWarning, match="bridged 1 single-sample spike"):
+        lap_read = select_lap(read_telemetry(write_ibt(tmp_path / "gt.ibt", columns, tick_hz=60)))
+    assert lap_read.fit_travel_gains
+    identification = identify.identify(lap_read, Car.default(), load_setup())
+    found = drive_iteration.identify_logged_drive(
+        identification.wheel_travel_lap(lap_read), identification.car, identification.setup, "gt"
+    )
+    whole, in_band = found.travel_error_pct()
+    print(np.round(identification.travel_gain, 3), np.round(whole, 2), np.round(in_band, 2))
     assert whole.max() < 10.0 and in_band.max() < 5.0, (whole, in_band)
