@@ -288,7 +288,7 @@ def identify(
     wheel's (damper pots): fit :data:`TRAVEL_GAINS` too."""
     say = progress or (lambda line: None)
     has_speed = float(np.max(lap.speed_mps)) >= MIN_SPEED_MPS
-    if setup.aero is not None and not has_speed:
+    if setup.aero is not None and not has_speed and "speed_mps" in lap.channel_map:  # unlogged: the reader said so
         warnings.warn(
             f"{lap.source}: speed_mps: never reaches {MIN_SPEED_MPS:g} m/s (no speed logged?): aero not identified",
             stacklevel=2,

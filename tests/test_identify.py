@@ -93,6 +93,35 @@ def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
         assert p.value(identified_car, identified_setup) == pytest.approx(found[p.name]["identified"], rel=1e-9)
 
 
+def test_a_plain_csv_without_speed_says_so_once_and_fits_no_aero(tmp_path):
+    """A plain logger CSV (docs/inputs.md's Formula Student map: pots in mm at a motion ratio, accelerations, no
+    speed): the reader warns once that there is no aero, and identification fits none, without saying it again."""
+    import warnings
+
+    from replay.telemetry import read_telemetry, select_lap
+
+    drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=10.0)
+    logged = identify.replayed_lap(Car.default(), load_setup(), drive, "plain")
+    rows = np.column_stack([logged.time_s, 30 + 800 * logged.travel_m, logged.ax_mps2, logged.ay_mps2])
+    log = tmp_path / "fs_log.csv"
+    header = "Time_s,Pot_FL_mm,Pot_FR_mm,Pot_RL_mm,Pot_RR_mm,AccX,AccY"
+    log.write_text(header + "\n" + "\n".join(",".join(f"{v:.7g}" for v in row) for row in rows) + "\n")
+    channel_map = {"time_s": {"channels": "Time_s", "unit": "s"}, "ax_mps2": {"channels": "AccX", "unit": "m/s^2"}}
+    channel_map |= {"ay_mps2": {"channels": "AccY", "unit": "m/s^2"}}
+    for corner in CORNERS:
+        pot = {"channels": f"Pot_{corner.upper()}_mm", "unit": "mm", "zero": 30.0, "scale": "1 / 0.8"}
+        channel_map[f"travel_{corner}_m"] = pot
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        lap_read = select_lap(read_telemetry(log, channel_map=channel_map))
+        identification = identify.identify(lap_read, Car.default(), load_setup())
+    speed = [str(w.message) for w in caught if "speed" in str(w.message)]
+    assert len(speed) == 1 and "no aero loads" in speed[0], speed
+    assert not any(e.name.startswith("aero.") for e in identification.estimates)
+    read = np.column_stack([np.interp(logged.time_s, lap_read.time_s, v) for v in lap_read.travel_m.T])
+    assert read == pytest.approx(logged.travel_m, abs=2e-6)  # the pots' scale and zero undone
+
+
 def test_a_short_log_is_refused_in_one_line_and_nothing_is_written(tmp_path, capsys):
     car = Car.default()
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=6.0)
