@@ -161,7 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--fit-travel-gains",
         action="store_true",
         help="the log's travels are not the wheel's (pots on the dampers, motion ratios the channel map does not "
-        "know): fit the log's travel per wheel travel per axle too",
+        "know): fit the log's travel per wheel travel per axle too; on by itself where the channel map's [travel] "
+        "table says fit_gains = true (Calder's and iRacing's shipped maps)",
     )
     parser.add_argument("--out", type=Path, default=Path("logs"), help="output folder (%(default)s)")
     return parser

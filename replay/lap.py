@@ -114,7 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--fit-travel-gains",
         action="store_true",
         help="with --telemetry, where the car is identified: the log's travels are not the wheel's (pots on the "
-        "dampers): fit its travel per wheel travel per axle too (python -m replay.identify --help)",
+        "dampers): fit its travel per wheel travel per axle too (python -m replay.identify --help); on by itself "
+        "where the channel map's [travel] table says fit_gains = true (Calder's and iRacing's shipped maps)",
     )
     parser.add_argument(
         "--tie-rear-road",
