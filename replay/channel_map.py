@@ -84,10 +84,13 @@ axle, as ``--fit-travel-gains`` asks (docs/identify.md)."""
 def travel_gains_fitted(layers: list[tuple[str, dict]]) -> bool:
     """Whether the layers' ``[travel]`` tables, the last winning, say ``fit_gains = true``."""
     fitted = False
-    for label, layer in layers:
-        table = layer.get("travel", {}) if isinstance(layer, dict) else {}
-        if not isinstance(table, dict) or set(table) - set(TRAVEL_KEYS):
-            raise TelemetryError(f"{label}: travel: expected a table of {', '.join(TRAVEL_KEYS)}, got {table!r:.40}")
+    for label, layer in layers:  # merge_channel_map has checked that each layer and its [travel] are tables
+        table = layer.get("travel", {})
+        extra = set(table) - set(TRAVEL_KEYS)
+        if extra:
+            raise TelemetryError(
+                f"{label}: travel: unknown key(s) {', '.join(sorted(extra))}; expected {', '.join(TRAVEL_KEYS)}"
+            )
         value = table.get("fit_gains", fitted)
         if not isinstance(value, bool):
             raise TelemetryError(f"{label}: travel.fit_gains: expected true or false, got {value!r:.40}")
@@ -103,8 +106,9 @@ def merge_channel_map(layers: list[tuple[str, dict]]) -> dict[str, MapEntry]:
             raise TelemetryError(f"{label}: expected a table of quantities, got {layer!r:.40}")
         for q, e in layer.items():
             if not isinstance(e, dict):
-                keys = "of name = number" if q == "constants" else f"({', '.join(KEYS)})"
-                raise TelemetryError(f"{label}: {q}: expected a table {keys}, got {e!r:.40}")
+                keys = {"constants": "of name = number", "travel": f"of {', '.join(TRAVEL_KEYS)}"}
+                expected = keys.get(q, f"({', '.join(KEYS)})")
+                raise TelemetryError(f"{label}: {q}: expected a table {expected}, got {e!r:.40}")
             if q == "constants":
                 for name, value in e.items():
                     if not name.isidentifier() or name == "pi" or real_number(value) is None:

@@ -61,8 +61,8 @@ drive it finds carries less well to other setups (measured: docs/results.md, "Dr
 MAX_ITERATIONS = 8
 WHOLE_BAND_ITERATIONS = 14
 """The passes a whole-band iteration may take (:func:`identify_logged_drive`): its slow part, which the body loads
-carry, still falls after 8 (on the default lap logged from a changed IndyCar, by a tenth a pass at pass 8, to
-docs/results.md's figure at 14), and a pass is a small part of identification's cost."""
+carry, still falls after 8 (on the default lap logged from a changed IndyCar, by about 0.1 % of the travel RMS
+a pass at pass 8, to docs/results.md's figure at 14), and a pass is a small part of identification's cost."""
 TRAVEL_BAND_HZ = (0.2, 30.0)
 """Band in which travels are matched: from the slowest a 4 s Welch segment resolves past the wheel hop
 (21 Hz on the baseline; at 20 Hz the band left 75 % of the default lap's 20-30 Hz travel unmatched)."""

@@ -159,10 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--fit-travel-gains",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
         help="the log's travels are not the wheel's (pots on the dampers, motion ratios the channel map does not "
-        "know): fit the log's travel per wheel travel per axle too; on by itself where the channel map's [travel] "
-        "table says fit_gains = true (Calder's and iRacing's shipped maps)",
+        "know): fit the log's travel per wheel travel per axle too; by default as the channel map's [travel] "
+        "table says (fit_gains = true in Calder's and iRacing's shipped maps)",
     )
     parser.add_argument("--out", type=Path, default=Path("logs"), help="output folder (%(default)s)")
     return parser

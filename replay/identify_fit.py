@@ -136,9 +136,15 @@ class Identification:
     settled: bool
     """The residual noise the prior is weighed against settled (else it still moved after :data:`ROUNDS` fits)."""
 
+    @property
+    def fitted_travel_gains(self) -> bool:
+        """Whether the travel gains were fitted (else they are 1)."""
+        return any(e.name in TRAVEL_GAINS for e in self.estimates)
+
     def wheel_travel_lap(self, lap):
-        """``lap`` with its travels divided by the gains: the wheel travels the identified car's model moves."""
-        return dataclasses.replace(lap, travel_m=lap.travel_m / self.travel_gain)
+        """``lap`` with its travels divided by the gains: the wheel travels the identified car's model moves, which
+        ask for no gains."""
+        return dataclasses.replace(lap, travel_m=lap.travel_m / self.travel_gain, fit_travel_gains=False)
 
     def report(self) -> dict:
         """The JSON report."""
@@ -279,16 +285,17 @@ def identify(
     setup: Setup,
     *,
     prior_spread: float = PRIOR_SPREAD,
-    fit_travel_gains: bool = False,
+    fit_travel_gains: bool | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Identification:
     """Fit what ``lap``'s slow response determines of ``car`` and ``setup`` (module docstring); ``prior_spread``
     is every parameter's, relative to its start: how far from the starting car the logged one may be.
-    ``fit_travel_gains``, or a channel map that says so (``lap.fit_travel_gains``): the log's travels are not the
-    wheel's (damper pots): fit :data:`TRAVEL_GAINS` too."""
+    ``fit_travel_gains``: the log's travels are not the wheel's (damper pots): fit :data:`TRAVEL_GAINS` too; None:
+    as the log's channel map says (``lap.fit_travel_gains``)."""
     say = progress or (lambda line: None)
     has_speed = float(np.max(lap.speed_mps)) >= MIN_SPEED_MPS
-    if setup.aero is not None and not has_speed and "speed_mps" in lap.channel_map:  # unlogged: the reader said so
+    reader_warned = bool(lap.channel_map) and "speed_mps" not in lap.channel_map  # a log without a speed channel
+    if setup.aero is not None and not has_speed and not reader_warned:
         warnings.warn(
             f"{lap.source}: speed_mps: never reaches {MIN_SPEED_MPS:g} m/s (no speed logged?): aero not identified",
             stacklevel=2,
@@ -298,7 +305,7 @@ def identify(
     setup = stops_outside_log(car, setup, lap)
     stops = ", ".join(f"{a.rebound_stop.x[0] * 1e3:.0f} to {a.bump_stop.x[-1] * 1e3:.0f} mm" for a in setup.axles)
     say(f"stroke (front, rear), spanning the log's travels: {stops}")
-    gains = TRAVEL_GAINS if fit_travel_gains or lap.fit_travel_gains else ()
+    gains = TRAVEL_GAINS if (lap.fit_travel_gains if fit_travel_gains is None else fit_travel_gains) else ()
     fit = _Fit(log, Start(car, setup, parameters), gains)
     n_travel = log.samples.size * 4  # the travel residual's rows; the lift penalty's follow
     x = np.zeros(len(parameters) + len(gains))

@@ -112,10 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--fit-travel-gains",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
         help="with --telemetry, where the car is identified: the log's travels are not the wheel's (pots on the "
-        "dampers): fit its travel per wheel travel per axle too (python -m replay.identify --help); on by itself "
-        "where the channel map's [travel] table says fit_gains = true (Calder's and iRacing's shipped maps)",
+        "dampers): fit its travel per wheel travel per axle too (python -m replay.identify --help); by default as "
+        "the channel map's [travel] table says (fit_gains = true in Calder's and iRacing's shipped maps)",
     )
     parser.add_argument(
         "--tie-rear-road",
@@ -152,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def identified_sheets(
-    lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path, fit_travel_gains: bool = False
+    lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path, fit_travel_gains: bool | None = None
 ) -> tuple[Car, Path, Lap]:
     """Identify the logged car from ``lap``, starting from ``car`` and ``setup``; write its sheets and report into
     ``out_dir`` as ``<name>.car.toml`` etc. The identified car, its setup sheet's path, and the lap in its wheel
@@ -162,7 +162,7 @@ def identified_sheets(
     paths = identify.write_outputs(identification, out_dir, name)
     determined = sum(e.determined for e in identification.estimates)
     gain = identification.travel_gain
-    fitted = fit_travel_gains or lap.fit_travel_gains
+    fitted = identification.fitted_travel_gains
     read = f", the log reading {gain[0]:.3g} / {gain[2]:.3g} times its wheel travel" if fitted else ""
     print(
         f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
@@ -181,7 +181,7 @@ def drive_from_telemetry(
     name: str | None,
     car: Car | None = None,
     identify_car: bool = False,
-    fit_travel_gains: bool = False,
+    fit_travel_gains: bool | None = None,
     tie_rear_road: bool = False,
     vertical_acceleration_weight: float = 0.0,
     max_steps: int = MAX_STEPS,

@@ -4,7 +4,8 @@ A :class:`Lap` is what a data logger recorded over (part of) a run, time-first a
 project's signs: travel > 0 in bump, a_x > 0 accelerating, a_y > 0 turning left (ISO 8855), a_z > 0 up
 (docs/physics.md section 2). It checks its time axis, shapes and a race car's range of every quantity
 once, so nothing downstream checks again. :func:`write_lap_csv` and :func:`write_lap_mcap` store one
-under the project's names (:data:`CANONICAL_COLUMNS`), and the readers give it back bit for bit.
+under the project's names (:data:`CANONICAL_COLUMNS`), and the readers give its channels back bit for bit
+(not ``fit_travel_gains``, which a channel map sets: a canonical file is read with ``--fit-travel-gains`` given).
 """
 
 from __future__ import annotations

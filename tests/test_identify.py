@@ -95,7 +95,8 @@ def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
 
 def test_a_plain_csv_without_speed_says_so_once_and_fits_no_aero(tmp_path):
     """A plain logger CSV (docs/inputs.md's Formula Student map: pots in mm at a motion ratio, accelerations, no
-    speed): the reader warns once that there is no aero, and identification fits none, without saying it again."""
+    speed): the reader warns once that there is no aero, and identification fits none, without saying it again;
+    and the command's ``--no-fit-travel-gains`` (False) wins over a map that asks for the gains."""
     import warnings
 
     from replay.telemetry import read_telemetry, select_lap
@@ -107,19 +108,31 @@ def test_a_plain_csv_without_speed_says_so_once_and_fits_no_aero(tmp_path):
     header = "Time_s,Pot_FL_mm,Pot_FR_mm,Pot_RL_mm,Pot_RR_mm,AccX,AccY"
     log.write_text(header + "\n" + "\n".join(",".join(f"{v:.7g}" for v in row) for row in rows) + "\n")
     channel_map = {"time_s": {"channels": "Time_s", "unit": "s"}, "ax_mps2": {"channels": "AccX", "unit": "m/s^2"}}
-    channel_map |= {"ay_mps2": {"channels": "AccY", "unit": "m/s^2"}}
+    channel_map |= {"ay_mps2": {"channels": "AccY", "unit": "m/s^2"}, "travel": {"fit_gains": True}}
     for corner in CORNERS:
         pot = {"channels": f"Pot_{corner.upper()}_mm", "unit": "mm", "zero": 30.0, "scale": "1 / 0.8"}
         channel_map[f"travel_{corner}_m"] = pot
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         lap_read = select_lap(read_telemetry(log, channel_map=channel_map))
-        identification = identify.identify(lap_read, Car.default(), load_setup())
+        identification = identify.identify(lap_read, Car.default(), load_setup(), fit_travel_gains=False)
     speed = [str(w.message) for w in caught if "speed" in str(w.message)]
     assert len(speed) == 1 and "no aero loads" in speed[0], speed
     assert not any(e.name.startswith("aero.") for e in identification.estimates)
+    assert lap_read.fit_travel_gains and not identification.fitted_travel_gains
     read = np.column_stack([np.interp(logged.time_s, lap_read.time_s, v) for v in lap_read.travel_m.T])
     assert read == pytest.approx(logged.travel_m, abs=2e-6)  # the pots' scale and zero undone
+
+
+def test_a_lap_whose_speed_never_reaches_aero_speed_is_told_aero_is_not_identified():
+    """A lap made in code (no reader to have warned) whose speed stays under 5 m/s: identification says once that
+    it identifies no aero, before it refuses the lap as too short."""
+    drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=6.0)
+    lap_made = identify.replayed_lap(Car.default(), load_setup(), drive, "slow")
+    lap_made = dataclasses.replace(lap_made, speed_mps=np.full(lap_made.time_s.size, 2.0))
+    with pytest.warns(UserWarning, match="speed_mps: never reaches 5 m/s .*aero not identified"):
+        with pytest.raises(identify.IdentifyError, match="expected at least"):
+            identify.identify(lap_made, Car.default(), load_setup())
 
 
 def test_a_short_log_is_refused_in_one_line_and_nothing_is_written(tmp_path, capsys):
@@ -262,13 +275,15 @@ def test_the_calder_log_replays_on_the_car_identified_from_it(shared_data):
     """Issue 14's check on a real log, as ``python -m replay.lap --telemetry motec_calder_2005.ld`` runs it: its
     shipped map (picked from the log's header) fits the damper pots' gains, and the drive found on the identified
     car reproduces the log's travels within 10 % of their RMS over the whole band and 5 % in 0.2-30 Hz at every
-    corner (on the IndyCar's sheets unidentified, 72-88 % and 22-31 %; docs/results.md)."""
+    corner (on the IndyCar's sheets unidentified, 72-88 % and 22-31 %; docs/results.md). Measured 1.2-2.1 % and
+    3.9-4.7 %: fr's 4.7 % is 0.3 points from the limit, which a change to identification or iteration that moves
+    the found car can take (docs/identify.md, step 3a's table)."""
     from replay.telemetry import read_telemetry, select_lap
 
     with pytest.warns(UserWarning, match="motec_calder_2005.toml applied"):
         logged = select_lap(read_telemetry(shared_data / "motec_calder_2005.ld"))
     identification = identify.identify(logged, Car.default(), load_setup())
-    assert {e.name for e in identification.estimates} >= set(identify_fit.TRAVEL_GAINS)
+    assert identification.fitted_travel_gains
     found = drive_iteration.identify_logged_drive(
         identification.wheel_travel_lap(logged), identification.car, identification.setup, "calder"
     )
@@ -333,6 +348,7 @@ def test_an_unseen_car_logged_by_iracing_replays_on_the_car_identified_from_it(t
         lap_read = select_lap(read_telemetry(write_ibt(tmp_path / "gt.ibt", columns, tick_hz=60)))
     assert lap_read.fit_travel_gains
     identification = identify.identify(lap_read, Car.default(), load_setup())
+    assert identification.fitted_travel_gains
     found = drive_iteration.identify_logged_drive(
         identification.wheel_travel_lap(lap_read), identification.car, identification.setup, "gt"
     )

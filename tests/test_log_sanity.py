@@ -256,10 +256,15 @@ def test_a_map_that_says_its_pots_are_on_the_dampers_asks_for_the_travel_gains(t
     path = write_ld(tmp_path / "pots.ld", motec_channels())
     assert not read_telemetry(path).fit_travel_gains
     assert read_telemetry(path, channel_map={"travel": {"fit_gains": True}}).fit_travel_gains
+    shocks = write_ibt(tmp_path / "shocks.ibt", iracing_columns())  # iracing.toml says true; a later layer says not
+    assert read_telemetry(shocks).fit_travel_gains
+    assert not read_telemetry(shocks, channel_map={"travel": {"fit_gains": False}}).fit_travel_gains
     with pytest.raises(TelemetryError, match=r"travel.fit_gains: expected true or false, got 'yes'"):
         read_telemetry(path, channel_map={"travel": {"fit_gains": "yes"}})
-    with pytest.raises(TelemetryError, match=r"travel: expected a table of fit_gains, got \{'gain': 2\}"):
-        read_telemetry(path, channel_map={"travel": {"gain": 2}})
+    with pytest.raises(TelemetryError, match=r"travel: unknown key\(s\) gain; expected fit_gains"):
+        read_telemetry(path, channel_map={"travel": {"gain": 2, "fit_gains": True}})
+    with pytest.raises(TelemetryError, match=r"travel: expected a table of fit_gains, got True"):
+        read_telemetry(path, channel_map={"travel": True})
 
 
 def test_ibt_header_names_the_car(shared_data):
