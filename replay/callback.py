@@ -3,9 +3,9 @@
 MuJoCo calls ``mjcb_passive`` once per force evaluation (four times a step with RK4). The compiled
 route is a numba ``@cfunc``: MuJoCo calls its pointer without taking the GIL, so it runs at engine
 speed and inside ``mujoco.rollout``'s threads. It reads ``qpos``, ``qvel``, ``userdata``, ``time``
-and writes ``qfrc_passive`` through the ``mjData*`` it is given (the pointer fields' byte offsets
-are found once, by matching known arrays against the struct's words, and checked), and it reads the
-setups from the model's ``rig_parameters`` custom numeric, so one compiled function serves every
+and writes ``qfrc_passive`` through the ``mjData*`` it is given (the fields' byte offsets come from
+MuJoCo's own description of its structs, checked once against the library: :mod:`replay.mujoco_structs`), and
+it reads the setups from the model's ``rig_parameters`` custom numeric, so one compiled function serves every
 setup, every car and every thread.
 
 Each vehicle declares its block of ``rig_parameters`` (a :class:`BlockLayout`), packs it, and writes
@@ -19,7 +19,7 @@ match to round-off.
 A vehicle may also have a control callback (:func:`compile_control`, ``mjcb_control``), which MuJoCo calls
 once the passive and bias forces are known and the mass matrix is factorised, before it solves for the
 accelerations: for forces that depend on the acceleration, such as the IndyCar's heave inerters. It reads the
-factorisation's rows through the same found offsets and takes its scratch space from mjData's own stack.
+factorisation's rows through the same offsets and takes its scratch space from mjData's own stack.
 
 Callbacks are global: install them only through :func:`installed`, which restores the previous ones
 (a rig installs its own vehicle's callbacks for its rollouts, :meth:`replay.rig.PostRig.callbacks`). A
@@ -46,6 +46,7 @@ from numba import types
 from numba.extending import intrinsic
 from scipy import interpolate
 
+from replay import mujoco_structs
 from replay.forces import ONSET_WIDTH_M, SEPARATION_WIDTH
 from replay.tables import MAX_POINTS, Table
 
@@ -210,23 +211,6 @@ def post_feed_forward(kp, kv, mass, i, userdata, tau):
     return kp * (road - userdata[UD_ROAD + i]) + kv * rate + mass * accel
 
 
-PROBE_WORDS = 32768
-"""Words read from a struct's address when looking for its fields: mjData's pointers sit 157 kB in, after its
-solver statistics; 256 kB covers that with room for a future MuJoCo, without reading far past the struct."""
-
-
-def _pointer_hits(struct_address: int, arrays: dict[str, np.ndarray]) -> dict[str, set[int]]:
-    """Byte offsets, within :data:`PROBE_WORDS` of a struct's address, that hold each named array's address.
-
-    Several fields can hold the same address when zero-size arrays precede a field; the field itself
-    is then the last match (a zero-size field after it points past its data, not at it). Past the
-    struct's end the address can turn up again (in a numpy array's header, say): :func:`_struct_offsets`
-    keeps only the offsets that every probe shares.
-    """
-    words = np.ctypeslib.as_array((ctypes.c_uint64 * PROBE_WORDS).from_address(struct_address))
-    return {name: set((np.flatnonzero(words == array.ctypes.data) * 8).tolist()) for name, array in arrays.items()}
-
-
 def _value_at(name: str, value_type):
     """A numba intrinsic ``name(base, offset)``: the ``value_type`` stored at byte ``offset`` of the struct at
     ``base``."""
@@ -252,54 +236,61 @@ _double_at = _value_at("_double_at", types.float64)
 """The double stored at byte ``offset`` of the struct at ``base``."""
 
 
-DATA_FIELDS = ("qpos", "qvel", "qfrc_passive", "qfrc_bias", "qfrc_applied", "userdata", "qLD", "qLDiagInv")
-"""The mjData arrays the compiled callbacks read or write."""
-MODEL_FIELDS = ("numeric_data", "M_rownnz", "M_rowadr", "M_colind")
-"""The mjModel arrays they read."""
+DATA_FIELDS = {
+    "qpos": "mjtNum *",
+    "qvel": "mjtNum *",
+    "qfrc_passive": "mjtNum *",
+    "qfrc_bias": "mjtNum *",
+    "qfrc_applied": "mjtNum *",
+    "userdata": "mjtNum *",
+    "qLD": "mjtNum *",
+    "qLDiagInv": "mjtNum *",
+    "time": "mjtNum",
+}
+"""The mjData fields the compiled callbacks read or write, with the C type each read takes them for."""
+MODEL_FIELDS = {
+    "numeric_data": "mjtNum *",
+    "M_rownnz": "int *",
+    "M_rowadr": "int *",
+    "M_colind": "int *",
+    "nq": "mjtSize",
+    "nv": "mjtSize",
+    "nuserdata": "mjtSize",
+    "nnumericdata": "mjtSize",
+}
+"""The mjModel fields they read: arrays, and the sizes that bound every read of them."""
 
 
 def _struct_offsets() -> dict[str, int]:
-    """Offsets of the fields the compiled callbacks read, found on three probes of two models: for each field the
-    offsets at which every probe holds its own pointer (or its own time), of which the first run of adjacent
-    words ends at the field, so that a copy of a value lying past a struct's end is not taken for it; and mjModel's
-    ``nv`` (an int64 ``mjtSize``), the first word that holds each probe's (a ball joint makes it differ from nq)."""
-    xml = """<mujoco><size nuserdata="3"/><custom><numeric name="p" size="2"/></custom>
-      <worldbody><body><joint type="slide"/><geom size="0.1"/></body>
-      <body><joint type="slide"/><geom size="0.1"/></body>
-      <body><joint type="ball"/><geom size="0.1"/></body></worldbody></mujoco>"""
-    probes, common = [], None
-    for k, extra_dof in enumerate((0, 1, 1)):
-        model = mujoco.MjModel.from_xml_string(
-            xml.replace("</worldbody>", "<body><joint/><geom size='.1'/></body>" * extra_dof + "</worldbody>")
-        )
-        data = mujoco.MjData(model)
-        data.time = 1234.5678 + k
-        probes.append((model, data))  # all alive while probing: no probe reuses another's memory
-        hits = _pointer_hits(data._address, {name: getattr(data, name) for name in DATA_FIELDS})
-        hits.update(_pointer_hits(model._address, {name: getattr(model, name) for name in MODEL_FIELDS}))
-        doubles = np.ctypeslib.as_array((ctypes.c_double * PROBE_WORDS).from_address(data._address))
-        hits["time"] = set((np.flatnonzero(doubles == data.time) * 8).tolist())
-        sizes = np.ctypeslib.as_array((ctypes.c_int64 * PROBE_WORDS).from_address(model._address))
-        hits["nv"] = set((np.flatnonzero(sizes == model.nv) * 8).tolist())
-        common = hits if common is None else {name: common[name] & offsets for name, offsets in hits.items()}
-    missing = [name for name, offsets in common.items() if not offsets]
-    if missing:
-        raise RuntimeError(f"mjData/mjModel field {missing[0]}: no offset common to the probe structs")
-    offsets = {name: _last_of_first_run(offsets) for name, offsets in common.items()}
-    offsets["nv"] = min(common["nv"])  # mjModel's sizes come first: nq, then nv
+    """Byte offsets of the fields the compiled callbacks read, from MuJoCo's own description of its structs and
+    checked against the running library (:func:`replay.mujoco_structs.field_offsets`); a field whose C type is not
+    the one the callbacks read it as is refused."""
+    offsets = {}
+    for struct_name, fields in (("mjData", DATA_FIELDS), ("mjModel", MODEL_FIELDS)):
+        for name, c_type in fields.items():
+            declared = mujoco_structs.c_type_name(struct_name, name)
+            if declared != c_type:
+                raise mujoco_structs.StructLayoutError(
+                    f"mujoco {mujoco.__version__}: {struct_name}.{name}: the callbacks read it as {c_type}, "
+                    f"its header declares {declared}"
+                )
+        offsets.update(mujoco_structs.field_offsets(struct_name, tuple(fields)))
     return offsets
 
 
-def _last_of_first_run(offsets: set[int], gap_bytes: int = 64) -> int:
-    """The field among the nearby words that share its address: ``buffer`` (whose first array is ``qpos``)
-    and zero-size arrays come before the field; later, isolated matches lie past the struct's end."""
-    ordered = sorted(offsets)
-    field = ordered[0]
-    for offset in ordered[1:]:
-        if offset - field > gap_bytes:
-            break
-        field = offset
-    return field
+@numba.njit
+def rig_parameters(model, kind, numeric_at, n_numeric_at):
+    """The model's ``rig_parameters`` (its first custom numeric) where its header names the vehicle ``kind`` and the
+    blocks it declares fit in the model's numerics; else an empty array, so a model of another vehicle, or with no
+    numerics at all, is left alone and nothing past its arrays is read."""
+    n_numeric = _size_at(model, n_numeric_at)
+    values = _pointer_at(model, numeric_at)
+    if n_numeric < HEADER:
+        return numba.carray(values, 0)
+    header = numba.carray(values, HEADER)
+    if header[0] != kind or not (header[1] >= 0 and header[2] >= 0 and HEADER + header[1] * header[2] <= n_numeric):
+        return numba.carray(values, 0)
+    return numba.carray(values, HEADER + int(header[1]) * int(header[2]))
 
 
 def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_per_car: int = 0):
@@ -314,31 +305,33 @@ def compile_passive(kind: float, layout: BlockLayout, kernel, *, userdata_words_
     if layout.offset["qadr"] != 0:
         raise ValueError(f"block layout: expected qadr as the first field, got {layout.fields[0][0]}")
     off = _struct_offsets()
-    o_qpos, o_qvel, o_qfrc, o_user, o_time, o_numeric = (
-        off["qpos"],
-        off["qvel"],
-        off["qfrc_passive"],
-        off["userdata"],
-        off["time"],
+    o_qpos, o_qvel, o_qfrc, o_user, o_time = off["qpos"], off["qvel"], off["qfrc_passive"], off["userdata"], off["time"]
+    o_numeric, o_n_numeric, o_nq, o_nv, o_n_user = (
         off["numeric_data"],
+        off["nnumericdata"],
+        off["nq"],
+        off["nv"],
+        off["nuserdata"],
     )
     n_adr, n_held = layout.sizes["qadr"], layout.sizes["hold_force"]
     held_at, hold_at = layout.offset["held"], layout.offset["hold_force"]
 
     def passive(model, data):
-        header = numba.carray(_pointer_at(model, o_numeric), HEADER)
-        if header[0] != kind:
+        p = rig_parameters(model, kind, o_numeric, o_n_numeric)
+        if p.size == 0:
             return
-        n_cars, block_size = int(header[1]), int(header[2])
-        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * block_size)
+        n_cars, block_size = int(p[1]), int(p[2])
         n_dof = 0
         for c in range(n_cars):
             for k in range(n_adr):
                 n_dof = max(n_dof, int(p[HEADER + c * block_size + k]) + 1)
+        n_user = N_USERDATA + userdata_words_per_car * n_cars
+        if n_dof > min(_size_at(model, o_nq), _size_at(model, o_nv)) or n_user > _size_at(model, o_n_user):
+            return  # blocks that name coordinates or userdata the model does not have: not a rig of this vehicle
         qpos = numba.carray(_pointer_at(data, o_qpos), n_dof)
         qvel = numba.carray(_pointer_at(data, o_qvel), n_dof)
         qfrc = numba.carray(_pointer_at(data, o_qfrc), n_dof)
-        userdata = numba.carray(_pointer_at(data, o_user), N_USERDATA + userdata_words_per_car * n_cars)
+        userdata = numba.carray(_pointer_at(data, o_user), n_user)
         time = _double_at(data, o_time)
         for c in range(n_cars):
             b = HEADER + c * block_size
@@ -363,7 +356,7 @@ def compile_control(kind: float, kernel):
     factor)`` may add to ``qfrc_passive`` a force computed from all of them, ``factor`` the mass matrix's L^T D L
     factorisation (:func:`half_solve_tree`)."""
     off = _struct_offsets()
-    o_numeric, o_nv = off["numeric_data"], off["nv"]
+    o_numeric, o_n_numeric, o_nv = off["numeric_data"], off["nnumericdata"], off["nv"]
     o_passive, o_bias, o_applied = off["qfrc_passive"], off["qfrc_bias"], off["qfrc_applied"]
     o_ld, o_diag_inv, o_rownnz, o_rowadr, o_colind = (
         off["qLD"],
@@ -374,12 +367,11 @@ def compile_control(kind: float, kernel):
     )
 
     def control(model, data):
-        header = numba.carray(_pointer_at(model, o_numeric), HEADER)
-        if header[0] != kind:
-            return
-        n_cars, block_size = int(header[1]), int(header[2])
-        p = numba.carray(_pointer_at(model, o_numeric), HEADER + n_cars * block_size)
+        p = rig_parameters(model, kind, o_numeric, o_n_numeric)
         nv = _size_at(model, o_nv)
+        if p.size == 0 or nv == 0:
+            return
+        n_cars, block_size = int(p[1]), int(p[2])
         passive = numba.carray(_pointer_at(data, o_passive), nv)
         bias = numba.carray(_pointer_at(data, o_bias), nv)
         applied = numba.carray(_pointer_at(data, o_applied), nv)

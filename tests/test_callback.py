@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 from conftest import with_axles
 
-from replay import callback
+from replay import callback, mujoco_structs
 from replay.drive import Drive
+from replay.indycar import kernel
 from replay.indycar.rig import PRODUCTION_STEP_S, Rig
 from replay.quarter_car.rig import QuarterCarRig
 from replay.runner import rollout_rigs
@@ -136,7 +137,7 @@ def test_a_rollout_takes_rigs_of_one_vehicle(baseline):
 CACHE_PROBE = """
 import mujoco
 import numpy as np
-from replay import callback
+from replay import callback, mujoco_structs
 from replay.indycar import kernel
 from replay.indycar.rig import Rig
 from replay.quarter_car.rig import QuarterCarRig
@@ -192,20 +193,68 @@ def test_installed_restores_the_previous_callbacks(baseline):
 
 
 def test_struct_offsets_hold_the_fields_of_another_model(baseline):
-    """The offsets are found on probe structs; they must hold the fields of any model's structs."""
+    """The offsets come from MuJoCo's description of its structs, checked on a probe; they must hold the fields of
+    any model's structs, each read inside its struct."""
     offsets = callback._struct_offsets()
     model = Rig([baseline, baseline]).model
     data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
     data.time = 42.125
+    sizes = {name: ctypes.sizeof(mujoco_structs.mirror(name)) for name in ("mjData", "mjModel")}
 
-    def word(address, offset, kind=ctypes.c_uint64):
+    def word(struct, offset, kind=ctypes.c_uint64):
+        assert 0 <= offset <= sizes[struct] - ctypes.sizeof(kind)
+        address = data._address if struct == "mjData" else model._address
         return kind.from_address(address + offset).value
 
     for name in callback.DATA_FIELDS:
-        assert word(data._address, offsets[name]) == getattr(data, name).ctypes.data, name
-    assert word(model._address, offsets["numeric_data"]) == model.numeric_data.ctypes.data
-    assert word(model._address, offsets["nv"], ctypes.c_int64) == model.nv == 22
-    assert word(data._address, offsets["time"], ctypes.c_double) == 42.125
+        if name != "time":
+            assert word("mjData", offsets[name]) == getattr(data, name).ctypes.data, name
+    for name in ("numeric_data", "M_rownnz", "M_rowadr", "M_colind"):
+        assert word("mjModel", offsets[name]) == getattr(model, name).ctypes.data, name
+    assert word("mjModel", offsets["nv"], ctypes.c_int64) == model.nv == 22
+    assert word("mjModel", offsets["nq"], ctypes.c_int64) == model.nq
+    assert word("mjModel", offsets["nnumericdata"], ctypes.c_int64) == model.numeric_data.size
+    assert word("mjModel", offsets["nuserdata"], ctypes.c_int64) == model.nuserdata
+    assert word("mjData", offsets["time"], ctypes.c_double) == 42.125
+
+
+def test_a_layout_that_disagrees_with_the_library_is_refused(monkeypatch):
+    """A header that does not describe the library (here: one more double before ``time``, so that every later
+    offset is 8 bytes off) is refused in one line naming the first field found to disagree, not read."""
+    fields = list(mujoco_structs.structs.STRUCTS["mjData"].fields)
+    k = next(i for i, field in enumerate(fields) if field.name == "time")
+    extra = dataclasses.replace(fields[k], name="not_in_the_library")
+    struct = dataclasses.replace(mujoco_structs.structs.STRUCTS["mjData"], fields=(*fields[:k], extra, *fields[k:]))
+    monkeypatch.setitem(mujoco_structs.structs.STRUCTS, "mjData", struct)
+    mujoco_structs.mirror.cache_clear()
+    mujoco_structs._probe_checked.cache_clear()
+    try:
+        with pytest.raises(mujoco_structs.StructLayoutError, match=r"mjData\.\w+ \(offset \d+\): expected"):
+            mujoco_structs.field_offsets("mjData", ("qpos",))
+    finally:
+        monkeypatch.undo()
+        mujoco_structs.mirror.cache_clear()
+        mujoco_structs._probe_checked.cache_clear()
+    assert mujoco_structs.field_offsets("mjData", ("qpos",))["qpos"] == callback._struct_offsets()["qpos"]
+
+
+def test_a_model_that_is_not_a_rig_is_left_alone_by_the_installed_callbacks(baseline):
+    """Callbacks are global: a model with no custom numerics, or one too short for the header it names, is
+    stepped with them installed and gets no force from them (nothing past its arrays is read)."""
+    callbacks = Rig([baseline]).callbacks()
+    plain = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint type='slide'/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    short = mujoco.MjModel.from_xml_string(
+        f"<mujoco><custom><numeric name='rig_parameters' data='{kernel.KIND:g} 5 1000'/></custom>"
+        "<worldbody><body><joint type='slide'/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    for model in (plain, short):
+        data = mujoco.MjData(model)
+        with callback.installed(*callbacks):
+            mujoco.mj_step(model, data)
+        assert np.all(data.qfrc_passive == 0.0)
 
 
 @pytest.mark.parametrize("layout", [Rig.LAYOUT, QuarterCarRig.LAYOUT], ids=["car", "quarter_car"])
