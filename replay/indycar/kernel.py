@@ -457,6 +457,8 @@ def heave_inerter_forces(data, p, n_cars, block_size, qfrc_passive, qfrc_bias, q
         if not has_heave_inerters(p, b):
             continue
         first = int(p[b + QADR])  # the car's dofs are first .. first + 6 (pack_car checks)
+        if first < 0 or first + N_CAR_DOF > qfrc_passive.size:
+            continue  # a block naming dofs the model does not have: nothing past its arrays is touched
         for i in range(N_CAR_DOF):
             dof = first + i
             work[i] = qfrc_passive[dof] - qfrc_bias[dof] + qfrc_applied[dof]
