@@ -9,9 +9,9 @@ log's channels.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from pathlib import Path
 
+from replay.input_files import read_toml
 from replay.log_formats import TelemetryError
 from replay.logged_lap import DIMENSION, G_MPS2, SI_UNIT, TRAVEL
 from replay.map_expression import map_number
@@ -44,17 +44,14 @@ UNITS = {
 
 def shipped_map(name: str) -> dict:
     """The shipped channel map ``name`` of :data:`CHANNEL_MAPS`, as its TOML table."""
-    return tomllib.loads((CHANNEL_MAPS / name).read_text())
+    return read_toml(CHANNEL_MAPS / name, "channel map", TelemetryError)
 
 
 def read_map(source: Path, override: Path | str | dict) -> tuple[str, dict]:
     """A user's map layer for the log ``source``: (its label for errors, its table), from a TOML file or a dict."""
     if not isinstance(override, (str, Path)):
         return f"{source}: channel_map", override
-    try:
-        return str(override), tomllib.loads(Path(override).read_text(encoding="utf-8-sig"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
-        raise TelemetryError(f"{override}: cannot read the channel map ({err})") from None
+    return str(override), read_toml(Path(override), "channel map", TelemetryError)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,7 +29,9 @@ and ``crg_read.m`` of asam-ev/OpenCRG):
   ``reference line phi,rad`` (the heading; kept as :attr:`CrgSurface.heading_rad`) and
   ``long section N,m`` for N = 1..n_v (or ``long section at v = X,m``). Other ``D:`` channels are
   stored in each record and skipped; ``reference line slope`` and ``reference line banking`` are
-  refused, as above.
+  refused, as above. Where the ``U:`` line and ``$ROAD_CRG`` both state the start or the increment,
+  or long sections placed at v = X and ``long_section_v_right/left`` both state the outer ones, the
+  two must agree (:data:`HEADER_TOLERANCE_M`); ``$ROAD_CRG``'s value is taken.
 - the data, record-oriented: one record per u position, holding every ``D:`` channel in order.
   ``KRBI`` is big-endian float32, ``KDBI`` big-endian float64 (the files are padded with NaN to
   whole 80-byte blocks; padding shorter than one record, or whole NaN records past the last one
@@ -56,13 +58,17 @@ from pathlib import Path
 import numpy as np
 
 from replay.drive import MAX_STEPS, DriveError, check_steps, parse_number
+from replay.input_files import read_bytes
 
 BINARY_FORMATS = {"KRBI": ">f4", "KDBI": ">f8"}
 """Binary data formats: big-endian float32 and float64."""
 TEXT_FORMATS = {"LRFI": 10, "LDFI": 20}
+"""Text data formats: characters per field (80-character lines)."""
 MAX_U_M = 1e7
 """The farthest a road's start may lie along its reference line (10,000 km): beyond, u loses its centimetres."""
-"""Text data formats: characters per field (80-character lines)."""
+HEADER_TOLERANCE_M = 0.5e-3
+"""How closely a position $KD_DEFINITION states (the U: line's start and increment, the outer long sections'
+v) must agree with the same one in $ROAD_CRG: OpenCRG's Matlab writer prints the former to 1 mm."""
 TEXT_LINE_CHARS = 80
 MISSING_FIELDS = {"", "*missing*"}
 
@@ -178,10 +184,7 @@ def read_crg(path) -> CrgSurface:
     """Read an OpenCRG file (``KRBI``, ``KDBI``, ``LRFI`` or ``LDFI`` data): see the module docstring."""
     path = Path(path)
     name = path.name
-    try:
-        blob = path.read_bytes()
-    except OSError as err:
-        raise CrgError(f"{path}: cannot read the road file ({err.strerror or err})") from None
+    blob = read_bytes(path, "road file", CrgError)
     blocks, data_start = _split_header(blob, name)
     missing = [block for block in ("ROAD_CRG", "KD_DEFINITION") if block not in blocks]
     if missing:
@@ -206,8 +209,7 @@ def read_crg(path) -> CrgSurface:
         )
 
     sections, v_m = _long_sections(channels, road, name)
-    u_start_m = u_def[0] if u_def[0] is not None else road.get("reference_line_start_u", 0.0)
-    u_step_m = u_def[1] if u_def[1] is not None else road.get("reference_line_increment")
+    u_start_m, u_step_m = _reference_line(road, u_def, name)
     if u_step_m is None:
         raise CrgError(
             f"{name}: $ROAD_CRG: expected key reference_line_increment (or a 'U:reference line u,m,start,increment' "
@@ -315,12 +317,10 @@ def _kd_definition(lines: list[str], name: str):
             if parts[0] == "reference line u" and len(parts) > 1 and parts[1] == "m":
                 numbers = []
                 for text in (parts[2:4] + ["", ""])[:2]:
-                    try:
-                        numbers.append(float(text) if text else None)
-                    except ValueError:
-                        raise CrgError(
-                            f"{name}: $KD_DEFINITION: expected numbers in 'U:{body}', got '{text}'"
-                        ) from None
+                    number = parse_number(text) if text else None
+                    if text and number is None:
+                        raise CrgError(f"{name}: $KD_DEFINITION: expected numbers in 'U:{body}', got '{text}'")
+                    numbers.append(number)
                 u_def = (numbers[0], numbers[1])
         elif prefix == "D:":
             channel, _, unit = body.partition(",")
@@ -333,6 +333,22 @@ def _kd_definition(lines: list[str], name: str):
     if not channels:
         raise CrgError(f"{name}: $KD_DEFINITION: expected 'D:' channel definitions, got none")
     return kind, u_def, channels
+
+
+def _reference_line(road: dict[str, float], u_def, name: str) -> tuple[float, float | None]:
+    """The reference line's start u and increment: $ROAD_CRG's keys, else the U: line's; where both state one,
+    they agree to :data:`HEADER_TOLERANCE_M` (the keys' value, the more precise, is taken)."""
+    found = []
+    keys = (("reference_line_start_u", u_def[0], 0.0), ("reference_line_increment", u_def[1], None))
+    for key, stated, default in keys:
+        value = road.get(key)
+        if value is not None and stated is not None and not abs(value - stated) <= HEADER_TOLERANCE_M:
+            raise CrgError(
+                f"{name}: $ROAD_CRG: {key} = {value:g} m contradicts the U: line of $KD_DEFINITION, which gives "
+                f"{stated:g} m"
+            )
+        found.append(value if value is not None else stated if stated is not None else default)
+    return found[0], found[1]
 
 
 def _long_sections(channels, road: dict[str, float], name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -363,6 +379,12 @@ def _long_sections(channels, road: dict[str, float], name: str) -> tuple[np.ndar
         v_m = np.array([v for v, _ in sections])
         if np.any(np.diff(v_m) <= 0.0):
             raise CrgError(f"{name}: $KD_DEFINITION: expected distinct long section positions, got {v_m.tolist()}")
+        for key, edge_m in (("long_section_v_right", v_m[0]), ("long_section_v_left", v_m[-1])):
+            if key in road and not abs(road[key] - edge_m) <= HEADER_TOLERANCE_M:
+                raise CrgError(
+                    f"{name}: $ROAD_CRG: {key} = {road[key]:g} m contradicts the long sections of $KD_DEFINITION, "
+                    f"whose {key.rsplit('_', 1)[1]} one is at v = {edge_m:g} m"
+                )
         return indices, v_m
     n = len(sections)
     if [number for number, _ in sections] != list(range(1, n + 1)):

@@ -12,15 +12,16 @@ length is allocated: a two-row file must not ask for a billion steps.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 import re
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from replay.files import atomic_path
+from replay.input_files import read_csv
 from replay.tables import Range
 
 CORNERS = ("fl", "fr", "rl", "rr")
@@ -232,21 +233,14 @@ def read_road_csv(path: Path) -> Drive:
     sample rate (resample with :meth:`Drive.resampled`). Every error names the file.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DriveError(f"{path}: road file not found")
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as f:  # a spreadsheet's byte-order mark is not a name
-            rows = list(csv.reader(f, strict=True))
-    except (OSError, UnicodeDecodeError) as err:
-        raise DriveError(f"{path}: cannot read as CSV text ({err})") from None
-    except csv.Error as err:  # an unterminated quote, a cell beyond the csv module's field limit
-        raise DriveError(f"{path}: not a CSV of numbers ({err})") from None
+    _, rows = read_csv(path, "road file", DriveError)
     if not rows:
         raise DriveError(f"{path}: empty file, expected a header row time_s,{','.join(ROAD_COLUMNS)}")
-    header = [h.strip() for h in rows[0]]
-    repeated = sorted({h for h in header if header.count(h) > 1})
+    (_, header), body = rows[0], rows[1:]
+    header = [h.strip() for h in header]
+    repeated = sorted(name for name, count in Counter(header).items() if count > 1)
     if repeated:
-        raise DriveError(f"{path}: column(s) {', '.join(repeated)} appear more than once in the header")
+        raise DriveError(f"{path}: column(s) {', '.join(repeated):.200} appear more than once in the header")
     required = ("time_s", *ROAD_COLUMNS)
     missing = [c for c in required if c not in header]
     if missing:
@@ -255,7 +249,6 @@ def read_road_csv(path: Path) -> Drive:
     unknown = [c for c in header if c not in known]
     if unknown:
         raise DriveError(f"{path}: unknown column(s) {', '.join(unknown):.200}; expected {', '.join(known)}")
-    body = [(line, r) for line, r in enumerate(rows[1:], start=2) if any(cell.strip() for cell in r)]
     values = np.empty((len(body), len(header)))
     for k, (line, row) in enumerate(body):
         if len(row) != len(header):

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from replay.drive import parse_number, time_axis_problem
+from replay.input_files import has_a_cell, read_csv
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 LD_MARKER = 0x40
@@ -29,6 +30,10 @@ LD_CHANNEL = struct.Struct("<4I4H4h32s8s12s")
 """A MoTeC .ld channel header (as far as it is read): previous, next, data pointer, sample count, ?, data
 type (7: float, else integer), sample size (bytes), rate (Hz), shift, multiplier, scale, decimal places, name,
 short name, unit. value = (raw / scale * 10**-dec + shift) * mul (after afonso360/motec-i2, gotzl/ldparser)."""
+MAX_LOG_VALUE = 1e12
+"""The largest time (s) a log's channel may give, and the largest value of any quantity once the channel map has
+converted it to SI: beyond what a car's log holds (a Unix time is 2e9 s), and far enough inside a float that the
+steps between samples, and resampling's differences and slopes, stay finite."""
 IBT_VERSION = 2
 IBT_HEADER = struct.Struct("<10i")
 """iRacing header: version, status, tick rate, session-info update/length/offset, variable count, variable-header
@@ -101,6 +106,12 @@ def is_plain_csv(head: bytes) -> bool:
 
 
 def check_time(source: Path, name: str, time_s: np.ndarray) -> None:
+    outside = np.flatnonzero(~(np.abs(time_s) <= MAX_LOG_VALUE))
+    if outside.size:
+        i = int(outside[0])
+        raise TelemetryError(
+            f"{source}: {name}: expected times within +-{MAX_LOG_VALUE:g} s, got {time_s[i]} in sample {i}"
+        )
     problem = time_axis_problem(time_s, name)
     if problem:
         raise TelemetryError(f"{source}: {problem}")
@@ -141,9 +152,16 @@ def read_ld(path: Path) -> tuple[dict[str, Channel], None]:
             )
         if count and rate and name not in channels:
             raw = np.frombuffer(data, f"<{'f' if kind == 7 else 'i'}{size}", count, at).astype(float)
-            channels[name] = Channel(
-                name, _text(unit), np.arange(count) / rate, (raw / scale * 10.0**-dec + shift) * mul
-            )
+            with np.errstate(over="ignore", invalid="ignore"):  # checked below, in one line
+                values = (raw / scale * np.power(10.0, -dec) + shift) * mul
+            if not np.isfinite(values[np.isfinite(raw)]).all():
+                raise TelemetryError(
+                    f"{path}: {name}: corrupted .ld channel header: scale {scale}, decimal places {dec}, shift "
+                    f"{shift} and multiplier {mul} take its samples beyond a float"
+                )
+            time_s = np.arange(count) / rate
+            check_time(path, name, time_s)
+            channels[name] = Channel(name, _text(unit), time_s, values)
         pointer = nxt
     return channels, None
 
@@ -180,6 +198,11 @@ def read_ibt(path: Path) -> tuple[dict[str, Channel], None]:
         "itemsize": row_size,
     }
     table = np.frombuffer(data, np.dtype(layout), n_rows, rows_at)
+    if "SessionTime" not in fields and tick_hz <= 0:
+        raise TelemetryError(
+            f"{path}: tick rate: expected a positive rate (Hz) to time the rows of a log without SessionTime, "
+            f"got {tick_hz}"
+        )
     time_s = table["SessionTime"].astype(float) if "SessionTime" in fields else np.arange(n_rows) / tick_hz
     check_time(path, "SessionTime", time_s)
     return {name: Channel(name, unit, time_s, table[name].astype(float)) for name, (_, _, unit) in fields.items()}, None
@@ -191,20 +214,16 @@ def split_unit(cell: str) -> tuple[str, str]:
     return (match[1], match[2].strip()) if match else (cell.strip(), "")
 
 
-def csv_rows(path: Path) -> list[list[str]]:
-    try:
-        with path.open(newline="", encoding="utf-8-sig", errors="replace") as f:
-            return list(csv.reader(f, strict=True))
-    except (OSError, csv.Error) as err:  # an unterminated quote, a cell beyond the csv module's field limit
-        raise TelemetryError(f"{path}: cannot read as CSV text ({err})") from None
+def csv_rows(path: Path, is_header=has_a_cell) -> tuple[list[list[str]], list[tuple[int, list[str]]]]:
+    """A log's CSV text as :func:`replay.input_files.read_csv` gives it; bytes that are not UTF-8 (a vendor's
+    metadata) are replaced, not refused."""
+    return read_csv(path, "telemetry file", TelemetryError, is_header, errors="replace")
 
 
-def parse_numbers(path: Path, rows: list[list[str]], first_line: int, width: int, header: list[str]) -> np.ndarray:
-    """Parse rows of numbers (blank rows skipped, empty cells NaN); errors name the line and column."""
+def parse_numbers(path: Path, rows: list[tuple[int, list[str]]], width: int, header: list[str]) -> np.ndarray:
+    """Parse (line number, row) rows of numbers (empty cells NaN); errors name the line and column."""
     values = []
-    for line, row in enumerate(rows, start=first_line):
-        if not any(cell.strip() for cell in row):
-            continue
+    for line, row in rows:
         if len(row) != width:
             raise TelemetryError(f"{path}: line {line}: expected {width} values, got {len(row)}")
         numbers = [_cell(cell) for cell in row]
@@ -228,12 +247,11 @@ def read_plain_csv(path: Path) -> tuple[dict[str, Channel], None]:
     """A plain logger CSV: a header row of names (optionally ``"Name [unit]"``), then one row of numbers per
     sample. Every channel is returned against the sample index: the channel map's ``time_s`` entry names the
     column that times them (:func:`replay.telemetry.read_telemetry` re-times them by it)."""
-    rows = csv_rows(path)
-    head = next((i for i, r in enumerate(rows) if any(cell.strip() for cell in r)), None)
-    if head is None:
+    _, rows = csv_rows(path)
+    if not rows:
         raise TelemetryError(f"{path}: a plain CSV: expected a header row of channel names, got no rows")
-    names, units = (list(x) for x in zip(*(split_unit(c) for c in rows[head]), strict=True))
-    values = parse_numbers(path, rows[head + 1 :], head + 2, len(names), names)
+    names, units = (list(x) for x in zip(*(split_unit(c) for c in rows[0][1]), strict=True))
+    values = parse_numbers(path, rows[1:], len(names), names)
     if values.shape[0] < 2:
         raise TelemetryError(f"{path}: a plain CSV: expected at least 2 rows of samples, got {values.shape[0]}")
     index = np.arange(values.shape[0], dtype=float)
@@ -245,21 +263,20 @@ def read_plain_csv(path: Path) -> tuple[dict[str, Channel], None]:
 
 def read_motec_csv(path: Path) -> tuple[dict[str, Channel], np.ndarray | None]:
     """MoTeC i2 CSV export: metadata rows, a header row starting with Time, units (a row, or "Name [unit]")."""
-    rows = csv_rows(path)
-    head = next((i for i, r in enumerate(rows) if r and split_unit(r[0])[0].lower() == "time"), None)
-    if head is None:
+    preamble, rows = csv_rows(path, is_header=lambda row: bool(row) and split_unit(row[0])[0].lower() == "time")
+    if not rows:
         raise TelemetryError(
             f"{path}: not a MoTeC CSV export (no header row starting with Time), nor a canonical lap CSV "
             "(time_s,...), nor a plain CSV (a header row of channel names, then rows of numbers)"
         )
-    names, units = (list(x) for x in zip(*(split_unit(c) for c in rows[head]), strict=True))
-    body = rows[head + 1 :]
-    if body and body[0] and not _is_number(body[0][0]):  # a units row: "s", "mm", ...
-        units = [c.strip() for c in body[0]] + [""] * (len(names) - len(body[0]))
-        body, head = body[1:], head + 1
-    values = parse_numbers(path, body, head + 2, len(names), names)
+    names, units = (list(x) for x in zip(*(split_unit(c) for c in rows[0][1]), strict=True))
+    body = rows[1:]
+    if body and not _is_number(body[0][1][0]):  # a units row: "s", "mm", ...
+        units = [c.strip() for c in body[0][1]] + [""] * (len(names) - len(body[0][1]))
+        body = body[1:]
+    values = parse_numbers(path, body, len(names), names)
     check_time(path, names[0], values[:, 0])
-    markers = next((r[1:] for r in rows[:head] if r and r[0].strip() == "Beacon Markers"), [])
+    markers = next((r[1:] for r in preamble if r[0].strip() == "Beacon Markers"), [])
     try:
         crossings = np.array([float(x) for cell in markers for x in cell.split()])
     except ValueError:

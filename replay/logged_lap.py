@@ -218,11 +218,11 @@ def write_lap_csv(lap: Lap, path: Path | str) -> None:
 def read_lap_csv(path: Path | str) -> Lap:
     """Read a canonical lap CSV as written: no resampling, the floats as stored."""
     path = Path(path)
-    rows = csv_rows(path)
-    header = [c.strip() for c in rows[0]] if rows else []
+    _, rows = csv_rows(path)
+    header = [c.strip() for c in rows[0][1]] if rows else []
     if not header or header[0] != "time_s":
         raise TelemetryError(f"{path}: not a canonical lap CSV: expected a header row starting with time_s")
-    values = parse_numbers(path, rows[1:], 2, len(header), header)
+    values = parse_numbers(path, rows[1:], len(header), header)
     return _lap_from_columns(path, {name: values[:, k] for k, name in enumerate(header)})
 
 

@@ -8,11 +8,11 @@ these.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from replay import input_files
 from replay.limits import CURVE_RANGES, RANGES, SAFE_NAME
 from replay.tables import Table, TableError, real_number
 
@@ -89,11 +89,5 @@ def name_and_description(source: str, data: dict) -> tuple[str, str]:
 
 
 def read_toml(path: Path) -> dict:
-    if not path.is_file():
-        raise SetupError(f"{path}: setup file not found")
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark is an editor's, not TOML
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise SetupError(f"{path}: not valid TOML ({err})") from None
-    except OSError as err:
-        raise SetupError(f"{path}: cannot read the setup sheet ({err.strerror})") from None
+    """A setup sheet's TOML table (:func:`replay.input_files.read_toml`)."""
+    return input_files.read_toml(path, "setup file", SetupError)

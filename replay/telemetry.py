@@ -16,7 +16,9 @@
    rig wants travel from the design position, and the median is the best stand-in a log has (give a number,
    the static position read off the car, where it is known). A plain CSV's map names its time column too
    (``time_s``). Where no map is given and the log's header names a car that a shipped per-car map is for
-   (its ``[log]`` table), that map is layered on too. Canonical files use the project's names.
+   (its ``[log]`` table), that map is layered on too. Canonical files use the project's names. A converted
+   value beyond :data:`replay.log_formats.MAX_LOG_VALUE`, or a varying travel that a scale leaves flatter than
+   :data:`MIN_TRAVEL_SPREAD_M`, is refused naming the channel.
 3. NaN runs up to :data:`MAX_GAP_S` are bridged linearly with a warning; longer ones are an error. A
    logger's single-sample spikes of a_x, a_y and speed are bridged, with one warning
    (:mod:`replay.log_sanity`). Speed and a_z may be missing (:data:`OPTIONAL`): they are 0, and without
@@ -63,16 +65,29 @@ from replay.channel_map import (
 from replay.channel_map import KEYS as KEYS
 from replay.channel_map import TABLES as TABLES
 from replay.drive import MAX_STEPS, DriveError, check_steps
+from replay.input_files import MAX_DATA_BYTES, check_regular_file
 from replay.lap_selection import MARKERS
 from replay.lap_selection import select_lap as select_lap
 from replay.lap_selection import split_laps as split_laps
-from replay.log_formats import Channel, TelemetryError, check_time, read_ibt, read_ld, read_motec_csv, read_plain_csv
+from replay.log_formats import (
+    MAX_LOG_VALUE,
+    Channel,
+    TelemetryError,
+    check_time,
+    read_ibt,
+    read_ld,
+    read_motec_csv,
+    read_plain_csv,
+)
 from replay.logged_lap import G_MPS2 as G_MPS2
 from replay.logged_lap import REQUIRED, RIDE_HEIGHT, ROAD, TRAVEL, Lap, lap_channels, read_lap_csv, read_lap_mcap
 from replay.map_expression import MAX_EXPRESSION as MAX_EXPRESSION
 
 MAX_GAP_S = 0.05
 """NaN runs up to this long (s) are bridged linearly, with a warning; longer ones are an error."""
+MIN_TRAVEL_SPREAD_M = 1e-6
+"""The least a travel channel that varies in the log may vary once the channel map's scale has converted it (m):
+a pot resolves tens of micrometres, so less is a scale that flattened it."""
 
 OPTIONAL = ("az_mps2", "speed_mps")
 """Quantities a log may lack: they are taken as 0 (and left out of the Lap's ``channel_map``). Without speed the
@@ -154,8 +169,7 @@ def read_telemetry(
         TelemetryError: one line naming the file and the channel.
     """
     path = Path(path)
-    if not path.is_file():
-        raise TelemetryError(f"{path}: telemetry file not found")
+    check_regular_file(path, "telemetry file", TelemetryError, MAX_DATA_BYTES)
     if not dt_s > 0:
         raise TelemetryError(f"{path}: dt_s: expected a positive step, got {dt_s}")
     if path.stat().st_size == 0:
@@ -322,8 +336,24 @@ def _si(source: Path, q: str, ch: Channel, entry: MapEntry, spikes: list | None 
             f"{source}: {ch.name}: the file gives the unit [{ch.unit}], the channel map says [{entry.unit}] for {q}"
         )
     values = _bridge_gaps(source, ch)
-    zero = float(np.median(values)) if entry.zero == "median" else 0.0 if entry.zero == "none" else entry.zero
-    si = unit[1] * (entry.sign * entry.scale * (values - zero) + entry.offset)
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond a float: refused below, in one line
+        zero = float(np.median(values)) if entry.zero == "median" else 0.0 if entry.zero == "none" else entry.zero
+        si = unit[1] * (entry.sign * entry.scale * (values - zero) + entry.offset)
+        spread, spread_si = np.ptp(values), np.ptp(si)
+    outside = np.flatnonzero(~(np.abs(si) <= MAX_LOG_VALUE))
+    if outside.size:
+        i = int(outside[0])
+        raise TelemetryError(
+            f"{source}: {q} ({ch.name}): expected values within +-{MAX_LOG_VALUE:g} in SI, got {si[i]:.4g} from "
+            f"{values[i]:.4g} as logged at sample {i} (the channel map's scale {entry.scale:g}, zero {zero:g}, "
+            f"offset {entry.offset:g} [{entry.unit}]): a unit or scale mix-up?"
+        )
+    if q in TRAVEL and entry.scale != 1 and spread > 0 and not spread_si >= MIN_TRAVEL_SPREAD_M:
+        raise TelemetryError(
+            f"{source}: {q} ({ch.name}): the channel map's scale {entry.scale:g} leaves the travel a spread of "
+            f"{spread_si:.3g} m where the channel varies by {spread:.4g} as logged; expected at least "
+            f"{MIN_TRAVEL_SPREAD_M * 1e6:g} um (a scale off by orders of magnitude?)"
+        )
     if spikes is not None and q in log_sanity.SPIKE_FLOOR:
         si, found = log_sanity.bridge_spikes(q, ch, si)
         spikes += [found] if found else []
@@ -359,7 +389,9 @@ def _on_grid(time_s: np.ndarray, values: np.ndarray, grid: np.ndarray, dt_s: flo
         return values[np.clip(np.searchsorted(time_s, grid + 1e-6 * dt_s, side="right") - 1, 0, None)]
     rate_hz = 1.0 / float(np.median(np.diff(time_s)))
     if rate_hz * dt_s > 1 + 1e-6:
-        values = sosfiltfilt(butter(4, 0.4 / dt_s, fs=rate_hz, output="sos"), values)
+        sos = butter(4, 0.4 / dt_s, fs=rate_hz, output="sos")
+        # sosfiltfilt pads each end with 3 samples per tap by default; a shorter channel gets what it has
+        values = sosfiltfilt(sos, values, padlen=min(3 * (2 * len(sos) + 1), values.size - 1))
     return CubicSpline(time_s, values)(grid)
 
 

@@ -221,10 +221,10 @@ def _flat_rows(n: int = 100, speed: str = "40") -> list[str]:
             lambda rows: rows.__setitem__(5, "0.005,1e308,0,0,0,40"),
             r"line 7, column road_fl_m: expected a value in \[-1",
         ),
-        (lambda rows: rows.__setitem__(5, '0.005,"0,0,0,0,40'), r"not a CSV of numbers \(unexpected end of data\)"),
+        (lambda rows: rows.__setitem__(5, '0.005,"0,0,0,0,40'), r"cannot read as CSV text \(unexpected end of data\)"),
         (
             lambda rows: rows.__setitem__(5, "0.005," + "1" * 200_000 + ",0,0,0,40"),
-            r"not a CSV of numbers \(field larger",
+            r"cannot read as CSV text \(field larger",
         ),
         (
             lambda rows: rows.__setitem__(slice(None), _flat_rows(speed="-40")),
