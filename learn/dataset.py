@@ -135,16 +135,24 @@ def _differences(old, new, prefix: str = ""):
         yield prefix.rstrip("."), old, new
 
 
+def read_manifest(path: Path) -> dict:
+    """The JSON object a sweep's ``sweep.json`` holds; anything else is a :class:`DatasetError` naming the file."""
+    try:
+        found = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:  # ValueError: a 5000-digit number too
+        raise DatasetError(f"{path}: not a sweep manifest ({type(err).__name__}: {err!s:.80})") from None
+    if not isinstance(found, dict):
+        raise DatasetError(f"{path}: not a sweep manifest (expected a JSON object, got a {type(found).__name__})")
+    return found
+
+
 def open_folder(out: Path, wanted: dict) -> None:
     """Start a sweep folder, or check that the one there was made with the same ``wanted`` manifest."""
     out = Path(out)
     path = out / MANIFEST
     tmp = out / f".{MANIFEST}.tmp"
     if path.is_file():
-        try:
-            found = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise DatasetError(f"{path}: not a sweep manifest ({err})") from None
+        found = read_manifest(path)
         for key in ("format", "model"):
             if found.get(key) != wanted[key]:
                 raise DatasetError(
@@ -232,10 +240,10 @@ def remove_chunk(out: Path, index: int) -> None:
 
 def _space(out: Path):
     path = Path(out) / MANIFEST
+    manifest = read_manifest(path)
     try:
-        manifest = json.loads(path.read_text())
         return space_from_record(manifest["space"], manifest.get("car"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+    except (KeyError, TypeError) as err:
         raise DatasetError(f"{path}: not a sweep manifest ({err!r:.80})") from None
 
 

@@ -4,22 +4,24 @@
 a car that diverges while its neighbours run on (:func:`replay.runner.rollout_rigs`). A :class:`Chunk` of
 samples is the unit of work and of resumption: :func:`run_chunk` builds its setups (an infeasible one is
 recorded, not simulated), simulates and tabulates them as the dataset's rows (:mod:`learn.dataset`).
-:func:`run_local` runs chunks in worker processes that die with their parent, :func:`run_ray` as Ray
+:func:`run_local` runs chunks in worker processes that die with their parent, :func:`ray_cluster` as Ray
 tasks. ``python -m learn.sweep`` is the command over it; evaluation, features and prediction use it too.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import dataclasses
 import math
 import multiprocessing
 import os
 import signal
+import socket
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
@@ -169,6 +171,7 @@ PR_SET_PDEATHSIG = 1
 def _init_worker(context: SweepContext, parent_pid: int) -> None:
     global _WORKER_CONTEXT
     _die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the sweep's to report, once; the pool ends its workers
     _WORKER_CONTEXT = context
     context.space.model.compiled_callback()
 
@@ -216,28 +219,54 @@ def run_local(context: SweepContext, chunks: Sequence[Chunk], workers: int) -> I
         pool.shutdown(cancel_futures=True)
 
 
-def run_ray(context: SweepContext, chunks: Sequence[Chunk], address: str) -> Iterator[ChunkResult]:
-    """Chunks as Ray tasks (one CPU each, retried up to 3 times if a worker or node dies) on the cluster at
-    ``address`` (``auto``: the one this machine is part of)."""
+RAY_CONNECT_TIMEOUT_S = 5.0
+"""How long a Ray head's address may take to accept a connection: ray.init itself retries an unreachable one for
+minutes, logging every try."""
+
+
+@contextlib.contextmanager
+def ray_cluster(address: str) -> Iterator[Callable[[SweepContext, Sequence[Chunk]], Iterator[ChunkResult]]]:
+    """Connected to the Ray cluster at ``address`` (``auto``: the one this machine is part of) for the ``with``
+    block, which gets what runs chunks there as Ray tasks (one CPU each, retried up to 3 times if a worker or
+    node dies). A sweep connects before it makes anything, so that a cluster it cannot reach leaves nothing."""
     try:
         import ray
     except ImportError:
         raise SweepError(
             "--ray: ray is not installed; install the optional extra: pip install -e '.[ray]' (ray==2.61.0)"
         ) from None
+    _check_reachable(address)
     try:
         ray.init(address=address, log_to_driver=False, logging_level="warning")
     except (ConnectionError, ValueError, RuntimeError) as err:
-        raise SweepError(f"--ray {address}: cannot connect to a Ray cluster ({err})") from None
-    try:
+        raise SweepError(f"--ray {address}: cannot connect to a Ray cluster ({' '.join(str(err).split())})") from None
+
+    def run(context: SweepContext, chunks: Sequence[Chunk]) -> Iterator[ChunkResult]:
         task = ray.remote(num_cpus=1, max_retries=3)(run_chunk)
         shared = ray.put(context)
         pending = [task.remote(shared, chunk) for chunk in chunks]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
+
+    try:
+        yield run
     finally:
         ray.shutdown()
+
+
+def _check_reachable(address: str) -> None:
+    """A head node's ``HOST:PORT`` (or ``ray://HOST:PORT``, a Ray client server's) accepts a TCP connection within
+    :data:`RAY_CONNECT_TIMEOUT_S`; ``auto`` and ``local`` are Ray's to find."""
+    if address in ("auto", "local"):
+        return
+    host, colon, port = address.removeprefix("ray://").rpartition(":")
+    if not colon or not host or not port.isdigit():
+        raise SweepError(f"--ray {address}: expected auto or a head node's HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except (OSError, OverflowError) as err:
+        raise SweepError(f"--ray {address}: cannot reach a Ray cluster there ({err})") from None
 
 
 def cores() -> int:

@@ -52,6 +52,26 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used: the message names the file and what differs."""
 
 
+MAX_PARAMETERS = 10_000_000
+"""The most weights and biases a network may have (``--hidden``): 80 MB of float64, four times that while Adam
+trains it; the default 64,64 towers from a sweep's metrics to the IndyCar's 19 parameters hold 0.1-0.2 M."""
+
+
+class NetworkSizeError(ValueError):
+    """Layer sizes that make a network beyond :data:`MAX_PARAMETERS`: refused before anything is allocated."""
+
+
+def parameter_count(sizes: Sequence[int], *, towers: bool) -> int:
+    """The weights and biases of :class:`Network` ``(sizes, towers=towers)``."""
+    n_towers, widths = _tower_widths(sizes, towers)
+    return n_towers * sum((n_in + 1) * n_out for n_in, n_out in zip(widths[:-1], widths[1:], strict=True))
+
+
+def _tower_widths(sizes: Sequence[int], towers: bool) -> tuple[int, list[int]]:
+    """How many side-by-side MLPs a :class:`Network` computes, and each one's layer widths."""
+    return (sizes[-1], [*sizes[:-1], 1]) if towers else (1, list(sizes))
+
+
 class Network(nn.Module):
     """Linear layers of ``sizes`` (inputs, hidden..., outputs) with ``activation`` between them.
 
@@ -64,8 +84,7 @@ class Network(nn.Module):
         super().__init__()
         self.towers = towers
         self.activation = ACTIVATIONS[activation]()
-        n_towers = sizes[-1] if towers else 1
-        widths = [*sizes[:-1], 1] if towers else list(sizes)
+        n_towers, widths = _tower_widths(sizes, towers)
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for n_in, n_out in zip(widths[:-1], widths[1:], strict=True):
@@ -115,6 +134,13 @@ class SetupMap:
     ) -> SetupMap:
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation: expected one of {', '.join(ACTIVATIONS)}, got {activation!r}")
+        sizes = [len(inputs), *hidden, len(outputs)]
+        count = parameter_count(sizes, towers=towers)
+        if count > MAX_PARAMETERS:
+            raise NetworkSizeError(
+                f"layers {sizes} ({'one tower per output' if towers else 'shared'}) make {count:.3g} weights and "
+                f"biases, more than the limit of {MAX_PARAMETERS:,}"
+            )
         schema = {
             "format": FORMAT,
             "inputs": list(inputs),
@@ -124,7 +150,7 @@ class SetupMap:
             "activation": activation,
             "towers": towers,
         }
-        return cls(Network([len(inputs), *hidden, len(outputs)], activation, towers=towers), schema)
+        return cls(Network(sizes, activation, towers=towers), schema)
 
     def fit_normalisation(self, x: np.ndarray, y: np.ndarray) -> None:
         """Take the inputs' and outputs' means and standard deviations from (training) arrays."""
@@ -184,8 +210,8 @@ def load(stem: Path) -> SetupMap:
             raise CheckpointError(f"{path}: checkpoint file not found")
     try:
         schema = json.loads(json_path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise CheckpointError(f"{json_path}: not JSON ({err})") from None
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:  # ValueError: a 5000-digit number too
+        raise CheckpointError(f"{json_path}: not JSON ({type(err).__name__}: {err!s:.80})") from None
     if not isinstance(schema, dict) or schema.get("format") != FORMAT:
         found = schema.get("format") if isinstance(schema, dict) else type(schema).__name__
         raise CheckpointError(f"{json_path}: format {found!r}, expected {FORMAT!r} (retrain: python -m learn.train)")
@@ -201,12 +227,18 @@ def load(stem: Path) -> SetupMap:
                     f"{json_path}: {side}_{stat} has {len(schema[f'{side}_{stat}'])} values for "
                     f"{len(schema[f'{side}s'])} {side}s"
                 )
+    hidden = schema["hidden"]
+    if not isinstance(hidden, list) or not all(type(n) is int and n >= 1 for n in hidden):
+        raise CheckpointError(f"{json_path}: hidden: expected a list of layer sizes >= 1, got {hidden!r:.60}")
     if schema["activation"] not in ACTIVATIONS:
         raise CheckpointError(f"{json_path}: activation {schema['activation']!r}, expected one of {list(ACTIVATIONS)}")
     try:
         saved = torch.load(weights_path, weights_only=True)
     except Exception as err:  # noqa: BLE001 - torch raises many kinds for a file that is not a state dict
-        raise CheckpointError(f"{weights_path}: not a weights file ({type(err).__name__}: {err})") from None
+        # torch's own message runs over several lines of advice on unpickling: its kind is what tells
+        raise CheckpointError(
+            f"{weights_path}: not a weights file ({type(err).__name__} in torch.load; retrain: python -m learn.train)"
+        ) from None
     try:
         state, trained = saved["state"], json.loads(saved["schema"])
         if not (isinstance(state, dict) and isinstance(trained, dict)):
@@ -215,14 +247,17 @@ def load(stem: Path) -> SetupMap:
         raise CheckpointError(
             f"{weights_path}: not a weights file of {FORMAT} (retrain: python -m learn.train)"
         ) from None
-    model = SetupMap.build(
-        schema["inputs"],
-        schema["outputs"],
-        hidden=schema["hidden"],
-        activation=schema["activation"],
-        log_inputs=schema["log_inputs"],
-        towers=schema["towers"],
-    )
+    try:
+        model = SetupMap.build(
+            schema["inputs"],
+            schema["outputs"],
+            hidden=hidden,
+            activation=schema["activation"],
+            log_inputs=schema["log_inputs"],
+            towers=schema["towers"],
+        )
+    except NetworkSizeError as err:
+        raise CheckpointError(f"{json_path}: hidden {hidden}: {err}") from None
     expected = {k: tuple(v.shape) for k, v in model.network.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in state.items()}
     if expected != found:

@@ -44,7 +44,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import ClassVar, Protocol
@@ -75,11 +74,13 @@ from learn.families import (
 from learn.models import INDYCAR, QUARTER_CAR, VehicleModel, on_car
 from learn.quarter_car_space import QuarterCarSpace
 from replay.car import Car
+from replay.input_files import read_toml
 from replay.limits import CURVE_RANGES, RANGES
 from replay.setup import (
     AXLES,
     AxleSetup,
     Setup,
+    check_floor_above_road,
     load_setup,
     setup_from_dict,
     springs_roll_stiffness_nm_per_rad,
@@ -210,6 +211,9 @@ class SearchSpace:
         extras = space_extras.check_extras(source, data.get("extras", []), baseline)
         base = baseline_values(baseline, knee0) | space_extras.baseline_values(extras, baseline)
         lower, upper, sampler = read_bounds(source, data, cls.parameters(extras), base)
+        given = "cog_height_m" in data.get("bounds", {})
+        key = "bounds.cog_height_m" if given else "cog_height_m (default_scale times the baseline's; set its [bounds])"
+        check_floor_above_road(source, f"{key}: its lower bound", lower[NAMES.index("cog_height_m")], car, SpaceError)
         return cls(baseline, knee0, lower, upper, sampler, source, car, extras)
 
     @classmethod
@@ -333,12 +337,7 @@ def load_space(path: Path = DEFAULT_SPACE, *, car: Car | None = None) -> Space:
     """Read and check a search-space TOML file; its ``model`` key (default ``indycar``) says whose space it is,
     ``car`` (default: the IndyCar) whose setups an IndyCar space's are."""
     path = Path(path)
-    if not path.is_file():
-        raise SpaceError(f"{path}: search-space file not found")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise SpaceError(f"{path}: not valid TOML ({err})") from None
+    data = read_toml(path, "search-space file", SpaceError)
     cls = _model_class(str(path), data)
     return cls.from_dict(data, source=str(path), relative_to=path.parent, **_car_option(str(path), cls, car))
 

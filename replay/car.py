@@ -19,13 +19,14 @@ import functools
 import hashlib
 import importlib.resources
 import json
-import tomllib
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from replay.drive import CORNERS
+from replay.input_files import read_toml
+from replay.limits import RANGES
 from replay.tables import real_number
 
 GRAVITY_MPS2 = 9.81
@@ -124,6 +125,15 @@ class Car:
                 raise CarError(
                     f"{source}: sprung.{axis}_inertia_kgm2: expected at most the sum of the other two principal "
                     f"inertias ({others:g} kg m^2: a rigid body's triangle inequality), got {inertia[k]:g}"
+                )
+
+        highest_cog_m = RANGES["cog_height_m"].high
+        for axle in AXLES:
+            if not value[axle, "floor_below_cog_m"] < highest_cog_m:
+                raise CarError(
+                    f"{source}: {axle}.floor_below_cog_m: expected below {highest_cog_m:g} m, the highest "
+                    f"cog_height_m a setup sheet may give: at {value[axle, 'floor_below_cog_m']:g} m the floor is at "
+                    "or below the road at rest whatever the setup"
                 )
 
         def per_axle(key: str) -> np.ndarray:
@@ -263,13 +273,7 @@ class Car:
 def load_car(path: Path = DEFAULT_CAR) -> Car:
     """Read and validate a vehicle sheet (TOML)."""
     path = Path(path)
-    if not path.is_file():
-        raise CarError(f"{path}: vehicle sheet not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise CarError(f"{path}: not valid TOML ({err})") from None
-    return Car.from_dict(data, source=str(path))
+    return Car.from_dict(read_toml(path, "vehicle sheet", CarError), source=str(path))
 
 
 @functools.cache

@@ -51,14 +51,23 @@ def axle_downforce_n(aero, speed_mps: np.ndarray, ride_height_m: np.ndarray) -> 
     return aero.axle_downforce_n(speed_mps, ride_height_m)
 
 
+def aero_balance_front(aero, ride_height_m: np.ndarray) -> np.ndarray:
+    """(n,) the front axle's share of ``aero``'s downforce (as :func:`axle_downforce_n`) at each of the (n, 2) ride
+    heights. Dynamic pressure scales both axles alike, so this is the share of its Cl A: it holds at any speed, a
+    car at rest included. NaN where there is no Cl A (no aero)."""
+    per_axle = axle_downforce_n(aero, np.ones(len(ride_height_m)), ride_height_m)
+    total = per_axle.sum(axis=1)
+    return np.divide(per_axle[:, 0], total, out=np.full(total.shape, np.nan), where=total > 0)
+
+
 def platform_metrics(response) -> dict[str, float | None]:
     """The platform and grip numbers of one run (a :class:`replay.response.Response`), by name:
 
     - ``ride_height_{front,rear}_m_{mean,rms_variation,min}``: the aero ride height's mean, its RMS about that
       mean, and its lowest value, m;
     - ``downforce_n_{mean,rms_variation}``: the total downforce's, N;
-    - ``aero_balance_front_{mean,rms_variation}``: the front axle's share of the downforce, over the steps with
-      any (None where there is none at all);
+    - ``aero_balance_front_{mean,rms_variation}``: the front axle's share of the downforce
+      (:func:`aero_balance_front`, at any speed; None without aero);
     - per corner ``tyre_load_variation_{c}_over_static``: the RMS of the contact-patch load about its mean over
       the static load (at rest, no downforce), and ``tyre_load_{c}_below_10pct_static_s``: the time spent below
       :data:`LOW_LOAD_SHARE` of it, s (airborne included).
@@ -72,8 +81,7 @@ def platform_metrics(response) -> dict[str, float | None]:
     total = response.downforce_n.sum(axis=1)
     out["downforce_n_mean"] = float(total.mean())
     out["downforce_n_rms_variation"] = rms_variation(total)
-    loaded = total > 0
-    balance = response.downforce_n[loaded, 0] / total[loaded]
+    balance = response.aero_balance_front[np.isfinite(response.aero_balance_front)]
     out["aero_balance_front_mean"] = float(balance.mean()) if balance.size else None
     out["aero_balance_front_rms_variation"] = rms_variation(balance) if balance.size else None
     dt_s = float(response.time_s[1] - response.time_s[0])

@@ -53,6 +53,8 @@ class Response:
             (:func:`replay.platform.aero_ride_height_m`).
         downforce_n: (n, 2), N, front and rear axle downforce at those ride heights
             (:func:`replay.platform.axle_downforce_n`).
+        aero_balance_front: (n,), the front axle's share of that downforce, defined at any speed, at rest too
+            (:func:`replay.platform.aero_balance_front`); NaN without aero.
         static_tyre_load_n: (4,), N, each tyre's load at rest with no downforce: what grip metrics are relative to.
     """
 
@@ -75,6 +77,7 @@ class Response:
     speed_mps: np.ndarray
     ride_height_m: np.ndarray
     downforce_n: np.ndarray
+    aero_balance_front: np.ndarray
     static_tyre_load_n: np.ndarray
 
     @property

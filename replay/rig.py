@@ -26,6 +26,8 @@ from replay.runner import CONTROL_SPEC, rollout_rigs
 
 RIG_BANDWIDTH_HZ = 50.0
 """Road content the posts are asked to reproduce: wheel hop (16-20 Hz) with room to spare."""
+RIG_FILTER_SECTIONS = 2
+"""Second-order sections of the zero-phase Butterworth low-pass at the bandwidth (4th order)."""
 
 
 def batched_model(
@@ -251,8 +253,7 @@ class PostRig:
         with a zero-phase Butterworth filter, so that what the posts are commanded is what they do.
         """
         drive = drive.resampled(self.timestep_s, duration_s=duration_s, max_steps=max_steps)
-        sos = signal.butter(4, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
-        shortest = 3 * (2 * len(sos) + 1) + 1  # what the zero-phase filter's edge padding needs
+        shortest = 3 * (2 * RIG_FILTER_SECTIONS + 1) + 1  # what the zero-phase filter's edge padding needs
         if drive.time_s.size < shortest:
             raise DriveError(
                 f"{drive.name}: expected at least {shortest} samples ({shortest * self.timestep_s * 1e3:.0f} ms) "
@@ -265,6 +266,9 @@ class PostRig:
                 f"{drive.name}: road_m: expected road heights within the posts' stroke {stroke_m[0]:g} to "
                 f"{stroke_m[1]:g} m, got {used.min():.3g} to {used.max():.3g} m"
             )
+        if RIG_BANDWIDTH_HZ >= 0.5 / self.timestep_s:  # a grid this coarse holds nothing above the bandwidth
+            return drive
+        sos = signal.butter(2 * RIG_FILTER_SECTIONS, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
         road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
         return dataclasses.replace(drive, road_m=road)
 

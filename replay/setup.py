@@ -49,6 +49,20 @@ def springs_roll_stiffness_nm_per_rad(spring_wheel_rate_n_per_m, track_m: float)
     return spring_wheel_rate_n_per_m * track_m**2 / 2
 
 
+def check_floor_above_road(source: str, key: str, cog_height_m: float, car: Car, error: type = SetupError) -> None:
+    """Raise ``error`` naming ``key`` unless, at COG height ``cog_height_m``, ``car``'s floor lies above the road at
+    rest at both aero reference points: a static ride height h - floor_below_cog_m > 0 on each axle. A car standing
+    on its floor is no car the rig models (it has no floor contact): its ride heights and aero would mean nothing."""
+    for axle_name, floor_m in zip(AXLES, car.floor_below_cog_m, strict=True):
+        ride_height_m = cog_height_m - floor_m
+        if not ride_height_m > 0:
+            raise error(
+                f"{source}: {key}: {cog_height_m:g} m puts the floor at or below the road at rest at the {axle_name} "
+                f"axle (static ride height {ride_height_m * 1e3:.1f} mm: {car.source}: {axle_name}.floor_below_cog_m "
+                f"= {floor_m:g} m); expected a COG height above {max(car.floor_below_cog_m):g} m"
+            )
+
+
 @dataclasses.dataclass(frozen=True)
 class AxleSetup(CornerSetup):
     """One axle's setup: both corners alike, plus what only an axle has.
@@ -134,7 +148,9 @@ class Setup:
         }
 
     def check_feasible(self, car: Car, source: str = "setup") -> None:
-        """Raise :class:`SetupError` if a k_phi is below what the springs alone give (a negative ARB)."""
+        """Raise :class:`SetupError` if the COG height puts ``car``'s floor in the road (:func:`check_floor_above_road`)
+        or a k_phi is below what the springs alone give (a negative ARB)."""
+        check_floor_above_road(source, "cog_height_m", self.cog_height_m, car)
         for axle_name, axle, track_m in zip(AXLES, self.axles, car.track_m, strict=True):
             if axle.arb_wheel_rate_n_per_m(track_m) < 0:
                 springs_only = springs_roll_stiffness_nm_per_rad(axle.spring_wheel_rate_n_per_m, track_m)

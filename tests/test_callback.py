@@ -26,7 +26,7 @@ from replay.setup import Aero, load_quarter_car_setup
 def other_setups(baseline):
     softer = with_axles(baseline, spring=[[-0.1, -9000.0], [0.0, 0.0], [0.1, 9000.0]])
     return [
-        dataclasses.replace(softer, name="soft", cog_height_m=0.27),
+        dataclasses.replace(softer, name="soft", cog_height_m=0.28),
         dataclasses.replace(baseline, name="more_aero", aero=Aero(cl_a_m2=2.5, front_share=0.45)),
     ]
 

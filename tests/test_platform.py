@@ -16,7 +16,14 @@ from learn.models import INDYCAR
 from replay import record
 from replay.car import Car
 from replay.indycar.rig import Rig
-from replay.platform import LOW_LOAD_SHARE, PLATFORM_METRICS, aero_ride_height_m, axle_downforce_n, platform_metrics
+from replay.platform import (
+    LOW_LOAD_SHARE,
+    PLATFORM_METRICS,
+    aero_balance_front,
+    aero_ride_height_m,
+    axle_downforce_n,
+    platform_metrics,
+)
 from replay.setup import Aero
 
 CAR = Car.default()
@@ -69,13 +76,14 @@ def test_downforce_follows_dynamic_pressure_and_its_front_share():
     assert not axle_downforce_n(None, np.array([50.0]), np.zeros((1, 2))).any()
 
 
-def response_with(tyre_load_n=None, downforce_n=None, ride_height_m=None):
+def response_with(tyre_load_n=None, downforce_n=None, ride_height_m=None, aero_balance_front=None):
     base = make_response(N)
     return dataclasses.replace(
         base,
         time_s=TIME_S,
         tyre_load_n=base.tyre_load_n if tyre_load_n is None else tyre_load_n,
         downforce_n=base.downforce_n if downforce_n is None else downforce_n,
+        aero_balance_front=base.aero_balance_front if aero_balance_front is None else aero_balance_front,
         ride_height_m=base.ride_height_m if ride_height_m is None else ride_height_m,
         static_tyre_load_n=np.full(4, 2000.0),
     )
@@ -99,14 +107,22 @@ def test_downforce_and_balance_variation_of_a_speed_that_swings():
     speed, swing = 60.0, 10.0
     speed_mps = speed + swing * np.sin(2 * np.pi * 0.5 * TIME_S)
     aero = Aero(cl_a_m2=1.5, front_share=0.4)
-    metrics = platform_metrics(response_with(downforce_n=axle_downforce_n(aero, speed_mps, np.zeros((N, 2)))))
+    ride_height_m = np.zeros((N, 2))
+    metrics = platform_metrics(
+        response_with(
+            downforce_n=axle_downforce_n(aero, speed_mps, ride_height_m),
+            aero_balance_front=aero_balance_front(aero, ride_height_m),
+        )
+    )
     q = 0.5 * 1.2 * 1.5  # downforce per (m/s)^2
     # v^2 = V^2 + a^2 / 2 + 2 V a sin - (a^2 / 2) cos 2x
     assert metrics["downforce_n_mean"] == pytest.approx(q * (speed**2 + swing**2 / 2), rel=1e-9)
     assert metrics["downforce_n_rms_variation"] == pytest.approx(q * np.sqrt(2 * (speed * swing) ** 2 + swing**4 / 8))
     assert metrics["aero_balance_front_mean"] == pytest.approx(0.4)
     assert metrics["aero_balance_front_rms_variation"] == pytest.approx(0.0, abs=1e-12)
-    none = platform_metrics(response_with(downforce_n=np.zeros((N, 2))))
+    none = platform_metrics(
+        response_with(downforce_n=np.zeros((N, 2)), aero_balance_front=aero_balance_front(None, ride_height_m))
+    )
     assert none["downforce_n_mean"] == 0.0 and none["aero_balance_front_mean"] is None
 
 

@@ -57,6 +57,7 @@ def make_response(n_steps: int = N_STEPS) -> Response:
         speed_mps=60.0 + sine(5.0, 1.0),
         ride_height_m=np.array([0.03, 0.045]) + sine(0.005, 2.0, 2),
         downforce_n=np.array([1600.0, 2400.0]) + sine(100.0, 1.0, 2),
+        aero_balance_front=np.full(n_steps, 0.4),
         static_tyre_load_n=np.full(4, TYRE_STATIC_N),
     )
 

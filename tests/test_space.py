@@ -31,7 +31,9 @@ def test_baseline_values_give_back_the_baseline_sheet(space, baseline):
 
 def test_default_bounds_are_the_papers_plus_minus_50_percent(space):
     base = space.baseline_values()
-    np.testing.assert_allclose(space.lower, np.minimum(0.5 * base, 1.5 * base), rtol=1e-12)
+    lower = np.minimum(0.5 * base, 1.5 * base)
+    lower[NAMES.index("cog_height_m")] = 0.28  # not the paper's 0.15 m, which puts the floor in the road
+    np.testing.assert_allclose(space.lower, lower, rtol=1e-12)
     np.testing.assert_allclose(space.upper, np.maximum(0.5 * base, 1.5 * base), rtol=1e-12)
     assert len(NAMES) == 19 and NAMES[0] == "cog_height_m"
 
@@ -93,7 +95,7 @@ def test_every_sample_is_physical_or_infeasible_for_a_stated_reason(space):
 
 @pytest.mark.parametrize("sampler", ["sobol", "latin-hypercube"])
 def test_sampling_is_seeded_and_inside_the_bounds(space, sampler):
-    space = SearchSpace.from_dict({"sampler": sampler})
+    space = SearchSpace.from_dict({"sampler": sampler, "bounds": {"cog_height_m": [0.28, 0.45]}})
     a, b, c = space.sample(50, seed=7), space.sample(50, seed=7), space.sample(50, seed=8)
     assert a.tobytes() == b.tobytes()
     assert not np.array_equal(a, c)

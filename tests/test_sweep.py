@@ -26,7 +26,7 @@ from replay.setup import SetupError
 from replay.track import default_lap
 
 ROOT = Path(__file__).resolve().parent.parent
-UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.3e6]\n"
+UNSTABLE_SPACE = "[bounds]\ncog_height_m = [0.28, 0.45]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.3e6]\n"
 """Front anti-roll bars up to 1.1e7 N/m: the stiffest are beyond RK4's stability at the production step, the
 softest are not (the limit on a stiffness falls as the step squared)."""
 

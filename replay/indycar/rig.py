@@ -19,7 +19,7 @@ from replay.car import Car, mjcf_path
 from replay.drive import CORNERS, Drive
 from replay.indycar import kernel
 from replay.indycar.forces import CarForces, aeroloader_generalised_force, wheel_kinematics
-from replay.platform import aero_ride_height_m, axle_downforce_n
+from replay.platform import aero_balance_front, aero_ride_height_m, axle_downforce_n
 from replay.response import Response
 from replay.rig import PostRig, mid_step
 from replay.setup import AXLES, Aero, Setup
@@ -282,5 +282,6 @@ def response_from_states(forces: CarForces, drive: Drive, q, v, post_m, post_rat
         speed_mps=drive.speed_mps,
         ride_height_m=ride_height,
         downforce_n=axle_downforce_n(forces.setup.aero, drive.speed_mps, ride_height),
+        aero_balance_front=aero_balance_front(forces.setup.aero, ride_height),
         static_tyre_load_n=static,
     )
