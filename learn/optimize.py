@@ -26,10 +26,11 @@ CMA-ES (the ``cma`` package) searches the box of the space with every coordinate
 from the baseline with a step of ``SIGMA0``; a population is simulated at once, as a sweep's chunks
 (:mod:`learn.evaluate`); an infeasible or diverged setup scores ``PENALTY``. It runs whole generations
 until it has done more than ``--evaluations`` (:func:`evaluations_run`), unless it converges first, with a
-progress bar of the evaluations, the best objective and the ETA. It writes into ``--out``
-(default ``logs/optimise``): ``optimised.toml`` (the setup sheet), ``optimised.json`` (parameters,
-metrics and objective of the baseline and the optimised setup, what ``python -m learn.predict
---target`` and ``python -m learn.train --exclude`` read) and ``optimisation.png`` (convergence).
+progress bar of the evaluations, the best objective and the ETA. It makes the folder ``--out`` (default
+``logs/optimise``) whole beside it and then puts it in place (:func:`replay.files.replaced_folder`):
+``optimised.toml`` (the setup sheet), ``optimised.json`` (parameters, metrics and objective of the baseline and
+the optimised setup, what ``python -m learn.predict --target`` and ``python -m learn.train --exclude`` read)
+and ``optimisation.png`` (convergence).
 """
 
 from __future__ import annotations
@@ -49,9 +50,12 @@ from tqdm import tqdm
 from learn import pareto
 from learn.evaluate import replay_points
 from learn.features import FeatureError, drive_from_record, read_sweep
+from replay.cli import OUT_REPLACED, Parser, command, seed_argument
 from replay.drive import Drive
-from replay.files import atomic_path, write_png
+from replay.files import atomic_path, output_folder, replaced_folder, write_png
 
+COMMAND = "python -m learn.optimize"
+"""The command, as it names itself in its help and in the output folders it makes."""
 SIGMA0 = 0.2
 """CMA-ES's first step, as a fraction of every coordinate's range."""
 POPULATION = 16
@@ -163,13 +167,12 @@ def _defined(columns, values: np.ndarray) -> dict[str, float]:
 
 
 def write(out: Path, space, record: dict) -> None:
-    """``optimised.toml``, ``optimised.json`` and ``optimisation.png`` into ``out``."""
+    """``optimised.toml``, ``optimised.json`` and ``optimisation.png`` into the folder ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
     setup = space.setup(np.array(list(record["parameters"].values())), name="optimised")
     description = f"optimised by python -m learn.optimize: {record['definition']} = {record['value']:.4f}"
     dataclasses.replace(setup, description=description).write(out / "optimised.toml")
@@ -197,7 +200,7 @@ def format_record(record: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m learn.optimize", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog=COMMAND, description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="sweep folder: its space and drive")
     parser.add_argument(
         "--objective",
@@ -210,8 +213,10 @@ def build_parser() -> argparse.ArgumentParser:
         f"it converges first (default {EVALUATIONS}: it runs {evaluations_run(EVALUATIONS)}); NSGA-II until it has "
         f"done at least this (default {pareto.EVALUATIONS})",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the search's samples. Default: %(default)s")
-    parser.add_argument("--out", type=Path, help="output folder. Default: logs/optimise, with --pareto logs/pareto")
+    parser.add_argument(
+        "--seed", type=seed_argument, default=0, help="seed of the search's samples. Default: %(default)s"
+    )
+    parser.add_argument("--out", type=Path, help=f"{OUT_REPLACED}. Default: logs/optimise, with --pareto logs/pareto")
     parser.add_argument(
         "--pareto",
         action="store_true",
@@ -226,8 +231,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    out = args.out or Path("logs") / ("pareto" if args.pareto else "optimise")
+    output_folder(out, replaced_by=COMMAND, inputs={"--data": args.data})
     try:
         if args.pareto and args.objective:
             raise FeatureError("--objective: the Pareto front has its two objectives, grip and platform; drop it")
@@ -251,7 +259,6 @@ def main(argv: list[str] | None = None) -> int:
             )
         drive = drive_from_record(data.manifest["drive"], space)
         if args.pareto:
-            out = args.out or Path("logs") / "pareto"
             population = args.population or pareto.POPULATION
             record = pareto.pareto_front(
                 space, drive, evaluations=args.evaluations, population=population, seed=args.seed
@@ -260,13 +267,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     if args.pareto:
-        pareto.write(out, space, record)
+        with replaced_folder(out, COMMAND) as staging:
+            pareto.write(staging, space, record)
         print(pareto.format_record(record))
         print(f"setup sheets: {out / 'setups'}; table: {out / 'front.csv'}; plot: {out / 'front.png'}")
         return 0
-    out = args.out or Path("logs") / "optimise"
     record = optimise(space, drive, objective=args.objective, evaluations=args.evaluations, seed=args.seed)
-    write(out, space, record)
+    with replaced_folder(out, COMMAND) as staging:
+        write(staging, space, record)
     print(format_record(record))
     print(f"setup sheet: {out / 'optimised.toml'}; record: {out / 'optimised.json'}")
     return 0

@@ -14,12 +14,12 @@ better, from the car's platform and grip metrics (:func:`replay.platform.platfor
 
 A generation is replayed as one batch, as a sweep's chunks (:func:`learn.evaluate.replay_points`); an
 infeasible or diverged setup is a violated constraint, which NSGA-II ranks behind every feasible one. The
-first generation is the baseline and a seeded sample of the space. It writes into ``--out`` (default
-``logs/pareto``), every file under a temporary name and then renamed: ``setups/point_NN.toml`` (the setup
-sheet of each front point, NN from the best platform to the best grip), ``front.csv`` and ``front.json``
-(each point's objectives and parameters; the JSON also the baseline's, the drive and the settings) and
-``front.png`` (the front over every setup evaluated, the baseline marked). ``python -m replay.lap --setup
-setups/point_NN.toml`` reproduces a point's objectives from its summary's ``platform`` table
+first generation is the baseline and a seeded sample of the space. It makes the folder ``--out`` (default
+``logs/pareto``) whole beside it and then puts it in place (:func:`replay.files.replaced_folder`):
+``setups/point_NN.toml`` (the setup sheet of each front point, NN from the best platform to the best grip),
+``front.csv`` and ``front.json`` (each point's objectives and parameters; the JSON also the baseline's, the drive
+and the settings) and ``front.png`` (the front over every setup evaluated, the baseline marked). ``python -m
+replay.lap --setup setups/point_NN.toml`` reproduces a point's objectives from its summary's ``platform`` table
 (:func:`objectives_of_summary`).
 """
 
@@ -156,19 +156,15 @@ def pareto_front(space, drive: Drive, *, evaluations: int, population: int, seed
 
 
 def write(out: Path, space, record: dict) -> None:
-    """The front's setup sheets, ``front.csv``, ``front.json`` and ``front.png`` into ``out`` (see the module doc);
-    sheets of an older, longer front there are removed."""
+    """The front's setup sheets, ``front.csv``, ``front.json`` and ``front.png`` into the folder ``out`` (see the
+    module doc)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     sheets = out / "setups"
-    sheets.mkdir(parents=True, exist_ok=True)
-    names = {point["name"] for point in record["front"]}
-    for stale in sheets.glob("point_*.toml"):
-        if stale.stem not in names:
-            stale.unlink()
+    sheets.mkdir()
     for point in record["front"]:
         setup = space.setup(point["parameters"], name=point["name"])
         described = ", ".join(f"{name} {point[name]:.6g}" for name in OBJECTIVES)

@@ -25,10 +25,9 @@ import argparse
 import difflib
 import itertools
 import json
+import math
 import re
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +39,12 @@ from learn.evaluate import replay_points, responses
 from learn.features import CURVES, FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
 from learn.inverse import CheckpointError
 from learn.space import space_from_record
+from replay.cli import OUT_REPLACED, Parser, command
+from replay.files import output_folder, replaced_folder
 from replay.setup import SetupError
 
+COMMAND = "python -m learn.predict"
+"""The command, as it names itself in its help and in the output folders it makes."""
 GOAL_SUGGESTIONS = 5
 """How many of the closest metric and channel names a misspelt goal is answered with."""
 GOAL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*([+-]\s*\d+(?:\.\d+)?|\d+(?:\.\d+)?)\s*%\s*$")
@@ -165,6 +168,12 @@ def run(args: argparse.Namespace) -> dict:
     missing = [name for name in inputs if name not in wanted]
     if missing:
         raise PredictError(f"--target {args.target}: no metric {missing[0]!r}, which the model reads")
+    unreadable = next((n for n in inputs if not 0 < wanted[n] < math.inf), None)  # the network reads their logarithm
+    if unreadable:
+        raise PredictError(
+            f"--target {args.target}: {unreadable} would be {wanted[unreadable]:.4g}, expected a finite value above 0 "
+            f"(the baseline's {baseline[unreadable]:.4g}; a change above -100 %)"
+        )
     loop = close_loop(model, surrogate, space, drive, np.array([[wanted[name] for name in inputs]]), passes=args.passes)
     best = loop.best("parameters")[0]
     if not np.isfinite(loop.best("worst")[0]):
@@ -197,9 +206,7 @@ def run(args: argparse.Namespace) -> dict:
     table_parameters["predicted"] = record["parameters"]
     metric_table = {"baseline": {n: baseline[n] for n in inputs}, "target": {n: wanted[n] for n in inputs}}
     metric_table["predicted"] = achieved
-    with tempfile.TemporaryDirectory() as tmp:
-        staging = Path(tmp) / "out"
-        staging.mkdir()
+    with replaced_folder(args.out, COMMAND) as staging:
         predicted.write(staging / "predicted.toml")
         (staging / "prediction.json").write_text(json.dumps(record, indent=1, allow_nan=False) + "\n")
         report.write_comparison(
@@ -222,10 +229,6 @@ def run(args: argparse.Namespace) -> dict:
             model=space.model,
             reference="optimised" if reference_values is not None else "baseline",
         )
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        if args.out.exists():
-            shutil.rmtree(args.out)
-        shutil.move(str(staging), args.out)
     print(format_prediction(record, wanted, achieved))
     print(f"setup sheet: {args.out / 'predicted.toml'}; report: {args.out / 'report.md'}")
     return record
@@ -257,7 +260,7 @@ def comparison_lines(record: dict) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m learn.predict", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog=COMMAND, description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", type=Path, required=True, help="a python -m learn.train folder or its model.json")
     parser.add_argument("--target", required=True, help="response file, setup sheet, or goals like 'roll -10 %%'")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
@@ -265,13 +268,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         default=Path("logs") / "predict",
-        help="output folder, replaced if it exists. Default: %(default)s",
+        help=f"{OUT_REPLACED}. Default: %(default)s",
     )
     return parser
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    output_folder(args.out, replaced_by=COMMAND, inputs={"--model": args.model, "--target": Path(args.target)})
     try:
         if args.passes < 1:
             raise PredictError(f"--passes: expected at least 1, got {args.passes}")

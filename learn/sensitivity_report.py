@@ -30,8 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from learn.features import FeatureError, read_sweep
+from replay.cli import OUT_WRITTEN_INTO, Parser, command
 from replay.drive import CORNERS
-from replay.files import write_atomically, write_png
+from replay.files import output_folder, write_atomically, write_png
 
 CAR_METRICS = (
     "ride_height_front_m_rms_variation",
@@ -218,18 +219,22 @@ def heat_map_png(path: Path, result: Sensitivity, *, title: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m learn.sensitivity_report", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m learn.sensitivity_report", description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="sweep folder (python -m learn.sweep)")
     parser.add_argument(
         "--metrics", nargs="+", help="metric columns to rank (default: platform, grip, body motion, weight transfer)"
     )
     parser.add_argument("--top", type=int, default=TOP, help="parameters listed per metric. Default: %(default)s")
-    parser.add_argument("--out", type=Path, default=Path("logs") / "sensitivity", help="Default: logs/sensitivity")
+    parser.add_argument(
+        "--out", type=Path, default=Path("logs") / "sensitivity", help=f"{OUT_WRITTEN_INTO}. Default: %(default)s"
+    )
     return parser
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    output_folder(args.out)
     try:
         if args.top < 1:
             raise FeatureError(f"--top: expected at least 1, got {args.top}")

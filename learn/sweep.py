@@ -32,10 +32,12 @@ sample count, a missing file, a folder made by another sweep) exits with status 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections import Counter
 from collections.abc import Iterable
+from functools import partial
 from pathlib import Path
 
 import pyarrow as pa
@@ -50,14 +52,16 @@ from learn.engine import (
     SweepError,
     cores,
     plan_chunks,
+    ray_cluster,
     run_local,
-    run_ray,
 )
 from learn.models import INDYCAR, MODELS, VehicleModel
 from learn.space import DEFAULT_SPACES, SpaceError, load_space
 from replay.car import CarError, load_car
+from replay.cli import Parser, command, seed_argument
 from replay.crg import CrgError
 from replay.drive import MAX_STEPS, Drive, DriveError, read_road_csv
+from replay.files import output_folder
 from replay.inputs import INPUTS
 from replay.runner import DivergedError
 from replay.setup import SetupError
@@ -110,6 +114,8 @@ def sweep(
         raise SweepError(f"--chunk-size: expected a positive number of samples per chunk, got {chunk_size}")
     if timeseries is not None and timeseries < 1:
         raise SweepError(f"--timeseries: expected a decimation factor >= 1, got {timeseries}")
+    if seed < 0:
+        raise SweepError(f"--seed: expected a seed >= 0, got {seed}")
     workers = cores() if workers is None else workers
     if workers < 1:
         raise SweepError(f"--workers: expected at least 1, got {workers}")
@@ -130,27 +136,29 @@ def sweep(
         drive=drive_record(prepared, drive_source),
         timeseries=timeseries,
     )
-    dataset.open_folder(out, wanted)
-    dataset.remove_temporary(out)
-    chunks = plan_chunks(space.sample(samples, seed=seed), chunk_size)
-    statuses, reasons = Counter(), Counter()
-    todo = []
-    for chunk in chunks:
-        try:
-            _tally(
-                dataset.read_chunk(out, chunk.index, chunk.ids, chunk.parameters, bool(timeseries), space),
-                statuses,
-                reasons,
-            )
-            continue
-        except dataset.ChunkError as err:
-            if str(err) != "missing":
-                print(f"{dataset.chunk_path(out, 'samples', chunk.index)}: {err}: redoing it", file=sys.stderr)
-        dataset.remove_chunk(out, chunk.index)
-        todo.append(chunk)
-    context = SweepContext(space, prepared, timeseries)
-    results = run_ray(context, todo, ray_address) if ray_address else run_local(context, todo, workers)
-    _write_all(out, results, todo, statuses, reasons, quiet=quiet)
+    executor = ray_cluster(ray_address) if ray_address else contextlib.nullcontext(partial(run_local, workers=workers))
+    with executor as run_chunks:  # connected before the folder is made: a cluster out of reach leaves nothing
+        dataset.open_folder(out, wanted)
+        dataset.remove_temporary(out)
+        chunks = plan_chunks(space.sample(samples, seed=seed), chunk_size)
+        statuses, reasons = Counter(), Counter()
+        todo = []
+        for chunk in chunks:
+            try:
+                _tally(
+                    dataset.read_chunk(out, chunk.index, chunk.ids, chunk.parameters, bool(timeseries), space),
+                    statuses,
+                    reasons,
+                )
+                continue
+            except dataset.ChunkError as err:
+                if str(err) != "missing":
+                    print(f"{dataset.chunk_path(out, 'samples', chunk.index)}: {err}: redoing it", file=sys.stderr)
+            dataset.remove_chunk(out, chunk.index)
+            todo.append(chunk)
+        _write_all(
+            out, run_chunks(SweepContext(space, prepared, timeseries), todo), todo, statuses, reasons, quiet=quiet
+        )
     return statuses, reasons
 
 
@@ -170,7 +178,7 @@ def _write_all(out, results: Iterable[ChunkResult], todo, statuses, reasons, *, 
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="python -m learn.sweep",
         description=__doc__.split("\n\n")[0],
         epilog="Example: python -m learn.sweep --samples 100 --out logs/sweep100",
@@ -191,8 +199,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the drive found for a logged lap, <name>.drive.csv as python -m replay.lap --telemetry LOG saves it",
     )
     source.add_argument("--road", type=Path, help="road-profile CSV (as python -m replay.lap --road reads it)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the design. Default: %(default)s")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="dataset folder. Default: %(default)s")
+    parser.add_argument("--seed", type=seed_argument, default=0, help="seed of the design. Default: %(default)s")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help="dataset folder, made if missing; an existing one is resumed where it holds a sweep made with the same "
+        f"options (its {dataset.MANIFEST}), used where empty, and refused otherwise. Default: %(default)s",
+    )
     parser.add_argument("--workers", type=int, help="local worker processes. Default: one per core")
     parser.add_argument("--ray", metavar="ADDRESS", help="run the chunks as Ray tasks on this cluster ('auto': ours)")
     parser.add_argument(
@@ -237,8 +251,10 @@ def load_drive(args: argparse.Namespace, model: VehicleModel) -> tuple[Drive, st
     return INPUTS[name](), input_source(name)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    output_folder(args.out)
     started = time.perf_counter()
     try:
         space = load_space_for(args)

@@ -32,9 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -55,11 +53,15 @@ from learn.features import (
     table_vector,
     target_names,
 )
-from learn.inverse import ACTIVATIONS, SetupMap, scores, train
+from learn.inverse import ACTIVATIONS, NetworkSizeError, SetupMap, scores, train
 from learn.models import INDYCAR
 from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, simulator_identifiability
+from replay.cli import OUT_REPLACED, Parser, command, seed_argument
+from replay.files import output_folder, replaced_folder
 from replay.setup import SetupError
 
+COMMAND = "python -m learn.train"
+"""The command, as it names itself in its help and in the output folders it makes."""
 EXCLUDE_RADIUS = 0.10
 EXCLUDE_RESPONSE = 0.05
 CURVE_TOLERANCE = 0.02
@@ -109,6 +111,12 @@ def run(args: argparse.Namespace) -> dict:
     data = read_sweep(args.data)
     space = data.space
     inputs, outputs = feature_names(args.features, space.model), target_names(args.targets, space)
+    try:
+        model = SetupMap.build(
+            inputs, outputs, hidden=args.hidden, activation=args.activation, log_inputs=True, towers=not args.shared
+        )
+    except NetworkSizeError as err:
+        raise TrainError(f"--hidden {','.join(map(str, args.hidden))}: {err}") from None
     x_all, y_all, keep = _training_data(args, data)
     parts = split(x_all.shape[0], seed=args.seed)
     if parts["test"].size < MIN_TEST_SAMPLES:
@@ -119,9 +127,6 @@ def run(args: argparse.Namespace) -> dict:
         )
     x = {name: x_all[index] for name, index in parts.items()}
     y = {name: y_all[index] for name, index in parts.items()}
-    model = SetupMap.build(
-        inputs, outputs, hidden=args.hidden, activation=args.activation, log_inputs=True, towers=not args.shared
-    )
     history = train(model, x, y, seed=args.seed, epochs=args.epochs)
     trained_s = time.perf_counter() - started
     split_scores = {name: scores(model, x[name], y[name]) for name in parts}
@@ -200,10 +205,7 @@ def _identifiability(args: argparse.Namespace, data, surrogate, inputs, test_tar
 
 def _write_outputs(out: Path, schema: dict, model, surrogate, x: dict, y: dict, loop) -> None:
     """The model, its surrogate and the figures into ``out``, all or none (staged beside it, then renamed)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:  # beside the output: the rename cannot fail
-        staging = Path(tmp) / "out"
-        staging.mkdir()
+    with replaced_folder(out, COMMAND) as staging:
         model.schema = _jsonable(schema)
         model.save(staging / "model")
         if surrogate:
@@ -213,9 +215,6 @@ def _write_outputs(out: Path, schema: dict, model, surrogate, x: dict, y: dict, 
         report.outputs_png(staging / "outputs.png", model, x["test"], y["test"])
         if loop is not None:
             report.closed_loop_png(staging / "closed_loop.png", loop)
-        if out.exists():
-            shutil.rmtree(out)
-        staging.rename(out)
 
 
 def _summary(values) -> dict:
@@ -296,7 +295,7 @@ def _r(value) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m learn.train", description=__doc__.split("\n\n")[0])
+    parser = Parser(prog=COMMAND, description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="sweep folder (python -m learn.sweep --out)")
     parser.add_argument(
         "--features",
@@ -313,7 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
         "scalars and every curve on fixed grids, as the paper's network). Default: %(default)s",
     )
     parser.add_argument("--epochs", type=int, default=1500, help="most epochs. Default: %(default)s")
-    parser.add_argument("--seed", type=int, default=0, help="split, initialisation and batch order. Default: 0")
+    parser.add_argument(
+        "--seed", type=seed_argument, default=0, help="split, initialisation and batch order. Default: 0"
+    )
     parser.add_argument("--hidden", type=_sizes, default=(64, 64), help="hidden layer sizes. Default: 64,64")
     parser.add_argument(
         "--activation",
@@ -337,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--verify", type=int, default=20, help="test targets to replay (0: none). Default: 20")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
-    parser.add_argument("--out", type=Path, help="output folder. Default: logs/inverse_<features>_<targets>")
+    parser.add_argument("--out", type=Path, help=f"{OUT_REPLACED}. Default: logs/inverse_<features>_<targets>")
     return parser
 
 
@@ -351,12 +352,14 @@ def _sizes(text: str) -> tuple[int, ...]:
     return sizes
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.epochs < 1 or args.verify < 0 or args.passes < 1 or args.sensitivity_samples < 2:
             raise TrainError("--epochs and --passes: expected >= 1, --verify >= 0, --sensitivity-samples >= 2")
         args.out = args.out or Path("logs") / f"inverse_{args.features}_{args.targets}"
+        output_folder(args.out, replaced_by=COMMAND, inputs={"--data": args.data, "--exclude": args.exclude})
         run(args)
     except (TrainError, FeatureError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -1,13 +1,37 @@
-"""What the command-line programs share: bad arguments and warnings as one line in the program's voice."""
+"""What the command-line programs share: bad arguments, a refused output folder, warnings and Ctrl-C as one line in
+the program's voice (:func:`command`, which every program's ``main`` is)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import math
+import os
 import sys
+import tempfile
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+
+from replay.files import OUTPUT_MARKER, OutputFolderError
+
+INTERRUPTED = 130
+"""The exit status of a command stopped by Ctrl-C: 128 + SIGINT, what a shell reports for a program SIGINT ended."""
+OUT_WRITTEN_INTO = (
+    "output folder, made if missing; an existing one keeps its other files, and a file of the name of one of this "
+    "run's is replaced"
+)
+"""``--out``'s help where a command writes its named files into the folder (:func:`replay.files.output_folder`)."""
+OUT_REPLACED = (
+    "output folder, made whole and then put in place: an existing one is replaced only if it is empty, or this "
+    f"command made it ({OUTPUT_MARKER} there lists its files) and it holds nothing else; never the current folder "
+    "nor an input, nor a folder holding one"
+)
+"""``--out``'s help where a command replaces the whole folder (:func:`replay.files.replaced_folder`)."""
+TORCH_CACHE = "TORCHINDUCTOR_CACHE_DIR"
+"""Where torch keeps its compiler's cache. torch makes that folder, in the temporary folder unless told, as soon as
+its optimisers load, even where nothing is compiled; a command points it into a folder of its own run, removed at
+the end, unless the user has chosen one."""
 
 
 class Parser(argparse.ArgumentParser):
@@ -32,6 +56,17 @@ def bounded_number(low: float, high: float, what: str):
     return parse
 
 
+MAX_SEED = 2**32 - 1
+"""The largest seed a command takes: numpy's generators take any, torch's ``manual_seed`` up to 2^64 - 1."""
+
+
+def seed_argument(text: str) -> int:
+    """An argparse ``type``: a whole number from 0 to :data:`MAX_SEED`."""
+    if not text.strip().isdigit() or int(text) > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {MAX_SEED}, got {text!r:.40}")
+    return int(text)
+
+
 def warn(message, category, filename, lineno, file=None, line=None) -> None:
     """A warning as one line in the program's voice (``warning: ...``), not Python's two."""
     print(f"warning: {message}", file=sys.stderr)
@@ -43,3 +78,38 @@ def one_line_warnings() -> Iterator[None]:
     with warnings.catch_warnings():
         warnings.showwarning = warn
         yield
+
+
+@contextlib.contextmanager
+def _run_cache_folder() -> Iterator[None]:
+    """Within it, torch's compiler cache (:data:`TORCH_CACHE`) is a temporary folder removed at the end."""
+    if TORCH_CACHE in os.environ:
+        yield
+        return
+    with tempfile.TemporaryDirectory(prefix="sevenpost-") as folder:
+        os.environ[TORCH_CACHE] = folder
+        try:
+            yield
+        finally:
+            os.environ.pop(TORCH_CACHE, None)
+
+
+def command(main: Callable[[list[str] | None], int]) -> Callable[[list[str] | None], int]:
+    """``main(argv)`` as a command-line program: warnings as one line (:func:`one_line_warnings`), a refused
+    ``--out`` (:class:`replay.files.OutputFolderError`) as one ``error:`` line and exit status 2, Ctrl-C as
+    ``error: interrupted`` and status :data:`INTERRUPTED` with no traceback (a command writes every output under a
+    temporary name, so an interrupted one leaves no half file), and torch's cache in :func:`_run_cache_folder`."""
+
+    @functools.wraps(main)
+    def run(argv: list[str] | None = None) -> int:
+        try:
+            with one_line_warnings(), _run_cache_folder():
+                return main(argv)
+        except OutputFolderError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("error: interrupted", file=sys.stderr)
+            return INTERRUPTED
+
+    return run

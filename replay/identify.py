@@ -47,9 +47,9 @@ import numpy as np
 import tomli_w
 
 from replay.car import DEFAULT_CAR, CarError, load_car
-from replay.cli import Parser, bounded_number, one_line_warnings
+from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command
 from replay.drive import CORNERS, DriveError
-from replay.files import write_atomically
+from replay.files import output_folder, write_atomically
 from replay.identify_fit import (
     DETERMINED_R,
     MIN_SPEED_MPS,
@@ -164,24 +164,25 @@ def build_parser() -> argparse.ArgumentParser:
         "know): fit the log's travel per wheel travel per axle too; by default as the channel map's [travel] "
         "table says (fit_gains = true in Calder's and iRacing's shipped maps)",
     )
-    parser.add_argument("--out", type=Path, default=Path("logs"), help="output folder (%(default)s)")
+    parser.add_argument("--out", type=Path, default=Path("logs"), help=f"{OUT_WRITTEN_INTO} (%(default)s)")
     return parser
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    with one_line_warnings():
-        try:
-            car = load_car(args.car)
-            setup = load_setup(args.setup, car=car)
-            lap = select_lap(read_telemetry(args.telemetry, channel_map=args.channel_map), args.lap)
-            started = time.perf_counter()
-            identification = identify(
-                lap, car, setup, prior_spread=args.prior_spread, fit_travel_gains=args.fit_travel_gains, progress=print
-            )
-        except (TelemetryError, SetupError, CarError, TableError, DriveError, IdentifyError, DivergedError) as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
+    output_folder(args.out)
+    try:
+        car = load_car(args.car)
+        setup = load_setup(args.setup, car=car)
+        lap = select_lap(read_telemetry(args.telemetry, channel_map=args.channel_map), args.lap)
+        started = time.perf_counter()
+        identification = identify(
+            lap, car, setup, prior_spread=args.prior_spread, fit_travel_gains=args.fit_travel_gains, progress=print
+        )
+    except (TelemetryError, SetupError, CarError, TableError, DriveError, IdentifyError, DivergedError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     name = sheet_name(args.telemetry)
     identification = named(identification, name, args.telemetry)
     paths = write_outputs(identification, args.out, name)

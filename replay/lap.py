@@ -41,11 +41,12 @@ from tqdm import tqdm
 
 from replay import drive_iteration, identify
 from replay.car import DEFAULT_CAR, Car, CarError, load_car
-from replay.cli import Parser, bounded_number, one_line_warnings
+from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command
 from replay.credibility import not_credible
 from replay.drive import MAX_STEPS, Drive, DriveError, drive_channels, read_road_csv
-from replay.files import append_suffix
+from replay.files import append_suffix, output_folder
 from replay.indycar.rig import PRODUCTION_STEP_S, Rig
+from replay.limits import SAFE_NAME
 from replay.logged_lap import Lap
 from replay.record import format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.rerun_view import CarGeometry
@@ -69,6 +70,16 @@ def _step_s(text: str) -> float:
     if not 0 < value <= 0.01:
         raise argparse.ArgumentTypeError(f"expected a step in seconds, above 0 and at most 0.01, got {text!r}")
     return value
+
+
+def _file_stem(text: str) -> str:
+    """``--name``: the stem of every output's name, a plain file name as a sheet's name is (:data:`SAFE_NAME`)."""
+    if not SAFE_NAME.fullmatch(text):
+        raise argparse.ArgumentTypeError(
+            f"expected a plain file name (letters, digits, space, _ . + -; not starting with a dot, no path, at most "
+            f"80 characters), got {text!r:.80}"
+        )
+    return text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --telemetry, where the log has a vertical acceleration: match the body heave it integrates to as "
         "well, a metre of it as W metres of travel. Default: %(default)s (off)",
     )
-    parser.add_argument("--out", type=Path, default=LOGS_DIR, help="output folder. Default: %(default)s")
+    parser.add_argument("--out", type=Path, default=LOGS_DIR, help=f"{OUT_WRITTEN_INTO}. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
     parser.add_argument(
         "--max-steps", type=int, default=MAX_STEPS, help="refuse a drive longer than N steps (%(default)s)"
@@ -142,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="integration step S in seconds (to check convergence). Default: the "
         f"production step, {PRODUCTION_STEP_S:g} s",
     )
-    parser.add_argument("--name", help="output file stem. Default: <lap>_<setup>")
+    parser.add_argument("--name", type=_file_stem, help="output file stem, a plain file name. Default: <lap>_<setup>")
     parser.add_argument(
         "--headless",
         action="store_true",
@@ -298,13 +309,10 @@ def rerun_command() -> list[str]:
     return ["rerun"] if on_path and Path(on_path).resolve() == script.resolve() else [str(script)]
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
-    with one_line_warnings():
-        return _main(argv)
-
-
-def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    output_folder(args.out)
     if args.road and args.telemetry:
         print(
             "error: --road and --telemetry: give one of them (a saved drive, or a log to identify one from)",

@@ -31,6 +31,7 @@ from learn.features import (
 from learn.inverse import CheckpointError, SetupMap
 from learn.metrics import METRIC_CHANNELS
 from learn.space import NAMES, load_space, space_from_record
+from replay.files import OUTPUT_MARKER
 from replay.indycar.rig import PRODUCTION_STEP_S
 from replay.setup import SetupError
 from replay.track import default_lap
@@ -309,6 +310,7 @@ def test_sweep_data_rebuilds_its_space_and_drive(tiny_sweep):
 
 def test_train_writes_a_checkpoint_that_loads(tiny_model, capsys):
     assert {p.name for p in tiny_model.iterdir()} == {
+        OUTPUT_MARKER,
         "model.pt",
         "model.json",
         "surrogate.pt",
@@ -342,6 +344,7 @@ def test_predict_goals_writes_sheet_and_report(tiny_model, tmp_path, capsys):
     out = tmp_path / "predict"
     assert predict.main(["--model", str(tiny_model), "--target", "roll -5 %", "--passes", "2", "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} == {
+        OUTPUT_MARKER,
         "predicted.toml",
         "prediction.json",
         "report.md",
@@ -413,7 +416,7 @@ def test_train_bad_input_exits_2_and_writes_nothing(argv, match, tiny_sweep, tmp
 
 def test_train_refuses_a_dataset_without_ok_rows(tiny_sweep, tmp_path, capsys):
     impossible = tmp_path / "space.toml"
-    impossible.write_text("[bounds]\nroll_stiffness_front_nm_per_deg = [100.0, 200.0]\n")
+    impossible.write_text("[bounds]\ncog_height_m = [0.28, 0.45]\nroll_stiffness_front_nm_per_deg = [100.0, 200.0]\n")
     out = tmp_path / "sweep"
     sweep.sweep(
         samples=4,

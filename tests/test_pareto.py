@@ -11,6 +11,7 @@ import pytest
 
 from learn import optimize, pareto, sweep
 from learn.space import load_space
+from replay.files import OUTPUT_MARKER
 from replay.lap import replay_lap
 from replay.track import default_lap
 
@@ -68,6 +69,8 @@ def test_a_rerun_with_a_shorter_front_leaves_no_stale_sheet(front, tmp_path):
     data, out, record = front
     stale = out / "setups" / "point_99.toml"
     stale.write_text("name = 'stale'\n")
+    marker = json.loads((out / OUTPUT_MARKER).read_text())  # a sheet of an older, longer front it wrote
+    (out / OUTPUT_MARKER).write_text(json.dumps({**marker, "files": [*marker["files"], "setups/point_99.toml"]}))
     args = ["--data", str(data), "--pareto", "--evaluations", "12", "--population", "12", "--out", str(out)]
     assert optimize.main(args) == 0
     names = {p["name"] for p in json.loads((out / "front.json").read_text())["front"]}
@@ -101,7 +104,9 @@ def test_a_car_without_aero_has_no_balance_and_both_modes_still_write_valid_reco
     """The paper's model (no [aero] table): its aero balance is undefined, NaN in the sweep's rows; neither
     optimised.json nor front.json may carry a NaN (strict JSON)."""
     dataclasses.replace(baseline, aero=None).write(tmp_path / "no_aero.toml")
-    (tmp_path / "space.toml").write_text('baseline = "no_aero.toml"\nbaseline_damper_knee_mps = 0.10\n')
+    (tmp_path / "space.toml").write_text(
+        'baseline = "no_aero.toml"\nbaseline_damper_knee_mps = 0.10\n[bounds]\ncog_height_m = [0.28, 0.45]\n'
+    )
     data = tmp_path / "sweep"
     sweep.sweep(
         samples=8,

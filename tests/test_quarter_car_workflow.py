@@ -153,7 +153,8 @@ def test_the_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
     assert cli.main(["--input", "belgian-block", "--out", str(tmp_path)]) == 2
     assert cli.main(["--inerter", "-3", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[0].startswith("error: --crg:") and err[1].startswith("error: --inerter: expected a non-negative")
+    assert err[0].startswith("error: --crg:")
+    assert err[1].startswith("error: --inerter: inerter_kg: expected a value in [0, 1000] kg")
     assert not list(tmp_path.iterdir())
 
 

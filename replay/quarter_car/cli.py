@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.cli import OUT_WRITTEN_INTO, Parser, command
+from replay.files import output_folder
 from replay.quarter_car.frf import frequency_response
 from replay.quarter_car.linear import LinearQuarterCar, resonances
 from replay.quarter_car.plots import frequency_response_png, time_png
@@ -20,11 +22,9 @@ FRF_CHECK_HZ = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0, 
 
 
 def build_parser():
-    import argparse
-
     from replay.inputs import BELGIAN_BLOCK_SPEED_MPS, INPUTS, PAPER_SINE_HZ
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="python -m replay.quarter_car",
         description="Replay the paper's quarter car on one post over a road input, and check its frequency "
         "response against the closed form.",
@@ -39,11 +39,12 @@ def build_parser():
     parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
     parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
     parser.add_argument(
-        "--out", type=Path, default=Path("logs") / "quarter_car", help="output folder. Default: %(default)s"
+        "--out", type=Path, default=Path("logs") / "quarter_car", help=f"{OUT_WRITTEN_INTO}. Default: %(default)s"
     )
     return parser
 
 
+@command
 def main(argv=None) -> int:
     import json
     import sys
@@ -55,14 +56,15 @@ def main(argv=None) -> int:
     from replay.record import channel_units, format_summary_table, write_parquet
     from replay.response import summary_metrics
     from replay.setup import QUARTER_CAR_BASELINE, SetupError, load_quarter_car_setup
+    from replay.sheet import sheet_number
 
     args = build_parser().parse_args(argv)
+    output_folder(args.out)
     try:
         setup = load_quarter_car_setup(args.setup or QUARTER_CAR_BASELINE)
-        if args.inerter is not None:
-            if not args.inerter >= 0:
-                raise SetupError(f"--inerter: expected a non-negative inerter, kg, got {args.inerter}")
-            setup = dataclasses.replace(setup, name=f"{setup.name}_inerter_{args.inerter:g}kg", inerter_kg=args.inerter)
+        if args.inerter is not None:  # held to the range the sheet's inerter_kg is, as if the sheet said it
+            inerter_kg = sheet_number("--inerter", "inerter_kg", args.inerter)
+            setup = dataclasses.replace(setup, name=f"{setup.name}_inerter_{inerter_kg:g}kg", inerter_kg=inerter_kg)
         if args.input == "sine" and not 0 < args.frequency <= RIG_BANDWIDTH_HZ:
             raise ValueError(
                 f"--frequency: expected a sine frequency in (0, {RIG_BANDWIDTH_HZ:g}] Hz (the rig's bandwidth), "
