@@ -9,6 +9,7 @@ the first n points of the sequence, or a Latin hypercube, from ``scipy.stats.qmc
 from __future__ import annotations
 
 import dataclasses
+import os
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -68,12 +69,13 @@ def baseline_setup(source: str, value, relative_to: Path | None, loader):
     candidates = [SETUPS_DIR / f"{value}.toml"] if path.suffix == "" else []
     candidates += [(relative_to / path) if relative_to and not path.is_absolute() else path]
     for candidate in candidates:
-        if candidate.is_file():
+        if os.path.isfile(candidate):
             try:
                 return loader(candidate)
             except SetupError as err:
                 raise SpaceError(f"{source}: baseline: {err}") from None
-    raise SpaceError(f"{source}: baseline: no setup sheet {value!r} (looked for {', '.join(map(str, candidates))})")
+    looked = ", ".join(f"{str(path):.120}" for path in candidates)
+    raise SpaceError(f"{source}: baseline: no setup sheet {value!r:.80} (looked for {looked})")
 
 
 def check_space_keys(source: str, data: Mapping, allowed: set[str]) -> None:

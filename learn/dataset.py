@@ -47,6 +47,7 @@ import pyarrow.parquet as pq
 from learn.models import VehicleModel
 from learn.space import space_from_record
 from replay.drive import Drive
+from replay.input_files import read_json
 
 MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/2"
@@ -137,10 +138,7 @@ def _differences(old, new, prefix: str = ""):
 
 def read_manifest(path: Path) -> dict:
     """The JSON object a sweep's ``sweep.json`` holds; anything else is a :class:`DatasetError` naming the file."""
-    try:
-        found = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:  # ValueError: a 5000-digit number too
-        raise DatasetError(f"{path}: not a sweep manifest ({type(err).__name__}: {err!s:.80})") from None
+    found = read_json(path, "sweep manifest", DatasetError)
     if not isinstance(found, dict):
         raise DatasetError(f"{path}: not a sweep manifest (expected a JSON object, got a {type(found).__name__})")
     return found

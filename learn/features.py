@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -42,6 +43,7 @@ from learn.dataset import DatasetError, drive_record, input_source
 from learn.models import INDYCAR, PAPER_FEATURES, RICH_CHANNELS, RICH_FEATURES, VehicleModel  # noqa: F401
 from learn.space import NAMES, Space, space_from_record
 from replay.drive import Drive, read_road_csv
+from replay.input_files import read_json
 from replay.inputs import INPUTS
 from replay.setup import AXLES, Setup
 
@@ -170,14 +172,14 @@ def read_sweep(folder: Path) -> SweepData:
     """The ok rows of a sweep folder; raises :class:`FeatureError` for a folder that is not one or has none."""
     folder = Path(folder)
     manifest_path = folder / dataset.MANIFEST
-    if not manifest_path.is_file():
+    if not os.path.isfile(manifest_path):
         raise FeatureError(
             f"{folder}: not a sweep dataset (no {dataset.MANIFEST}); make one with python -m learn.sweep"
         )
     try:
-        manifest = json.loads(manifest_path.read_text())
+        manifest = dataset.read_manifest(manifest_path)
         table = dataset.read_samples(folder)
-    except (json.JSONDecodeError, UnicodeDecodeError, DatasetError, OSError, ValueError) as err:
+    except (DatasetError, OSError, ValueError) as err:
         raise FeatureError(f"{folder}: unreadable sweep dataset ({err})") from None
     if manifest.get("format") != dataset.FORMAT:
         raise FeatureError(f"{manifest_path}: format {manifest.get('format')!r}, expected {dataset.FORMAT!r}")
@@ -212,7 +214,7 @@ def drive_from_record(record: Mapping, space: Space) -> Drive:
     inputs = {input_source(name): build for name, build in INPUTS.items()}
     if source in inputs:
         drive = inputs[source]()
-    elif Path(source).is_file():
+    elif os.path.isfile(Path(source)):
         drive = read_road_csv(Path(source))
     else:
         raise FeatureError(f"the sweep's drive {source!r} is not here: cannot replay setups on it")
@@ -227,8 +229,8 @@ def response_metrics(path: Path) -> dict[str, float]:
     ``python -m learn.optimize`` writes) or a channel to its statistics (``python -m replay.lap``'s summary)."""
     path = Path(path)
     try:
-        metrics = json.loads(path.read_text())["metrics"]
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+        metrics = read_json(path, "response file", FeatureError)["metrics"]
+    except (KeyError, TypeError) as err:
         raise FeatureError(f"{path}: not a response file with a 'metrics' table ({err!r:.80})") from None
     out = {}
     for name, value in metrics.items():

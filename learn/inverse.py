@@ -37,6 +37,7 @@ import torch
 from torch import nn
 
 from replay.files import append_suffix, atomic_path
+from replay.input_files import MAX_DATA_BYTES, check_regular_file, read_json
 
 FORMAT = "sevenpost-setup-map/2"
 ACTIVATIONS = {"tanh": nn.Tanh, "silu": nn.SiLU, "relu": nn.ReLU}
@@ -205,13 +206,8 @@ def load(stem: Path) -> SetupMap:
     if stem.suffix in (".pt", ".json"):
         stem = stem.with_suffix("")
     json_path, weights_path = append_suffix(stem, ".json"), append_suffix(stem, ".pt")
-    for path in (json_path, weights_path):
-        if not path.is_file():
-            raise CheckpointError(f"{path}: checkpoint file not found")
-    try:
-        schema = json.loads(json_path.read_text())
-    except (UnicodeDecodeError, ValueError, RecursionError) as err:  # ValueError: a 5000-digit number too
-        raise CheckpointError(f"{json_path}: not JSON ({type(err).__name__}: {err!s:.80})") from None
+    check_regular_file(weights_path, "checkpoint file", CheckpointError, MAX_DATA_BYTES)
+    schema = read_json(json_path, "checkpoint file", CheckpointError)
     if not isinstance(schema, dict) or schema.get("format") != FORMAT:
         found = schema.get("format") if isinstance(schema, dict) else type(schema).__name__
         raise CheckpointError(f"{json_path}: format {found!r}, expected {FORMAT!r} (retrain: python -m learn.train)")

@@ -50,7 +50,7 @@ from tqdm import tqdm
 from learn import pareto
 from learn.evaluate import replay_points
 from learn.features import FeatureError, drive_from_record, read_sweep
-from replay.cli import OUT_REPLACED, Parser, command, seed_argument
+from replay.cli import OUT_REPLACED, Parser, command, folder_path, seed_argument
 from replay.drive import Drive
 from replay.files import atomic_path, output_folder, replaced_folder, write_png
 
@@ -216,7 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--seed", type=seed_argument, default=0, help="seed of the search's samples. Default: %(default)s"
     )
-    parser.add_argument("--out", type=Path, help=f"{OUT_REPLACED}. Default: logs/optimise, with --pareto logs/pareto")
+    parser.add_argument(
+        "--out", type=folder_path, help=f"{OUT_REPLACED}. Default: logs/optimise, with --pareto logs/pareto"
+    )
     parser.add_argument(
         "--pareto",
         action="store_true",

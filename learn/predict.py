@@ -26,6 +26,7 @@ import difflib
 import itertools
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -39,8 +40,9 @@ from learn.evaluate import replay_points, responses
 from learn.features import CURVES, FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
 from learn.inverse import CheckpointError
 from learn.space import space_from_record
-from replay.cli import OUT_REPLACED, Parser, command
+from replay.cli import OUT_REPLACED, Parser, command, folder_path
 from replay.files import output_folder, replaced_folder
+from replay.input_files import read_json
 from replay.setup import SetupError
 
 COMMAND = "python -m learn.predict"
@@ -90,7 +92,7 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
     """(target metrics, the target's setup or None, its parameters or None, a description)."""
     path = Path(text)
     if path.suffix in (".json", ".toml"):
-        if not path.is_file():
+        if not os.path.isfile(path):
             raise PredictError(f"--target {path}: file not found")
         if path.suffix == ".toml":
             setup = space.model.load_sheet(path)
@@ -99,7 +101,7 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
                 raise PredictError(f"--target {path}: the setup {result.status} on the sweep's drive ({result.reason})")
             return result.metrics, setup, None, f"the response of {path}"
         metrics = response_metrics(path)
-        record = json.loads(path.read_text())
+        record = read_json(path, "response file", PredictError)
         parameters = record.get("parameters") if isinstance(record, dict) else None
         if parameters is not None:
             if sorted(parameters) != sorted(space.names):
@@ -137,7 +139,7 @@ def load_checkpoint(path: Path):
     """(network, surrogate, space, drive) of a ``learn.train`` folder or its ``model.json``. Whatever in the schema
     cannot be read (a missing key, a value of the wrong type or range) is one :class:`CheckpointError` naming the
     schema file."""
-    if not path.exists():
+    if not os.path.exists(path):  # a name the file system refuses exists as little as a missing one
         raise PredictError(f"--model {path}: not found; expected a python -m learn.train folder or its model.json")
     stem = path / "model" if path.is_dir() else path
     json_path = Path(stem).with_suffix(".json")
@@ -266,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
     parser.add_argument(
         "--out",
-        type=Path,
+        type=folder_path,
         default=Path("logs") / "predict",
         help=f"{OUT_REPLACED}. Default: %(default)s",
     )

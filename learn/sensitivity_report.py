@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from learn.features import FeatureError, read_sweep
-from replay.cli import OUT_WRITTEN_INTO, Parser, command
+from replay.cli import OUT_WRITTEN_INTO, Parser, command, folder_path
 from replay.drive import CORNERS
 from replay.files import output_folder, write_atomically, write_png
 
@@ -226,7 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--top", type=int, default=TOP, help="parameters listed per metric. Default: %(default)s")
     parser.add_argument(
-        "--out", type=Path, default=Path("logs") / "sensitivity", help=f"{OUT_WRITTEN_INTO}. Default: %(default)s"
+        "--out",
+        type=folder_path,
+        default=Path("logs") / "sensitivity",
+        help=f"{OUT_WRITTEN_INTO}. Default: %(default)s",
     )
     return parser
 

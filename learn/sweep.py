@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import sys
 import time
 from collections import Counter
@@ -58,7 +59,7 @@ from learn.engine import (
 from learn.models import INDYCAR, MODELS, VehicleModel
 from learn.space import DEFAULT_SPACES, SpaceError, load_space
 from replay.car import CarError, load_car
-from replay.cli import Parser, command, seed_argument
+from replay.cli import Parser, command, folder_path, seed_argument
 from replay.crg import CrgError
 from replay.drive import MAX_STEPS, Drive, DriveError, read_road_csv
 from replay.files import output_folder
@@ -202,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=seed_argument, default=0, help="seed of the design. Default: %(default)s")
     parser.add_argument(
         "--out",
-        type=Path,
+        type=folder_path,
         default=DEFAULT_OUT,
         help="dataset folder, made if missing; an existing one is resumed where it holds a sweep made with the same "
         f"options (its {dataset.MANIFEST}), used where empty, and refused otherwise. Default: %(default)s",
@@ -242,7 +243,7 @@ def load_space_for(args: argparse.Namespace):
 def load_drive(args: argparse.Namespace, model: VehicleModel) -> tuple[Drive, str]:
     """The drive the options name, and where it came from."""
     if args.lap:  # the drive drive-file iteration found for a logged lap: a road-profile CSV with body loads
-        if not args.lap.is_file():
+        if not os.path.isfile(args.lap):
             raise SweepError(f"{args.lap}: lap drive file not found (python -m replay.lap --telemetry LOG saves one)")
         return read_road_csv(args.lap), str(args.lap)
     if args.road:

@@ -30,7 +30,6 @@ with status 2 and one line, and writes nothing.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -56,8 +55,9 @@ from learn.features import (
 from learn.inverse import ACTIVATIONS, NetworkSizeError, SetupMap, scores, train
 from learn.models import INDYCAR
 from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, simulator_identifiability
-from replay.cli import OUT_REPLACED, Parser, command, seed_argument
+from replay.cli import OUT_REPLACED, Parser, command, folder_path, seed_argument
 from replay.files import output_folder, replaced_folder
+from replay.input_files import read_json
 from replay.setup import SetupError
 
 COMMAND = "python -m learn.train"
@@ -80,10 +80,10 @@ def excluded(data: SweepData, path: Path) -> np.ndarray:
     space = data.space
     paper = space.model.feature_modes["paper"]
     try:
-        record = json.loads(Path(path).read_text())
+        record = read_json(path, "--exclude file", TrainError)
         centre = np.array([record["parameters"][name] for name in space.names])
         response = np.array([record["metrics"][name] for name in paper])
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+    except (KeyError, TypeError) as err:
         raise TrainError(f"--exclude {path}: not a file of python -m learn.optimize ({err!r:.80})") from None
     span = space.upper - space.lower
     main = [space.names.index(name) for name in space.model.exclusion_parameters]
@@ -338,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--verify", type=int, default=20, help="test targets to replay (0: none). Default: 20")
     parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
-    parser.add_argument("--out", type=Path, help=f"{OUT_REPLACED}. Default: logs/inverse_<features>_<targets>")
+    parser.add_argument("--out", type=folder_path, help=f"{OUT_REPLACED}. Default: logs/inverse_<features>_<targets>")
     return parser
 
 

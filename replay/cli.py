@@ -12,6 +12,7 @@ import sys
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 from replay.files import OUTPUT_MARKER, OutputFolderError
 
@@ -56,6 +57,14 @@ def bounded_number(low: float, high: float, what: str):
     return parse
 
 
+def folder_path(text: str) -> Path:
+    """An argparse ``type`` for a folder: a path, never the empty text (which :class:`pathlib.Path` reads as ``.``,
+    so that an unset variable in a script would put a run's outputs in the current folder)."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a folder's path, got an empty one (give . for the current folder)")
+    return Path(text)
+
+
 MAX_SEED = 2**32 - 1
 """The largest seed a command takes: numpy's generators take any, torch's ``manual_seed`` up to 2^64 - 1."""
 
@@ -78,6 +87,22 @@ def one_line_warnings() -> Iterator[None]:
     with warnings.catch_warnings():
         warnings.showwarning = warn
         yield
+
+
+def interrupt_as_one_line() -> None:
+    """A Ctrl-C that no :func:`command` catches, while a command's modules still import or after it returns, is one
+    ``error: interrupted`` line and exit status :data:`INTERRUPTED` too, not a traceback: Python's hook for an
+    exception nobody caught, set by the package of a module run as ``python -m``."""
+    previous = sys.excepthook
+
+    def hook(kind, value, traceback):
+        if not issubclass(kind, KeyboardInterrupt):
+            return previous(kind, value, traceback)
+        print("error: interrupted", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(INTERRUPTED)  # an uncaught KeyboardInterrupt would end the process by SIGINT after the hook
+
+    sys.excepthook = hook
 
 
 @contextlib.contextmanager

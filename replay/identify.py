@@ -47,7 +47,7 @@ import numpy as np
 import tomli_w
 
 from replay.car import DEFAULT_CAR, CarError, load_car
-from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command
+from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command, folder_path
 from replay.drive import CORNERS, DriveError
 from replay.files import output_folder, write_atomically
 from replay.identify_fit import (
@@ -164,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
         "know): fit the log's travel per wheel travel per axle too; by default as the channel map's [travel] "
         "table says (fit_gains = true in Calder's and iRacing's shipped maps)",
     )
-    parser.add_argument("--out", type=Path, default=Path("logs"), help=f"{OUT_WRITTEN_INTO} (%(default)s)")
+    parser.add_argument("--out", type=folder_path, default=Path("logs"), help=f"{OUT_WRITTEN_INTO} (%(default)s)")
     return parser
 
 

@@ -9,6 +9,7 @@ checked (on the file a link points to) before it is opened. Each reader passes i
 from __future__ import annotations
 
 import csv
+import json
 import stat
 import sys
 import tomllib
@@ -58,6 +59,17 @@ def read_bytes(path: Path, what: str, error: type[Exception], max_bytes: int = M
         return Path(path).read_bytes()
     except OSError as err:
         raise error(f"{path}: cannot read the {what} ({err.strerror})") from None
+
+
+def read_json(path: Path, what: str, error: type[Exception]):
+    """The JSON value in ``path``, a regular file of at most :data:`MAX_SHEET_BYTES`; whatever the parser raises
+    (bad syntax, a number of more digits than Python converts, nesting beyond the recursion limit) is one ``error``
+    line naming the file."""
+    data = read_bytes(path, what, error, MAX_SHEET_BYTES)
+    try:
+        return json.loads(data.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:  # ValueError: JSONDecodeError, int digits
+        raise error(f"{path}: not valid JSON ({type(err).__name__}: {' '.join(str(err).split())[:80]})") from None
 
 
 def read_toml(path: Path, what: str, error: type[Exception]) -> dict:

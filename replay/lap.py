@@ -41,12 +41,12 @@ from tqdm import tqdm
 
 from replay import drive_iteration, identify
 from replay.car import DEFAULT_CAR, Car, CarError, load_car
-from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command
+from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command, folder_path
 from replay.credibility import not_credible
 from replay.drive import MAX_STEPS, Drive, DriveError, drive_channels, read_road_csv
 from replay.files import append_suffix, output_folder
 from replay.indycar.rig import PRODUCTION_STEP_S, Rig
-from replay.limits import SAFE_NAME
+from replay.limits import SAFE_NAME, SAFE_NAME_RULE
 from replay.logged_lap import Lap
 from replay.record import format_summary_table, write_all, write_iteration_png, write_topics_mcap
 from replay.rerun_view import CarGeometry
@@ -75,10 +75,7 @@ def _step_s(text: str) -> float:
 def _file_stem(text: str) -> str:
     """``--name``: the stem of every output's name, a plain file name as a sheet's name is (:data:`SAFE_NAME`)."""
     if not SAFE_NAME.fullmatch(text):
-        raise argparse.ArgumentTypeError(
-            f"expected a plain file name (letters, digits, space, _ . + -; not starting with a dot, no path, at most "
-            f"80 characters), got {text!r:.80}"
-        )
+        raise argparse.ArgumentTypeError(f"expected {SAFE_NAME_RULE}, got {text!r:.80}")
     return text
 
 
@@ -142,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --telemetry, where the log has a vertical acceleration: match the body heave it integrates to as "
         "well, a metre of it as W metres of travel. Default: %(default)s (off)",
     )
-    parser.add_argument("--out", type=Path, default=LOGS_DIR, help=f"{OUT_WRITTEN_INTO}. Default: %(default)s")
+    parser.add_argument("--out", type=folder_path, default=LOGS_DIR, help=f"{OUT_WRITTEN_INTO}. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
     parser.add_argument(
         "--max-steps", type=int, default=MAX_STEPS, help="refuse a drive longer than N steps (%(default)s)"

@@ -64,4 +64,9 @@ WHEEL_DAMPING_MAX_NS_PER_M = 2e4
 """The most damping a corner may put on its unsprung mass, the damper's steepest rate at the wheel (x MR^2) plus
 the tyre's: 0.73 of what RK4 at the rig's 3 ms step keeps stable on a 29.4 kg wheel (c dt / m < 2.8)."""
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.+-]{0,79}")
-"""A sheet's name: a plain file name (it becomes part of output names), no path, no leading dot."""
+"""A sheet's name: a plain file name (it becomes part of output names), no path, no leading dot or dash."""
+SAFE_NAME_RULE = (
+    "a plain file name (letters, digits, space and _ . + -, starting with a letter or digit, at most 80 characters, "
+    "no path)"
+)
+""":data:`SAFE_NAME` in words, for the errors that refuse a name."""

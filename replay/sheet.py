@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from replay import input_files
-from replay.limits import CURVE_RANGES, RANGES, SAFE_NAME
+from replay.limits import CURVE_RANGES, RANGES, SAFE_NAME, SAFE_NAME_RULE
 from replay.tables import Table, TableError, real_number
 
 
@@ -79,10 +79,7 @@ def name_and_description(source: str, data: dict) -> tuple[str, str]:
     """The sheet's name (a plain file name: it becomes part of output names) and its description (a string)."""
     name, description = data["name"], data.get("description", "")
     if not isinstance(name, str) or not SAFE_NAME.fullmatch(name):
-        raise SetupError(
-            f"{source}: name: expected a plain file name (letters, digits, space, _ . + -; no path, at most 80 "
-            f"characters), got {name!r:.80}"
-        )
+        raise SetupError(f"{source}: name: expected {SAFE_NAME_RULE}, got {name!r:.80}")
     if not isinstance(description, str):
         raise SetupError(f"{source}: description: expected a string, got {description!r:.60}")
     return name, description

@@ -1,11 +1,12 @@
 """Fuzzing every input kind through its command or reader: accepted with finite outputs, or refused in one line.
 
-The contract (issue 16): a bad input exits with status 2 and ONE line naming the file and the key, column or
+The contract (docs/inputs.md): a bad input exits with status 2 and ONE line naming the file and the key, column or
 channel, with no traceback and nothing left behind; a good one exits 0 with finite outputs, and any warning is
 one line in the program's voice (a Python warning would print two). Each kind starts from a small valid file
 and applies seeded mutations, the mistakes a new user makes (a value in another unit, a string for a number, a
-missing or misspelt key, a byte-order mark) and an attacker's files (1e308, a 401-digit integer, a path as a
-name, unterminated quotes, huge cells, truncated or flipped bytes, zeroed binary headers):
+missing or misspelt key, a byte-order mark) and an attacker's files (1e308, a 401-digit integer, a number of
+5000 digits, brackets nested 5000 deep, a path as a name, unterminated quotes, huge cells, truncated or flipped
+bytes, zeroed binary headers):
 
 - setup sheets through ``replay.lap --setup`` and road CSVs through ``replay.lap --road``, in-process
   (``main(argv)``, stderr captured), over a 0.3 s road replayed for 0.05 s;
@@ -16,6 +17,11 @@ name, unterminated quotes, huge cells, truncated or flipped bytes, zeroed binary
 - OpenCRG road surfaces through :func:`read_crg` and the profile a wheel drives;
 - model checkpoints (``model.json`` of a tiny quarter-car model) through ``learn.predict``'s loading;
 - a handful of the issue's cases as real subprocesses (MuJoCo's own C-level warnings show only there).
+
+The faults a new user's trial through the real commands found beside these are each a test of their own: output
+folders, ``--name``, argparse errors and Ctrl-C in ``tests/test_fuzz_outputs.py``; special files, sizes and the
+readers' overflows in ``tests/test_fuzz_readers.py``; options, cross-checks and the learning commands' inputs in
+``tests/test_fuzz_commands.py``.
 
 Cases per kind scale with SEVENPOST_FUZZ_EXAMPLES (default 40, about 2 minutes in all on two cores); a longer
 run: ``SEVENPOST_FUZZ_EXAMPLES=400 python -m pytest tests/test_fuzz.py -s``. Each kind prints its tally
@@ -149,13 +155,28 @@ def mutate_data(rng: np.random.Generator, data):
     return data
 
 
+DEEP_NESTING = 5000
+"""Brackets opened in a row by a mutation: far beyond Python's recursion limit."""
+LONG_NUMBER_DIGITS = 5000
+"""Digits of a number a mutation writes: beyond Python's int-string conversion limit (4300)."""
+
+
 def mutate_bytes(rng: np.random.Generator, data: bytes) -> bytes:
-    """One byte-level mutation: a byte-order mark, a truncation, flipped or inserted bytes, a stray quote."""
-    op = rng.integers(5)
+    """One byte-level mutation: a byte-order mark, a truncation, flipped or inserted bytes, a stray quote, a value
+    nested thousands deep, a number of thousands of digits."""
+    op = rng.integers(7)
     if op == 0 or not data:
         return b"\xef\xbb\xbf" + data
     if op == 1:
         return data[: rng.integers(len(data) + 1)]
+    if op == 5:
+        return data + b"\nnested = " + b"[" * DEEP_NESTING + b"]" * DEEP_NESTING + b"\n"
+    if op == 6:
+        digits = list(re.finditer(rb"\d+", data))
+        if digits:
+            run = digits[rng.integers(len(digits))]
+            return data[: run.start()] + b"7" * LONG_NUMBER_DIGITS + data[run.end() :]
+        return data + b"7" * LONG_NUMBER_DIGITS
     data = bytearray(data)
     if op == 2:
         for i in rng.integers(len(data), size=rng.integers(1, 9)):

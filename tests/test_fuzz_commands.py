@@ -92,7 +92,8 @@ def test_a_sweep_json_that_is_not_an_object_is_one_line_naming_it(tmp_path, tiny
     (out / dataset.MANIFEST).write_text(manifest)
     status, stderr = run_main(sweep.main, [*QUICK_SWEEP, "--road", str(tiny_road), "--out", str(out)], out)
     verdict, why = judge(status, stderr, out, {out / dataset.MANIFEST}, lambda _: "")
-    assert verdict == "rejected" and f"{out / dataset.MANIFEST}: not a sweep manifest" in why, why
+    reasons = ("not a sweep manifest (expected a JSON object", "not valid JSON")
+    assert verdict == "rejected" and any(f"{out / dataset.MANIFEST}: {reason}" in why for reason in reasons), why
     assert sorted(out.iterdir()) == [out / dataset.MANIFEST]
 
 

@@ -237,6 +237,25 @@ def test_a_name_that_is_not_a_plain_file_name_is_refused(name, work, tmp_path):
     assert not any(tmp_path.rglob("*")) and not list(tmp_path.parent.glob(f"{absolute.name}*"))
 
 
+def test_a_name_may_start_with_a_digit_but_not_a_dash(work, tmp_path):
+    out = tmp_path / "out"
+    line = one_error_line(*run_main(lap.main, [*arguments("replay.lap", work), "--out", str(out), "--name=-x"], out))
+    assert "starting with a letter or digit" in line and not out.exists(), line
+    status, stderr = run_main(lap.main, [*arguments("replay.lap", work), "--out", str(out), "--name", "9x"], out)
+    assert status == 0 and (out / "9x.summary.json").is_file(), stderr
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_an_empty_out_is_refused_not_taken_for_the_current_folder(command, work, tmp_path, monkeypatch):
+    """Path("") is ".": an unset variable in a script (--out "$DIR") would write into, or replace, the current
+    folder."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.txt").write_text("the user's")
+    status, stderr = run_main(COMMANDS[command], [*arguments(command, work), "--out", ""], tmp_path)
+    assert "expected a folder's path, got an empty one" in one_error_line(status, stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+
+
 # -- the project's own folders are replaced whole, and torch leaves no cache -----------------------------
 
 
@@ -288,9 +307,16 @@ def test_train_and_predict_replace_their_own_folders_and_leave_no_torch_cache(wo
 
 def _interrupted(command: list[str], cwd: Path, env: dict[str, str], started: str) -> tuple[int, list[str]]:
     """(exit status, stderr lines) of ``command`` sent SIGINT once its stderr shows ``started`` (a progress bar's
-    start has no newline yet: stderr is read as it comes)."""
+    start has no newline yet: stderr is read as it comes), or where ``started`` is empty, as soon as it runs (while
+    its modules import). The command takes SIGINT as a terminal's program does, even where this test's own shell
+    ignores it (a job started in the background)."""
     process = subprocess.Popen(
-        [sys.executable, "-m", *command], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=cwd, env=env
+        [sys.executable, "-m", *command],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        cwd=cwd,
+        env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     seen = bytearray()
     ready = threading.Event()
@@ -303,8 +329,8 @@ def _interrupted(command: list[str], cwd: Path, env: dict[str, str], started: st
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
-    assert ready.wait(120), seen.decode()[-800:]
-    time.sleep(0.5)
+    assert not started or ready.wait(120), seen.decode()[-800:]
+    time.sleep(0.5 if started else 0.3)
     process.send_signal(signal.SIGINT)
     status = process.wait(60)
     reader.join(10)
@@ -317,8 +343,10 @@ def _interrupted(command: list[str], cwd: Path, env: dict[str, str], started: st
     [
         (["replay.lap", "--headless", "--step", "0.0005", "--out", "out"], "replay:"),
         (["learn.train", "--data", "{sweep}", "--epochs", "100000", "--verify", "0", "--out", "out"], "warning:"),
+        (["replay.lap", "--headless", "--out", "out"], ""),
+        (["learn.train", "--data", "{sweep}", "--epochs", "100000", "--verify", "0", "--out", "out"], ""),
     ],
-    ids=["replay.lap", "learn.train"],
+    ids=["replay.lap", "learn.train", "replay.lap while importing", "learn.train while importing"],
 )
 def test_ctrl_c_is_one_line_and_leaves_nothing(command, started, work, tmp_path):
     command = [a.format(sweep=work / "sweep") for a in command]

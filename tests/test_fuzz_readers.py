@@ -29,6 +29,8 @@ from test_log_sanity import fs_map, write_fs_csv
 from test_telemetry import iracing_columns, motec_channels, write_ibt, write_ld
 
 from learn.bounds import SpaceError
+from learn.dataset import DatasetError, read_manifest
+from learn.features import FeatureError, response_metrics
 from learn.space import DEFAULT_SPACE, load_space
 from replay.car import DEFAULT_CAR, CarError, load_car
 from replay.crg import CrgError, read_crg
@@ -127,6 +129,8 @@ from replay.drive import read_road_csv
 from replay.setup import load_setup
 from replay.telemetry import read_telemetry
 from learn.space import load_space
+from learn.dataset import read_manifest
+from learn.features import response_metrics
 
 warnings.simplefilter("error")
 path, log = sys.argv[1], sys.argv[2]
@@ -138,6 +142,8 @@ readers = {
     "road CSV": read_road_csv,
     "telemetry file": read_telemetry,
     "CRG road": read_crg,
+    "sweep manifest": read_manifest,
+    "response file": response_metrics,
 }
 out = {}
 for name, read in readers.items():
@@ -168,6 +174,32 @@ def test_every_reader_refuses_a_special_file_without_opening_it(tmp_path, specia
     verdicts = json.loads(done.stdout)
     for reader, message in verdicts.items():
         assert message.startswith(f"{path}: ") and f"to be a regular file, got {kind}" in message, (reader, message)
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["[" * 5000 + "]" * 5000, '{"metrics": ' + "7" * 5000 + "}", '{"metrics": {"a": 1', "\ufeff[]", "\x00\xff"],
+    ids=["nested 5000 deep", "5000 digits", "cut short", "a byte-order mark", "not text"],
+)
+@pytest.mark.parametrize(
+    ("read", "error"), [(read_manifest, DatasetError), (response_metrics, FeatureError)], ids=["manifest", "response"]
+)
+def test_every_json_reader_refuses_what_the_parser_cannot_hold(tmp_path, text, read, error):
+    """A sweep's manifest and a response file: whatever the JSON parser raises is one error naming the file."""
+    path = tmp_path / "input.json"
+    path.write_text(text, encoding="utf-8", errors="surrogateescape")
+    with pytest.raises(error) as caught:
+        read(path)
+    assert str(caught.value).startswith(f"{path}: ") and "\n" not in str(caught.value)
+
+
+def test_a_name_too_long_for_the_file_system_is_refused_as_missing(tmp_path):
+    """A space naming a baseline sheet of 10,000 characters: refused in one line that quotes only its start."""
+    space = tmp_path / "space.toml"
+    space.write_text(DEFAULT_SPACE.read_text().replace('baseline = "baseline"', f'baseline = "{"x" * 10_000}"'))
+    with pytest.raises(SpaceError, match="baseline: no setup sheet") as caught:
+        load_space(space)
+    assert len(str(caught.value)) < 600
 
 
 def _sparse(path: Path, size: int) -> Path:

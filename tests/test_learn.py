@@ -265,7 +265,7 @@ def test_response_files_flat_and_nested(tmp_path):
     assert response_metrics(tmp_path / "b.json") == {"roll_rad_rms": 0.01, "roll_rad_peak": 0.03}
     with pytest.raises(FeatureError, match="metrics.roll_rad_rms: expected a finite number"):
         response_metrics(tmp_path / "c.json")
-    with pytest.raises(FeatureError, match="not a response file"):
+    with pytest.raises(FeatureError, match="missing.json: response file not found"):
         response_metrics(tmp_path / "missing.json")
 
 
@@ -402,7 +402,7 @@ def test_exclude_keeps_the_neighbourhood_out(tiny_sweep, tmp_path):
     [
         (["--data", "{missing}"], "not a sweep dataset"),
         (["--data", "{sweep}", "--features", "many"], "--features: expected one of paper, rich"),
-        (["--data", "{sweep}", "--exclude", "{missing}"], "not a file of python -m learn.optimize"),
+        (["--data", "{sweep}", "--exclude", "{missing}"], "nothing: --exclude file not found"),
     ],
 )
 def test_train_bad_input_exits_2_and_writes_nothing(argv, match, tiny_sweep, tmp_path, capsys):

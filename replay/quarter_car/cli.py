@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.cli import OUT_WRITTEN_INTO, Parser, command
+from replay.cli import OUT_WRITTEN_INTO, Parser, command, folder_path
 from replay.files import output_folder
 from replay.quarter_car.frf import frequency_response
 from replay.quarter_car.linear import LinearQuarterCar, resonances
@@ -39,7 +39,10 @@ def build_parser():
     parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
     parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
     parser.add_argument(
-        "--out", type=Path, default=Path("logs") / "quarter_car", help=f"{OUT_WRITTEN_INTO}. Default: %(default)s"
+        "--out",
+        type=folder_path,
+        default=Path("logs") / "quarter_car",
+        help=f"{OUT_WRITTEN_INTO}. Default: %(default)s",
     )
     return parser
 
