@@ -1,7 +1,7 @@
 """Drive-file identification: from a lap's travels alone, find the drive (issue 3).
 
 First the default lap, whose true road is known, so the identified road can be compared with it;
-then the fastest lap of the real MoTeC log in ../shared/data (another car), when it is there. Wall
+then the fastest lap of the real MoTeC log in examples/ (another car). Wall
 times are also given as a ratio to one replay of the lap by the bare MuJoCo engine (native linear
 elements, bench_lap.py) measured in the same run: the identification costs about that many laps.
 
@@ -10,7 +10,7 @@ elements, bench_lap.py) measured in the same run: the identification costs about
 With ``--whole-band`` it measures instead what ``python -m replay.lap --telemetry LOG`` does (issue 14 item 4):
 identification of the logged car, then drive-file iteration on it over the whole band. First the speed, on a
 log of a known car over the whole 65 s default lap (tests/test_identify.py's changed IndyCar, its road withheld
-as a real log's is); then each real log in ../shared/data, per corner: the travel error over the whole band and
+as a real log's is); then each real log in examples/, per corner: the travel error over the whole band and
 in 0.2-30 Hz (after the first 2 s), where that error lies in the band, and what the found drive does that no
 road can undo (wheels in the air, body loads at the rig's limit).
 
@@ -39,7 +39,7 @@ from replay.setup import load_setup
 from replay.telemetry import TelemetryError, read_telemetry, select_lap
 from replay.track import default_lap
 
-SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 CHANNEL_MAPS = Path(__file__).resolve().parent.parent / "replay" / "channel_maps"
 
 
@@ -113,10 +113,7 @@ def main() -> None:
     print_whole_band_error(lap, target, result)
     print_misfits(rig, lap, result)
 
-    log_path = SHARED_DATA / "motec_calder_2005.ld"
-    if not log_path.is_file():
-        print(f"{log_path} is absent: real-log case skipped")
-        return
+    log_path = EXAMPLES / "motec_calder_2005.ld"
     log = select_lap(read_telemetry(log_path, channel_map=CHANNEL_MAPS / "motec_calder_2005.toml"))
     flat = np.zeros((log.time_s.size, 4))
     loads = rig.prepare(Drive("calder", log.time_s, flat, log.ax_mps2, log.ay_mps2, log.speed_mps))
@@ -137,7 +134,7 @@ REAL_LOGS = {
     "motec_calder_2005.ld": "motec_calder_2005.toml",
     "iracing_w13_pitlane.ibt": None,
 }
-"""The real logs in ../shared/data and the channel map each is read with (None: the format's shipped one)."""
+"""The real logs in examples/ and the channel map each is read with (None: the format's shipped one)."""
 ERROR_BANDS_HZ = ((0.0, 0.2), (0.2, 2.0), (2.0, 10.0), (10.0, 30.0), (30.0, 50.0))
 """Where the whole-band error is broken down: below the in-band check, body, mid, wheel hop, above."""
 
@@ -214,10 +211,7 @@ def whole_band() -> None:
         f"{np.round(whole, 2)} %, 0.2-30 Hz {np.round(band, 2)} %"
     )
     for log_name, map_name in REAL_LOGS.items():
-        log_path = SHARED_DATA / log_name
-        if not log_path.is_file():
-            print(f"{log_path} is absent: skipped")
-            continue
+        log_path = EXAMPLES / log_name
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -231,7 +225,7 @@ def whole_band() -> None:
         print(f"  travel error per corner, whole band {np.round(whole, 1)} %, 0.2-30 Hz {np.round(band, 1)} %")
         print_error_by_band(found)
         print_what_no_road_undoes(found)
-    print("a plain logger CSV: none in ../shared/data (its README lists none)")
+    print("a plain logger CSV: none in examples/")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ inerters) on the same lap, against today's model in the same run, and one with h
 ``--cars N`` puts N cars of each kind in one model, as a sweep's batch does.
 
 With ``--levels`` it prints instead what the default lap does to the car per corner and band: travel
-RMS beside the Calder log's (``../shared/data/motec_calder_2005.ld``, another car on a permanent
+RMS beside the Calder log's (``examples/motec_calder_2005.ld``, another car on a permanent
 circuit), tyre-load variation RMS as a share of the mean load, and the flights.
 
     python bench/bench_lap.py [--repeat 3] [--cars 8] [--levels]
@@ -108,7 +108,7 @@ def time_rollout(model, control, state, repeat):
 
 BANDS = {"body_band_rms": BODY_BAND_HZ, "mid_band_rms": MID_BAND_HZ, "wheel_hop_band_rms": WHEEL_HOP_BAND_HZ}
 """summary_metrics' band keys: 0-5, 5-10 and 10-30 Hz."""
-CALDER = Path(__file__).resolve().parents[2] / "shared" / "data" / "motec_calder_2005.ld"
+CALDER = Path(__file__).resolve().parents[1] / "examples" / "motec_calder_2005.ld"
 
 
 def welch_band_rms(values: np.ndarray, dt_s: float) -> dict[str, float]:

@@ -1,4 +1,4 @@
-"""Shared fixtures: the baseline setup, simple drives, and the path to ../shared/data."""
+"""Shared fixtures: the baseline setup, simple drives, and the path to the example data in examples/."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ from replay.indycar.rig import PRODUCTION_STEP_S
 from replay.setup import load_setup
 from replay.tables import Table
 
-SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+"""The real logs and road of the repository's examples/ folder (their sources and licences in its README)."""
 
 
 @pytest.fixture(autouse=True)
@@ -31,10 +32,9 @@ def baseline():
 
 
 @pytest.fixture
-def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"{SHARED_DATA} is absent (a fresh clone has no ../shared): real-data test skipped")
-    return SHARED_DATA
+def examples() -> Path:
+    """The examples/ folder: a real MoTeC log, a real iRacing log and a measured OpenCRG road, in the repository."""
+    return EXAMPLES
 
 
 def constant_drive(

@@ -86,8 +86,8 @@ def write_text(path, z, kind="LRFI", *, order=None):
 # ---------------------------------------------------------------- the real file
 
 
-def test_belgian_block(shared_data):
-    surface = read_crg(shared_data / "belgian_block.crg")
+def test_belgian_block(examples):
+    surface = read_crg(examples / "belgian_block.crg")
     assert surface.elevation_m.shape == (1001, 341)
     assert surface.u_m[0] == pytest.approx(730.0) and surface.u_m[-1] == pytest.approx(740.0)
     assert surface.v_m[0] == pytest.approx(-1.7) and surface.v_m[-1] == pytest.approx(1.7)
@@ -116,8 +116,8 @@ def test_belgian_block(shared_data):
         surface.long_section_m(-1.7)
 
 
-def test_belgian_block_truncated(shared_data, tmp_path):
-    blob = (shared_data / "belgian_block.crg").read_bytes()
+def test_belgian_block_truncated(examples, tmp_path):
+    blob = (examples / "belgian_block.crg").read_bytes()
     cut = tmp_path / "belgian_block.crg"
     cut.write_bytes(blob[: 9880 + 123456])
     with pytest.raises(CrgError) as error:

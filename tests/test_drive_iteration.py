@@ -235,14 +235,14 @@ def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
     assert warp.min() > 0.5, warp  # measured 0.81
 
 
-def test_real_motec_lap_comes_as_close_as_this_car_can(shared_data, baseline):
+def test_real_motec_lap_comes_as_close_as_this_car_can(examples, baseline):
     """The issue asks the Calder log's fastest lap within 5 %; it comes to 22-31 %, and the log says why. Its car
     rolls 15-25 mm per g of lateral acceleration and pitches 16-22 mm per g of longitudinal; this one, under
     the loads of the same accelerations, 3.5-3.9 and 1.6-2.2. Rolling this car four to six times more takes a
     roll moment that lifts its inside front wheel (387 N left at the front from the loads alone), and a
     wheel in the air has no travel a road can set."""
     with pytest.warns(UserWarning, match="Ride Height FL found but not"):
-        log = read_telemetry(shared_data / "motec_calder_2005.ld", channel_map=CHANNEL_MAPS / "motec_calder_2005.toml")
+        log = read_telemetry(examples / "motec_calder_2005.ld", channel_map=CHANNEL_MAPS / "motec_calder_2005.toml")
     log = select_lap(log)
     rig = Rig([baseline], timestep_s=drive_iteration.STEP_S)
     flat = np.zeros((log.time_s.size, 4))

@@ -12,7 +12,7 @@ bytes, zeroed binary headers):
   (``main(argv)``, stderr captured), over a 0.3 s road replayed for 0.05 s;
 - search spaces through ``learn.sweep --space`` (2 samples, 0.05 s);
 - telemetry files (.ld, .ibt, canonical CSV and MCAP, from the small synthetic logs of test_telemetry.py and,
-  where present, mutated copies of ../shared/data's logs) and channel maps through :func:`read_telemetry`, the
+  mutated copies of the real logs in examples/) and channel maps through :func:`read_telemetry`, the
   reader ``replay.lap --telemetry`` calls before drive-file iteration: its error is the command's line;
 - OpenCRG road surfaces through :func:`read_crg` and the profile a wheel drives;
 - model checkpoints (``model.json`` of a tiny quarter-car model) through ``learn.predict``'s loading;
@@ -434,7 +434,7 @@ def small_logs(tmp_path: Path) -> dict[str, bytes]:
     }
 
 
-def test_fuzz_telemetry_files(tmp_path, shared_data_or_none):
+def test_fuzz_telemetry_files(tmp_path, examples):
     rng = np.random.default_rng(19)
     logs = small_logs(tmp_path)
     names = sorted(logs)
@@ -449,22 +449,14 @@ def test_fuzz_telemetry_files(tmp_path, shared_data_or_none):
             data = bytes(data)
         cases.append((name, mutate_bytes(rng, data) if rng.random() < 0.9 else data))
     cases.append(("empty.ld", b""))
-    if shared_data_or_none is not None:  # the real logs, mutated where their headers are
-        for name in ("motec_calder_2005.ld", "iracing_w13_pitlane.ibt"):
-            real = (shared_data_or_none / name).read_bytes()
-            for _ in range(2):
-                data = bytearray(real)
-                for i in rng.integers(0x2000, size=4):
-                    data[i] = int(rng.integers(256))
-                cases.append((name, bytes(data)))
+    for name in ("motec_calder_2005.ld", "iracing_w13_pitlane.ibt"):  # the real logs, mutated where their headers are
+        real = (examples / name).read_bytes()
+        for _ in range(2):
+            data = bytearray(real)
+            for i in rng.integers(0x2000, size=4):
+                data[i] = int(rng.integers(256))
+            cases.append((name, bytes(data)))
     fuzz_reader("telemetry files", cases, tmp_path, read_telemetry)
-
-
-@pytest.fixture
-def shared_data_or_none():
-    from conftest import SHARED_DATA
-
-    return SHARED_DATA if SHARED_DATA.is_dir() else None
 
 
 def test_fuzz_channel_maps(tmp_path):
@@ -500,8 +492,8 @@ def test_fuzz_plain_csvs_and_their_maps(tmp_path):
     fuzz_reader("plain CSV maps", maps, tmp_path, lambda path: read_telemetry(log, channel_map=path), also_named=log)
 
 
-def test_fuzz_crg_roads(tmp_path, shared_data_or_none):
-    """OpenCRG roads (binary and text, from test_crg.py's writers; the Belgian block where present), read and
+def test_fuzz_crg_roads(tmp_path, examples):
+    """OpenCRG roads (binary and text, from test_crg.py's writers; the Belgian block of examples/), read and
     driven at 30 km/h as ``replay.quarter_car --crg`` does."""
     rng = np.random.default_rng(22)
     _, _, z, _ = known_field()
@@ -517,13 +509,12 @@ def test_fuzz_crg_roads(tmp_path, shared_data_or_none):
             lines[i] = lines[i].split("=")[0] + "= " + token if "=" in lines[i] else token
             base = ("\n".join(lines) + "\n").encode("latin-1") + base[at:]
         cases.append(("road.crg", mutate_bytes(rng, base) if rng.random() < 0.5 else base))
-    if shared_data_or_none is not None:
-        real = (shared_data_or_none / "belgian_block.crg").read_bytes()
-        for _ in range(2):
-            data = bytearray(real)
-            for i in rng.integers(real.index(b"$$$$"), size=3):
-                data[i] = int(rng.integers(32, 127))
-            cases.append(("belgian_block.crg", bytes(data)))
+    real = (examples / "belgian_block.crg").read_bytes()
+    for _ in range(2):
+        data = bytearray(real)
+        for i in rng.integers(real.index(b"$$$$"), size=3):
+            data[i] = int(rng.integers(32, 127))
+        cases.append(("belgian_block.crg", bytes(data)))
 
     def read(path):
         time_s, height_m = read_crg(path).detrended().profile(0.0, BELGIAN_BLOCK_SPEED_MPS, 1e-3)

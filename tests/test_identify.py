@@ -271,7 +271,7 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
     assert error_pct.max() < 5.0, error_pct
 
 
-def test_the_calder_log_replays_on_the_car_identified_from_it(shared_data):
+def test_the_calder_log_replays_on_the_car_identified_from_it(examples):
     """Issue 14's check on a real log, as ``python -m replay.lap --telemetry motec_calder_2005.ld`` runs it: its
     shipped map (picked from the log's header) fits the damper pots' gains, and the drive found on the identified
     car reproduces the log's travels within 10 % of their RMS over the whole band and 5 % in 0.2-30 Hz at every
@@ -281,7 +281,7 @@ def test_the_calder_log_replays_on_the_car_identified_from_it(shared_data):
     from replay.telemetry import read_telemetry, select_lap
 
     with pytest.warns(UserWarning, match="motec_calder_2005.toml applied"):
-        logged = select_lap(read_telemetry(shared_data / "motec_calder_2005.ld"))
+        logged = select_lap(read_telemetry(examples / "motec_calder_2005.ld"))
     identification = identify.identify(logged, Car.default(), load_setup())
     assert identification.fitted_travel_gains
     found = drive_iteration.identify_logged_drive(

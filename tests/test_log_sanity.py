@@ -267,18 +267,18 @@ def test_a_map_that_says_its_pots_are_on_the_dampers_asks_for_the_travel_gains(t
         read_telemetry(path, channel_map={"travel": True})
 
 
-def test_ibt_header_names_the_car(shared_data):
+def test_ibt_header_names_the_car(examples):
     from replay.log_formats import ibt_metadata, ld_metadata
 
-    assert ibt_metadata(shared_data / "iracing_w13_pitlane.ibt")["vehicle"] == "Mercedes-AMG W13 E Performance"
-    assert ld_metadata(shared_data / "motec_calder_2005.ld") == {"vehicle": "11A", "venue": "Calder"}
+    assert ibt_metadata(examples / "iracing_w13_pitlane.ibt")["vehicle"] == "Mercedes-AMG W13 E Performance"
+    assert ld_metadata(examples / "motec_calder_2005.ld") == {"vehicle": "11A", "venue": "Calder"}
 
 
 # --- the real log ---------------------------------------------------------------------------------------------
 
 
-def test_calder_with_the_generic_map_is_refused_and_by_its_header_gets_its_own(shared_data):
-    path = shared_data / "motec_calder_2005.ld"
+def test_calder_with_the_generic_map_is_refused_and_by_its_header_gets_its_own(examples):
+    path = examples / "motec_calder_2005.ld"
     with pytest.raises(TelemetryError) as err, pytest.warns(UserWarning, match="Ride Height FL"):
         read_telemetry(path, channel_map=CHANNEL_MAPS / "motec.toml")
     message = str(err.value)
@@ -332,13 +332,13 @@ def test_docs_inputs_tables_the_channel_map_keys_and_the_checks():
     row("(`MAX_AIRBORNE_SHARE`)", f"| {credibility.MAX_AIRBORNE_SHARE * 100:g} % of the run |")
 
 
-def test_replay_lap_refuses_the_calder_log_with_the_generic_map(shared_data, tmp_path, capsys):
+def test_replay_lap_refuses_the_calder_log_with_the_generic_map(examples, tmp_path, capsys):
     """The documented command without the per-car map: exit 2, one error line naming both front pots and the
     fix, nothing written (it once found a drive that rolled the car 17 degrees)."""
     from replay import lap as lap_cli
 
     out = tmp_path / "out"
-    argv = ["--telemetry", str(shared_data / "motec_calder_2005.ld"), "--headless", "--out", str(out)]
+    argv = ["--telemetry", str(examples / "motec_calder_2005.ld"), "--headless", "--out", str(out)]
     assert lap_cli.main([*argv, "--channel-map", str(CHANNEL_MAPS / "motec.toml")]) == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and "travel_fl_m (Susp Pos FL" in errors[0] and "travel_fr_m = { sign = -1 }" in errors[0]

@@ -112,8 +112,8 @@ def test_swept_sine_holds_constant_road_velocity():
         assert np.max(np.abs(velocity[inside])) == pytest.approx(0.1, rel=0.03)
 
 
-def test_belgian_block_drive_from_the_real_file(shared_data):
-    drive = belgian_block_drive(shared_data / "belgian_block.crg")
+def test_belgian_block_drive_from_the_real_file(examples):
+    drive = belgian_block_drive(examples / "belgian_block.crg")
     assert drive.duration_s == pytest.approx(10.0 / (30 / 3.6) + 1.0, abs=2e-3)
     assert drive.road_m[0, 0] == 0.0 and drive.road_m[-1, 0] == 0.0
     assert 0.010 < np.std(drive.road_m[:, 0]) < 0.030

@@ -288,9 +288,9 @@ def test_lap_markers(tmp_path, channel, unit, values, crossings_s):
 # --- the real logs ------------------------------------------------------------------------------------------
 
 
-def test_real_motec_log(shared_data):
+def test_real_motec_log(examples):
     with pytest.warns(UserWarning, match="Ride Height FL found but not Ride Height FR"):
-        lap = read_telemetry(shared_data / "motec_calder_2005.ld", channel_map=CHANNEL_MAPS / "motec_calder_2005.toml")
+        lap = read_telemetry(examples / "motec_calder_2005.ld", channel_map=CHANNEL_MAPS / "motec_calder_2005.toml")
     laps = split_laps(lap)
     for k, p in laps:
         print(f"lap {k}: from {p.time_s[0]:7.2f} s, {p.duration_s:6.2f} s")
@@ -309,9 +309,9 @@ def test_real_motec_log(shared_data):
     assert np.array_equal(np.sign(per_ax), [-1, -1, 1, 1]) and np.array_equal(np.sign(per_ay), [-1, 1, -1, 1])
 
 
-def test_real_ibt_lacks_per_wheel_shocks(shared_data):
+def test_real_ibt_lacks_per_wheel_shocks(examples):
     with pytest.raises(TelemetryError, match=r"missing required channels: travel_fl_m \(LFshockDefl\).*CFshockDefl"):
-        read_telemetry(shared_data / "iracing_w13_pitlane.ibt")
+        read_telemetry(examples / "iracing_w13_pitlane.ibt")
 
 
 # --- bad input ---------------------------------------------------------------------------------------------

@@ -75,9 +75,7 @@ def main(argv=None) -> int:
             )
         if args.input == "belgian-block":
             if args.crg is None:
-                raise CrgError(
-                    "--crg: --input belgian-block needs the road file (e.g. ../shared/data/belgian_block.crg)"
-                )
+                raise CrgError("--crg: --input belgian-block needs the road file (e.g. examples/belgian_block.crg)")
             drive = belgian_block_drive(args.crg, speed_mps=args.speed)
         elif args.input == "sine":
             drive = sine_drive(args.frequency)
