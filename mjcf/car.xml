@@ -11,10 +11,11 @@
   and pitch inertia as the wheels swing with the body. The wheel geoms are drawn at the true wheel
   centre; they are visual only (no contacts: the tyres are force elements of the callback).
 
-  No spring, damper, stop or tyre is modelled natively: replay/callback.py applies them all from
-  the setup sheet. A setup's optional heave springs and dampers (a fixed tendon per axle), heave inerters (a
-  rack body tied to the axle by a tendon equality) and corner inerters (the travel joints' armature) are added by
-  replay/indycar/rig.py. Units: m, kg, kg m^2.
+  No spring, damper, stop or tyre is modelled natively: the passive-force callback applies them all from
+  the setup sheet (the IndyCar's kernel, replay/indycar/kernel.py, over the machinery of replay/callback.py).
+  A setup's optional heave springs and dampers (a fixed tendon per axle) and corner inerters (the travel
+  joints' armature) are added by replay/indycar/rig.py (add_heave_and_inerters); its heave inerters are no
+  element of the model: the control callback adds their mass (replay/indycar/kernel.py). Units: m, kg, kg m^2.
 
   This file is the template of every car: the vehicle sheet (replay/cars/indycar.toml by default,
   docs/vehicle_sheet.md) sets the chassis mass and inertia, each wheel's position and mass, the

@@ -9,9 +9,10 @@
   The body slides along world z (joint "heave", its displacement from design). The wheel is its child
   on a slide joint (joint "travel"), so the joint coordinate IS the suspension travel, > 0 in bump, and
   the wheel's height is heave + travel. An inerter b between body and wheel stores 1/2 b travel_rate^2:
-  exactly the travel joint's armature, which replay/quarter_car.py sets from the setup sheet's
-  inerter_kg. Spring, damper, stops and tyre are applied by the callback (replay/callback.py), as on the
-  full car. The post is the rig's (mjcf/rig.xml): a 50 kg pan on a position servo. Units: m, kg.
+  exactly the travel joint's armature, which replay/quarter_car/rig.py (quarter_car_spec) sets from the setup
+  sheet's inerter_kg. Spring, damper, stops and tyre are applied by the callback (the quarter car's kernel,
+  replay/quarter_car/kernel.py, over the machinery of replay/callback.py), as on the full car. The post is
+  the rig's (mjcf/rig.xml): a 50 kg pan on a position servo. Units: m, kg.
 -->
 <mujoco model="quarter_car">
   <compiler angle="radian" autolimits="true"/>

@@ -7,7 +7,7 @@
   adds velocity and acceleration feed-forward to the command so that the post tracks the road.
   Units: m, kg, N/m (kp), N s/m (kv), N (aeroloader forces).
 
-  The template of the rig: replay/rig.py (car_spec) puts each post under its wheel and sets its stroke
+  The template of the rig: replay/indycar/rig.py (car_spec) puts each post under its wheel and sets its stroke
   from the vehicle sheet (replay/cars/indycar.toml by default); the numbers here are that sheet's.
 -->
 <mujoco model="seven_post_rig">
