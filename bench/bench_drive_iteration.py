@@ -1,4 +1,4 @@
-"""Drive-file identification: from a lap's travels alone, find the drive (issue 3).
+"""Drive-file identification: from a lap's travels alone, find the drive.
 
 First the default lap, whose true road is known, so the identified road can be compared with it;
 then the fastest lap of the real MoTeC log in examples/ (another car). Wall
@@ -7,7 +7,7 @@ elements, bench_lap.py) measured in the same run: the identification costs about
 
     python bench/bench_drive_iteration.py
 
-With ``--whole-band`` it measures instead what ``python -m replay.lap --telemetry LOG`` does (issue 14 item 4):
+With ``--whole-band`` it measures instead what ``python -m replay.lap --telemetry LOG`` does:
 identification of the logged car, then drive-file iteration on it over the whole band. First the speed, on a
 log of a known car over the whole 65 s default lap (tests/test_identify.py's changed IndyCar, its road withheld
 as a real log's is); then each real log in examples/, per corner: the travel error over the whole band and

@@ -1,4 +1,4 @@
-"""Identification of the logged car (issue 14 item 3): its wall time on the 65 s default lap, and how well it does.
+"""Identification of the logged car: its wall time on the 65 s default lap, and how well it does.
 
 The log is the one tests/test_identify.py writes, over the whole lap: the IndyCar with its roll stiffness,
 springs, COG height and aero changed, replayed on the default lap at the production step. It is identified

@@ -1,4 +1,4 @@
-"""Issue 15's Pareto check: every front point's setup sheet replayed by ``python -m replay.lap`` lands within 1 % of
+"""The Pareto check: every front point's setup sheet replayed by ``python -m replay.lap`` lands within 1 % of
 the objectives the front claims for it.
 
 It runs ``python -m replay.lap --setup FRONT/setups/point_NN.toml --headless`` (its ``main``, in this

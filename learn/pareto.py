@@ -4,7 +4,7 @@
 
 A race engineer cannot have both at once: soft springs keep the contact patches' loads steady (grip) and let
 the floor move (platform), stiff ones the reverse. The front is every setup of the sweep's search space that
-no other beats on both (issue 15), found by NSGA-II (pymoo) on the sweep's drive. Two objectives, lower
+no other beats on both, found by NSGA-II (pymoo) on the sweep's drive. Two objectives, lower
 better, from the car's platform and grip metrics (:func:`replay.platform.platform_metrics`):
 
 - grip: the contact-patch load variation, RMS about its mean over the static load, averaged over the four

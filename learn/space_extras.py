@@ -1,5 +1,5 @@
 """Optional groups of search-space parameters beyond the paper's: heave elements, inerters, the aero map, the
-wedge and heave inerters (issue 15).
+wedge and heave inerters.
 
 A space file names the groups it adds, in the order its parameters follow the paper's (``extras = ["heave",
 "inerters"]``, ``learn/space_heave.toml``; ``extras = ["aero_map", "wedge"]``, ``learn/space_aero.toml``); the

@@ -65,7 +65,7 @@ COMMAND = "python -m learn.train"
 EXCLUDE_RADIUS = 0.10
 EXCLUDE_RESPONSE = 0.05
 CURVE_TOLERANCE = 0.02
-"""A curve is right when its RMS error is within 2 % of its range (the issue's bar)."""
+"""A curve is right when its RMS error is within 2 % of its range (the pass mark of a learnt curve)."""
 MIN_TEST_SAMPLES = 35
 """Fewest test samples whose R can tell the pass mark 0.99 from 0.98: Fisher's z of R has a 95 % half-width of
 1.96 / sqrt(n - 3), which must be below atanh(0.99) - atanh(0.98) = 0.35."""

@@ -1,6 +1,6 @@
 """``python -m replay.identify``: the logged car, identified from its own log's slow response.
 
-Drive-file iteration cannot make the wrong car move like the logged one (issue 14). Below the body modes
+Drive-file iteration cannot make the wrong car move like the logged one. Below the body modes
 a car on a smooth road is a spring on its loads: the travels follow a_x, a_y and speed through its roll
 and heave stiffnesses, its COG height and its downforce. This module fits those parameters of the car and
 setup sheets so that the rig's own model, replaying the log's body loads (a_x, a_y, speed) on a flat road

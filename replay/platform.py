@@ -1,7 +1,7 @@
 """The aero platform and the grip of a run: ride height at the aero reference points, downforce, balance, and
 how steady each contact patch's load is.
 
-A race engineer judges a setup on a seven-post rig by two things at once (issue 15): grip, a contact-patch
+A race engineer judges a setup on a seven-post rig by two things at once: grip, a contact-patch
 load that varies little about its mean and never nearly leaves the road, and platform, an aero ride height
 that stays where the aerodynamicist wants it. This module computes both from a run's body motion and tyre
 loads, for the summary of ``python -m replay.lap``, a sweep's dataset columns (:mod:`learn.metrics`) and the

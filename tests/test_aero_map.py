@@ -1,4 +1,4 @@
-"""The aero map (issue 15 item 3): downforce from the car's own ride heights at every step."""
+"""The aero map: downforce from the car's own ride heights at every step."""
 
 from __future__ import annotations
 

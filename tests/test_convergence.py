@@ -1,4 +1,4 @@
-"""The production step against an 8 times finer one on the default lap: the issue's accuracy budget, and the order.
+"""The production step against an 8 times finer one on the default lap: the accuracy budget, and the order.
 
 The lap's first 20 s (the fade-in, the start straight, braking into T1 over its kerb, T2 and its
 kerb: both kerbs throw a wheel off the road) are prepared once at the finest step, and each run

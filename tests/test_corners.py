@@ -1,4 +1,4 @@
-"""Asymmetric setups (issue 15 item 4): per-corner sections over the per-axle short form, and the wedge."""
+"""Asymmetric setups: per-corner sections over the per-axle short form, and the wedge."""
 
 from __future__ import annotations
 

@@ -100,7 +100,8 @@ def test_iteration_finds_a_road_that_reproduces_the_travels(linear_lap):
     true_road = drive_iteration.band_passed(lap.road_m, dt, BAND_HZ)
     found_road = drive_iteration.band_passed(result.drive.road_m, dt, BAND_HZ)
     road_error = np.std(found_road - true_road, axis=0) / np.std(true_road, axis=0)
-    # short of the issue's 5 %: travels alone pin a road down slowly (measured 17-31 % in 10-20 Hz at the front)
+    # the road comes nowhere near the travels' 5 %: travels alone pin a road down slowly (measured 17-31 % in
+    # 10-20 Hz at the front)
     assert road_error.max() < 0.35, road_error
 
 
@@ -146,7 +147,7 @@ def test_secant_mix_recovers_a_linear_car_from_its_past_passes():
 
 @pytest.fixture(scope="module")
 def identified_default_lap(baseline):
-    """The issue's case: the drive found for the whole nonlinear car from the default lap's travels alone."""
+    """The hard case: the drive found for the whole nonlinear car from the default lap's travels alone."""
     rig = Rig([baseline], timestep_s=drive_iteration.STEP_S)
     lap = rig.prepare(default_lap())
     qpos, _ = rig.run(lap)
@@ -157,7 +158,7 @@ def identified_default_lap(baseline):
 def test_default_lap_travels_are_reproduced_from_travels_alone(identified_default_lap):
     _, result = identified_default_lap
     print([np.round(it.error_pct, 1) for it in result.history])
-    assert result.best.error_pct.max() < 2.0  # the issue's check; measured 1.4-1.5 % front, 0.9-1.0 % rear
+    assert result.best.error_pct.max() < 2.0  # travels within 2 %; measured 1.4-1.5 % front, 0.9-1.0 % rear
 
 
 def scaled_setup(setup, factor: float):
@@ -216,7 +217,7 @@ def test_the_road_under_an_airborne_wheel_leaves_no_trace_in_the_travels(baselin
     true_road = drive_iteration.band_passed(lap.road_m, rig.timestep_s, band)
     other_road = drive_iteration.band_passed(road, rig.timestep_s, band)
     apart = np.std(other_road - true_road, axis=0) / np.std(true_road, axis=0)
-    assert apart[:2].min() > 0.10, apart  # measured 17 % at both fronts: the issue asks for 5 %
+    assert apart[:2].min() > 0.10, apart  # measured 17 % at both fronts: travels cannot tell the road to 5 %
 
 
 def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
@@ -236,7 +237,7 @@ def test_a_slow_road_plane_barely_moves_the_travels(linear_setup):
 
 
 def test_real_motec_lap_comes_as_close_as_this_car_can(examples, baseline):
-    """The issue asks the Calder log's fastest lap within 5 %; it comes to 22-31 %, and the log says why. Its car
+    """The Calder log's fastest lap on the IndyCar comes to 22-31 %, not 5 %, and the log says why. Its car
     rolls 15-25 mm per g of lateral acceleration and pitches 16-22 mm per g of longitudinal; this one, under
     the loads of the same accelerations, 3.5-3.9 and 1.6-2.2. Rolling this car four to six times more takes a
     roll moment that lifts its inside front wheel (387 N left at the front from the loads alone), and a

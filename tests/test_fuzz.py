@@ -16,7 +16,7 @@ bytes, zeroed binary headers):
   reader ``replay.lap --telemetry`` calls before drive-file iteration: its error is the command's line;
 - OpenCRG road surfaces through :func:`read_crg` and the profile a wheel drives;
 - model checkpoints (``model.json`` of a tiny quarter-car model) through ``learn.predict``'s loading;
-- a handful of the issue's cases as real subprocesses (MuJoCo's own C-level warnings show only there).
+- a handful of cases as real subprocesses (MuJoCo's own C-level warnings show only there).
 
 The faults a new user's trial through the real commands found beside these are each a test of their own: output
 folders, ``--name``, argparse errors and Ctrl-C in ``tests/test_fuzz_outputs.py``; special files, sizes and the
@@ -569,7 +569,7 @@ def test_fuzz_model_checkpoints(tmp_path, tiny_checkpoint):
     finish("model checkpoints", tally, broken)
 
 
-# -- the issue's cases as real subprocesses ------------------------------------------------------------
+# -- cases as real subprocesses: what only a real process shows -----------------------------------------
 
 
 def _sheet(tmp_path: Path, change) -> Path:

@@ -1,6 +1,6 @@
-"""Identification of the logged car from its own log (replay/identify.py, issue 14 items 3 and 4).
+"""Identification of the logged car from its own log (replay/identify.py), and the whole-band replay on it.
 
-The check of the issue: change the IndyCar's setup, replay the default lap on it, write what a logger whose pots
+The check: change the IndyCar's setup, replay the default lap on it, write what a logger whose pots
 read the wheel travel times a gain per axle would have recorded as a log, and identify from the unchanged sheets.
 The lap is cut to its first 45 s to keep the test short: every parameter is still determined there
 (docs/identify.md). Then on 30 s, as
@@ -37,7 +37,7 @@ FACTORS = {
     "aero.cl_a_m2": 1.2,
     "aero.front_share": 0.9,
 }
-"""The logged car: the IndyCar baseline with these changed by these factors (the issue's up to +-30 %)."""
+"""The logged car: the IndyCar baseline with these changed by these factors (by up to +-30 %)."""
 GAINS = {"front.travel_gain": 0.85, "rear.travel_gain": 1.15}
 """Its logger's travel per wheel travel (pots on the dampers, motion ratios the map does not know)."""
 LAP_S = 30.0
@@ -170,7 +170,7 @@ def test_a_parameter_the_travels_do_not_see_keeps_its_prior_spread():
 
 
 def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_whole_band(tmp_path, capsys):
-    """The issue's check of item 4: the changed IndyCar's log, its road withheld as a real log's is, through
+    """The whole-band check: the changed IndyCar's log, its road withheld as a real log's is, through
     ``replay.lap --telemetry`` with no car or setup: it identifies the car (on a flat road its slow travels come to
     6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line, finds the drive on
     it over the whole band and replays it; the replayed travels match the log's within 2 % of their RMS, nothing
@@ -272,7 +272,7 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
 
 
 def test_the_calder_log_replays_on_the_car_identified_from_it(examples):
-    """Issue 14's check on a real log, as ``python -m replay.lap --telemetry motec_calder_2005.ld`` runs it: its
+    """The whole-band check on a real log, as ``python -m replay.lap --telemetry motec_calder_2005.ld`` runs it: its
     shipped map (picked from the log's header) fits the damper pots' gains, and the drive found on the identified
     car reproduces the log's travels within 10 % of their RMS over the whole band and 5 % in 0.2-30 Hz at every
     corner (on the IndyCar's sheets unidentified, 72-88 % and 22-31 %; docs/results.md). Measured 1.2-2.1 % and
@@ -322,7 +322,7 @@ def test_an_unseen_car_logged_by_iracing_replays_on_the_car_identified_from_it(t
     motion ratios 0.62 / 0.70 about a 40 mm zero, a vertical acceleration with gravity in it, a -5.7 g lateral
     sample and a lap marker that never changes. ``replay.lap --telemetry`` (its calls) identifies it from the
     IndyCar's sheets (the shock deflections' gains fitted, as the shipped iRacing map asks) and finds a drive that
-    reproduces the log within issue 14's 10 % over the whole band and 5 % in 0.2-30 Hz at every corner."""
+    reproduces the log within 10 % over the whole band and 5 % in 0.2-30 Hz at every corner."""
     from replay.telemetry import read_telemetry, select_lap
 
     car, setup = _a_gt_car()

@@ -468,7 +468,8 @@ def copied_model(tiny_model, folder):
 def test_predict_refuses_a_model_json_that_does_not_describe_its_weights(
     tiny_model, tmp_path, capsys, file, change, match
 ):
-    """The issue's cases: tanh ran and answered k_phi front -54 % instead of -30 %; a renamed output was ignored."""
+    """Edits that once went through: tanh ran and answered k_phi front -54 % instead of -30 %; a renamed output was
+    ignored."""
     folder = copied_model(tiny_model, tmp_path / "edited")
     schema = json.loads((folder / f"{file}.json").read_text())
     (folder / f"{file}.json").write_text(json.dumps({**schema, **change}))

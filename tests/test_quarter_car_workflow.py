@@ -126,7 +126,7 @@ def test_the_cli_replays_and_checks_the_frequency_response(tmp_path, capsys):
     assert [m["frequency_hz"] for m in record["modes"]][0] == pytest.approx(5.25, abs=0.05)
     assert (tmp_path / "quarter_car.frequency_response.png").is_file()
     assert record["units"]["travel_m"] == "m" and record["units"]["body_accel_mps2"] == "m/s^2"
-    for channel, metrics in record["metrics"].items():  # the 1.522 mm of travel in 0-5 Hz, 1.490 mm RMS
+    for channel, metrics in record["metrics"].items():  # a band once read 1.522 mm in 0-5 Hz, the RMS 1.490 mm
         bands = [metrics[name] for name in ("body_band_rms", "mid_band_rms", "wheel_hop_band_rms")]
         assert np.sqrt(np.sum(np.square(bands))) <= metrics["rms"] * (1 + 1e-9), channel
 

@@ -290,7 +290,7 @@ def test_bands_add_up_to_the_rms_within_the_stated_leakage():
 
 
 def test_the_quarter_cars_faded_in_sine_has_no_band_above_its_rms():
-    """The record the issue found wrong: a sine faded in from rest, where Welch's windowed segments put
+    """The record that once came out wrong: a sine faded in from rest, where Welch's windowed segments put
     1.522 mm of travel in the body band against 1.490 mm RMS."""
     from replay.inputs import sine_drive
 

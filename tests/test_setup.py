@@ -273,7 +273,7 @@ BAD_SHEETS = {
     ),
     "aero front share > 1": (_set("aero", "front_share", 1.2), "aero.front_share: expected a value in [0, 1], got 1.2"),
     "negative aero": (_set("aero", "cl_a_m2", -1.5), "aero.cl_a_m2: expected a value in [0, 10] m^2, got -1.5"),
-    # issue 16: values beyond a race car's range, and values of the wrong kind, are refused by key
+    # values beyond a race car's range, and values of the wrong kind, are refused by key
     "name is a path": (_set("name", "../../escape"), "name: expected a plain file name"),
     "name with a slash": (_set("name", "a/b"), "name: expected a plain file name"),
     "description is a table": (_set("description", {"a": 1}), "description: expected a string, got {'a': 1}"),

@@ -133,7 +133,7 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
         ("baseline = 'no_such_sheet'\n", r"baseline: no setup sheet 'no_such_sheet'"),
         ("bounds = [\n", r"not valid TOML"),
         ("colour = 'red'\n", r"unknown key colour"),
-        # issue 16: a race car's ranges, the wrong types, a model mismatch
+        # a race car's ranges, the wrong types, a model mismatch
         ("[bounds]\ncog_height_m = [0.3, 1e308]\n", r"cog_height_m: expected its upper bound in \[0\.05, 0\.6\] m"),
         ("[bounds]\nroll_centre_slope_rear_m_per_m = [-1e3, 1]\n", r"expected its lower bound in \[-20, 20\]"),
         ("default_scale = [0.5, 1%s]\n" % ("0" * 400), r"default_scale: expected a finite number"),

@@ -431,7 +431,7 @@ BAD = {
         "line 2, column ax_mps2: expected a number, got 'abc'",
     ),
     "zero step": ("x.ld", _ld_bytes, {"dt_s": 0.0}, "dt_s: expected a positive step"),
-    # issue 16 and issue 12 item 4
+    # empty or corrupted files, and values that are not numbers or beyond a car's range, each refused in one line
     "empty ld": ("x.ld", lambda tmp: b"", {}, r"the file is empty \(0 bytes\)"),
     "zeroed ld channel header": ("x.ld", _zeroed_first_header, {}, r"the unnamed channel at 0x800: corrupted \.ld"),
     "NaN in a canonical road column": (

@@ -194,7 +194,7 @@ def test_kerbs_lie_under_the_inside_wheels_only(lap):
         assert 0.6 * seg.kerb_height_m < kerb_m < 1.4 * seg.kerb_height_m, f"segment {i}: {kerb_m * 1e3:.1f} mm"
 
 
-# -- road-profile CSVs: each bad cell named by line and column (issue 16, issue 12 item 4) -----------------
+# -- road-profile CSVs: each bad cell named by line and column ---------------------------------------------
 
 ROAD_HEADER = "time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m,speed_mps"
 
