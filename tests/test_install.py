@@ -1,9 +1,9 @@
 """A non-editable install works: the wheel carries the MJCF templates and the sheets, and the installed package
 replays a lap from another folder, writing into that folder's ``logs/``.
 
-The wheel is built from a copy of the packaged sources (``pyproject.toml``'s packages), so that no ``build/``
-folder is left in, or reused from, the working tree. ``PYTHONPATH`` puts the installed copy ahead of an editable
-install (whose finder comes after the path's). ``-m "not install"`` leaves this test out.
+The wheel is built from a copy of the packaged sources (the top folders ``pyproject.toml`` finds its packages in),
+so that no ``build/`` folder is left in, or reused from, the working tree. ``PYTHONPATH`` puts the installed copy
+ahead of an editable install (whose finder comes after the path's). ``-m "not install"`` leaves this test out.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 PROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())
-PACKAGES = PROJECT["tool"]["setuptools"]["packages"]
+TOP_PACKAGES = [pattern.rstrip("*") for pattern in PROJECT["tool"]["setuptools"]["packages"]["find"]["include"]]
+"""The top folders whose packages the wheel carries: ``pyproject.toml``'s ``packages.find`` patterns."""
 
 
 def run(command: list[str], *, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -31,7 +32,7 @@ def run(command: list[str], *, cwd: Path, env: dict | None = None) -> subprocess
 @pytest.mark.install
 def test_wheel_installs_and_replays_a_lap_from_another_folder(tmp_path):
     source = tmp_path / "source"
-    for package in sorted({p.split(".")[0] for p in PACKAGES}):  # a top folder holds its subpackages
+    for package in TOP_PACKAGES:  # a top folder holds its subpackages
         shutil.copytree(REPO / package, source / package, ignore=shutil.ignore_patterns("__pycache__"))
     for name in ("pyproject.toml", PROJECT["project"]["readme"]):
         shutil.copy2(REPO / name, source / name)
