@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -69,6 +71,17 @@ def write_binary(path, z, kind="KRBI", *, road=None, order=None, padding=None):
     if padding is None:  # NaN to whole 80-byte blocks, as OpenCRG writes it
         padding = np.full((-len(data) % 80) // np.dtype(dtype).itemsize, np.nan)
     path.write_bytes(header(kind, z.shape[1], road=road, order=order) + data + np.asarray(padding, dtype).tobytes())
+    return path
+
+
+def changed_crg(tmp_path: Path, change, name: str = "road.crg") -> Path:
+    """A binary CRG of :func:`known_field` with ``change`` (bytes -> bytes) made to it, at ``tmp_path / name``."""
+    _, _, z, _ = known_field()
+    good = write_binary(tmp_path / "good.crg", z).read_bytes()
+    bad = change(good)
+    assert bad != good, "the test's change did not apply"
+    path = tmp_path / name
+    path.write_bytes(bad)
     return path
 
 
@@ -294,12 +307,7 @@ def test_padding_must_be_nan(tmp_path):
     ],
 )
 def test_bad_headers(tmp_path, change, message):
-    _, _, z, _ = known_field()
-    good = write_binary(tmp_path / "good.crg", z).read_bytes()
-    bad = change(good)
-    assert bad != good, "the test's change did not apply"
-    path = tmp_path / "bad.crg"
-    path.write_bytes(bad)
+    path = changed_crg(tmp_path, change, "bad.crg")
     with pytest.raises(CrgError, match="^bad\\.crg: .*" + message) as error:
         read_crg(path)
     assert "\n" not in str(error.value)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_crg import known_field, write_binary
+from test_crg import changed_crg
 from test_log_sanity import fs_map, write_fs_csv
 from test_telemetry import iracing_columns, motec_channels, write_ibt, write_ld
 
@@ -396,16 +396,6 @@ def test_a_travel_the_log_holds_flat_is_read_as_flat(tmp_path):
 # -- OpenCRG: the header against itself ----------------------------------------------------------------
 
 
-def _crg(tmp_path: Path, change) -> Path:
-    _, _, z, _ = known_field()
-    good = write_binary(tmp_path / "good.crg", z).read_bytes()
-    bad = change(good)
-    assert bad != good, "the change did not apply"
-    path = tmp_path / "road.crg"
-    path.write_bytes(bad)
-    return path
-
-
 U_LINE = b"U:reference line u,m,100.000,0.050"
 
 
@@ -419,11 +409,11 @@ U_LINE = b"U:reference line u,m,100.000,0.050"
     ids=["start", "increment", "not a plain decimal"],
 )
 def test_a_crg_header_contradicting_its_u_line_is_refused(tmp_path, u_line, key):
-    refused(read_crg, _crg(tmp_path, lambda b: b.replace(U_LINE, u_line)), CrgError, key)
+    refused(read_crg, changed_crg(tmp_path, lambda b: b.replace(U_LINE, u_line)), CrgError, key)
 
 
 def test_a_u_line_rounded_to_the_millimetre_agrees(tmp_path):
-    surface = read_crg(_crg(tmp_path, lambda b: b.replace(U_LINE, b"U:reference line u,m,100.0004,0.0504")))
+    surface = read_crg(changed_crg(tmp_path, lambda b: b.replace(U_LINE, b"U:reference line u,m,100.0004,0.0504")))
     assert surface.u_m[1] - surface.u_m[0] == pytest.approx(0.05)  # $ROAD_CRG's increment, the more precise
 
 
@@ -435,11 +425,11 @@ def _placed(data: bytes, last_v: str) -> bytes:
 
 
 def test_long_sections_placed_against_the_header(tmp_path):
-    surface = read_crg(_crg(tmp_path, lambda b: _placed(b, "0.4")))
+    surface = read_crg(changed_crg(tmp_path, lambda b: _placed(b, "0.4")))
     assert surface.v_m[0] == pytest.approx(-0.4) and surface.v_m[-1] == pytest.approx(0.4)
     refused(
         read_crg,
-        _crg(tmp_path, lambda b: _placed(b, "0.5")),
+        changed_crg(tmp_path, lambda b: _placed(b, "0.5")),
         CrgError,
         "long_section_v_left = 0.4 m contradicts the long sections",
         "left one is at v = 0.5 m",
