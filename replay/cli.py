@@ -18,6 +18,14 @@ from replay.files import OUTPUT_MARKER, OutputFolderError
 
 INTERRUPTED = 130
 """The exit status of a command stopped by Ctrl-C: 128 + SIGINT, what a shell reports for a program SIGINT ended."""
+
+
+def report_interrupted() -> int:
+    """Say that Ctrl-C stopped the command, in its one line, and give the status to exit with."""
+    print("error: interrupted", file=sys.stderr, flush=True)
+    return INTERRUPTED
+
+
 OUT_WRITTEN_INTO = (
     "output folder, made if missing; an existing one keeps its other files, and a file of the name of one of this "
     "run's is replaced"
@@ -98,9 +106,8 @@ def interrupt_as_one_line() -> None:
     def hook(kind, value, traceback):
         if not issubclass(kind, KeyboardInterrupt):
             return previous(kind, value, traceback)
-        print("error: interrupted", file=sys.stderr, flush=True)
         sys.stdout.flush()
-        os._exit(INTERRUPTED)  # an uncaught KeyboardInterrupt would end the process by SIGINT after the hook
+        os._exit(report_interrupted())  # an uncaught KeyboardInterrupt would end the process by SIGINT after the hook
 
     sys.excepthook = hook
 
@@ -134,7 +141,6 @@ def command(main: Callable[[list[str] | None], int]) -> Callable[[list[str] | No
             print(f"error: {err}", file=sys.stderr)
             return 2
         except KeyboardInterrupt:
-            print("error: interrupted", file=sys.stderr)
-            return INTERRUPTED
+            return report_interrupted()
 
     return run
