@@ -3,7 +3,7 @@
 Three runs through the commands' own entry points (so that the test does not depend on where a function
 lives): a stretch of the default lap, the real Calder log through drive-file iteration on the shipped car
 (identifying the car takes minutes; docs/results.md has the check of that before and after a reorganisation),
-and a small sweep. Every numeric column they write is compared with ``golden/outputs.json``:
+and a small sweep of each vehicle. Every numeric column they write is compared with ``golden/outputs.json``:
 
 - bit for bit (a SHA-256 of its float64 bytes) where the platform is the one that wrote the record (the same
   CPU features and the same numpy, scipy, numba and MuJoCo), the check that a move changed nothing;
@@ -37,6 +37,7 @@ GOLDEN = Path(__file__).resolve().parent / "golden" / "outputs.json"
 SAMPLES_KEPT = 8
 """Samples of each column kept for the comparison within tolerance, evenly spaced."""
 RTOL = 1e-9
+OUTPUTS = ("default_lap.response", "calder.drive", "calder.response", "sweep.indycar.samples", "sweep.quarter-car.samples")
 
 
 def platform_key() -> str:
@@ -99,8 +100,13 @@ def real_log_outputs(out: Path, examples: Path) -> dict:
 
 
 def sweep_outputs(out: Path) -> dict:
-    quiet(sweep.main, ["--samples", "4", "--duration", "2", "--workers", "1", "--quiet", "--out", str(out)])
-    return {"sweep.samples": table_record(pq.read_table(out / "samples"))}
+    """A sweep of the car and one of the quarter car."""
+    records = {}
+    for model in ("indycar", "quarter-car"):
+        argv = ["--model", model, "--samples", "4", "--duration", "2", "--workers", "1", "--quiet"]
+        quiet(sweep.main, [*argv, "--out", str(out / model)])
+        records[f"sweep.{model}.samples"] = table_record(pq.read_table(out / model / "samples"))
+    return records
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +121,7 @@ def outputs(tmp_path_factory) -> dict:
     return records
 
 
-@pytest.mark.parametrize("output", ["default_lap.response", "calder.drive", "calder.response", "sweep.samples"])
+@pytest.mark.parametrize("output", OUTPUTS)
 def test_outputs_are_the_recorded_ones(outputs, output):
     golden = json.loads(GOLDEN.read_text())
     expected, found = golden["outputs"][output], outputs[output]
