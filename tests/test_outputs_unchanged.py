@@ -37,7 +37,8 @@ GOLDEN = Path(__file__).resolve().parent / "golden" / "outputs.json"
 SAMPLES_KEPT = 8
 """Samples of each column kept for the comparison within tolerance, evenly spaced."""
 RTOL = 1e-9
-OUTPUTS = ("default_lap.response", "calder.drive", "calder.response", "sweep.indycar.samples", "sweep.quarter-car.samples")
+OUTPUTS = ("default_lap.response", "calder.drive", "calder.response")
+OUTPUTS += ("sweep.indycar.samples", "sweep.quarter-car.samples")
 
 
 def platform_key() -> str:
