@@ -22,11 +22,12 @@ import time
 
 import numpy as np
 
-from replay.drive import CORNERS, Drive
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig
-from replay.response import Response, flights
-from replay.setup import load_setup
-from replay.track import default_lap
+from replay.conventions import CORNERS
+from replay.engine.response import Response, flights
+from replay.full_car.rig import PRODUCTION_STEP_S, Rig
+from replay.full_car.setup import load_setup
+from replay.road.drive import Drive
+from replay.road.track import default_lap
 
 CHANNELS = {
     "tyre load": "tyre_load_n",

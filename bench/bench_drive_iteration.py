@@ -30,17 +30,17 @@ import numpy as np
 from bench_identify import FACTORS, bare_engine_lap_s
 from bench_lap import native_controls, native_rig, time_rollout
 
-from replay import drive_iteration, identify
-from replay.car import Car
-from replay.drive import Drive
-from replay.indycar.rig import Rig
-from replay.logged_lap import write_lap_csv
-from replay.setup import load_setup
-from replay.telemetry import TelemetryError, read_telemetry, select_lap
-from replay.track import default_lap
+from replay.fit import drive_iteration, identification, slow_response
+from replay.full_car.car import Car
+from replay.full_car.rig import Rig
+from replay.full_car.setup import load_setup
+from replay.road.drive import Drive
+from replay.road.track import default_lap
+from replay.telemetry.logged_lap import write_lap_csv
+from replay.telemetry.read import TelemetryError, read_telemetry, select_lap
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-CHANNEL_MAPS = Path(__file__).resolve().parent.parent / "replay" / "channel_maps"
+CHANNEL_MAPS = Path(__file__).resolve().parent.parent / "replay" / "telemetry" / "channel_maps"
 
 
 def linear_misfit_pct(
@@ -180,32 +180,32 @@ def print_what_no_road_undoes(found: drive_iteration.LoggedDrive) -> None:
 
 def identified_and_iterated(
     lap, name: str
-) -> tuple[drive_iteration.LoggedDrive, identify.Identification, float, float]:
+) -> tuple[drive_iteration.LoggedDrive, identification.Identification, float, float]:
     """What replay.lap --telemetry does: identify from the IndyCar's sheets (the travel gains too where the log's
     channel map asks for them), iterate on the identified car; wall and CPU seconds for both."""
     started, started_cpu = time.perf_counter(), time.process_time()
-    identification = identify.identify(lap, Car.default(), load_setup())
-    wheel_lap = identification.wheel_travel_lap(lap)
-    found = drive_iteration.identify_logged_drive(wheel_lap, identification.car, identification.setup, name)
-    return found, identification, time.perf_counter() - started, time.process_time() - started_cpu
+    identified = identification.identify(lap, Car.default(), load_setup())
+    wheel_lap = identified.wheel_travel_lap(lap)
+    found = drive_iteration.identify_logged_drive(wheel_lap, identified.car, identified.setup, name)
+    return found, identified, time.perf_counter() - started, time.process_time() - started_cpu
 
 
 def whole_band() -> None:
     bare_s = bare_engine_lap_s()
     car = Car.default()
-    start = identify.Start(car, load_setup(), identify.PARAMETERS)
-    _, logged_setup = start.candidate(np.log([FACTORS.get(p.name, 1.0) for p in identify.PARAMETERS]))
+    start = identification.Start(car, load_setup(), slow_response.PARAMETERS)
+    _, logged_setup = start.candidate(np.log([FACTORS.get(p.name, 1.0) for p in slow_response.PARAMETERS]))
     logged = dataclasses.replace(
-        identify.replayed_lap(car, logged_setup, default_lap(), "changed_indycar"), road_m=None
+        slow_response.replayed_lap(car, logged_setup, default_lap(), "changed_indycar"), road_m=None
     )
     with tempfile.TemporaryDirectory() as folder:  # through the log file, as a user's log comes
         path = Path(folder) / "changed_indycar.csv"
         write_lap_csv(logged, path)
         lap = select_lap(read_telemetry(path))
-    found, identification, wall_s, cpu_s = identified_and_iterated(lap, "changed_indycar")
+    found, identified, wall_s, cpu_s = identified_and_iterated(lap, "changed_indycar")
     whole, band = found.travel_error_pct()
     print(
-        f"known car, {lap.duration_s:.1f} s default lap, road withheld: identification ({identification.rollouts} "
+        f"known car, {lap.duration_s:.1f} s default lap, road withheld: identification ({identified.rollouts} "
         f"rollouts) and {len(found.result.history) - 1} passes in {wall_s:.1f} s wall = {wall_s / bare_s:.0f}x one "
         f"bare-engine lap replay ({bare_s:.2f} s), {cpu_s:.1f} s CPU\n  travel error, whole band "
         f"{np.round(whole, 2)} %, 0.2-30 Hz {np.round(band, 2)} %"
@@ -216,12 +216,12 @@ def whole_band() -> None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 log = read_telemetry(log_path, channel_map=CHANNEL_MAPS / map_name if map_name else None)
-                found, identification, wall_s, _ = identified_and_iterated(select_lap(log), log_path.stem)
-        except (TelemetryError, identify.IdentifyError) as err:
+                found, identified, wall_s, _ = identified_and_iterated(select_lap(log), log_path.stem)
+        except (TelemetryError, slow_response.IdentifyError) as err:
             print(f"{log_name}: refused: {str(err).split('; closest names')[0]}")
             continue
         whole, band = found.travel_error_pct()
-        print(f"{log_name}: {wall_s:.1f} s; identified {[e.name for e in identification.estimates if e.determined]}")
+        print(f"{log_name}: {wall_s:.1f} s; identified {[e.name for e in identified.estimates if e.determined]}")
         print(f"  travel error per corner, whole band {np.round(whole, 1)} %, 0.2-30 Hz {np.round(band, 1)} %")
         print_error_by_band(found)
         print_what_no_road_undoes(found)

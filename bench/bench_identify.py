@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 from bench_lap import native_controls, native_rig, time_rollout
 
-from replay import identify
-from replay.car import Car
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig
-from replay.logged_lap import write_lap_csv
-from replay.setup import load_setup
-from replay.telemetry import read_telemetry, select_lap
-from replay.track import default_lap
+from replay.fit import identification, slow_response
+from replay.full_car.car import Car
+from replay.full_car.rig import PRODUCTION_STEP_S, Rig
+from replay.full_car.setup import load_setup
+from replay.road.track import default_lap
+from replay.telemetry.logged_lap import write_lap_csv
+from replay.telemetry.read import read_telemetry, select_lap
 
 FACTORS = {
     "front.roll_stiffness_nm_per_deg": 1.25,
@@ -50,12 +50,12 @@ def bare_engine_lap_s() -> float:
 
 def main() -> None:
     car = Car.default()
-    start = identify.Start(car, load_setup(), identify.PARAMETERS)
-    _, logged_setup = start.candidate(np.log([FACTORS.get(p.name, 1.0) for p in identify.PARAMETERS]))
-    truth = {p.name: p.value(car, logged_setup) for p in identify.PARAMETERS}
+    start = identification.Start(car, load_setup(), slow_response.PARAMETERS)
+    _, logged_setup = start.candidate(np.log([FACTORS.get(p.name, 1.0) for p in slow_response.PARAMETERS]))
+    truth = {p.name: p.value(car, logged_setup) for p in slow_response.PARAMETERS}
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "changed_indycar.csv"
-        write_lap_csv(identify.replayed_lap(car, logged_setup, default_lap(), str(path)), path)
+        write_lap_csv(slow_response.replayed_lap(car, logged_setup, default_lap(), str(path)), path)
         lap = select_lap(read_telemetry(path))
     bare_s = bare_engine_lap_s()
     print(f"default lap {lap.duration_s:.1f} s; one bare-engine replay of it {bare_s:.3f} s")
@@ -64,7 +64,7 @@ def main() -> None:
         ("on a flat road (road withheld)", dataclasses.replace(lap, road_m=None)),
     ):
         started, started_cpu = time.perf_counter(), time.process_time()
-        result = identify.identify(log, car, load_setup())
+        result = identification.identify(log, car, load_setup())
         wall_s, cpu_s = time.perf_counter() - started, time.process_time() - started_cpu
         print(
             f"\n{what}: step {PRODUCTION_STEP_S * 1e3:g} ms, {result.rollouts} rollouts, {wall_s:.1f} s wall "

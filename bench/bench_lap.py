@@ -6,9 +6,9 @@ tendon per anti-roll bar, a spatial tendon spring per tyre; and the aeroloaders'
 the full model's callback applies at their sites, as its cheapest native equivalent: a motor on
 each of heave, pitch and roll (joint transmissions, no site Jacobians), at the design angles.
 Ratios, not absolute times, are what to compare: the machine is shared and noisy. A row times the car
-with the optional elements (``replay/setups/heave.toml``: heave springs, dampers and stops, corner
+with the optional elements (``replay/full_car/setups/heave.toml``: heave springs, dampers and stops, corner
 inerters) on the same lap, against today's model in the same run, and one with heave inerters added
-(``replay/setups/heave_inerter.toml``: the control callback's mass correction, docs/physics.md section 4b).
+(``replay/full_car/setups/heave_inerter.toml``: the control callback's mass correction, docs/physics.md section 4b).
 ``--cars N`` puts N cars of each kind in one model, as a sweep's batch does.
 
 With ``--levels`` it prints instead what the default lap does to the car per corner and band: travel
@@ -29,14 +29,14 @@ import numpy as np
 from mujoco import rollout
 from scipy import signal
 
-from replay.drive import CORNERS
-from replay.indycar.forces import CarForces, aeroloader_generalised_force
-from replay.indycar.rig import POST_JOINTS, RIG_XML, Rig, car_spec
-from replay.response import BODY_BAND_HZ, MID_BAND_HZ, WHEEL_HOP_BAND_HZ, band_rms, flights, summary_metrics
-from replay.rig import batched_model
-from replay.setup import SETUPS_DIR, load_setup
-from replay.telemetry import CHANNEL_MAPS, read_telemetry, select_lap
-from replay.track import default_lap
+from replay.conventions import CORNERS
+from replay.engine.response import BODY_BAND_HZ, MID_BAND_HZ, WHEEL_HOP_BAND_HZ, band_rms, flights, summary_metrics
+from replay.engine.rig import batched_model
+from replay.full_car.forces import CarForces, aeroloader_generalised_force
+from replay.full_car.rig import POST_JOINTS, RIG_XML, Rig, car_spec
+from replay.full_car.setup import SETUPS_DIR, load_setup
+from replay.road.track import default_lap
+from replay.telemetry.read import CHANNEL_MAPS, read_telemetry, select_lap
 
 BODY_JOINTS = ("heave", "pitch", "roll")
 
@@ -112,7 +112,7 @@ CALDER = Path(__file__).resolve().parents[1] / "examples" / "motec_calder_2005.l
 
 
 def welch_band_rms(values: np.ndarray, dt_s: float) -> dict[str, float]:
-    """Band RMS as :func:`replay.response.summary_metrics` takes it (Welch, 4 s segments, mean removed)."""
+    """Band RMS as :func:`replay.engine.response.summary_metrics` takes it (Welch, 4 s segments, mean removed)."""
     freq_hz, psd = signal.welch(values, fs=1.0 / dt_s, nperseg=int(round(4.0 / dt_s)), detrend="constant")
     return {name: band_rms(freq_hz, psd, band) for name, band in BANDS.items()}
 

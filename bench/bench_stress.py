@@ -7,7 +7,8 @@ faulthandler (a crash prints its trace) with glibc's mmap threshold at 64 kB, so
 mappings and an out-of-bounds read meets an unmapped page far more often than under the default allocator. The
 cases cover every callback the project installs:
 
-- ``heave-inerters``: ``replay.lap`` with ``replay/setups/heave_inerter.toml``, the car's passive callback and its
+- ``heave-inerters``: ``replay.lap`` with ``replay/full_car/setups/heave_inerter.toml``, the car's passive callback and
+its
   control callback (the heave inerters' mass correction);
 - ``quarter-car``: ``replay.quarter_car``, the quarter car's passive callback;
 - ``sweep``: ``learn.sweep`` over the heave and inerter space, with two worker processes of its own.

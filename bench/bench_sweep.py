@@ -38,11 +38,11 @@ from mujoco import rollout
 
 from learn import engine, sweep
 from learn.space import SearchSpace, load_space
-from replay import callback
-from replay.indycar.rig import Rig
-from replay.runner import CHUNK_STEPS, CONTROL_SPEC, rollout_rigs
-from replay.setup import SetupError
-from replay.track import default_lap
+from replay.engine import callback
+from replay.engine.runner import CHUNK_STEPS, CONTROL_SPEC, rollout_rigs
+from replay.full_car.rig import Rig
+from replay.road.track import default_lap
+from replay.sheets.sheet import SetupError
 
 
 def feasible_setups(space: SearchSpace, n: int) -> list:
@@ -78,7 +78,7 @@ def best_in_rounds(repeat: int, runs: dict) -> dict[str, float]:
 
 def bare_engine(rigs, controls, states, threads) -> Callable[[], None]:
     """The bare engine on the rigs' cars (:func:`bench_lap.native_rig`, built here, untimed), ready to run as
-    :func:`replay.runner.rollout_rigs` steps the full model: chunks of ``CHUNK_STEPS``, a ``mujoco.rollout`` call
+    :func:`replay.engine.runner.rollout_rigs` steps the full model: chunks of ``CHUNK_STEPS``, a ``mujoco.rollout`` call
     each, ``threads`` threads."""
     natives = [native_rig(rig, visuals=False) for rig in rigs]
     native = np.array([native_controls(r, n, c) for r, n, c in zip(rigs, natives, controls, strict=True)])
@@ -121,11 +121,14 @@ def cars_per_model_scan(space, drive, sizes):
 
 PHASES = {
     "engine (mujoco.rollout, with the callback)": [("~", "<built-in method mujoco._rollout.rollout>")],
-    "divergence checks, state copies": [("replay/runner.py", "rollout_rigs")],
+    "divergence checks, state copies": [("replay/engine/runner.py", "rollout_rigs")],
     "setups from the design": [("learn/space.py", "setup")],
-    "models built": [("replay/indycar/rig.py", "__init__")],
-    "controls, settled initial states": [("replay/indycar/rig.py", "controls"), ("replay/rig.py", "initial_state")],
-    "responses from the states": [("replay/indycar/rig.py", "response")],
+    "models built": [("replay/full_car/rig.py", "__init__")],
+    "controls, settled initial states": [
+        ("replay/full_car/rig.py", "controls"),
+        ("replay/engine/rig.py", "initial_state"),
+    ],
+    "responses from the states": [("replay/full_car/rig.py", "response")],
     "metrics (periodograms)": [("learn/metrics.py", "metrics")],
     "Parquet chunks": [("learn/dataset.py", "write_chunk")],
 }

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import qmc
 
-from replay.limits import CURVE_RANGES
-from replay.setup import SETUPS_DIR, SetupError
-from replay.tables import Range, real_number
+from replay.conventions import Range
+from replay.sheets.limits import CURVE_RANGES
+from replay.sheets.sheet import SetupError
+from replay.sheets.tables import real_number
 
 SAMPLERS = ("sobol", "latin-hypercube")
 
@@ -36,7 +37,8 @@ class Parameter:
         name: the dataset column, with its unit.
         description: what it is, for the documentation.
         limits: the race car's range of the parameter (both bounds must lie in it), as a setup sheet's
-            (:data:`replay.limits.RANGES`, :data:`replay.limits.CURVE_RANGES`) where it is one of its values.
+            (:data:`replay.sheets.limits.RANGES`, :data:`replay.sheets.limits.CURVE_RANGES`) where it is one of its
+            values.
     """
 
     name: str
@@ -61,12 +63,13 @@ def space_number(source: str, key: str, value, *, signed: bool = False) -> float
     return number
 
 
-def baseline_setup(source: str, value, relative_to: Path | None, loader):
-    """The baseline sheet a space names (a name in replay/setups or a path), read with ``loader``."""
+def baseline_setup(source: str, value, relative_to: Path | None, loader, setups_dir: Path):
+    """The baseline sheet a space names (a name of a sheet in its vehicle's ``setups_dir``, or a path), read with
+    ``loader``."""
     if not isinstance(value, str) or not value:
         raise SpaceError(f"{source}: baseline: expected a setup sheet path or name, got {value!r}")
     path = Path(value)
-    candidates = [SETUPS_DIR / f"{value}.toml"] if path.suffix == "" else []
+    candidates = [setups_dir / f"{value}.toml"] if path.suffix == "" else []
     candidates += [(relative_to / path) if relative_to and not path.is_absolute() else path]
     for candidate in candidates:
         if os.path.isfile(candidate):

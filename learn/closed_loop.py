@@ -29,7 +29,7 @@ import numpy as np
 from learn.evaluate import replay_points
 from learn.inverse import SetupMap
 from learn.sensitivity import jacobians
-from replay.drive import Drive
+from replay.road.drive import Drive
 
 PASSES = 10
 """The network and nine corrections: on 20 held-out targets of the 20 s drive, every one then lands within 2 %

@@ -46,8 +46,8 @@ import pyarrow.parquet as pq
 
 from learn.models import VehicleModel
 from learn.space import space_from_record
-from replay.drive import Drive
 from replay.input_files import read_json
+from replay.road.drive import Drive
 
 MANIFEST = "sweep.json"
 FORMAT = "sevenpost-sweep/2"
@@ -274,4 +274,4 @@ def drive_record(drive: Drive, source: str) -> dict:
 
 def input_source(name: str) -> str:
     """How a manifest names the built-in input ``name`` (:func:`learn.features.drive_from_record` reads it back)."""
-    return f"{name} (replay/inputs.py)"
+    return f"{name} (replay/road/inputs.py)"

@@ -1,7 +1,7 @@
 """The simulation engine of the learning side: setups of a search space replayed over one drive, headless.
 
 :func:`simulate` replays a prepared drive on many setups, ``CARS_PER_MODEL`` cars to an MjModel, holding
-a car that diverges while its neighbours run on (:func:`replay.runner.rollout_rigs`). A :class:`Chunk` of
+a car that diverges while its neighbours run on (:func:`replay.engine.runner.rollout_rigs`). A :class:`Chunk` of
 samples is the unit of work and of resumption: :func:`run_chunk` builds its setups (an infeasible one is
 recorded, not simulated), simulates and tabulates them as the dataset's rows (:mod:`learn.dataset`).
 :func:`run_local` runs chunks in worker processes that die with their parent, :func:`ray_cluster` as Ray
@@ -30,9 +30,9 @@ import pyarrow as pa
 from learn import dataset
 from learn.models import INDYCAR, VehicleModel
 from learn.space import Space
-from replay.drive import Drive
-from replay.runner import rollout_rigs
-from replay.setup import SetupError
+from replay.engine.runner import rollout_rigs
+from replay.road.drive import Drive
+from replay.sheets.sheet import SetupError
 
 CARS_PER_MODEL = 8
 """Cars per MjModel: MuJoCo's site transmissions (the aeroloaders) cost O(model size) each, so beyond about
@@ -62,10 +62,10 @@ def simulate(
     timeseries: int | None = None,
     cars_per_model: int = CARS_PER_MODEL,
 ) -> list[CarResult]:
-    """Replay one prepared drive (:meth:`replay.rig.PostRig.prepare`) on every setup of ``model``,
+    """Replay one prepared drive (:meth:`replay.engine.rig.PostRig.prepare`) on every setup of ``model``,
     ``cars_per_model`` cars to an MjModel.
 
-    A car that diverges is held still and recorded (:func:`replay.runner.rollout_rigs`); the others go on
+    A car that diverges is held still and recorded (:func:`replay.engine.runner.rollout_rigs`); the others go on
     unchanged. ``timeseries``: also keep the decimated time series, every ``timeseries``-th step.
     """
     rigs = [model.rig(setups[i : i + cars_per_model], visuals=False) for i in range(0, len(setups), cars_per_model)]

@@ -14,7 +14,7 @@ import numpy as np
 
 from learn.engine import CARS_PER_MODEL, SweepContext, cores, plan_chunks, run_local
 from learn.models import VehicleModel
-from replay.drive import Drive
+from replay.road.drive import Drive
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,8 +13,9 @@ import math
 import numpy as np
 
 from learn.bounds import SpaceError
-from replay.setup import AXLES, AxleSetup, Setup
-from replay.tables import Table
+from replay.conventions import AXLES
+from replay.full_car.setup import AxleSetup, Setup
+from replay.sheets.tables import Table
 
 
 def scaled_curve(baseline: Table, slope: float) -> Table:

@@ -4,7 +4,7 @@ Features (the map's inputs) are response metrics of :mod:`learn.metrics`, in the
 (:mod:`learn.models`). For the car:
 
 - ``paper``: the paper's four inputs, one scalar each, their **RMS** over the drive (about zero, as
-  :func:`replay.response.summary_metrics` computes it): roll, pitch, heave, total weight transfer.
+  :func:`replay.engine.response.summary_metrics` computes it): roll, pitch, heave, total weight transfer.
 - ``rich``: for roll, pitch, heave, weight transfer, the four suspension travels, damper velocities and
   tyre-load variations, every statistic the sweep keeps: RMS, peak, RMS in the body band (0-5 Hz), the
   mid band (5-10 Hz, the roll mode) and the wheel-hop band (10-30 Hz); 80 numbers. (Total tyre load is
@@ -42,10 +42,11 @@ from learn import dataset
 from learn.dataset import DatasetError, drive_record, input_source
 from learn.models import INDYCAR, PAPER_FEATURES, RICH_CHANNELS, RICH_FEATURES, VehicleModel  # noqa: F401
 from learn.space import NAMES, Space, space_from_record
-from replay.drive import Drive, read_road_csv
+from replay.conventions import AXLES
+from replay.full_car.setup import Setup
 from replay.input_files import read_json
-from replay.inputs import INPUTS
-from replay.setup import AXLES, Setup
+from replay.road.drive import Drive, read_road_csv
+from replay.road.inputs import INPUTS
 
 TARGET_KINDS = ("parameters", "table")
 SCALARS = ("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg")

@@ -1,13 +1,13 @@
 """What a sweep keeps of each simulated setup: response metrics as dataset columns, and decimated time series.
 
-Metrics are :func:`replay.response.summary_metrics` of a documented subset of the response
+Metrics are :func:`replay.engine.response.summary_metrics` of a documented subset of the response
 channels, the same numbers ``python -m replay.lap`` writes into its summary: per channel its RMS
 (about zero), peak (largest magnitude), and RMS in the body band (0-5 Hz), the mid band (5-10 Hz:
 this car's roll mode) and the wheel-hop band (10-30 Hz), all from the record's periodogram so that the bands
 add up to the RMS. A column is named
 ``{channel}_{statistic}``, the channel carrying its unit: ``roll_rad_rms``, ``weight_transfer_n_peak``,
 ``tyre_load_variation_fl_n_body_band_rms``. The car's rows also carry its aero platform and grip numbers
-(:data:`PLATFORM_COLUMNS`, :func:`replay.platform.platform_metrics`, NaN where undefined): aero ride height,
+(:data:`PLATFORM_COLUMNS`, :func:`replay.engine.platform.platform_metrics`, NaN where undefined): aero ride height,
 downforce and balance, and per corner the contact-patch load variation over the static load and the time
 spent below 10 % of it.
 """
@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from replay.drive import CORNERS
-from replay.platform import PLATFORM_METRICS, platform_metrics
-from replay.response import Response, summary_metrics
+from replay.conventions import CORNERS
+from replay.engine.platform import PLATFORM_METRICS, platform_metrics
+from replay.engine.response import Response, summary_metrics
 
 METRIC_CHANNELS = (
     "roll_rad",
@@ -54,8 +54,8 @@ PLATFORM_COLUMNS = PLATFORM_METRICS
 
 def metrics(response: Response, channels=METRIC_CHANNELS, *, platform: bool = False) -> dict[str, float]:
     """Every statistic of every one of ``channels`` (default: the car's, :data:`METRIC_COLUMNS`) of one response
-    (a :class:`replay.response.Response` or anything with ``time_s`` and ``channels()``, such as a quarter car's);
-    ``platform``: then the car's :data:`PLATFORM_COLUMNS` too (an undefined one NaN)."""
+    (a :class:`replay.engine.response.Response` or anything with ``time_s`` and ``channels()``, such as a quarter
+    car's); ``platform``: then the car's :data:`PLATFORM_COLUMNS` too (an undefined one NaN)."""
     summary = summary_metrics(response, channels)
     out = {f"{c}_{s}": summary[c][s] for c in channels for s in STATISTICS}
     if platform:

@@ -5,7 +5,7 @@ feature modes the inverse map can read, the optimiser's objectives, and the code
 decides a sweep's numbers. Two are defined, run by the same sweep, training, optimisation and
 prediction code:
 
-- :data:`INDYCAR`: the 7-DOF car on the seven-post rig (:class:`replay.indycar.rig.Rig`). Features ``paper``
+- :data:`INDYCAR`: the 7-DOF car on the seven-post rig (:class:`replay.full_car.rig.Rig`). Features ``paper``
   (the paper's four inputs: RMS of roll, pitch, heave and total weight transfer) and ``rich`` (RMS, peak
   and the three band RMS of those, the four travels, damper velocities and tyre-load variations; 80
   numbers).
@@ -25,12 +25,13 @@ from collections.abc import Callable
 import numpy as np
 
 from learn import metrics
-from replay.car import Car
-from replay.drive import CORNERS
-from replay.indycar.rig import Rig
+from replay.conventions import CORNERS
+from replay.engine.rig import PostRig
+from replay.full_car.car import Car
+from replay.full_car.rig import Rig
+from replay.full_car.setup import load_setup
 from replay.quarter_car.rig import QuarterCarRig
-from replay.rig import PostRig
-from replay.setup import load_quarter_car_setup, load_setup
+from replay.quarter_car.setup import load_quarter_car_setup
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +41,7 @@ class VehicleModel:
     Attributes:
         name: what ``--model`` and a sweep's manifest call it.
         called: how a sentence names it, article included ("an IndyCar").
-        rig: builds the :class:`replay.rig.PostRig` that simulates a list of its setups (:func:`on_car` binds the
+        rig: builds the :class:`replay.engine.rig.PostRig` that simulates a list of its setups (:func:`on_car` binds the
             IndyCar's to a car of its own).
         compiled_callback: compiles its rig's callback in this process (a sweep's workers do, before their work).
         load_sheet: reads one of its setup sheets (TOML).
@@ -52,7 +53,7 @@ class VehicleModel:
         objectives: name -> metric columns the optimiser averages (relative to the baseline).
         default_objective: the objective ``python -m learn.optimize`` minimises unless told.
         exclusion_parameters: where ``python -m learn.train --exclude`` measures a setup's neighbourhood.
-        default_input: the built-in drive of a sweep (:data:`replay.inputs.INPUTS`).
+        default_input: the built-in drive of a sweep (:data:`replay.road.inputs.INPUTS`).
         curve_table: whether its setups have the paper's table of curves (:func:`learn.features.table_vector`).
         plot_channels: channel -> (label, plotted unit, factor from SI) of a comparison report's figures.
         paper_result: what the paper found for this model, quoted beside a prediction's report.
@@ -162,5 +163,6 @@ MODELS = {model.name: model for model in (INDYCAR, QUARTER_CAR)}
 
 
 def on_car(car: Car) -> VehicleModel:
-    """The IndyCar model with ``car``'s fixed data (a vehicle sheet, :mod:`replay.car`) instead of the default."""
+    """The IndyCar model with ``car``'s fixed data (a vehicle sheet, :mod:`replay.full_car.car`) instead of the
+    default."""
     return dataclasses.replace(INDYCAR, rig=functools.partial(Rig, car=car))

@@ -51,8 +51,8 @@ from learn import pareto
 from learn.evaluate import replay_points
 from learn.features import FeatureError, drive_from_record, read_sweep
 from replay.cli import OUT_REPLACED, Parser, command, folder_path, seed_argument
-from replay.drive import Drive
 from replay.files import atomic_path, output_folder, replaced_folder, write_png
+from replay.road.drive import Drive
 
 COMMAND = "python -m learn.optimize"
 """The command, as it names itself in its help and in the output folders it makes."""

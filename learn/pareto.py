@@ -5,7 +5,7 @@
 A race engineer cannot have both at once: soft springs keep the contact patches' loads steady (grip) and let
 the floor move (platform), stiff ones the reverse. The front is every setup of the sweep's search space that
 no other beats on both, found by NSGA-II (pymoo) on the sweep's drive. Two objectives, lower
-better, from the car's platform and grip metrics (:func:`replay.platform.platform_metrics`):
+better, from the car's platform and grip metrics (:func:`replay.engine.platform.platform_metrics`):
 
 - grip: the contact-patch load variation, RMS about its mean over the static load, averaged over the four
   corners (:data:`GRIP`);
@@ -41,8 +41,9 @@ from tqdm import tqdm
 
 from learn.evaluate import replay_points
 from learn.features import FeatureError
-from replay.drive import CORNERS, Drive
+from replay.conventions import CORNERS
 from replay.files import write_atomically, write_png
+from replay.road.drive import Drive
 
 GRIP = tuple(f"tyre_load_variation_{c}_over_static" for c in CORNERS)
 PLATFORM = ("ride_height_front_m_rms_variation", "ride_height_rear_m_rms_variation")

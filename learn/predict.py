@@ -43,7 +43,7 @@ from learn.space import space_from_record
 from replay.cli import OUT_REPLACED, Parser, command, folder_path
 from replay.files import output_folder, replaced_folder
 from replay.input_files import read_json
-from replay.setup import SetupError
+from replay.sheets.sheet import SetupError
 
 COMMAND = "python -m learn.predict"
 """The command, as it names itself in its help and in the output folders it makes."""

@@ -22,7 +22,12 @@ from learn.bounds import (
 )
 from learn.families import scaled_curve
 from learn.models import QUARTER_CAR, VehicleModel
-from replay.setup import QuarterCarSetup, load_quarter_car_setup, quarter_car_setup_from_dict
+from replay.quarter_car.setup import (
+    QUARTER_CAR_BASELINE,
+    QuarterCarSetup,
+    load_quarter_car_setup,
+    quarter_car_setup_from_dict,
+)
 
 QUARTER_CAR_PARAMETERS = (
     Parameter(
@@ -57,7 +62,13 @@ class QuarterCarSpace:
     @classmethod
     def from_dict(cls, data: Mapping, *, source: str = "space", relative_to: Path | None = None) -> QuarterCarSpace:
         check_space_keys(source, data, cls.KEYS)
-        baseline = baseline_setup(source, data.get("baseline", "quarter_car"), relative_to, load_quarter_car_setup)
+        baseline = baseline_setup(
+            source,
+            data.get("baseline", "quarter_car"),
+            relative_to,
+            load_quarter_car_setup,
+            QUARTER_CAR_BASELINE.parent,
+        )
         corner = baseline.corner
         for key, table in (
             ("spring_force_n_vs_compression_m", corner.spring),

@@ -23,12 +23,12 @@ from learn.closed_loop import ClosedLoop  # noqa: E402
 from learn.features import CURVE_GRIDS, CURVES, curve_values  # noqa: E402
 from learn.inverse import SetupMap, correlation  # noqa: E402
 from learn.models import VehicleModel  # noqa: E402
+from replay.engine.platform import platform_metrics  # noqa: E402
 from replay.files import atomic_path, write_png  # noqa: E402
-from replay.platform import platform_metrics  # noqa: E402
+from replay.output.record import write_spectra_png  # noqa: E402
 from replay.quarter_car.forces import QuarterCar  # noqa: E402
 from replay.quarter_car.linear import LinearQuarterCar  # noqa: E402
-from replay.record import write_spectra_png  # noqa: E402
-from replay.setup import QuarterCarSetup  # noqa: E402
+from replay.quarter_car.setup import QuarterCarSetup  # noqa: E402
 
 QUARTER_CAR_CURVE_GRIDS = {"spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21)}
 QUARTER_CAR_CURVE_GRIDS["damper_force_n_vs_velocity_mps"] = np.linspace(-1.0, 1.0, 21)
@@ -257,7 +257,7 @@ def write_comparison(
 ) -> None:
     """``report.md`` with the parameter table (each column's deviation from the ``reference`` column in %), the
     metric table (deviations from its ``target`` column) and, for the car, the platform and grip table of each
-    response (:func:`replay.platform.platform_metrics`, deviations from the baseline), and ``time.png``,
+    response (:func:`replay.engine.platform.platform_metrics`, deviations from the baseline), and ``time.png``,
     ``spectra.png`` and ``curves.png`` (and for a quarter car ``frequency_response.png``), into the folder ``out``."""
     out = Path(out)
     sections = [f"# {title}", ""] + [line for note in notes for line in (note, "")]

@@ -31,7 +31,7 @@ import numpy as np
 
 from learn.features import FeatureError, read_sweep
 from replay.cli import OUT_WRITTEN_INTO, Parser, command, folder_path
-from replay.drive import CORNERS
+from replay.conventions import CORNERS
 from replay.files import output_folder, write_atomically, write_png
 
 CAR_METRICS = (

@@ -30,7 +30,7 @@ Optional groups of parameters (heave elements, inerters, the aero map, the wedge
 
 Bounds come from a TOML file (``learn/space.toml`` by default, :mod:`learn.bounds`). A sample can still
 be infeasible (springs alone stiffer in roll than the asked k_phi, which would need a negative anti-roll
-bar): :meth:`SearchSpace.setup` raises :class:`replay.setup.SetupError` naming the key, and a sweep
+bar): :meth:`SearchSpace.setup` raises :class:`replay.full_car.setup.SetupError` naming the key, and a sweep
 records it.
 
 The quarter car's space (:class:`learn.quarter_car_space.QuarterCarSpace`,
@@ -73,11 +73,10 @@ from learn.families import (
 )
 from learn.models import INDYCAR, QUARTER_CAR, VehicleModel, on_car
 from learn.quarter_car_space import QuarterCarSpace
-from replay.car import Car
-from replay.input_files import read_toml
-from replay.limits import CURVE_RANGES, RANGES
-from replay.setup import (
-    AXLES,
+from replay.conventions import AXLES, Range
+from replay.full_car.car import Car
+from replay.full_car.setup import (
+    SETUPS_DIR,
     AxleSetup,
     Setup,
     check_floor_above_road,
@@ -85,7 +84,8 @@ from replay.setup import (
     setup_from_dict,
     springs_roll_stiffness_nm_per_rad,
 )
-from replay.tables import Range
+from replay.input_files import read_toml
+from replay.sheets.limits import CURVE_RANGES, RANGES
 
 DEFAULT_SPACE = Path(__file__).resolve().parent / "space.toml"
 QUARTER_CAR_SPACE = Path(__file__).resolve().parent / "quarter_car_space.toml"
@@ -173,7 +173,7 @@ class SearchSpace:
         lower, upper: (n_parameters,) bounds in :data:`NAMES` order; lower == upper fixes a parameter.
         sampler: one of :data:`SAMPLERS`.
         source: the file it came from.
-        car: the car whose setups these are (a vehicle sheet, :mod:`replay.car`).
+        car: the car whose setups these are (a vehicle sheet, :mod:`replay.full_car.car`).
     """
 
     baseline: Setup
@@ -204,7 +204,7 @@ class SearchSpace:
         check_space_keys(source, data, cls.KEYS)
         car = car or Car.default()
         loader = functools.partial(load_setup, car=car)
-        baseline = baseline_setup(source, data.get("baseline", "baseline"), relative_to, loader)
+        baseline = baseline_setup(source, data.get("baseline", "baseline"), relative_to, loader, SETUPS_DIR)
         knee0 = space_number(source, "baseline_damper_knee_mps", data.get("baseline_damper_knee_mps", 0.10))
         for axle_name, axle in zip(AXLES, baseline.axles, strict=True):
             check_family_baseline(source, axle_name, axle, knee0)
@@ -267,7 +267,7 @@ class SearchSpace:
     def feasible(self, values: np.ndarray, *, margin: float = 0.01) -> np.ndarray:
         """Points moved into the bounds (a network may step outside them), and each axle's k_phi raised to at
         least ``1 + margin`` times what its springs alone give (where the bounds allow): the nearest setup that
-        needs no negative anti-roll bar (:meth:`replay.setup.Setup.check_feasible`)."""
+        needs no negative anti-roll bar (:meth:`replay.full_car.setup.Setup.check_feasible`)."""
         values = np.clip(np.atleast_2d(np.asarray(values, dtype=float)), self.lower, self.upper)
         for axle_name, axle, t_m in zip(AXLES, self.baseline.axles, self.car.track_m, strict=True):
             k_phi = NAMES.index(f"roll_stiffness_{axle_name}_nm_per_deg")
@@ -344,7 +344,7 @@ def load_space(path: Path = DEFAULT_SPACE, *, car: Car | None = None) -> Space:
 
 def space_from_record(record: Mapping, car: Mapping | None = None) -> Space:
     """The space a sweep manifest's ``space`` (``to_dict()`` of a space) describes, on the manifest's ``car``
-    (:meth:`replay.car.Car.record`; none: the model's own car)."""
+    (:meth:`replay.full_car.car.Car.record`; none: the model's own car)."""
     cls = _model_class("sweep manifest", record)
     car = None if car is None else Car.from_record(car)
     return cls.from_record(record, **_car_option("sweep manifest", cls, car))

@@ -9,7 +9,7 @@ how a point's values make a setup (:func:`apply`):
 
 - ``heave``: the heave elements' ``heave_spring_rate_{axle}_n_per_m`` and ``heave_damping_{axle}_ns_per_m`` (at
   the element) and ``heave_packer_gap_{axle}_m`` (the baseline's heave stop moved to that first contact). The
-  baseline sheet must have a heave element with a stop on both axles (``replay/setups/heave.toml``).
+  baseline sheet must have a heave element with a stop on both axles (``replay/full_car/setups/heave.toml``).
 - ``inerters``: the corner inerters' ``inerter_{axle}_kg`` (at the inerter); the baseline must have them.
 - ``heave_inerters``: the heave inerters' ``heave_inerter_{axle}_kg`` (at the heave element); the baseline must have
   a heave element on both axles, with or without an inerter (0 is no inerter, so its bounds are the space file's).
@@ -18,8 +18,8 @@ how a point's values make a setup (:func:`apply`):
   h_k,static +- :data:`MAP_HALF_SPAN_M`, front on the front ride height, rear on the rear. Its baseline is the
   baseline's constant ``[aero]``: levels Cl A x share and Cl A x (1 - share), slopes 0, a flat map that replays
   as the constant Cl A does.
-- ``wedge``: ``spring_perch_offset_{corner}_m`` per corner (:class:`replay.setup.CornerOverride`) and
-  ``arb_preload_{axle}_n`` per axle (:attr:`replay.setup.AxleSetup.arb_preload_n`).
+- ``wedge``: ``spring_perch_offset_{corner}_m`` per corner (:class:`replay.full_car.setup.CornerOverride`) and
+  ``arb_preload_{axle}_n`` per axle (:attr:`replay.full_car.setup.AxleSetup.arb_preload_n`).
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ import numpy as np
 
 from learn.bounds import Parameter, SpaceError
 from learn.families import bump_stop_curve
-from replay.car import Car
-from replay.limits import RANGES
-from replay.setup import AXLES, CORNER_SECTIONS, Aero, AeroMap, AxleSetup, CornerOverride, Setup
-from replay.tables import Range
+from replay.conventions import AXLES, Range
+from replay.full_car.car import Car
+from replay.full_car.setup import CORNER_SECTIONS, Aero, AeroMap, AxleSetup, CornerOverride, Setup
+from replay.sheets.limits import RANGES
 
 HEAVE = tuple(
     p

@@ -7,9 +7,9 @@
 ``--model`` picks the vehicle (:mod:`learn.models`): the IndyCar on the seven-post rig (default) or the
 paper's quarter car on one post; its search space is ``learn/space.toml`` or
 ``learn/quarter_car_space.toml`` unless ``--space`` names another (whose ``model`` key must agree).
-``--car`` names the IndyCar's vehicle sheet (:mod:`replay.car`, default ``replay/cars/indycar.toml``): the
-manifest records it, and learn's later commands take the car from there.
-The drive is a built-in input (``--input``, :data:`replay.inputs.INPUTS`: the embedded default lap for the
+``--car`` names the IndyCar's vehicle sheet (:mod:`replay.full_car.car`, default ``replay/full_car/cars/indycar.toml``):
+the manifest records it, and learn's later commands take the car from there.
+The drive is a built-in input (``--input``, :data:`replay.road.inputs.INPUTS`: the embedded default lap for the
 car, the swept sine for the quarter car unless told), a road-profile CSV (``--road``), or the drive that
 drive-file iteration found for a logged lap (``--lap``: the ``<name>.drive.csv`` that ``python -m replay.lap
 --telemetry LOG`` saves, road plus body-load correction); it is the track for every setup. A quarter car
@@ -58,14 +58,14 @@ from learn.engine import (
 )
 from learn.models import INDYCAR, MODELS, VehicleModel
 from learn.space import DEFAULT_SPACES, SpaceError, load_space
-from replay.car import CarError, load_car
 from replay.cli import Parser, command, folder_path, seed_argument
-from replay.crg import CrgError
-from replay.drive import MAX_STEPS, Drive, DriveError, read_road_csv
+from replay.engine.runner import DivergedError
 from replay.files import output_folder
-from replay.inputs import INPUTS
-from replay.runner import DivergedError
-from replay.setup import SetupError
+from replay.full_car.car import CarError, load_car
+from replay.road.crg import CrgError
+from replay.road.drive import MAX_STEPS, Drive, DriveError, read_road_csv
+from replay.road.inputs import INPUTS
+from replay.sheets.sheet import SetupError
 
 DEFAULT_OUT = Path("logs") / "sweep"
 MAX_WORK = 10**10
@@ -192,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument(
         "--input",
         choices=list(INPUTS),
-        help="a built-in drive (replay/inputs.py). Default: default-lap for the car, swept-sine for the quarter car",
+        help="a built-in drive (replay/road/inputs.py). Default: default-lap for the car, swept-sine for the "
+        "quarter car",
     )
     source.add_argument(
         "--lap",
@@ -215,7 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="search-space bounds (TOML). Default: the model's, learn/space.toml or learn/quarter_car_space.toml",
     )
-    parser.add_argument("--car", type=Path, help="IndyCar's vehicle sheet (TOML). Default: replay/cars/indycar.toml")
+    parser.add_argument(
+        "--car", type=Path, help="IndyCar's vehicle sheet (TOML). Default: replay/full_car/cars/indycar.toml"
+    )
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the drive (quick runs)")
     parser.add_argument(
         "--chunk-size", type=int, default=CARS_PER_MODEL, help="samples per chunk file and task. Default: %(default)s"

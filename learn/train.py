@@ -58,7 +58,7 @@ from learn.sensitivity import DETERMINED_R, forward_surrogate, identifiability, 
 from replay.cli import OUT_REPLACED, Parser, command, folder_path, seed_argument
 from replay.files import output_folder, replaced_folder
 from replay.input_files import read_json
-from replay.setup import SetupError
+from replay.sheets.sheet import SetupError
 
 COMMAND = "python -m learn.train"
 """The command, as it names itself in its help and in the output folders it makes."""

@@ -1,1 +1,1 @@
-"""The MJCF templates (``*.xml``), installed as package data and found with :func:`replay.car.mjcf_path`."""
+"""The MJCF templates (``*.xml``), installed as package data and found with :func:`replay.full_car.car.mjcf_path`."""

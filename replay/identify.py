@@ -14,17 +14,17 @@ low-passed at :data:`SLOW_HZ` (docs/identify.md):
   travel offset between the log's zero and the model's design position, which enters linearly and is
   projected out of the fit (its optimum is a mean);
 - a wheel the log shows on the road (its travel keeps the road's roughness) must keep some of its static
-  load in the model: lifting it is penalised (:func:`replay.identify_fit.lift_residual`), since a car that
+  load in the model: lifting it is penalised (:func:`replay.fit.identification.lift_residual`), since a car that
   reaches the log's travels by lifting a wheel is not the logged car; and the sheet's stops are moved out
-  to the log's own travel extremes where they sit inside them (:func:`replay.slow_response.stops_outside_log`);
-- the model is the rig's: :class:`replay.rig.Rig`, stops, coils going loose and the tyres included, at
+  to the log's own travel extremes where they sit inside them (:func:`replay.fit.slow_response.stops_outside_log`);
+- the model is the rig's: :class:`replay.engine.rig.Rig`, stops, coils going loose and the tyres included, at
   its production step; the Jacobian is one rollout of one batched rig, a car per perturbed
   parameter;
 - samples where the log's own fast travel shows the road working hard weigh less
-  (:func:`replay.slow_response.quiet_road_weight`);
+  (:func:`replay.fit.slow_response.quiet_road_weight`);
 - the fit is the posterior's mode, each parameter with a prior spread of :data:`PRIOR_SPREAD` about its
   start, weighed against the residual noise; each parameter's uncertainty comes from J^T J and the
-  residuals' variance (never below :data:`replay.identify_fit.PRECISION` of the slow travels) and correlation
+  residuals' variance (never below :data:`replay.fit.identification.PRECISION` of the slow travels) and correlation
   length, and its verdict from learn/sensitivity.py's R_bound: at least :data:`DETERMINED_R` is "determined", else "not
   determined by this log", held near its start by the prior, and the report names the parameter it
   trades against.
@@ -36,116 +36,35 @@ It writes the identified vehicle and setup sheets (TOML, which ``replay.lap --ca
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
-import re
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import tomli_w
-
-from replay.car import DEFAULT_CAR, CarError, load_car
 from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command, folder_path
-from replay.drive import CORNERS, DriveError
-from replay.files import output_folder, write_atomically
-from replay.identify_fit import (
-    DETERMINED_R,
-    MIN_SPEED_MPS,
+from replay.engine.runner import DivergedError
+from replay.files import output_folder
+from replay.fit.identification import (
     PRIOR_SPREAD,
-    ROUNDS,
-    TRAVEL_GAINS,
-    Identification,
-    Start,
-    correlation_samples,
     identify,
-    posterior,
-    r_bound,
 )
-from replay.runner import DivergedError
-from replay.setup import BASELINE, SAFE_NAME, SetupError, load_setup
-from replay.slow_response import INDEPENDENT_SHARE, PARAMETERS, SLOW_HZ, IdentifyError, replayed_lap
-from replay.tables import TableError
-from replay.telemetry import TelemetryError, read_telemetry, select_lap
-
-__all__ = [
-    "DETERMINED_R",
-    "INDEPENDENT_SHARE",
-    "MIN_SPEED_MPS",
-    "PARAMETERS",
-    "PRIOR_SPREAD",
-    "Identification",
-    "IdentifyError",
-    "Start",
-    "TRAVEL_GAINS",
-    "correlation_samples",
-    "format_report",
-    "identify",
-    "main",
-    "named",
-    "posterior",
-    "r_bound",
-    "replayed_lap",
-    "sheet_name",
-    "write_outputs",
-]
-"""What identification offers its callers (replay/lap.py, tests/test_identify.py, bench/), wherever it lives."""
-
-
-def sheet_name(log_path: Path) -> str:
-    """The identified sheets' name: the log's stem made a plain file name (:data:`replay.setup.SAFE_NAME`)."""
-    stem = re.sub(r"[^A-Za-z0-9 _.+-]", "_", log_path.stem).lstrip(" _.+-") or "log"
-    name = f"{stem[:66]}_identified"
-    return name if SAFE_NAME.fullmatch(name) else "log_identified"
-
-
-def named(identification: Identification, name: str, log_path: Path) -> Identification:
-    """The identification with its sheets named ``name`` and described as identified from ``log_path``."""
-    description = f"identified from {log_path.name} by python -m replay.identify"
-    car = dataclasses.replace(identification.car, name=name, description=description)
-    setup = dataclasses.replace(identification.setup, name=name, description=description)
-    return dataclasses.replace(identification, car=car, setup=setup)
-
-
-def write_outputs(identification: Identification, out_dir: Path, name: str) -> dict[str, Path]:
-    """The vehicle sheet, the setup sheet and the JSON report, each written whole (temporary name, then rename)."""
-    paths = {kind: out_dir / f"{name}.{kind}" for kind in ("car.toml", "setup.toml", "identify.json")}
-    write_atomically(paths["car.toml"], tomli_w.dumps(identification.car.to_dict()))
-    identification.setup.write(paths["setup.toml"])
-    write_atomically(paths["identify.json"], json.dumps(identification.report(), indent=2) + "\n")
-    return paths
-
-
-def format_report(identification: Identification) -> str:
-    """The estimates as a table, then the slow travel error per corner."""
-    lines = [f"{'parameter':34s} {'start':>11s} {'identified':>11s} {'+-':>10s} {'R_bound':>8s}  verdict"]
-    for e in identification.estimates:
-        trade = f" (trades against {e.trades_against}, r = {e.correlation:+.2f})" if e.trades_against else ""
-        trade = "" if e.determined or e.at_limit else trade
-        lines.append(
-            f"{e.name:34s} {e.start:11.5g} {e.identified:11.5g} {e.uncertainty:10.3g} {e.r_bound:8.4f}  "
-            f"{e.verdict}{trade}"
-        )
-    for label, values in (("start", identification.start_error_pct), ("identified", identification.error_pct)):
-        corners = ", ".join(f"{c} {v:.1f} %" for c, v in zip(CORNERS, values, strict=True))
-        lines.append(f"slow travel error ({label}, below {SLOW_HZ:g} Hz): {corners}")
-    gains = identification.travel_gain
-    if np.any(gains != 1.0):
-        lines.append(
-            f"the log reads {gains[0]:.3g} (front) and {gains[2]:.3g} (rear) times the identified car's wheel travel: "
-            f"with these sheets as --car and --setup, give travel_*_m a scale of 1/gain in the channel map"
-        )
-    if not identification.settled:
-        lines.append(f"note: the residual noise still moved after {ROUNDS} fits: the uncertainties are rough")
-    return "\n".join(lines)
+from replay.fit.pipeline import format_report, named, sheet_name, write_outputs
+from replay.fit.slow_response import IdentifyError
+from replay.full_car.car import DEFAULT_CAR, CarError, load_car
+from replay.full_car.setup import BASELINE, load_setup
+from replay.road.drive import DriveError
+from replay.sheets.sheet import SetupError
+from replay.sheets.tables import TableError
+from replay.telemetry.read import TelemetryError, read_telemetry, select_lap
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="python -m replay.identify", description=__doc__.split("\n\n")[0])
     parser.add_argument("--telemetry", type=Path, required=True, help="the log (any format replay.lap reads)")
     parser.add_argument(
-        "--channel-map", "--channels", type=Path, help="TOML naming the log's channels (see replay/channel_maps/)"
+        "--channel-map",
+        "--channels",
+        type=Path,
+        help="TOML naming the log's channels (see replay/telemetry/channel_maps/)",
     )
     parser.add_argument("--lap", type=int, help="which lap of the log. Default: the fastest complete lap")
     parser.add_argument("--car", type=Path, default=DEFAULT_CAR, help="vehicle sheet to start from (%(default)s)")

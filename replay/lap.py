@@ -1,7 +1,7 @@
 """``python -m replay.lap``: replay one lap on the virtual seven-post rig and record what the car did.
 
-With no argument it runs the embedded synthetic default lap (replay/track.py) with the baseline
-setup (replay/setups/baseline.toml) and writes into ``logs/``:
+With no argument it runs the embedded synthetic default lap (replay/road/track.py) with the baseline
+setup (replay/full_car/setups/baseline.toml) and writes into ``logs/``:
 
 - ``<name>.rrd``: rerun recording with a blueprint (3D rig beside time series); the ``view it:`` line it
   prints opens it (the ``rerun`` of this Python's environment),
@@ -15,7 +15,7 @@ setup (replay/setups/baseline.toml) and writes into ``logs/``:
 
 and prints the summary as a table. With ``--telemetry`` it first makes the car the logged one: unless it
 is given both ``--car`` and ``--setup`` (then it takes them as they are), it identifies the car from the
-log's slow response (replay/identify.py, starting from the sheets it is given) and writes the identified
+log's slow response (replay/fit/pipeline.py, starting from the sheets it is given) and writes the identified
 sheets (``<name>.car.toml``, ``<name>.setup.toml``, ``<name>.identify.json``). Then it finds, by
 drive-file iteration over the whole band, the drive (road, and body loads for the slow part) under which
 that car reproduces the logged damper travels, and saves it (``<name>.drive.csv``, replayable with
@@ -36,30 +36,28 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
-from replay import drive_iteration, identify
-from replay.car import DEFAULT_CAR, Car, CarError, load_car
 from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command, folder_path
-from replay.credibility import not_credible
-from replay.drive import MAX_STEPS, Drive, DriveError, drive_channels, read_road_csv
-from replay.files import append_suffix, output_folder
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig
-from replay.limits import SAFE_NAME, SAFE_NAME_RULE
-from replay.logged_lap import Lap
-from replay.record import format_summary_table, write_all, write_iteration_png, write_topics_mcap
-from replay.rerun_view import CarGeometry
-from replay.response import summary_metrics
-from replay.runner import DivergedError
-from replay.setup import BASELINE, Setup, SetupError, load_setup
-from replay.tables import TableError
-from replay.telemetry import TelemetryError, read_telemetry, select_lap
-from replay.track import default_lap
+from replay.engine.response import summary_metrics
+from replay.engine.runner import DivergedError
+from replay.files import output_folder
+from replay.fit.credibility import not_credible
+from replay.fit.pipeline import drive_from_telemetry
+from replay.fit.slow_response import IdentifyError
+from replay.full_car.car import DEFAULT_CAR, Car, CarError, load_car
+from replay.full_car.rig import PRODUCTION_STEP_S, Rig
+from replay.full_car.setup import BASELINE, load_setup
+from replay.output.record import format_summary_table, write_all
+from replay.output.rerun_view import CarGeometry
+from replay.road.drive import MAX_STEPS, Drive, DriveError, read_road_csv
+from replay.road.track import default_lap
+from replay.sheets.limits import SAFE_NAME, SAFE_NAME_RULE
+from replay.sheets.sheet import SetupError
+from replay.sheets.tables import TableError
+from replay.telemetry.read import TelemetryError
 
 LOGS_DIR = Path("logs")
-DRIVE_SUFFIXES = (".drive.csv", ".drive.mcap", ".iteration.png")
-"""What ``--telemetry`` writes beside the replay's outputs, after the stem."""
 
 
 def _step_s(text: str) -> float:
@@ -105,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--channel-map",
         type=Path,
         help="TOML naming the log's channels, units, signs, travel zero, scale and offset (see "
-        "replay/channel_maps/, docs/inputs.md). Default: the one shipped for the log's format (and car)",
+        "replay/telemetry/channel_maps/, docs/inputs.md). Default: the one shipped for the log's format (and car)",
     )
     parser.add_argument(
         "--setup",
@@ -157,96 +155,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="never open the rerun viewer (by default it opens when a display is available)",
     )
     return parser
-
-
-def identified_sheets(
-    lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path, fit_travel_gains: bool | None = None
-) -> tuple[Car, Path, Lap]:
-    """Identify the logged car from ``lap``, starting from ``car`` and ``setup``; write its sheets and report into
-    ``out_dir`` as ``<name>.car.toml`` etc. The identified car, its setup sheet's path, and the lap in its wheel
-    travels (the identified travel gains taken out)."""
-    identification = identify.identify(lap, car, setup, fit_travel_gains=fit_travel_gains)
-    identification = identify.named(identification, identify.sheet_name(log_path), log_path)
-    paths = identify.write_outputs(identification, out_dir, name)
-    determined = sum(e.determined for e in identification.estimates)
-    gain = identification.travel_gain
-    fitted = identification.fitted_travel_gains
-    read = f", the log reading {gain[0]:.3g} / {gain[2]:.3g} times its wheel travel" if fitted else ""
-    print(
-        f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
-        f"travel error {np.round(identification.error_pct, 1)} %{read}): wrote {', '.join(map(str, paths.values()))}"
-    )
-    return identification.car, paths["setup.toml"], identification.wheel_travel_lap(lap)
-
-
-def drive_from_telemetry(
-    path: Path,
-    setup_path: Path | None,
-    out_dir: Path,
-    *,
-    lap_number: int | None,
-    channel_map: Path | None,
-    name: str | None,
-    car: Car | None = None,
-    identify_car: bool = False,
-    fit_travel_gains: bool | None = None,
-    tie_rear_road: bool = False,
-    vertical_acceleration_weight: float = 0.0,
-    max_steps: int = MAX_STEPS,
-) -> tuple[Drive, Car | None, Path]:
-    """Find the drive that reproduces a logged lap's travels over the whole band and save it: on the car of
-    ``car`` and ``setup_path`` as they are or, with ``identify_car``, on the car identified from the log starting
-    from them (its sheets written beside the drive). The drive, and the car and setup sheet it was found on."""
-    lap = select_lap(read_telemetry(path, channel_map=channel_map, max_steps=max_steps), lap_number)
-    if tie_rear_road and lap.speed_mps.max() < identify.MIN_SPEED_MPS:
-        raise TelemetryError(
-            f"{path}: speed_mps: --tie-rear-road needs the car's speed (a wheelbase later is a time only at speed), "
-            f"expected at least {identify.MIN_SPEED_MPS:g} m/s, got at most {lap.speed_mps.max():.3g} m/s"
-        )
-    label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
-    setup_path = setup_path or BASELINE
-    if identify_car:
-        car, setup_path, lap = identified_sheets(
-            lap, car or Car.default(), load_setup(setup_path, car=car), out_dir, name or label, path, fit_travel_gains
-        )
-    with tqdm(total=drive_iteration.WHOLE_BAND_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
-
-        def show(iteration):
-            bar.update()
-            bar.set_postfix_str(f"worst corner {iteration.error_pct.max():.1f} %")
-
-        found = drive_iteration.identify_logged_drive(
-            lap,
-            car,
-            load_setup(setup_path, car=car),
-            label,
-            tie_rear_road=tie_rear_road,
-            vertical_acceleration_weight=vertical_acceleration_weight,
-            progress=show,
-        )
-    result = found.result
-    for iteration in result.history:
-        print(drive_iteration.format_iteration(iteration))
-    low, high = result.band_hz
-    band = f"{low:g}-{high:g} Hz" if low > 0 else f"the whole band to {high:g} Hz (mean left out)"
-    print(f"best: pass {result.best.number}, travel error in {band} {np.round(result.best.error_pct, 1)} % per corner")
-    paths = {suffix: append_suffix(out_dir / (name or label), suffix) for suffix in DRIVE_SUFFIXES}
-    result.drive.write_csv(paths[".drive.csv"])
-    write_topics_mcap(
-        paths[".drive.mcap"], drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}
-    )
-    errors = np.array([it.error_pct for it in result.history])
-    write_iteration_png(
-        paths[".iteration.png"],
-        found.loads.time_s,
-        found.target_travel_m,
-        result.simulated_travel_m,
-        errors,
-        simulated_pass=result.best.number,
-    )
-    for path in paths.values():
-        print(f"  wrote {path}")
-    return result.drive, car, setup_path
 
 
 def replay_lap(
@@ -336,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             drive = read_road_csv(args.road) if args.road else default_lap()
-    except (DriveError, TelemetryError, SetupError, TableError, CarError, identify.IdentifyError, DivergedError) as err:
+    except (DriveError, TelemetryError, SetupError, TableError, CarError, IdentifyError, DivergedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:

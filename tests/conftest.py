@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.drive import Drive
-from replay.indycar.rig import PRODUCTION_STEP_S
-from replay.setup import load_setup
-from replay.tables import Table
+from replay.full_car.rig import PRODUCTION_STEP_S
+from replay.full_car.setup import load_setup
+from replay.road.drive import Drive
+from replay.sheets.tables import Table
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 """The real logs and road of the repository's examples/ folder (their sources and licences in its README)."""

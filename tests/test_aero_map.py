@@ -9,8 +9,9 @@ import pytest
 from conftest import constant_drive
 from test_callback import assert_compiled_is_the_reference_at_random_states, random_drive
 
-from replay.indycar.rig import Rig
-from replay.setup import SETUPS_DIR, AeroMap, SetupError, load_setup, setup_from_dict
+from replay.full_car.rig import Rig
+from replay.full_car.setup import SETUPS_DIR, AeroMap, load_setup, setup_from_dict
+from replay.sheets.sheet import SetupError
 
 FRONT_AXIS_M = (-0.02, 0.01, 0.03, 0.05, 0.08)
 REAR_AXIS_M = (0.0, 0.045, 0.1)

@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 from conftest import with_axles
 
-from replay import callback, mujoco_structs
-from replay.drive import Drive
-from replay.indycar import kernel
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig
+from replay.engine import callback, mujoco_structs
+from replay.engine.runner import rollout_rigs
+from replay.full_car import kernel
+from replay.full_car.rig import PRODUCTION_STEP_S, Rig
+from replay.full_car.setup import Aero
 from replay.quarter_car.rig import QuarterCarRig
-from replay.runner import rollout_rigs
-from replay.setup import Aero, load_quarter_car_setup
+from replay.quarter_car.setup import load_quarter_car_setup
+from replay.road.drive import Drive
 
 
 def other_setups(baseline):
@@ -137,11 +138,12 @@ def test_a_rollout_takes_rigs_of_one_vehicle(baseline):
 CACHE_PROBE = """
 import mujoco
 import numpy as np
-from replay import callback, mujoco_structs
-from replay.indycar import kernel
-from replay.indycar.rig import Rig
+from replay.engine import callback, mujoco_structs
+from replay.full_car import kernel
+from replay.full_car.rig import Rig
 from replay.quarter_car.rig import QuarterCarRig
-from replay.setup import load_quarter_car_setup, load_setup
+from replay.full_car.setup import load_setup
+from replay.quarter_car.setup import load_quarter_car_setup
 
 print(kernel.compiled_control()[1].cache_hits)
 for rig in (Rig([load_setup()]), QuarterCarRig([load_quarter_car_setup()])):

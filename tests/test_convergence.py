@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig
-from replay.setup import load_setup
-from replay.track import default_lap
+from replay.full_car.rig import PRODUCTION_STEP_S, Rig
+from replay.full_car.setup import load_setup
+from replay.road.track import default_lap
 
 DURATION_S = 20.0
 FINEST_S = PRODUCTION_STEP_S / 8

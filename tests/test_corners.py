@@ -9,9 +9,10 @@ import pytest
 from conftest import constant_drive
 from test_callback import assert_compiled_is_the_reference_at_random_states
 
-from replay.indycar.forces import CarForces
-from replay.indycar.rig import Rig
-from replay.setup import SetupError, setup_from_dict
+from replay.full_car.forces import CarForces
+from replay.full_car.rig import Rig
+from replay.full_car.setup import setup_from_dict
+from replay.sheets.sheet import SetupError
 
 SECTIONS = ("front_left", "front_right", "rear_left", "rear_right")
 

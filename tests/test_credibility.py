@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 from conftest import constant_drive
 
-from replay.credibility import MAX_AIRBORNE_SHARE, MAX_ROLL_DEG, not_credible
-from replay.indycar.rig import Rig
-from replay.logged_lap import G_MPS2
+from replay.conventions import STANDARD_GRAVITY_MPS2
+from replay.fit.credibility import MAX_AIRBORNE_SHARE, MAX_ROLL_DEG, not_credible
+from replay.full_car.rig import Rig
 
 
 @pytest.fixture(scope="module")
 def cornering(baseline):
     """2 s at 2 g of steady cornering and 60 m/s on the baseline car: hard, and what a race car does."""
     rig = Rig([baseline])
-    drive = rig.prepare(constant_drive(2.0, ay_mps2=2 * G_MPS2, speed_mps=60.0))
+    drive = rig.prepare(constant_drive(2.0, ay_mps2=2 * STANDARD_GRAVITY_MPS2, speed_mps=60.0))
     return rig.responses(drive, *rig.run(drive))[0]
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.crg import CrgError, read_crg
+from replay.road.crg import CrgError, read_crg
 
 # The synthetic field: u 100..102 m by 0.05 (41 records), v -0.4..0.4 m by 0.1 (9 long sections),
 # z = 1.5 + 0.01 u + 0.002 v plus four bumps of +-H whose sum and u, v moments vanish, so the

@@ -11,12 +11,13 @@ from conftest import with_axles
 from scipy import signal
 
 from learn.families import scaled_curve
-from replay import callback, drive_iteration
-from replay.car import GRAVITY_MPS2
-from replay.drive import Drive
-from replay.indycar.rig import Rig
-from replay.telemetry import CHANNEL_MAPS, read_telemetry, select_lap
-from replay.track import default_lap
+from replay.conventions import GRAVITY_MPS2
+from replay.engine import callback
+from replay.fit import drive_iteration
+from replay.full_car.rig import Rig
+from replay.road.drive import Drive
+from replay.road.track import default_lap
+from replay.telemetry.read import CHANNEL_MAPS, read_telemetry, select_lap
 
 BAND_HZ = (2.0, 20.0)
 
@@ -335,7 +336,7 @@ def test_a_tied_road_without_speed_is_refused_in_one_line(tmp_path, capsys):
     """A wheelbase later is a time only at speed: --tie-rear-road on a log with no speed is refused before anything
     is identified or written."""
     from replay import lap as lap_cli
-    from replay.logged_lap import Lap, write_lap_csv
+    from replay.telemetry.logged_lap import Lap, write_lap_csv
 
     time_s = np.arange(0.0, 12.0, 0.01)
     zeros = np.zeros_like(time_s)

@@ -9,15 +9,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from replay.car import Car, mjcf_path
-from replay.drive import CORNERS
-from replay.forces import ONSET_WIDTH_M, AntiRollBar, CoilSpring, Damper, Tyre
-from replay.indycar.forces import CarForces, wheel_kinematics
-from replay.setup import SetupError
-from replay.tables import Table
+from replay.conventions import CORNERS
+from replay.engine.forces import ONSET_WIDTH_M, AntiRollBar, CoilSpring, Damper, Tyre
+from replay.engine.rig import mjcf_path
+from replay.full_car.car import Car
+from replay.full_car.forces import CarForces, wheel_kinematics
+from replay.sheets.sheet import SetupError
+from replay.sheets.tables import Table
 
 G = 9.81
-# Table 1 / mjcf/car.xml, typed in rather than read from the code under test
+# Table 1 / mjcf/full_car/car.xml, typed in rather than read from the code under test
 M_S = 547.24
 M_U = np.array([29.4, 29.4, 33.7, 33.7])
 A1, A2 = 1.836, 1.248
@@ -35,7 +36,7 @@ def car() -> Car:
 
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(mjcf_path("car.xml")))
+    return mujoco.MjModel.from_xml_path(str(mjcf_path("full_car/car.xml")))
 
 
 @pytest.fixture(scope="module")

@@ -58,12 +58,12 @@ from test_telemetry import iracing_columns, motec_channels, synthetic_lap, write
 from learn import predict, sweep, train
 from learn.space import DEFAULT_SPACE, QUARTER_CAR_SPACE
 from replay import lap
-from replay.crg import CrgError, read_crg
-from replay.inputs import BELGIAN_BLOCK_SPEED_MPS
-from replay.log_formats import TelemetryError
-from replay.logged_lap import write_lap_csv, write_lap_mcap
-from replay.setup import BASELINE
-from replay.telemetry import CHANNEL_MAPS, read_telemetry
+from replay.full_car.setup import BASELINE
+from replay.road.crg import CrgError, read_crg
+from replay.road.inputs import BELGIAN_BLOCK_SPEED_MPS
+from replay.telemetry.log_formats import TelemetryError
+from replay.telemetry.logged_lap import write_lap_csv, write_lap_mcap
+from replay.telemetry.read import CHANNEL_MAPS, read_telemetry
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = int(os.environ.get("SEVENPOST_FUZZ_EXAMPLES", "40"))
@@ -364,7 +364,7 @@ def test_fuzz_search_spaces(tmp_path, tiny_road):
     bases = [tomllib.loads(p.read_text()) for p in (DEFAULT_SPACE, QUARTER_CAR_SPACE)]
     bases[0]["bounds"]["damper_rebound_ratio_front"] = [1.2, 1.8]
     for base in bases:
-        base["baseline"] = str(ROOT / "replay" / "setups" / f"{base.get('baseline', 'baseline')}.toml")
+        base["baseline"] = str(ROOT / "replay" / "full_car" / "setups" / f"{base.get('baseline', 'baseline')}.toml")
     cases = [("space.toml", dumps_toml(base)) for base in bases]
     cases += [("space.toml", toml_case(rng, bases[k % 2])) for k in range(EXAMPLES // 2)]
 
@@ -644,9 +644,9 @@ def test_a_diverging_setup_is_one_line_naming_its_file_and_the_likely_key(tmp_pa
     """A damper of 8e4 N s/m at the wheel is beyond RK4's stability at 1 ms on a 29.4 kg wheel (c dt / m = 2.7):
     allowed here past the sheet's limit, it diverges within the first steps, and the error names the sheet and
     the damper motion ratio, the value at the end of its range."""
-    import replay.corner_setup
+    import replay.sheets.corner_setup
 
-    monkeypatch.setattr(replay.corner_setup, "WHEEL_DAMPING_MAX_NS_PER_M", 1e6)
+    monkeypatch.setattr(replay.sheets.corner_setup, "WHEEL_DAMPING_MAX_NS_PER_M", 1e6)
     data = tomllib.loads(BASELINE.read_text())
     for axle in ("front", "rear"):
         data[axle].update(damper_motion_ratio=2.0, damper_force_n_vs_velocity_mps=[[-5, -1e5], [0, 0], [5, 1e5]])

@@ -24,9 +24,10 @@ from test_fuzz import judge, lap_outputs_finite, run_main
 from learn import dataset, predict, sweep, train
 from learn.space import DEFAULT_SPACE, load_space
 from replay import lap
-from replay.car import CARS_DIR, DEFAULT_CAR, load_car
+from replay.full_car.car import CARS_DIR, DEFAULT_CAR, load_car
+from replay.full_car.setup import BASELINE, SETUPS_DIR, load_setup
 from replay.quarter_car import cli as quarter_car
-from replay.setup import BASELINE, SETUPS_DIR, load_quarter_car_setup, load_setup
+from replay.quarter_car.setup import load_quarter_car_setup
 
 LEARN = Path(__file__).resolve().parent.parent / "learn"
 tiny_road = test_fuzz.tiny_road  # the fuzz suite's 0.3 s road

@@ -26,8 +26,8 @@ from learn import optimize, predict, sensitivity_report, sweep, train
 from replay import identify, lap
 from replay.cli import INTERRUPTED
 from replay.files import OUTPUT_MARKER
+from replay.output.record import OUTPUT_SUFFIXES
 from replay.quarter_car import cli as quarter_car
-from replay.record import OUTPUT_SUFFIXES
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = {

@@ -32,13 +32,14 @@ from learn.bounds import SpaceError
 from learn.dataset import DatasetError, read_manifest
 from learn.features import FeatureError, response_metrics
 from learn.space import DEFAULT_SPACE, load_space
-from replay.car import DEFAULT_CAR, CarError, load_car
-from replay.crg import CrgError, read_crg
-from replay.drive import DriveError, read_road_csv
+from replay.full_car.car import DEFAULT_CAR, CarError, load_car
+from replay.full_car.setup import BASELINE, load_setup
 from replay.input_files import MAX_DATA_BYTES, MAX_HEADER_LINE, MAX_SHEET_BYTES, MAX_TOML_DEPTH
-from replay.log_formats import TelemetryError
-from replay.setup import BASELINE, SetupError, load_setup
-from replay.telemetry import CHANNEL_MAPS, read_telemetry
+from replay.road.crg import CrgError, read_crg
+from replay.road.drive import DriveError, read_road_csv
+from replay.sheets.sheet import SetupError
+from replay.telemetry.log_formats import TelemetryError
+from replay.telemetry.read import CHANNEL_MAPS, read_telemetry
 
 ROOT = Path(__file__).resolve().parent.parent
 ROAD_HEADER = "time_s,road_fl_m,road_fr_m,road_rl_m,road_rr_m"
@@ -123,11 +124,11 @@ def test_a_vehicle_sheet_with_a_byte_order_mark_is_the_same_car(tmp_path):
 
 SPECIAL_FILE_READERS = """
 import json, sys, warnings
-from replay.car import load_car
-from replay.crg import read_crg
-from replay.drive import read_road_csv
-from replay.setup import load_setup
-from replay.telemetry import read_telemetry
+from replay.full_car.car import load_car
+from replay.road.crg import read_crg
+from replay.road.drive import read_road_csv
+from replay.full_car.setup import load_setup
+from replay.telemetry.read import read_telemetry
 from learn.space import load_space
 from learn.dataset import read_manifest
 from learn.features import response_metrics
@@ -438,7 +439,10 @@ def test_long_sections_placed_against_the_header(tmp_path):
 
 def test_the_limits_are_stated_in_docs_inputs():
     """docs/inputs.md names each limit of the readers with its value, as the code has it."""
-    from replay import crg, input_files, log_formats, telemetry
+    from replay import input_files
+    from replay.road import crg
+    from replay.telemetry import log_formats
+    from replay.telemetry import read as telemetry
 
     text = (ROOT / "docs" / "inputs.md").read_text()
     stated = {

@@ -41,25 +41,20 @@ from test_modes import (
 
 from learn import dataset, sweep
 from learn.space import NAMES, SpaceError, load_space, space_from_record
-from replay import callback, lap
-from replay.indycar import kernel
-from replay.indycar.forces import CarForces
-from replay.indycar.rig import Rig, car_spec
-from replay.inputs import sine_drive
+from replay import lap
+from replay.conventions import AXLES
+from replay.engine import callback
+from replay.engine.runner import rollout_rigs
+from replay.full_car import kernel
+from replay.full_car.forces import CarForces
+from replay.full_car.rig import Rig, car_spec
+from replay.full_car.setup import BASELINE, SETUPS_DIR, HeaveSetup, load_setup, setup_from_dict
 from replay.quarter_car.frf import phasor
 from replay.quarter_car.rig import QuarterCarRig
-from replay.runner import rollout_rigs
-from replay.setup import (
-    AXLES,
-    BASELINE,
-    SETUPS_DIR,
-    HeaveSetup,
-    SetupError,
-    load_quarter_car_setup,
-    load_setup,
-    setup_from_dict,
-)
-from replay.tables import Table
+from replay.quarter_car.setup import load_quarter_car_setup
+from replay.road.inputs import sine_drive
+from replay.sheets.sheet import SetupError
+from replay.sheets.tables import Table
 
 HEAVE_SHEET = SETUPS_DIR / "heave.toml"
 HEAVE_INERTER_SHEET = SETUPS_DIR / "heave_inerter.toml"

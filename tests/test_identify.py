@@ -20,13 +20,14 @@ import pyarrow.parquet as pq
 import pytest
 from test_telemetry import write_ibt
 
-from replay import drive_iteration, identify, identify_fit, lap, slow_response
-from replay.car import Car, load_car
-from replay.drive import CORNERS
-from replay.indycar.rig import PRODUCTION_STEP_S
-from replay.logged_lap import write_lap_csv
-from replay.setup import load_setup, setup_from_dict
-from replay.track import default_lap
+from replay import identify, lap
+from replay.conventions import CORNERS
+from replay.fit import drive_iteration, identification, slow_response
+from replay.full_car.car import Car, load_car
+from replay.full_car.rig import PRODUCTION_STEP_S
+from replay.full_car.setup import load_setup, setup_from_dict
+from replay.road.track import default_lap
+from replay.telemetry.logged_lap import write_lap_csv
 
 FACTORS = {
     "front.roll_stiffness_nm_per_deg": 1.25,
@@ -70,14 +71,14 @@ def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
     logged_setup = _changed_setup(car)
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=IDENTIFY_LAP_S)
     log = tmp_path / "changed_indycar.csv"
-    write_lap_csv(_read_by_pots(identify.replayed_lap(car, logged_setup, drive, str(log))), log)
+    write_lap_csv(_read_by_pots(slow_response.replayed_lap(car, logged_setup, drive, str(log))), log)
 
     assert identify.main(["--telemetry", str(log), "--fit-travel-gains", "--out", str(tmp_path / "out")]) == 0
     capsys.readouterr()
     out = tmp_path / "out"
     report = json.loads((out / "changed_indycar_identified.identify.json").read_text())
     found = {p["name"]: p for p in report["parameters"]}
-    truth = {p.name: p.value(car, logged_setup) for p in identify.PARAMETERS} | GAINS
+    truth = {p.name: p.value(car, logged_setup) for p in slow_response.PARAMETERS} | GAINS
     determined = {name for name, p in found.items() if p["verdict"] == "determined"}
     assert set(FACTORS) | set(GAINS) <= determined, f"not determined: {sorted(set(FACTORS) - determined)}"
     for name in determined:
@@ -89,20 +90,20 @@ def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
     # the written sheets are the identified car, and load as replay.lap and learn.sweep load them
     identified_car = load_car(out / "changed_indycar_identified.car.toml")
     identified_setup = load_setup(out / "changed_indycar_identified.setup.toml", car=identified_car)
-    for p in identify.PARAMETERS:
+    for p in slow_response.PARAMETERS:
         assert p.value(identified_car, identified_setup) == pytest.approx(found[p.name]["identified"], rel=1e-9)
 
 
 def test_a_plain_csv_without_speed_says_so_once_and_fits_no_aero(tmp_path):
     """A plain logger CSV (docs/inputs.md's Formula Student map: pots in mm at a motion ratio, accelerations, no
-    speed): the reader warns once that there is no aero, and identification fits none, without saying it again;
+    speed): the reader warns once that there is no aero, and identified fits none, without saying it again;
     and the command's ``--no-fit-travel-gains`` (False) wins over a map that asks for the gains."""
     import warnings
 
-    from replay.telemetry import read_telemetry, select_lap
+    from replay.telemetry.read import read_telemetry, select_lap
 
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=10.0)
-    logged = identify.replayed_lap(Car.default(), load_setup(), drive, "plain")
+    logged = slow_response.replayed_lap(Car.default(), load_setup(), drive, "plain")
     rows = np.column_stack([logged.time_s, 30 + 800 * logged.travel_m, logged.ax_mps2, logged.ay_mps2])
     log = tmp_path / "fs_log.csv"
     header = "Time_s,Pot_FL_mm,Pot_FR_mm,Pot_RL_mm,Pot_RR_mm,AccX,AccY"
@@ -115,11 +116,11 @@ def test_a_plain_csv_without_speed_says_so_once_and_fits_no_aero(tmp_path):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         lap_read = select_lap(read_telemetry(log, channel_map=channel_map))
-        identification = identify.identify(lap_read, Car.default(), load_setup(), fit_travel_gains=False)
+        identified = identification.identify(lap_read, Car.default(), load_setup(), fit_travel_gains=False)
     speed = [str(w.message) for w in caught if "speed" in str(w.message)]
     assert len(speed) == 1 and "no aero loads" in speed[0], speed
-    assert not any(e.name.startswith("aero.") for e in identification.estimates)
-    assert lap_read.fit_travel_gains and not identification.fitted_travel_gains
+    assert not any(e.name.startswith("aero.") for e in identified.estimates)
+    assert lap_read.fit_travel_gains and not identified.fitted_travel_gains
     read = np.column_stack([np.interp(logged.time_s, lap_read.time_s, v) for v in lap_read.travel_m.T])
     assert read == pytest.approx(logged.travel_m, abs=2e-6)  # the pots' scale and zero undone
 
@@ -128,18 +129,18 @@ def test_a_lap_whose_speed_never_reaches_aero_speed_is_told_aero_is_not_identifi
     """A lap made in code (no reader to have warned) whose speed stays under 5 m/s: identification says once that
     it identifies no aero, before it refuses the lap as too short."""
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=6.0)
-    lap_made = identify.replayed_lap(Car.default(), load_setup(), drive, "slow")
+    lap_made = slow_response.replayed_lap(Car.default(), load_setup(), drive, "slow")
     lap_made = dataclasses.replace(lap_made, speed_mps=np.full(lap_made.time_s.size, 2.0))
     with pytest.warns(UserWarning, match="speed_mps: never reaches 5 m/s .*aero not identified"):
-        with pytest.raises(identify.IdentifyError, match="expected at least"):
-            identify.identify(lap_made, Car.default(), load_setup())
+        with pytest.raises(slow_response.IdentifyError, match="expected at least"):
+            identification.identify(lap_made, Car.default(), load_setup())
 
 
 def test_a_short_log_is_refused_in_one_line_and_nothing_is_written(tmp_path, capsys):
     car = Car.default()
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=6.0)
     log = tmp_path / "short.csv"
-    write_lap_csv(identify.replayed_lap(car, load_setup(), drive, str(log)), log)
+    write_lap_csv(slow_response.replayed_lap(car, load_setup(), drive, str(log)), log)
     out = tmp_path / "out"
 
     assert identify.main(["--telemetry", str(log), "--out", str(out)]) == 2
@@ -151,22 +152,22 @@ def test_a_short_log_is_refused_in_one_line_and_nothing_is_written(tmp_path, cap
 def test_correlated_residuals_count_once_per_correlation_length():
     rng = np.random.default_rng(0)
     white = rng.standard_normal((4000, 4))
-    assert identify.correlation_samples(white.ravel()) == pytest.approx(1 / identify.INDEPENDENT_SHARE)
+    assert identification.correlation_samples(white.ravel()) == pytest.approx(1 / slow_response.INDEPENDENT_SHARE)
     # an AR(1) series of coefficient a has tau = (1 + a) / (1 - a): 19 samples at a = 0.9
     a, slow = 0.9, np.zeros((40000, 4))
     for k in range(1, slow.shape[0]):
         slow[k] = a * slow[k - 1] + white[k % 4000]
-    assert identify.correlation_samples(slow.ravel()) == pytest.approx((1 + a) / (1 - a), rel=0.15)
+    assert identification.correlation_samples(slow.ravel()) == pytest.approx((1 + a) / (1 - a), rel=0.15)
 
 
 def test_a_parameter_the_travels_do_not_see_keeps_its_prior_spread():
     seen = np.linspace(-1.0, 1.0, 400)
     jac = np.column_stack([seen, np.zeros_like(seen)])  # the second parameter moves no travel
-    covariance, _, _ = identify.posterior(jac, np.zeros(400), 0)
-    bound = identify.r_bound(covariance)
+    covariance, _, _ = identification.posterior(jac, np.zeros(400), 0)
+    bound = identification.r_bound(covariance)
     assert bound[1] == 0.0
-    assert math.sqrt(covariance[1, 1]) == pytest.approx(identify.PRIOR_SPREAD)
-    assert bound[0] >= identify.DETERMINED_R
+    assert math.sqrt(covariance[1, 1]) == pytest.approx(identification.PRIOR_SPREAD)
+    assert bound[0] >= identification.DETERMINED_R
 
 
 def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_whole_band(tmp_path, capsys):
@@ -178,7 +179,7 @@ def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_w
     step: at the production step the drive replays a little worse (``drive_iteration.STEP_S``)."""
     car = Car.default()
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=LAP_S)
-    logged = dataclasses.replace(identify.replayed_lap(car, _changed_setup(car), drive, "changed"), road_m=None)
+    logged = dataclasses.replace(slow_response.replayed_lap(car, _changed_setup(car), drive, "changed"), road_m=None)
     log = tmp_path / "changed_indycar.csv"
     write_lap_csv(logged, log)
     out = tmp_path / "out"
@@ -200,11 +201,11 @@ def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_w
 
 
 def test_a_wheel_the_log_shows_on_the_road_is_penalised_for_lifting():
-    share = np.array([[1.0, identify_fit.LIFT_MARGIN, identify_fit.LIFT_MARGIN / 2, 0.0]])
+    share = np.array([[1.0, identification.LIFT_MARGIN, identification.LIFT_MARGIN / 2, 0.0]])
     on_road = np.ones_like(share, dtype=bool)
-    assert identify_fit.lift_residual(share, on_road) == pytest.approx([0.0, 0.0, identify_fit.LIFT_WEIGHT / 2, 10])
+    assert identification.lift_residual(share, on_road) == pytest.approx([0.0, 0.0, identification.LIFT_WEIGHT / 2, 10])
     # where the log shows the wheel in the air, the model may lift it
-    assert identify_fit.lift_residual(share, ~on_road) == pytest.approx(np.zeros(4))
+    assert identification.lift_residual(share, ~on_road) == pytest.approx(np.zeros(4))
 
 
 def test_a_wheel_whose_travel_loses_the_roads_roughness_is_off_the_road():
@@ -246,7 +247,7 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
     car with the wrong scale has the wrong body modes (docs/identify.md)."""
     car = Car.default()
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=12.0)
-    logged = dataclasses.replace(identify.replayed_lap(car, _changed_setup(car), drive, "gained"), road_m=None)
+    logged = dataclasses.replace(slow_response.replayed_lap(car, _changed_setup(car), drive, "gained"), road_m=None)
     logged = _read_by_pots(logged)
     log = tmp_path / "gained.csv"
     write_lap_csv(logged, log)
@@ -276,16 +277,16 @@ def test_the_calder_log_replays_on_the_car_identified_from_it(examples):
     shipped map (picked from the log's header) fits the damper pots' gains, and the drive found on the identified
     car reproduces the log's travels within 10 % of their RMS over the whole band and 5 % in 0.2-30 Hz at every
     corner (on the IndyCar's sheets unidentified, 72-88 % and 22-31 %; docs/results.md). Measured 1.2-2.1 % and
-    3.9-4.7 %: fr's 4.7 % is 0.3 points from the limit, which a change to identification or iteration that moves
+    3.9-4.7 %: fr's 4.7 % is 0.3 points from the limit, which a change to identified or iteration that moves
     the found car can take (docs/identify.md, step 3a's table)."""
-    from replay.telemetry import read_telemetry, select_lap
+    from replay.telemetry.read import read_telemetry, select_lap
 
     with pytest.warns(UserWarning, match="motec_calder_2005.toml applied"):
         logged = select_lap(read_telemetry(examples / "motec_calder_2005.ld"))
-    identification = identify.identify(logged, Car.default(), load_setup())
-    assert identification.fitted_travel_gains
+    identified = identification.identify(logged, Car.default(), load_setup())
+    assert identified.fitted_travel_gains
     found = drive_iteration.identify_logged_drive(
-        identification.wheel_travel_lap(logged), identification.car, identification.setup, "calder"
+        identified.wheel_travel_lap(logged), identified.car, identified.setup, "calder"
     )
     whole, in_band = found.travel_error_pct()
     print(np.round(whole, 2), np.round(in_band, 2))
@@ -323,10 +324,10 @@ def test_an_unseen_car_logged_by_iracing_replays_on_the_car_identified_from_it(t
     sample and a lap marker that never changes. ``replay.lap --telemetry`` (its calls) identifies it from the
     IndyCar's sheets (the shock deflections' gains fitted, as the shipped iRacing map asks) and finds a drive that
     reproduces the log within 10 % over the whole band and 5 % in 0.2-30 Hz at every corner."""
-    from replay.telemetry import read_telemetry, select_lap
+    from replay.telemetry.read import read_telemetry, select_lap
 
     car, setup = _a_gt_car()
-    logged = identify.replayed_lap(car, setup, default_lap().resampled(PRODUCTION_STEP_S, duration_s=40.0), "gt")
+    logged = slow_response.replayed_lap(car, setup, default_lap().resampled(PRODUCTION_STEP_S, duration_s=40.0), "gt")
     time_s = np.arange(0.0, logged.time_s[-1], 1 / 60)
 
     def at_60_hz(values):
@@ -347,11 +348,11 @@ def test_an_unseen_car_logged_by_iracing_replays_on_the_car_identified_from_it(t
     with pytest.warns(UserWarning, match="bridged 1 single-sample spike"):
         lap_read = select_lap(read_telemetry(write_ibt(tmp_path / "gt.ibt", columns, tick_hz=60)))
     assert lap_read.fit_travel_gains
-    identification = identify.identify(lap_read, Car.default(), load_setup())
-    assert identification.fitted_travel_gains
+    identified = identification.identify(lap_read, Car.default(), load_setup())
+    assert identified.fitted_travel_gains
     found = drive_iteration.identify_logged_drive(
-        identification.wheel_travel_lap(lap_read), identification.car, identification.setup, "gt"
+        identified.wheel_travel_lap(lap_read), identified.car, identified.setup, "gt"
     )
     whole, in_band = found.travel_error_pct()
-    print(np.round(identification.travel_gain, 3), np.round(whole, 2), np.round(in_band, 2))
+    print(np.round(identified.travel_gain, 3), np.round(whole, 2), np.round(in_band, 2))
     assert whole.max() < 10.0 and in_band.max() < 5.0, (whole, in_band)

@@ -48,7 +48,11 @@ def test_wheel_installs_and_replays_a_lap_from_another_folder(tmp_path):
     elsewhere.mkdir()
     env = {**os.environ, "PYTHONPATH": str(site)}
     where = run(
-        [sys.executable, "-c", "import replay.car as c; print(c.__file__); print(c.mjcf_path('rig.xml'))"],
+        [
+            sys.executable,
+            "-c",
+            "import replay.engine.rig as c; print(c.__file__); print(c.mjcf_path('full_car/scene.xml'))",
+        ],
         cwd=elsewhere,
         env=env,
     ).stdout.split()

@@ -24,17 +24,17 @@ import pytest
 import tomli_w
 
 from replay import identify, lap
-from replay.car import DEFAULT_CAR
-from replay.drive import CORNERS
-from replay.indycar.rig import Rig
-from replay.logged_lap import Lap, write_lap_csv
-from replay.record import OUTPUT_SUFFIXES
-from replay.setup import BASELINE, load_setup
-from replay.track import default_lap
+from replay.conventions import CORNERS
+from replay.full_car.car import DEFAULT_CAR
+from replay.full_car.rig import Rig
+from replay.full_car.setup import BASELINE, load_setup
+from replay.output.record import OUTPUT_SUFFIXES
+from replay.road.track import default_lap
+from replay.telemetry.logged_lap import Lap, write_lap_csv
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DURATION_S = 3.0
-DT_S = 3e-3  # the production step (mjcf/rig.xml)
+DT_S = 3e-3  # the production step (mjcf/full_car/scene.xml)
 ROAD_RATE_HZ = 200.0
 ROAD_DURATION_S = 2.0
 ROAD_AMPLITUDE_M = 0.005

@@ -32,9 +32,9 @@ from learn.inverse import CheckpointError, SetupMap
 from learn.metrics import METRIC_CHANNELS
 from learn.space import NAMES, load_space, space_from_record
 from replay.files import OUTPUT_MARKER
-from replay.indycar.rig import PRODUCTION_STEP_S
-from replay.setup import SetupError
-from replay.track import default_lap
+from replay.full_car.rig import PRODUCTION_STEP_S
+from replay.road.track import default_lap
+from replay.sheets.sheet import SetupError
 
 
 def linear_data(n: int, seed: int):

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from learn.space import load_space
-from replay.setup import AXLES, SETUPS_DIR
+from replay.conventions import AXLES
+from replay.full_car.setup import SETUPS_DIR
 
 
 def branch_slopes(curve, sign: float) -> tuple[np.ndarray, np.ndarray]:

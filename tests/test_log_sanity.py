@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from test_telemetry import iracing_columns, motec_channels, write_ibt, write_ld
 
-from replay.log_sanity import PITCH_SIGN, ROLL_SIGN
-from replay.telemetry import CHANNEL_MAPS, G_MPS2, TelemetryError, read_telemetry, select_lap
+from replay.conventions import STANDARD_GRAVITY_MPS2
+from replay.telemetry.log_sanity import PITCH_SIGN, ROLL_SIGN
+from replay.telemetry.read import CHANNEL_MAPS, TelemetryError, read_telemetry, select_lap
 
 RATE_HZ = 200
 DURATION_S = 30.0
@@ -41,7 +42,7 @@ def write_fs_csv(path, *, time_unit="s", accel_unit="m/s^2", spikes=(), inverted
     ay_g = ay_g.copy()
     for k, value_g in spikes:
         ay_g[k] = value_g
-    per_g = G_MPS2 if accel_unit == "m/s^2" else 1.0
+    per_g = STANDARD_GRAVITY_MPS2 if accel_unit == "m/s^2" else 1.0
     columns = {f"Time_{time_unit}": t * (1e3 if time_unit == "ms" else 1.0)}
     columns |= dict(zip(POTS, pots.T, strict=True))
     columns |= {"AccX": ax_g * per_g, "AccY": ay_g * per_g}
@@ -75,7 +76,10 @@ def test_plain_csv_lands_in_si_with_the_wheel_travel(tmp_path):
         lap = read_telemetry(path, channel_map=fs_map())
     ax_g, ay_g, wheel_mm = fs_motion(lap.time_s)
     assert np.abs(lap.travel_m - wheel_mm * 1e-3).max() < 1e-5  # pot / motion ratio, mm -> m
-    assert np.abs(lap.ax_mps2 - ax_g * G_MPS2).max() < 1e-3 and np.abs(lap.ay_mps2 - ay_g * G_MPS2).max() < 1e-3
+    assert (
+        np.abs(lap.ax_mps2 - ax_g * STANDARD_GRAVITY_MPS2).max() < 1e-3
+        and np.abs(lap.ay_mps2 - ay_g * STANDARD_GRAVITY_MPS2).max() < 1e-3
+    )
     assert np.all(lap.speed_mps == 0) and np.all(lap.az_mps2 == 0)
     assert "speed_mps" not in lap.channel_map and lap.channel_map["travel_fl_m"] == "Pot_FL_mm"
     whole = select_lap(lap)  # no lap marker: one lap, whole
@@ -89,7 +93,7 @@ def test_plain_csv_units(tmp_path, time_unit, accel_unit):
         lap = read_telemetry(path, channel_map=fs_map(time_unit=time_unit, accel_unit=accel_unit))
     ax_g, _, wheel_mm = fs_motion(lap.time_s)
     assert lap.duration_s == pytest.approx(DURATION_S - 1 / RATE_HZ)
-    assert np.abs(lap.ax_mps2 - ax_g * G_MPS2).max() < 1e-3
+    assert np.abs(lap.ax_mps2 - ax_g * STANDARD_GRAVITY_MPS2).max() < 1e-3
     assert np.abs(lap.travel_m - wheel_mm * 1e-3).max() < 1e-5
 
 
@@ -182,8 +186,8 @@ def test_single_sample_spike_is_bridged_and_counted(tmp_path):
         and "ay_mps2 (AccY) 1, worst -55.9 m/s^2" in spike_warnings[0]
     )
     _, ay_g, _ = fs_motion(lap.time_s)
-    assert lap.ay_mps2[k] == pytest.approx(ay_g[k] * G_MPS2, abs=0.01)
-    assert lap.ay_mps2[4000] == pytest.approx(3.0 * G_MPS2)
+    assert lap.ay_mps2[k] == pytest.approx(ay_g[k] * STANDARD_GRAVITY_MPS2, abs=0.01)
+    assert lap.ay_mps2[4000] == pytest.approx(3.0 * STANDARD_GRAVITY_MPS2)
 
 
 def test_noise_is_not_a_spike(tmp_path):
@@ -268,7 +272,7 @@ def test_a_map_that_says_its_pots_are_on_the_dampers_asks_for_the_travel_gains(t
 
 
 def test_ibt_header_names_the_car(examples):
-    from replay.log_formats import ibt_metadata, ld_metadata
+    from replay.telemetry.log_formats import ibt_metadata, ld_metadata
 
     assert ibt_metadata(examples / "iracing_w13_pitlane.ibt")["vehicle"] == "Mercedes-AMG W13 E Performance"
     assert ld_metadata(examples / "motec_calder_2005.ld") == {"vehicle": "11A", "venue": "Calder"}
@@ -302,7 +306,9 @@ def test_docs_inputs_tables_the_channel_map_keys_and_the_checks():
     code has it."""
     from pathlib import Path
 
-    from replay import credibility, log_sanity, telemetry
+    from replay.fit import credibility
+    from replay.telemetry import log_sanity
+    from replay.telemetry import read as telemetry
 
     text = (Path(__file__).parent.parent / "docs" / "inputs.md").read_text()
     section = text[text.index("## Telemetry") : text.index("## OpenCRG")]

@@ -1,6 +1,6 @@
 """The MJCF models: every file compiles and steps a second without warnings; names and car data as designed.
 
-Known answers come from Table 1 of D'Andrea et al. 2021 and the comments in ``replay/cars/indycar.toml``
+Known answers come from Table 1 of D'Andrea et al. 2021 and the comments in ``replay/full_car/cars/indycar.toml``
 (a1 = 1.836 m, so that a1 + a2 adds up to the wheelbase); the templates in ``mjcf/`` hold the same car.
 """
 
@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from conftest import constant_drive
 
-from replay import callback
-from replay.car import Car, mjcf_path
-from replay.drive import CORNERS
-from replay.indycar.rig import Rig
-from replay.setup import load_setup
+from replay.conventions import CORNERS
+from replay.engine import callback
+from replay.engine.rig import mjcf_path
+from replay.full_car.car import Car
+from replay.full_car.rig import Rig
+from replay.full_car.setup import load_setup
 
-MJCF_FILES = sorted(mjcf_path("").glob("*.xml"))
+MJCF_FILES = sorted(mjcf_path("").rglob("*.xml"))
 WARNINGS = [w for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"]
 
 VEHICLE_MASS_KG = 673.44
@@ -41,22 +42,23 @@ def warnings_raised(data: mujoco.MjData) -> dict[str, int]:
 
 @pytest.fixture(scope="module")
 def rig_model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(mjcf_path("rig.xml")))
+    return mujoco.MjModel.from_xml_path(str(mjcf_path("full_car/scene.xml")))
 
 
 @pytest.fixture(scope="module")
 def car_model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(mjcf_path("car.xml")))
+    return mujoco.MjModel.from_xml_path(str(mjcf_path("full_car/car.xml")))
 
 
-def test_mjcf_folder_holds_the_car_and_the_rig():
-    assert {p.name for p in MJCF_FILES} >= {"car.xml", "rig.xml"}
+def test_mjcf_folder_holds_each_vehicle_and_its_scene():
+    found = {p.relative_to(mjcf_path("")).as_posix() for p in MJCF_FILES}
+    assert found >= {"full_car/car.xml", "full_car/scene.xml", "quarter_car/quarter_car.xml", "quarter_car/scene.xml"}
 
 
 # -- compile and step ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("path", MJCF_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", MJCF_FILES, ids=lambda p: p.relative_to(mjcf_path("")).as_posix())
 def test_model_compiles_and_steps_one_second_without_warnings(path):
     """No callback: the car free-falls (it has no tyres of its own); only warnings count."""
     model = mujoco.MjModel.from_xml_path(str(path))

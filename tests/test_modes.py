@@ -37,11 +37,11 @@ import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment
 
-from replay import callback
-from replay.indycar.rig import Rig
-from replay.response import BODY_BAND_HZ, WHEEL_HOP_BAND_HZ
-from replay.setup import load_setup
-from replay.tables import Table
+from replay.engine import callback
+from replay.engine.response import BODY_BAND_HZ, WHEEL_HOP_BAND_HZ
+from replay.full_car.rig import Rig
+from replay.full_car.setup import load_setup
+from replay.sheets.tables import Table
 
 TOLERANCE = 0.02
 """Relative agreement asked of every frequency / eigenvalue."""
@@ -159,7 +159,8 @@ class Linearised:
 
 def linearise(rig: Rig, callbacks) -> Linearised:
     """The rig's car 0 linearised at design position by central differences of mj_forward's qacc, with ``callbacks``
-    ((passive, control), :meth:`replay.rig.PostRig.callbacks`) installed: the heave inerters' control callback too."""
+    ((passive, control), :meth:`replay.engine.rig.PostRig.callbacks`) installed: the heave inerters' control callback
+    too."""
     model = rig.model
     data = mujoco.MjData(model)
     dofs = rig.qadr[0, :N]

@@ -81,8 +81,10 @@ def table_record(table) -> dict:
 
 
 def quiet(main, argv) -> None:
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        assert main(argv) == 0
+    stderr = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
+        status = main(argv)
+    assert status == 0, f"{argv}: exit {status}: {stderr.getvalue()}"
 
 
 def default_lap_outputs(out: Path) -> dict:

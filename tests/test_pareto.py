@@ -13,7 +13,7 @@ from learn import optimize, pareto, sweep
 from learn.space import load_space
 from replay.files import OUTPUT_MARKER
 from replay.lap import replay_lap
-from replay.track import default_lap
+from replay.road.track import default_lap
 
 DURATION_S = 2.0
 

@@ -1,4 +1,4 @@
-"""The aero platform and grip metrics (replay/platform.py) against answers known in closed form."""
+"""The aero platform and grip metrics (replay/engine/platform.py) against answers known in closed form."""
 
 from __future__ import annotations
 
@@ -13,10 +13,7 @@ from test_record import make_response
 from learn import report
 from learn.metrics import PLATFORM_COLUMNS
 from learn.models import INDYCAR
-from replay import record
-from replay.car import Car
-from replay.indycar.rig import Rig
-from replay.platform import (
+from replay.engine.platform import (
     LOW_LOAD_SHARE,
     PLATFORM_METRICS,
     aero_balance_front,
@@ -24,7 +21,10 @@ from replay.platform import (
     axle_downforce_n,
     platform_metrics,
 )
-from replay.setup import Aero
+from replay.full_car.car import Car
+from replay.full_car.rig import Rig
+from replay.full_car.setup import Aero
+from replay.output import record
 
 CAR = Car.default()
 H_M = 0.30

@@ -8,15 +8,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from replay import callback
-from replay.car import GRAVITY_MPS2
-from replay.inputs import road_drive, sine_drive
+from replay.conventions import GRAVITY_MPS2
+from replay.engine import callback
+from replay.engine.runner import rollout_rigs
 from replay.quarter_car.forces import QuarterCar
 from replay.quarter_car.frf import frequency_response
 from replay.quarter_car.linear import LinearQuarterCar, resonances
 from replay.quarter_car.rig import QuarterCarRig
-from replay.runner import rollout_rigs
-from replay.setup import SetupError, load_quarter_car_setup, quarter_car_setup_from_dict
+from replay.quarter_car.setup import load_quarter_car_setup, quarter_car_setup_from_dict
+from replay.road.inputs import road_drive, sine_drive
+from replay.sheets.sheet import SetupError
 
 INERTER_KG = 20.0
 """About 2/3 of the unsprung mass: enough to move the wheel-hop mode well down."""

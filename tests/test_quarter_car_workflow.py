@@ -12,12 +12,12 @@ import pytest
 from learn import optimize, predict, sweep, train
 from learn.features import read_sweep
 from learn.space import QUARTER_CAR_SPACE, load_space
-from replay.inputs import belgian_block_drive, sine_drive, swept_sine_drive
 from replay.quarter_car import cli
 from replay.quarter_car.forces import QuarterCar
 from replay.quarter_car.linear import LinearQuarterCar
 from replay.quarter_car.rig import QuarterCarRig
-from replay.setup import load_quarter_car_setup
+from replay.quarter_car.setup import load_quarter_car_setup
+from replay.road.inputs import belgian_block_drive, sine_drive, swept_sine_drive
 
 
 @pytest.fixture(scope="module")

@@ -11,10 +11,10 @@ import pytest
 import rerun as rr
 from mcap.reader import make_reader
 
-from replay import record, rerun_view
-from replay.car import Car
-from replay.rerun_view import CarGeometry
-from replay.response import Response, summary_metrics
+from replay.engine.response import Response, summary_metrics
+from replay.full_car.car import Car
+from replay.output import record, rerun_view
+from replay.output.rerun_view import CarGeometry
 
 GEOMETRY = CarGeometry.from_car(Car.default(), cog_height_m=0.30)
 
@@ -292,7 +292,7 @@ def test_bands_add_up_to_the_rms_within_the_stated_leakage():
 def test_the_quarter_cars_faded_in_sine_has_no_band_above_its_rms():
     """The record that once came out wrong: a sine faded in from rest, where Welch's windowed segments put
     1.522 mm of travel in the body band against 1.490 mm RMS."""
-    from replay.inputs import sine_drive
+    from replay.road.inputs import sine_drive
 
     road_m = sine_drive().road_m[:, 0]
     metrics = summary_metrics(Record(road_m))["x_m"]

@@ -15,8 +15,9 @@ import pytest
 from test_record import GEOMETRY, make_response
 
 from learn import report
-from replay import lap, record
+from replay import lap
 from replay.files import append_suffix
+from replay.output import record
 
 
 @pytest.fixture

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from conftest import constant_drive, with_axles
 
-from replay.car import GRAVITY_MPS2
-from replay.drive import Drive
-from replay.indycar.rig import Rig
-from replay.setup import load_setup
-from replay.track import default_lap
+from replay.conventions import GRAVITY_MPS2
+from replay.full_car.rig import Rig
+from replay.full_car.setup import load_setup
+from replay.road.drive import Drive
+from replay.road.track import default_lap
 
 G = GRAVITY_MPS2
 

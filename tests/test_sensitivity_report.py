@@ -10,7 +10,7 @@ import pytest
 from learn import sensitivity_report, sweep
 from learn.features import FeatureError
 from learn.space import load_space
-from replay.track import default_lap
+from replay.road.track import default_lap
 
 NAMES = ("a", "b", "c", "d")
 LOWER, UPPER = np.array([0.0, 0.0, 0.0, 5.0]), np.array([1.0, 10.0, 1.0, 5.0])

@@ -12,8 +12,10 @@ import pytest
 import tomli_w
 
 from replay import files
-from replay.car import Car
-from replay.setup import AXLES, BASELINE, SetupError, load_setup
+from replay.conventions import AXLES
+from replay.full_car.car import Car
+from replay.full_car.setup import BASELINE, load_setup
+from replay.sheets.sheet import SetupError
 
 TABLE_FIELDS = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")
 
@@ -379,7 +381,7 @@ def test_byte_order_mark_is_read(tmp_path):
 
 
 def test_quarter_car_sheet_is_a_model_mismatch(tmp_path):
-    from replay.setup import QUARTER_CAR_BASELINE, load_quarter_car_setup
+    from replay.quarter_car.setup import QUARTER_CAR_BASELINE, load_quarter_car_setup
 
     with pytest.raises(SetupError, match="a quarter car's setup sheet .*but a full car's is expected"):
         load_setup(QUARTER_CAR_BASELINE)
@@ -392,9 +394,9 @@ def test_docs_inputs_states_the_ranges_the_code_checks():
     from learn.quarter_car_space import QUARTER_CAR_PARAMETERS
     from learn.space import PARAMETERS
     from learn.space_extras import GROUPS
-    from replay.drive import COLUMN_RANGES
-    from replay.limits import CURVE_RANGES, RANGES
-    from replay.logged_lap import RANGES as TELEMETRY_RANGES
+    from replay.road.drive import COLUMN_RANGES
+    from replay.sheets.limits import CURVE_RANGES, RANGES
+    from replay.conventions import SIGNAL_RANGES as TELEMETRY_RANGES
 
     rows = [line for line in (pathlib.Path(__file__).parent.parent / "docs" / "inputs.md").read_text().splitlines()]
 

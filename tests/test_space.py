@@ -7,7 +7,8 @@ import pytest
 
 from learn.families import damper_branches
 from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError, load_space
-from replay.setup import AXLES, SetupError
+from replay.conventions import AXLES
+from replay.sheets.sheet import SetupError
 
 CURVES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")
 

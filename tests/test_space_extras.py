@@ -10,8 +10,8 @@ import pytest
 from test_callback import random_drive
 
 from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError, load_space, space_from_record
-from replay.indycar.rig import Rig
-from replay.setup import AeroMap
+from replay.full_car.rig import Rig
+from replay.full_car.setup import AeroMap
 
 AERO_SPACE = Path(__file__).resolve().parent.parent / "learn" / "space_aero.toml"
 

@@ -20,10 +20,10 @@ import pytest
 from learn import dataset, engine, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
 from learn.space import NAMES, load_space
-from replay.indycar.rig import PRODUCTION_STEP_S, Rig
-from replay.runner import DivergedError, rollout_rigs
-from replay.setup import SetupError
-from replay.track import default_lap
+from replay.engine.runner import DivergedError, rollout_rigs
+from replay.full_car.rig import PRODUCTION_STEP_S, Rig
+from replay.road.track import default_lap
+from replay.sheets.sheet import SetupError
 
 ROOT = Path(__file__).resolve().parent.parent
 UNSTABLE_SPACE = "[bounds]\ncog_height_m = [0.28, 0.45]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.3e6]\n"
@@ -284,14 +284,14 @@ def test_a_corrupted_last_chunk_is_found_and_redone(tmp_path, space, lap, capsys
 
 
 def test_an_unstable_setup_is_recorded_as_diverged_and_the_sweep_goes_on(tmp_path, lap, monkeypatch):
-    # k_phi up to 1.2e7 N m/deg is beyond a race car's range (replay.limits.RANGES), which keeps every setup sheet
-    # stable: widen it here, so that the sweep's handling of a car that does diverge is tested
+    # k_phi up to 1.2e7 N m/deg is beyond a race car's range (replay.sheets.limits.RANGES), which keeps every setup
+    # sheet stable: widen it here, so that the sweep's handling of a car that does diverge is tested
     import learn.space
-    import replay.limits
-    from replay.tables import Range
+    import replay.sheets.limits
+    from replay.conventions import Range
 
     wide = Range(0.0, 1e8, "N m/deg", low_inclusive=False)
-    monkeypatch.setitem(replay.limits.RANGES, "roll_stiffness_nm_per_deg", wide)
+    monkeypatch.setitem(replay.sheets.limits.RANGES, "roll_stiffness_nm_per_deg", wide)
     widened = tuple(
         dataclasses.replace(p, limits=wide) if "roll_stiffness" in p.name else p for p in learn.space.PARAMETERS
     )

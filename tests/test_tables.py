@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import PchipInterpolator
 
-from replay.tables import MAX_POINTS, Table, TableError
+from replay.sheets.tables import MAX_POINTS, Table, TableError
 
 # y rises 10 per unit on [0, 1], 30 per unit on [1, 3] (y = 10, 70 at the ends), then falls 20 per unit.
 X = [0.0, 1.0, 3.0, 4.0]

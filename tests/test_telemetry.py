@@ -7,8 +7,9 @@ import struct
 import numpy as np
 import pytest
 
-from replay.logged_lap import Lap, read_lap_csv, read_lap_mcap, write_lap_csv, write_lap_mcap
-from replay.telemetry import CHANNEL_MAPS, G_MPS2, TelemetryError, read_telemetry, select_lap, split_laps
+from replay.conventions import STANDARD_GRAVITY_MPS2
+from replay.telemetry.logged_lap import Lap, read_lap_csv, read_lap_mcap, write_lap_csv, write_lap_mcap
+from replay.telemetry.read import CHANNEL_MAPS, TelemetryError, read_telemetry, select_lap, split_laps
 
 CORNER_NAMES = ("FL", "FR", "RL", "RR")
 
@@ -18,7 +19,7 @@ def bump_mm(t):
     return np.where((t > 2) & (t < 3), 20 * np.sin(np.pi * (t - 2)), 0.0)
 
 
-# --- minimal writers (the layouts replay/telemetry.py reads) ------------------------------------------------
+# --- minimal writers (the layouts replay/telemetry/read.py reads) ------------------------------------------------
 
 
 def write_ld(path, channels):
@@ -98,8 +99,8 @@ def iracing_columns(n=600, tick_hz=60):
     columns = {"SessionTime": ("s", t)}
     for c, name in zip(CORNER_NAMES, ("LF", "RF", "LR", "RR"), strict=True):
         columns[f"{name}shockDefl"] = ("m", 0.05 + 0.001 * bump_mm(t - 100) * (c == "FL"))
-    columns |= {"LatAccel": ("m/s^2", np.full(n, G_MPS2)), "LongAccel": ("m/s^2", np.full(n, 2.0))}
-    columns |= {"VertAccel": ("m/s^2", np.full(n, G_MPS2)), "Speed": ("m/s", np.full(n, 30.0))}
+    columns |= {"LatAccel": ("m/s^2", np.full(n, STANDARD_GRAVITY_MPS2)), "LongAccel": ("m/s^2", np.full(n, 2.0))}
+    columns |= {"VertAccel": ("m/s^2", np.full(n, STANDARD_GRAVITY_MPS2)), "Speed": ("m/s", np.full(n, 30.0))}
     columns["Lap"] = ("", np.where(t < 104, 3, 4))
     return columns
 
@@ -159,7 +160,7 @@ def check_known_values(lap, *, speed_mps, ax_mps2=None):
     assert np.abs(lap.travel_m[:, 1:]).max() < 1e-9
     expected = bump_mm(lap.time_s)[:, None] * 1e-3 * [1, 0, 0, 0]
     assert np.abs(lap.travel_m - expected).max() < 5e-4
-    assert np.allclose(lap.ay_mps2, G_MPS2)  # 1 g left
+    assert np.allclose(lap.ay_mps2, STANDARD_GRAVITY_MPS2)  # 1 g left
     assert np.allclose(lap.speed_mps, speed_mps)
     assert np.allclose(lap.az_mps2, 0.0, atol=1e-9)
     if ax_mps2 is not None:
@@ -168,7 +169,7 @@ def check_known_values(lap, *, speed_mps, ax_mps2=None):
 
 def test_ld_channels_in_si(tmp_path):
     lap = read_telemetry(write_ld(tmp_path / "log.ld", motec_channels()))
-    check_known_values(lap, speed_mps=10.0, ax_mps2=-0.5 * G_MPS2)
+    check_known_values(lap, speed_mps=10.0, ax_mps2=-0.5 * STANDARD_GRAVITY_MPS2)
     assert lap.duration_s == pytest.approx(9.5)  # where the slowest channel (G Force Vert, 2 Hz) ends
     assert lap.channel_map["travel_fl_m"] == "Susp Pos FL" and lap.units["ay_mps2"] == "g"
     assert [(k, round(p.duration_s, 3)) for k, p in split_laps(lap)] == [(0, 3.25), (1, 6.25)]
@@ -240,7 +241,10 @@ def test_resampling_keeps_amplitude_and_phase_and_filters_above_nyquist(tmp_path
     lap = read_telemetry(write_ld(tmp_path / "rates.ld", channels), channel_map=zero_none)
     t = lap.time_s
     assert np.abs(lap.travel_m[:, 0] - slow(t) * 1e-3).max() < 0.005 * 0.010  # 100 Hz: within 0.5 %
-    assert np.abs(lap.ay_mps2 - 0.5 * G_MPS2 * np.sin(2 * np.pi * t)).max() < 0.005 * 0.5 * G_MPS2  # 20 Hz
+    assert (
+        np.abs(lap.ay_mps2 - 0.5 * STANDARD_GRAVITY_MPS2 * np.sin(2 * np.pi * t)).max()
+        < 0.005 * 0.5 * STANDARD_GRAVITY_MPS2
+    )  # 20 Hz
     assert np.abs(lap.travel_m[:, 2] - slow(t) * 1e-3).max() < 0.02 * 0.010  # 700 Hz gone, not aliased
 
 
@@ -300,7 +304,7 @@ def test_real_motec_log(examples):
     assert select_lap(lap).duration_s == pytest.approx(63.68, abs=0.03)
     assert lap.duration_s == pytest.approx(453.5)
     assert np.abs(lap.travel_m).max() < 0.1
-    assert np.abs(lap.ay_mps2).max() < 4 * G_MPS2
+    assert np.abs(lap.ay_mps2).max() < 4 * STANDARD_GRAVITY_MPS2
     # bump positive on every corner: under acceleration the front lifts and the rear squats, turning left
     # the right side compresses
     fast = lap.speed_mps > 10
@@ -484,7 +488,7 @@ def test_short_nan_gap_is_bridged_with_a_warning(tmp_path):
     columns["G Force Lat"][1][200:203] = np.nan
     with pytest.warns(UserWarning, match=r"G Force Lat: bridged 3 NaN sample\(s\) in 1 gap"):
         lap = read_telemetry(write_motec_csv(tmp_path / "gap.csv", columns))
-    assert np.allclose(lap.ay_mps2, G_MPS2)
+    assert np.allclose(lap.ay_mps2, STANDARD_GRAVITY_MPS2)
 
 
 def test_bad_lap_choice():

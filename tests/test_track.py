@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy import integrate, signal
 
-from replay.drive import DriveError
-from replay.track import FADE_IN_S, TRACK, Corner, Straight, default_lap, random_profile_m
+from replay.road.drive import DriveError
+from replay.road.track import FADE_IN_S, TRACK, Corner, Straight, default_lap, random_profile_m
 
 G_MPS2 = 9.81
 WHEELBASE_M = 3.084  # docs/physics.md section 3
@@ -235,7 +235,7 @@ def _flat_rows(n: int = 100, speed: str = "40") -> list[str]:
     ids=["NaN", "underscore", "1e308", "unterminated quote", "200 kB cell", "speed -40", "speed 1e6"],
 )
 def test_bad_road_cell_is_named_by_line_and_column(tmp_path, change, match):
-    from replay.drive import read_road_csv
+    from replay.road.drive import read_road_csv
 
     rows = _flat_rows()
     change(rows)
@@ -247,7 +247,7 @@ def test_bad_road_cell_is_named_by_line_and_column(tmp_path, change, match):
 
 def test_road_in_nanoseconds_says_so(tmp_path):
     """3,001 rows 1 ns apart span 3 microseconds: less than one 1 ms step, most likely time in ns."""
-    from replay.drive import read_road_csv
+    from replay.road.drive import read_road_csv
 
     rows = [f"{k * 1e-9!r},0,0,0,0,40" for k in range(3001)]
     with pytest.raises(DriveError, match=r"time_s: 3001 samples span 3e-06 s, less than one step of 0.001 s"):
@@ -257,7 +257,7 @@ def test_road_in_nanoseconds_says_so(tmp_path):
 @pytest.mark.parametrize("end_s", [1e6, 9e6])
 def test_a_long_road_is_refused_before_it_is_resampled(tmp_path, end_s):
     """Two rows 0 and 1e6 s would be 1e9 steps (8 GB per channel): refused, naming the limit and its option."""
-    from replay.drive import read_road_csv
+    from replay.road.drive import read_road_csv
 
     drive = read_road_csv(_road_file(tmp_path, ["0,0,0,0,0,40", f"{end_s:g},0,0,0,0,40"]))
     with pytest.raises(DriveError, match=r"more than the limit of 2,000,000 \(raise it with --max-steps\)"):
@@ -266,7 +266,7 @@ def test_a_long_road_is_refused_before_it_is_resampled(tmp_path, end_s):
 
 
 def test_road_with_a_byte_order_mark_reads(tmp_path):
-    from replay.drive import read_road_csv
+    from replay.road.drive import read_road_csv
 
     path = _road_file(tmp_path, _flat_rows())
     path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())

@@ -7,10 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from replay import callback
-from replay.forces import ONSET_WIDTH_M, SEPARATION_WIDTH, Tyre, smooth_ramp
-from replay.response import flight_count
-from replay.tables import Table
+from replay.engine import callback
+from replay.engine.forces import ONSET_WIDTH_M, SEPARATION_WIDTH, Tyre, smooth_ramp
+from replay.engine.response import flight_count
+from replay.sheets.tables import Table
 
 K_T, C_T, STATIC_N = 294_737.0, 2000.0, 1600.0  # the baseline's front tyre, near its 1,375 N static load
 STATIC_DEFLECTION_M = STATIC_N / K_T

@@ -19,12 +19,13 @@ from learn.dataset import read_samples
 from learn.features import read_sweep
 from learn.space import SpaceError, load_space, space_from_record
 from replay import lap
-from replay.car import DEFAULT_CAR, Car, CarError, load_car, mjcf_path
-from replay.drive import CORNERS
-from replay.indycar.rig import Rig, car_spec
+from replay.conventions import CORNERS
+from replay.engine.rig import mjcf_path
+from replay.full_car.car import DEFAULT_CAR, Car, CarError, load_car
+from replay.full_car.rig import Rig, car_spec
 
 G = 9.81
-# Table 1 (replay/cars/indycar.toml), typed in rather than read from the code under test
+# Table 1 (replay/full_car/cars/indycar.toml), typed in rather than read from the code under test
 M_S, M_U_FRONT, M_U_REAR = 547.24, 29.4, 33.7
 WHEELBASE_M = 3.084
 REARWARD_A1_M, REARWARD_A2_M = 1.936, 1.148  # the COG 0.1 m further back, the same wheelbase
@@ -70,8 +71,9 @@ def model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("visuals", [True, False], ids=["drawn", "headless"])
 def test_default_sheet_builds_the_template_field_for_field(baseline, visuals):
-    """The rig built from replay/cars/indycar.toml is mjcf/rig.xml as it stands: every compiled array equal."""
-    template = mujoco.MjSpec.from_file(str(mjcf_path("rig.xml")))
+    """The rig built from replay/full_car/cars/indycar.toml is mjcf/full_car/scene.xml as it stands: every compiled
+    array equal."""
+    template = mujoco.MjSpec.from_file(str(mjcf_path("full_car/scene.xml")))
     template.body("chassis").pos[2] = baseline.cog_height_m
     if not visuals:
         for element in [*template.geoms, *template.lights]:

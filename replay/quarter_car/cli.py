@@ -9,20 +9,20 @@ from pathlib import Path
 import numpy as np
 
 from replay.cli import OUT_WRITTEN_INTO, Parser, command, folder_path
+from replay.engine.rig import RIG_BANDWIDTH_HZ
+from replay.engine.runner import DivergedError
 from replay.files import output_folder
 from replay.quarter_car.frf import frequency_response
 from replay.quarter_car.linear import LinearQuarterCar, resonances
 from replay.quarter_car.plots import frequency_response_png, time_png
 from replay.quarter_car.rig import QuarterCarRig
-from replay.rig import RIG_BANDWIDTH_HZ
-from replay.runner import DivergedError
 
 FRF_CHECK_HZ = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0, 25.0, 30.0)
 """Where the CLI measures the simulated frequency response against the closed form."""
 
 
 def build_parser():
-    from replay.inputs import BELGIAN_BLOCK_SPEED_MPS, INPUTS, PAPER_SINE_HZ
+    from replay.road.inputs import BELGIAN_BLOCK_SPEED_MPS, INPUTS, PAPER_SINE_HZ
 
     parser = Parser(
         prog="python -m replay.quarter_car",
@@ -36,7 +36,9 @@ def build_parser():
     parser.add_argument(
         "--speed", type=float, default=BELGIAN_BLOCK_SPEED_MPS, help="speed over the CRG road, m/s. Default: 8.33"
     )
-    parser.add_argument("--setup", type=Path, help="quarter-car setup sheet. Default: replay/setups/quarter_car.toml")
+    parser.add_argument(
+        "--setup", type=Path, help="quarter-car setup sheet. Default: replay/quarter_car/setups/quarter_car.toml"
+    )
     parser.add_argument("--inerter", type=float, help="override the sheet's inerter, kg")
     parser.add_argument(
         "--out",
@@ -52,14 +54,14 @@ def main(argv=None) -> int:
     import json
     import sys
 
-    from replay.crg import CrgError
-    from replay.drive import DriveError
+    from replay.engine.response import summary_metrics
     from replay.files import append_suffix, write_atomically
-    from replay.inputs import INPUTS, belgian_block_drive, sine_drive
-    from replay.record import channel_units, format_summary_table, write_parquet
-    from replay.response import summary_metrics
-    from replay.setup import QUARTER_CAR_BASELINE, SetupError, load_quarter_car_setup
-    from replay.sheet import sheet_number
+    from replay.output.record import channel_units, format_summary_table, write_parquet
+    from replay.quarter_car.setup import QUARTER_CAR_BASELINE, load_quarter_car_setup
+    from replay.road.crg import CrgError
+    from replay.road.drive import DriveError
+    from replay.road.inputs import INPUTS, belgian_block_drive, sine_drive
+    from replay.sheets.sheet import SetupError, sheet_number
 
     args = build_parser().parse_args(argv)
     output_folder(args.out)

@@ -7,11 +7,12 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from replay.car import GRAVITY_MPS2, mjcf_path
-from replay.forces import CoilSpring, Damper, Tyre, corner_elements
-from replay.setup import QuarterCarSetup
+from replay.conventions import GRAVITY_MPS2
+from replay.engine.forces import CoilSpring, Damper, Tyre, corner_elements
+from replay.engine.rig import mjcf_path
+from replay.quarter_car.setup import QuarterCarSetup
 
-QUARTER_CAR_XML = mjcf_path("quarter_car.xml")
+QUARTER_CAR_XML = mjcf_path("quarter_car/scene.xml")
 
 
 @dataclasses.dataclass(frozen=True)

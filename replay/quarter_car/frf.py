@@ -7,10 +7,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from replay.inputs import sine_drive
+from replay.engine.runner import rollout_rigs
 from replay.quarter_car.rig import QuarterCarRig
-from replay.runner import rollout_rigs
-from replay.setup import QuarterCarSetup
+from replay.quarter_car.setup import QuarterCarSetup
+from replay.road.inputs import sine_drive
 
 FIT_WINDOW_S = 2.0
 """Stepped-sine steady state is fitted over the whole cycles in the last this-many seconds."""

@@ -14,7 +14,7 @@ import functools
 import numba
 import numpy as np
 
-from replay.callback import (
+from replay.engine.callback import (
     CORNER_TABLES,
     TABLE_SIZE,
     UD_STEP_TIME,
@@ -98,7 +98,7 @@ def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road
 def quarter_car_forces(p, b, qpos, qvel, userdata, user_at, time, qfrc):
     """Add one quarter car's spring, stops, damper and tyre forces to ``qfrc``
     (:class:`replay.quarter_car.forces.QuarterCarForces`). A quarter car has no userdata words of its own:
-    ``user_at`` (:func:`replay.callback.compile_passive`) is not read.
+    ``user_at`` (:func:`replay.engine.callback.compile_passive`) is not read.
 
     Coordinates: heave z of the sprung mass, travel s of the wheel relative to it (the wheel is at z + s);
     the inerter is the travel joint's armature, in the mass matrix, not here.
@@ -132,5 +132,5 @@ def quarter_car_forces(p, b, qpos, qvel, userdata, user_at, time, qfrc):
 
 @functools.cache
 def compiled_callback():
-    """The quarter car's passive-force cfunc and its ctypes pointer (:func:`replay.callback.compile_passive`)."""
+    """The quarter car's passive-force cfunc and its ctypes pointer (:func:`replay.engine.callback.compile_passive`)."""
     return compile_passive(KIND, QUARTER_CAR_BLOCK, quarter_car_forces)

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 
 from replay.quarter_car.forces import QuarterCar
-from replay.setup import QuarterCarSetup
+from replay.quarter_car.setup import QuarterCarSetup
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,7 +8,7 @@ from replay.files import write_png
 from replay.quarter_car.forces import QuarterCar
 from replay.quarter_car.linear import LinearQuarterCar
 from replay.quarter_car.rig import QuarterCarResponse, quarter_car_spec
-from replay.setup import QuarterCarSetup
+from replay.quarter_car.setup import QuarterCarSetup
 
 TIME_CHANNELS = {
     "road_m": ("road", "mm", 1e3),

@@ -1,4 +1,4 @@
-"""The quarter car on its post: its MJCF spec, its rig (a :class:`replay.rig.PostRig`) and its response."""
+"""The quarter car on its post: its MJCF spec, its rig (a :class:`replay.engine.rig.PostRig`) and its response."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import functools
 import mujoco
 import numpy as np
 
-from replay import callback
-from replay.drive import Drive
+from replay.engine import callback
+from replay.engine.rig import PostRig
 from replay.quarter_car import kernel
 from replay.quarter_car.forces import QUARTER_CAR_XML, QuarterCar, QuarterCarForces
-from replay.rig import PostRig
-from replay.setup import QuarterCarSetup
+from replay.quarter_car.setup import QuarterCarSetup
+from replay.road.drive import Drive
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +47,7 @@ class QuarterCarResponse:
 
 
 def quarter_car_spec(setup: QuarterCarSetup, *, visuals: bool = True) -> mujoco.MjSpec:
-    """The quarter car on its post (``mjcf/quarter_car.xml``), the inerter as the travel joint's armature."""
+    """The quarter car on its post (``mjcf/quarter_car/scene.xml``), the inerter as the travel joint's armature."""
     spec = mujoco.MjSpec.from_file(str(QUARTER_CAR_XML))
     spec.joint("travel").armature = setup.inerter_kg
     if not visuals:
@@ -58,7 +58,7 @@ def quarter_car_spec(setup: QuarterCarSetup, *, visuals: bool = True) -> mujoco.
 
 class QuarterCarRig(PostRig):
     """Quarter cars on their posts, ``setups[k]`` car k's :class:`QuarterCarSetup`; the rig's machinery and
-    arguments (:class:`replay.rig.PostRig`)."""
+    arguments (:class:`replay.engine.rig.PostRig`)."""
 
     XML = QUARTER_CAR_XML
     CAR_JOINTS = ("heave", "travel")

@@ -1,0 +1,62 @@
+"""Credibility of a replay: does the car do what a car does? A drive found from a log can reproduce the logged
+travels by making the car do what no car does, where the log was read wrongly (a pot's sign, a zero, a motion
+ratio) or, more often once the log's signs are checked (replay/telemetry/log_sanity.py), where the car on the rig is not
+the logged car. :func:`not_credible` names each such behaviour with its most likely cause.
+
+The limits:
+
+- Body roll beyond :data:`MAX_ROLL_DEG`. A race car's roll gradient is a fraction of a degree to about 1.5 deg
+  per g (stiff springs and bars keep the aero platform; Milliken & Milliken, *Race Car Vehicle Dynamics*, SAE
+  1995, on roll gradient), and by docs/physics.md section 5 this project's IndyCar sheet rolls well under
+  1 deg per g: even at 3 g of cornering with downforce, 4 degrees is none of theirs.
+- Travel beyond the stroke: past the end of the bump stop's curve or of the droop limiter's (the setup sheet's
+  ``bump_stop_force_n_vs_travel_m`` last point, ``rebound_stop_force_n_vs_travel_m`` first point), where the
+  car's data ends because its suspension does.
+- A wheel in the air for more than :data:`MAX_AIRBORNE_SHARE` of the run: a race car leaves the ground over a
+  kerb or a crest, for a fraction of a second, not for a large part of the lap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from replay.conventions import CORNERS
+from replay.engine.response import Response, flights
+from replay.full_car.setup import Setup
+
+MAX_ROLL_DEG = 4.0
+"""Body roll beyond this is no race car's (see the module docstring for the source)."""
+MAX_AIRBORNE_SHARE = 0.05
+"""A wheel in the air for more than this share of the run is no race car's lap."""
+
+
+def not_credible(response: Response, setup: Setup) -> list[str]:
+    """What the car did that no car does, each with its likely cause; empty where the replay is credible."""
+    problems = []
+    roll_deg = np.degrees(np.abs(response.roll_rad))
+    if roll_deg.max() > MAX_ROLL_DEG:
+        at = int(np.argmax(roll_deg))
+        problems.append(
+            f"the body rolls {roll_deg[at]:.1f} deg at t = {response.time_s[at]:.2f} s, beyond the {MAX_ROLL_DEG:g} "
+            "deg of any race car: most likely the car on the rig is not the logged car (its roll stiffness, COG "
+            "height), else a travel channel's left and right swapped in the channel map (signs are checked on reading)"
+        )
+    for k, corner in enumerate(CORNERS):
+        axle = setup.axles[k // 2]
+        low, high = float(axle.rebound_stop.x[0]), float(axle.bump_stop.x[-1])
+        travel = response.travel_m[:, k]
+        if travel.max() > high or travel.min() < low:
+            worst = travel.max() if travel.max() > high else travel.min()
+            problems.append(
+                f"travel_{corner}_m reaches {worst * 1e3:.0f} mm, beyond the stroke [{low * 1e3:.0f}, "
+                f"{high * 1e3:.0f}] mm of the sheet's stops: most likely the log's travel zero, unit or motion "
+                "ratio (the channel map's zero, unit, scale), else the car's springs are not the logged car's"
+            )
+    share = flights(response)["airborne_share"]
+    for k in np.flatnonzero(share > MAX_AIRBORNE_SHARE):
+        problems.append(
+            f"the {CORNERS[k]} wheel is in the air {share[k]:.0%} of the run, beyond {MAX_AIRBORNE_SHARE:.0%}: most "
+            "likely the found road pulls it off to reach travels this car cannot make under the logged loads (its "
+            "static loads, springs or roll stiffness are not the logged car's), else a travel channel's zero"
+        )
+    return problems

@@ -1,0 +1,434 @@
+"""The fit of identification (replay/identify.py): the posterior's mode of the car's parameters given the log.
+
+Each parameter is fitted as a log factor of its start with a prior spread (:data:`PRIOR_SPREAD`), weighed
+against the residual noise; its uncertainty comes from J^T J and the residuals' variance and correlation length,
+its verdict from R_bound (learn/sensitivity.py). The slow response it fits is replay/fit/slow_response.py's.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+from scipy import optimize
+
+from replay.conventions import CORNERS
+from replay.engine.runner import DivergedError
+from replay.fit.slow_response import (
+    INDEPENDENT_SHARE,
+    PARAMETERS,
+    SAMPLE_S,
+    SLOW_HZ,
+    IdentifyError,
+    Parameter,
+    SlowLog,
+    simulate,
+    stops_outside_log,
+)
+from replay.full_car.car import Car, CarError
+from replay.full_car.setup import Setup, setup_from_dict, springs_roll_stiffness_nm_per_rad
+from replay.sheets.sheet import SetupError
+from replay.sheets.tables import Table, TableError
+
+PRIOR_SPREAD = 0.3
+"""Prior spread of every parameter, relative to its starting value (the fit works on log factors)."""
+OFFSET_PRIOR_M = 0.01
+"""Prior spread of a travel offset: a logger's zero is a damper position, within a centimetre of design."""
+PRECISION = 0.01
+"""The slow travels are taken as known to no better than this share of their RMS (learn/sensitivity.py's)."""
+DETERMINED_R = 0.99
+"""R_bound at or above which the log determines a parameter (learn/sensitivity.py)."""
+FD_STEP = 0.01
+"""Finite-difference step of the Jacobian, in log factor (1 %)."""
+MIN_SPEED_MPS = 5.0
+"""A log whose speed never reaches this has no aero to identify (none logged, or a car at rest)."""
+ROUNDS = 3
+"""Fits at most: each with the prior weighed against the residual noise the one before it left (the first against
+the floor, :data:`PRECISION`), until that noise moves by less than :data:`NOISE_SETTLED`."""
+NOISE_SETTLED = 0.1
+TRAVEL_GAINS = ("front.travel_gain", "rear.travel_gain")
+"""Fitted with the sheets' parameters where asked (``fit_travel_gains``): the log's travel per wheel travel, per
+axle. A pot on the damper reads the wheel's travel times its motion ratio, which a channel map may not know. A gain
+scales the model's travels as an offset shifts them, so it costs no rollout. On a flat road only the tyres' compliance
+tells a gain from the stiffnesses (a car twice as stiff whose pots read twice the wheel travel has the same slow
+travels, not the same body modes), so a log whose map gives the wheel travel is better left without them."""
+GAIN_LIMITS = (0.2, 5.0)
+"""The gains a fit may take: a motion ratio is rarely outside 0.4-1.5, and a wrong unit is a factor of 10 or more."""
+LIFT_MARGIN = 0.08
+"""The tyre load, as a share of its static load, below which a replayed wheel the log shows on the road is taken as
+lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too,
+and on a flat road some to spare, as the road it is then driven over adds its own dynamic load. It stays under
+what a car that keeps its wheels down reaches on a flat road (the changed IndyCar of tests/test_identify.py, 9 %
+at its fronts on the default lap), so that the logged car itself is never penalised (docs/identify.md, step 3a)."""
+LIFT_WEIGHT = 10.0
+"""A wheel the log shows on the road (:func:`replay.fit.slow_response.on_road`) whose slow load the model takes to
+nothing costs as ten slow-RMS travel errors at that sample: a constraint, not a trade. The penalty rises from zero
+at :data:`LIFT_MARGIN`."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Start:
+    """The sheets identification starts from and the parameters it fits: :meth:`candidate` is the car at given log
+    factors, made in the sheets' dict forms and validated as a sheet is."""
+
+    car: Car
+    setup: Setup
+    parameters: tuple[Parameter, ...]
+
+    def candidate(self, log_factors: np.ndarray) -> tuple[Car, Setup]:
+        """The car and setup with parameter j scaled by exp(log_factors[j]); an axle's roll stiffness is kept at
+        least what its springs give (a negative anti-roll bar is no car)."""
+        car_data, setup_data = copy.deepcopy(self.car.to_dict()), copy.deepcopy(self.setup.to_dict())
+        for parameter, x in zip(self.parameters, log_factors, strict=True):
+            parameter.scale(car_data, setup_data, math.exp(x))
+        car = Car.from_dict(car_data, source=f"{self.car.source} (identified)")
+        for axle, track_m in zip(("front", "rear"), car.track_m, strict=True):
+            data = setup_data[axle]
+            coil = Table.from_points(axle, data["spring_force_n_vs_compression_m"])
+            wheel_rate_n_per_m = coil.slope_at(0.0) * data["spring_motion_ratio"] ** 2
+            springs_nm_per_deg = math.radians(springs_roll_stiffness_nm_per_rad(wheel_rate_n_per_m, track_m))
+            data["roll_stiffness_nm_per_deg"] = max(data["roll_stiffness_nm_per_deg"], springs_nm_per_deg * (1 + 1e-9))
+        return car, setup_from_dict(setup_data, source=f"{self.setup.name} (identified)", car=car)
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """One identified quantity: where it started, where the fit put it, its 1-sigma uncertainty (same unit), R_bound
+    and verdict, and the quantity it is most correlated with in the posterior (what it trades against)."""
+
+    name: str
+    unit: str
+    start: float
+    identified: float
+    uncertainty: float
+    r_bound: float
+    determined: bool
+    trades_against: str
+    correlation: float
+    at_limit: bool = False
+    """The fit ran into the end of the parameter's range (:data:`LIMITS`): the model cannot follow the log there,
+    and the posterior, which ignores the bound, says nothing."""
+
+    @property
+    def verdict(self) -> str:
+        if self.at_limit:
+            return "at the end of its range: the model cannot follow the log"
+        return "determined" if self.determined else "not determined by this log"
+
+
+@dataclasses.dataclass(frozen=True)
+class Identification:
+    """The identified car and setup, the log's travel per wheel travel at each corner (:data:`TRAVEL_GAINS`), every
+    estimate (the parameters, the gains, then the four travel offsets), and the slow travel error per corner, % of
+    the log's slow RMS, before and after."""
+
+    car: Car
+    setup: Setup
+    travel_gain: np.ndarray
+    estimates: tuple[Estimate, ...]
+    start_error_pct: np.ndarray
+    error_pct: np.ndarray
+    rollouts: int
+    settled: bool
+    """The residual noise the prior is weighed against settled (else it still moved after :data:`ROUNDS` fits)."""
+
+    @property
+    def fitted_travel_gains(self) -> bool:
+        """Whether the travel gains were fitted (else they are 1)."""
+        return any(e.name in TRAVEL_GAINS for e in self.estimates)
+
+    def wheel_travel_lap(self, lap):
+        """``lap`` with its travels divided by the gains: the wheel travels the identified car's model moves, which
+        ask for no gains."""
+        return dataclasses.replace(lap, travel_m=lap.travel_m / self.travel_gain, fit_travel_gains=False)
+
+    def report(self) -> dict:
+        """The JSON report."""
+        return {
+            "car": self.car.name,
+            "setup": self.setup.name,
+            "slow_hz": SLOW_HZ,
+            "slow_travel_error_pct": {
+                "start": dict(zip(CORNERS, np.round(self.start_error_pct, 3).tolist(), strict=True)),
+                "identified": dict(zip(CORNERS, np.round(self.error_pct, 3).tolist(), strict=True)),
+            },
+            "rollouts": self.rollouts,
+            "noise_settled": self.settled,
+            "parameters": [dataclasses.asdict(e) | {"verdict": e.verdict} for e in self.estimates],
+        }
+
+
+class _Fit:
+    """The log, the start, and the rollouts spent: slow travels and tyre loads of candidates, their residuals and
+    Jacobian. A point x is the sheets' log factors, then the travel gains' where they are fitted
+    (:data:`TRAVEL_GAINS`)."""
+
+    def __init__(self, log: SlowLog, start: Start, gains: tuple[str, ...]):
+        self.log, self.start = log, start
+        self.n_sheet = len(start.parameters)
+        sheet_bounds = [_log_bounds(p, p.value(start.car, start.setup)) for p in start.parameters]
+        self.bounds = np.array(sheet_bounds + [tuple(np.log(GAIN_LIMITS))] * len(gains)).T
+        self.rollouts = 0
+        self._simulated: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._jacobians: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    def gain(self, x: np.ndarray) -> np.ndarray:
+        """(4,) the log's travel per wheel travel at each corner (:data:`TRAVEL_GAINS`; 1 where they are not fitted)."""
+        return np.exp(x[self.n_sheet :])[[0, 0, 1, 1]] if x.size > self.n_sheet else np.ones(4)
+
+    def simulated(self, points: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """At each point: the slow travels as the log reads them (gains applied) and the slow tyre load shares, both
+        (n_samples, 4), from the cache where that car was simulated."""
+        todo = {x[: self.n_sheet].tobytes(): x[: self.n_sheet] for x in points}
+        todo = {key: x for key, x in todo.items() if key not in self._simulated}
+        if todo:
+            candidates = [self.start.candidate(x) for x in todo.values()]
+            self.rollouts += len({json.dumps(car.to_dict(), sort_keys=True) for car, _ in candidates})
+            travels, shares = simulate(self.log, candidates)
+            for key, travel, share in zip(todo, travels, shares, strict=True):
+                self._simulated[key] = travel, share
+        out = []
+        for x in points:
+            travel, share = self._simulated[x[: self.n_sheet].tobytes()]
+            out.append((travel * self.gain(x), share))
+        return out
+
+    def travel_m(self, x: np.ndarray) -> np.ndarray:
+        return self.simulated([x])[0][0]
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """The travel residual (:meth:`SlowLog.residual`), then the lift penalty (:func:`lift_residual`)."""
+        try:
+            travel, share = self.simulated([x])[0]
+        except (DivergedError, SetupError, CarError, TableError):  # a trial point that is no car: the step shrinks
+            return np.full(self.log.samples.size * 8, np.nan)
+        return np.concatenate([self.log.residual(travel), lift_residual(share, self.log.on_road)])
+
+    def jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d residual / d log factor (n_samples * 8, n: travel rows, then lift rows) and d mean travel / d log factor
+        (4, n), m, by one-sided differences of :data:`FD_STEP` (down where up would leave the bounds): the perturbed
+        cars in one batched rig."""
+        if x.tobytes() not in self._jacobians:
+            self._jacobians[x.tobytes()] = self._differences(x)
+        return self._jacobians[x.tobytes()]
+
+    def _differences(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        steps = np.where(x + FD_STEP <= self.bounds[1], FD_STEP, -FD_STEP)
+        points = [x]
+        for j, step in enumerate(steps):
+            moved = x.copy()
+            moved[j] += step
+            points.append(moved)
+        try:
+            self.simulated(points)
+        except (DivergedError, SetupError, CarError) as err:
+            raise IdentifyError(f"{self.log.source}: a car {FD_STEP:.0%} from the fitted one: {err}") from None
+        r0, mean0 = self.residual(x), self.log.mean_m(self.travel_m(x))
+        jac = np.column_stack([(self.residual(m) - r0) / h for m, h in zip(points[1:], steps, strict=True)])
+        mean = np.column_stack(
+            [(self.log.mean_m(self.travel_m(m)) - mean0) / h for m, h in zip(points[1:], steps, strict=True)]
+        )
+        return jac, mean
+
+
+def lift_residual(load_share: np.ndarray, on_road: np.ndarray) -> np.ndarray:
+    """(n_samples * 4,) :data:`LIFT_WEIGHT` (1 - share / :data:`LIFT_MARGIN`) where a wheel the log shows on the road
+    has a slow tyre load below LIFT_MARGIN of its static one, else 0."""
+    return (LIFT_WEIGHT * np.clip(1.0 - load_share / LIFT_MARGIN, 0.0, None) * on_road).ravel()
+
+
+def posterior(
+    jac: np.ndarray, residual: np.ndarray, n_fitted: int, prior_spread: float = PRIOR_SPREAD
+) -> tuple[np.ndarray, float, float]:
+    """The posterior covariance of the log factors (n, n), the residual variance it used and the residual's
+    correlation length in samples: C = (J^T J / (sigma^2 tau) + I / s^2)^-1.
+
+    sigma^2 is the residuals' own variance (fitted parameters counted off), never below PRECISION^2; tau the
+    samples over which they are correlated (:func:`correlation_samples`), so that only n / tau of them count as
+    independent; each log factor has a prior spread s, ``prior_spread``.
+    """
+    variance = max(float(residual @ residual) / max(residual.size - n_fitted, 1), PRECISION**2)
+    tau = correlation_samples(residual)
+    fisher = jac.T @ jac / (variance * tau)
+    return np.linalg.inv(fisher + np.eye(jac.shape[1]) / prior_spread**2), variance, tau
+
+
+def correlation_samples(residual: np.ndarray) -> float:
+    """tau = 1 + 2 sum_k rho_k, the residuals' autocorrelation (corners pooled) summed up to its first zero: the
+    samples per independent one. Never below 1 / INDEPENDENT_SHARE, what the low-pass alone correlates: a model
+    error that lasts (a kerb, the rectified roughness of a stretch of road) counts once, not once a sample."""
+    r = residual.reshape(-1, 4)
+    r = r - r.mean(axis=0)
+    power = float(np.sum(r * r))
+    tau = 1.0
+    if power > 0:
+        for lag in range(1, r.shape[0] // 2):
+            rho = float(np.sum(r[:-lag] * r[lag:])) / power
+            if rho <= 0:
+                break
+            tau += 2 * rho
+    return max(tau, 1.0 / INDEPENDENT_SHARE)
+
+
+def r_bound(covariance: np.ndarray, prior_spread: float = PRIOR_SPREAD) -> np.ndarray:
+    """R_j = sqrt(1 - C_jj / s^2) (learn/sensitivity.py): how much of its prior spread s the log removes."""
+    return np.sqrt(np.clip(1.0 - np.diag(covariance) / prior_spread**2, 0.0, 1.0))
+
+
+def identify(
+    lap,
+    car: Car,
+    setup: Setup,
+    *,
+    prior_spread: float = PRIOR_SPREAD,
+    fit_travel_gains: bool | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Identification:
+    """Fit what ``lap``'s slow response determines of ``car`` and ``setup`` (module docstring); ``prior_spread``
+    is every parameter's, relative to its start: how far from the starting car the logged one may be.
+    ``fit_travel_gains``: the log's travels are not the wheel's (damper pots): fit :data:`TRAVEL_GAINS` too; None:
+    as the log's channel map says (``lap.fit_travel_gains``)."""
+    say = progress or (lambda line: None)
+    has_speed = float(np.max(lap.speed_mps)) >= MIN_SPEED_MPS
+    reader_warned = bool(lap.channel_map) and "speed_mps" not in lap.channel_map  # a log without a speed channel
+    if setup.aero is not None and not has_speed and not reader_warned:
+        warnings.warn(
+            f"{lap.source}: speed_mps: never reaches {MIN_SPEED_MPS:g} m/s (no speed logged?): aero not identified",
+            stacklevel=2,
+        )
+    parameters = tuple(p for p in PARAMETERS if not p.aero or (setup.aero is not None and has_speed))
+    log = SlowLog.from_lap(lap)
+    setup = stops_outside_log(car, setup, lap)
+    stops = ", ".join(f"{a.rebound_stop.x[0] * 1e3:.0f} to {a.bump_stop.x[-1] * 1e3:.0f} mm" for a in setup.axles)
+    say(f"stroke (front, rear), spanning the log's travels: {stops}")
+    gains = TRAVEL_GAINS if (lap.fit_travel_gains if fit_travel_gains is None else fit_travel_gains) else ()
+    fit = _Fit(log, Start(car, setup, parameters), gains)
+    n_travel = log.samples.size * 4  # the travel residual's rows; the lift penalty's follow
+    x = np.zeros(len(parameters) + len(gains))
+    if not np.all(np.isfinite(fit.residual(x))):
+        raise IdentifyError(f"{lap.source}: the starting car ({car.source}, {setup.name}) diverges on the log's loads")
+    noise = PRECISION**2 / INDEPENDENT_SHARE  # sigma^2 tau at its floor: the first fit all but unregularised
+    for round_number in range(1, ROUNDS + 1):
+        x = _least_squares(fit, x, math.sqrt(noise) / prior_spread, prior_spread)
+        jac, mean_jac = fit.jacobian(x)
+        residual = fit.residual(x)
+        covariance, variance, tau = posterior(jac[:n_travel], residual[:n_travel], x.size, prior_spread)
+        settled = abs(variance * tau / noise - 1) < NOISE_SETTLED
+        noise = variance * tau
+        lift = residual[n_travel:]
+        say(
+            f"fit {round_number}: slow travel error {np.round(log.error_pct(fit.travel_m(x)), 1)} %, "
+            f"correlated over {tau * SAMPLE_S:.1f} s; lift penalty {float(lift @ lift):.3g}"
+        )
+        if settled:
+            break
+    identified_car, identified_setup = fit.start.candidate(x[: len(parameters)])
+    simulated = fit.travel_m(x)
+    at_limit = (x - fit.bounds[0] < FD_STEP) | (fit.bounds[1] - x < FD_STEP)
+    names = [p.name for p in parameters] + list(gains)
+    units = [p.unit for p in parameters] + [""] * len(gains)
+    starts = [p.value(car, setup) for p in parameters] + [1.0] * len(gains)
+    values = [p.value(identified_car, identified_setup) for p in parameters] + list(np.exp(x[len(parameters) :]))
+    estimates = _estimates(names, units, starts, values, covariance, at_limit, prior_spread)
+    estimates += _offset_estimates(log, simulated, covariance, mean_jac, variance * tau)
+    return Identification(
+        car=identified_car,
+        setup=identified_setup,
+        travel_gain=fit.gain(x),
+        estimates=tuple(estimates),
+        start_error_pct=log.error_pct(fit.travel_m(np.zeros(x.size))),
+        error_pct=log.error_pct(simulated),
+        rollouts=fit.rollouts,
+        settled=settled,
+    )
+
+
+def _least_squares(fit: _Fit, x: np.ndarray, prior_weight: float, x_scale: float) -> np.ndarray:
+    """The log factors that minimise |r(x)|^2 + prior_weight^2 |x|^2 from ``x`` (scipy's trust-region reflective,
+    the batched Jacobian): the posterior's mode, with prior_weight = sqrt(sigma^2 tau) / s (:func:`posterior`)."""
+    result = optimize.least_squares(
+        lambda z: np.concatenate([fit.residual(z), prior_weight * z]),
+        np.clip(x, fit.bounds[0] + 1e-9, fit.bounds[1] - 1e-9),
+        jac=lambda z: np.vstack([fit.jacobian(z)[0], prior_weight * np.eye(z.size)]),
+        bounds=(fit.bounds[0], fit.bounds[1]),
+        method="trf",
+        x_scale=x_scale,
+        xtol=1e-4,
+        ftol=1e-8,
+        max_nfev=30,
+    )
+    return result.x
+
+
+LIMITS = {
+    "N m/deg": (1.0, 20000.0),
+    "N/m": (1e3, 2e6),
+    "m": (0.05, 0.6),
+    "": (0.05, 0.95),
+    "m^2": (0.01, 10.0),
+}
+"""The values a fitted parameter may take, by its unit: the setup sheet's ranges (replay/full_car/setup.py), a share
+kept off 0 and 1 (an axle without load, or all of it)."""
+
+
+def _log_bounds(parameter: Parameter, start: float) -> tuple[float, float]:
+    low, high = LIMITS[parameter.unit]
+    return math.log(low / start), math.log(high / start)
+
+
+def _estimates(names, units, starts, values, covariance, at_limit, prior_spread) -> list[Estimate]:
+    """One estimate per fitted log factor: ``values`` identified from ``starts``, each with its uncertainty, R_bound,
+    verdict (determined only off its range's ends) and the quantity it trades against most in ``covariance``."""
+    std = np.sqrt(np.diag(covariance))
+    correlation = covariance / np.outer(std, std)
+    bound = r_bound(covariance, prior_spread)
+    out = []
+    for j, name in enumerate(names):
+        others = np.abs(correlation[j]).copy()
+        others[j] = -1.0
+        k = int(np.argmax(others))
+        out.append(
+            Estimate(
+                name=name,
+                unit=units[j],
+                start=float(starts[j]),
+                identified=float(values[j]),
+                uncertainty=float(values[j] * std[j]),
+                r_bound=float(bound[j]),
+                determined=bool(bound[j] >= DETERMINED_R and not at_limit[j]),
+                trades_against=names[k],
+                correlation=float(correlation[j, k]),
+                at_limit=bool(at_limit[j]),
+            )
+        )
+    return out
+
+
+def _offset_estimates(log: SlowLog, simulated, covariance, mean_jac, correlated_variance) -> list[Estimate]:
+    """The travel offsets o = mean(log) - mean(model): their variance is the residual's on a mean of the independent
+    samples (``correlated_variance`` = sigma^2 tau, :func:`posterior`) plus what the parameters' uncertainty moves
+    the model's mean by."""
+    offsets = log.offsets_m(simulated)
+    var = correlated_variance * log.scale_m**2 / log.samples.size + np.einsum(
+        "ci,ij,cj->c", mean_jac, covariance, mean_jac
+    )
+    bound = np.sqrt(np.clip(1 - var / OFFSET_PRIOR_M**2, 0, 1))
+    return [
+        Estimate(
+            name=f"travel_offset_{c}_m",
+            unit="m",
+            start=0.0,
+            identified=float(offsets[i]),
+            uncertainty=float(np.sqrt(var[i])),
+            r_bound=float(bound[i]),
+            determined=bool(bound[i] >= DETERMINED_R),
+            trades_against="",
+            correlation=0.0,
+        )
+        for i, c in enumerate(CORNERS)
+    ]

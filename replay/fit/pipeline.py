@@ -1,0 +1,172 @@
+"""A log's whole way to a drive, as ``python -m replay.lap --telemetry`` takes it: the log read and its lap cut
+out (:mod:`replay.telemetry`), the logged car identified from its slow response unless it is given
+(:mod:`replay.fit.identification`), and the drive found by drive-file iteration under which that car reproduces
+the logged travels (:mod:`replay.fit.drive_iteration`), each step's outputs written as it ends.
+
+:func:`drive_from_telemetry` is the whole way; :func:`identified_sheets` and the functions before it are the
+identification's part, which ``python -m replay.identify`` runs alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+from tqdm import tqdm
+
+from replay.conventions import CORNERS
+from replay.files import append_suffix, write_atomically
+from replay.fit import drive_iteration
+from replay.fit.identification import MIN_SPEED_MPS, ROUNDS, Identification, identify
+from replay.fit.slow_response import SLOW_HZ
+from replay.full_car.car import Car
+from replay.full_car.setup import BASELINE, SAFE_NAME, Setup, load_setup
+from replay.output.record import write_iteration_png, write_topics_mcap
+from replay.road.drive import MAX_STEPS, Drive, drive_channels
+from replay.telemetry.logged_lap import Lap
+from replay.telemetry.read import TelemetryError, read_telemetry, select_lap
+
+DRIVE_SUFFIXES = (".drive.csv", ".drive.mcap", ".iteration.png")
+"""What ``--telemetry`` writes beside the replay's outputs, after the stem."""
+
+
+def sheet_name(log_path: Path) -> str:
+    """The identified sheets' name: the log's stem made a plain file name (:data:`replay.full_car.setup.SAFE_NAME`)."""
+    stem = re.sub(r"[^A-Za-z0-9 _.+-]", "_", log_path.stem).lstrip(" _.+-") or "log"
+    name = f"{stem[:66]}_identified"
+    return name if SAFE_NAME.fullmatch(name) else "log_identified"
+
+
+def named(identification: Identification, name: str, log_path: Path) -> Identification:
+    """The identification with its sheets named ``name`` and described as identified from ``log_path``."""
+    description = f"identified from {log_path.name} by python -m replay.identify"
+    car = dataclasses.replace(identification.car, name=name, description=description)
+    setup = dataclasses.replace(identification.setup, name=name, description=description)
+    return dataclasses.replace(identification, car=car, setup=setup)
+
+
+def write_outputs(identification: Identification, out_dir: Path, name: str) -> dict[str, Path]:
+    """The vehicle sheet, the setup sheet and the JSON report, each written whole (temporary name, then rename)."""
+    paths = {kind: out_dir / f"{name}.{kind}" for kind in ("car.toml", "setup.toml", "identify.json")}
+    write_atomically(paths["car.toml"], tomli_w.dumps(identification.car.to_dict()))
+    identification.setup.write(paths["setup.toml"])
+    write_atomically(paths["identify.json"], json.dumps(identification.report(), indent=2) + "\n")
+    return paths
+
+
+def format_report(identification: Identification) -> str:
+    """The estimates as a table, then the slow travel error per corner."""
+    lines = [f"{'parameter':34s} {'start':>11s} {'identified':>11s} {'+-':>10s} {'R_bound':>8s}  verdict"]
+    for e in identification.estimates:
+        trade = f" (trades against {e.trades_against}, r = {e.correlation:+.2f})" if e.trades_against else ""
+        trade = "" if e.determined or e.at_limit else trade
+        lines.append(
+            f"{e.name:34s} {e.start:11.5g} {e.identified:11.5g} {e.uncertainty:10.3g} {e.r_bound:8.4f}  "
+            f"{e.verdict}{trade}"
+        )
+    for label, values in (("start", identification.start_error_pct), ("identified", identification.error_pct)):
+        corners = ", ".join(f"{c} {v:.1f} %" for c, v in zip(CORNERS, values, strict=True))
+        lines.append(f"slow travel error ({label}, below {SLOW_HZ:g} Hz): {corners}")
+    gains = identification.travel_gain
+    if np.any(gains != 1.0):
+        lines.append(
+            f"the log reads {gains[0]:.3g} (front) and {gains[2]:.3g} (rear) times the identified car's wheel travel: "
+            f"with these sheets as --car and --setup, give travel_*_m a scale of 1/gain in the channel map"
+        )
+    if not identification.settled:
+        lines.append(f"note: the residual noise still moved after {ROUNDS} fits: the uncertainties are rough")
+    return "\n".join(lines)
+
+
+def identified_sheets(
+    lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path, fit_travel_gains: bool | None = None
+) -> tuple[Car, Path, Lap]:
+    """Identify the logged car from ``lap``, starting from ``car`` and ``setup``; write its sheets and report into
+    ``out_dir`` as ``<name>.car.toml`` etc. The identified car, its setup sheet's path, and the lap in its wheel
+    travels (the identified travel gains taken out)."""
+    identification = identify(lap, car, setup, fit_travel_gains=fit_travel_gains)
+    identification = named(identification, sheet_name(log_path), log_path)
+    paths = write_outputs(identification, out_dir, name)
+    determined = sum(e.determined for e in identification.estimates)
+    gain = identification.travel_gain
+    fitted = identification.fitted_travel_gains
+    read = f", the log reading {gain[0]:.3g} / {gain[2]:.3g} times its wheel travel" if fitted else ""
+    print(
+        f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
+        f"travel error {np.round(identification.error_pct, 1)} %{read}): wrote {', '.join(map(str, paths.values()))}"
+    )
+    return identification.car, paths["setup.toml"], identification.wheel_travel_lap(lap)
+
+
+def drive_from_telemetry(
+    path: Path,
+    setup_path: Path | None,
+    out_dir: Path,
+    *,
+    lap_number: int | None,
+    channel_map: Path | None,
+    name: str | None,
+    car: Car | None = None,
+    identify_car: bool = False,
+    fit_travel_gains: bool | None = None,
+    tie_rear_road: bool = False,
+    vertical_acceleration_weight: float = 0.0,
+    max_steps: int = MAX_STEPS,
+) -> tuple[Drive, Car | None, Path]:
+    """Find the drive that reproduces a logged lap's travels over the whole band and save it: on the car of
+    ``car`` and ``setup_path`` as they are or, with ``identify_car``, on the car identified from the log starting
+    from them (its sheets written beside the drive). The drive, and the car and setup sheet it was found on."""
+    lap = select_lap(read_telemetry(path, channel_map=channel_map, max_steps=max_steps), lap_number)
+    if tie_rear_road and lap.speed_mps.max() < MIN_SPEED_MPS:
+        raise TelemetryError(
+            f"{path}: speed_mps: --tie-rear-road needs the car's speed (a wheelbase later is a time only at speed), "
+            f"expected at least {MIN_SPEED_MPS:g} m/s, got at most {lap.speed_mps.max():.3g} m/s"
+        )
+    label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
+    setup_path = setup_path or BASELINE
+    if identify_car:
+        car, setup_path, lap = identified_sheets(
+            lap, car or Car.default(), load_setup(setup_path, car=car), out_dir, name or label, path, fit_travel_gains
+        )
+    with tqdm(total=drive_iteration.WHOLE_BAND_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
+
+        def show(iteration):
+            bar.update()
+            bar.set_postfix_str(f"worst corner {iteration.error_pct.max():.1f} %")
+
+        found = drive_iteration.identify_logged_drive(
+            lap,
+            car,
+            load_setup(setup_path, car=car),
+            label,
+            tie_rear_road=tie_rear_road,
+            vertical_acceleration_weight=vertical_acceleration_weight,
+            progress=show,
+        )
+    result = found.result
+    for iteration in result.history:
+        print(drive_iteration.format_iteration(iteration))
+    low, high = result.band_hz
+    band = f"{low:g}-{high:g} Hz" if low > 0 else f"the whole band to {high:g} Hz (mean left out)"
+    print(f"best: pass {result.best.number}, travel error in {band} {np.round(result.best.error_pct, 1)} % per corner")
+    paths = {suffix: append_suffix(out_dir / (name or label), suffix) for suffix in DRIVE_SUFFIXES}
+    result.drive.write_csv(paths[".drive.csv"])
+    write_topics_mcap(
+        paths[".drive.mcap"], drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}
+    )
+    errors = np.array([it.error_pct for it in result.history])
+    write_iteration_png(
+        paths[".iteration.png"],
+        found.loads.time_s,
+        found.target_travel_m,
+        result.simulated_travel_m,
+        errors,
+        simulated_pass=result.best.number,
+    )
+    for path in paths.values():
+        print(f"  wrote {path}")
+    return result.drive, car, setup_path
