@@ -39,10 +39,10 @@ from pathlib import Path
 import numpy as np
 
 from learn import dataset
+from learn.curves import CURVE_GRIDS, CURVES, curve_values
 from learn.dataset import DatasetError, drive_record, input_source
 from learn.models import INDYCAR, PAPER_FEATURES, RICH_CHANNELS, RICH_FEATURES, VehicleModel  # noqa: F401
 from learn.space import NAMES, Space, space_from_record
-from replay.conventions import AXLES
 from replay.full_car.setup import Setup
 from replay.input_files import read_json
 from replay.road.drive import Drive, read_road_csv
@@ -50,15 +50,6 @@ from replay.road.inputs import INPUTS
 
 TARGET_KINDS = ("parameters", "table")
 SCALARS = ("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg")
-CURVE_GRIDS = {
-    "spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21),
-    "bump_stop_force_n_vs_travel_m": np.linspace(0.01, 0.065, 23),
-    "damper_force_n_vs_velocity_mps": np.linspace(-0.5, 0.5, 41),
-    "roll_centre_height_m_vs_ride_height_change_m": np.linspace(-0.03, 0.03, 21),
-}
-"""Where each varied curve is sampled for the table vector: the baseline tables' spans, the bump stops' over
-every gap of the space (the rebound stops are not varied)."""
-CURVES = tuple(f"{axle}.{curve}" for axle in AXLES for curve in CURVE_GRIDS)
 TABLE_NAMES = SCALARS + tuple(f"{c}@{x:.4g}" for c in CURVES for x in CURVE_GRIDS[c.split(".")[1]])
 
 
@@ -83,24 +74,6 @@ def target_names(kind: str, space=None) -> tuple[str, ...]:
 
 
 # -- curves ----------------------------------------------------------------------------------------
-
-
-def curve_values(setup: Setup) -> dict[str, np.ndarray]:
-    """Every varied curve of a setup on its :data:`CURVE_GRIDS` grid, as the car feels it (a bump stop is zero
-    before contact), keyed ``front.damper_force_n_vs_velocity_mps`` etc."""
-    out = {}
-    for axle_name, axle in zip(AXLES, setup.axles, strict=True):
-        bump = CURVE_GRIDS["bump_stop_force_n_vs_travel_m"]
-        out[f"{axle_name}.spring_force_n_vs_compression_m"] = axle.spring(
-            CURVE_GRIDS["spring_force_n_vs_compression_m"]
-        )
-        out[f"{axle_name}.bump_stop_force_n_vs_travel_m"] = np.where(
-            bump < axle.bump_stop.x[0], 0.0, axle.bump_stop(bump)
-        )
-        out[f"{axle_name}.damper_force_n_vs_velocity_mps"] = axle.damper(CURVE_GRIDS["damper_force_n_vs_velocity_mps"])
-        rc_grid = CURVE_GRIDS["roll_centre_height_m_vs_ride_height_change_m"]
-        out[f"{axle_name}.roll_centre_height_m_vs_ride_height_change_m"] = axle.roll_centre(rc_grid)
-    return out
 
 
 def table_vector(setup: Setup) -> np.ndarray:

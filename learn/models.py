@@ -25,6 +25,7 @@ from collections.abc import Callable
 import numpy as np
 
 from learn import metrics
+from learn.curves import car_setup_curves, quarter_car_road_gains, quarter_car_setup_curves
 from replay.conventions import CORNERS
 from replay.engine.rig import PostRig
 from replay.full_car.car import Car
@@ -57,6 +58,9 @@ class VehicleModel:
         curve_table: whether its setups have the paper's table of curves (:func:`learn.features.table_vector`).
         plot_channels: channel -> (label, plotted unit, factor from SI) of a comparison report's figures.
         paper_result: what the paper found for this model, quoted beside a prediction's report.
+        setup_curves: a setup's varied curves, name -> (grid, values): what a report draws.
+        road_gains: a setup's closed-form gains per unit road (frequencies, output -> complex gain), drawn by a
+            report beside the curves; None where the model has no closed form.
     """
 
     name: str
@@ -74,6 +78,8 @@ class VehicleModel:
     curve_table: bool
     plot_channels: dict[str, tuple[str, str, float]]
     paper_result: str
+    setup_curves: Callable[..., dict[str, tuple[np.ndarray, np.ndarray]]]
+    road_gains: Callable[..., tuple[np.ndarray, dict[str, np.ndarray]]] | None = None
     platform: bool = False
 
     @property
@@ -124,6 +130,7 @@ INDYCAR = VehicleModel(
         "The paper's Table 5: baseline h = 0.30 m, k_phi1 = 3297.5, k_phi2 = 2270.5 N m/deg; optimised 0.2727 m, "
         "2997.7, 2064.1; its ANN h = 0.2757 m (1.1 % off)."
     ),
+    setup_curves=car_setup_curves,
     platform=True,
 )
 
@@ -157,6 +164,8 @@ QUARTER_CAR = VehicleModel(
         "The paper's Table 4: baseline k = 210,412.92 N/m, c = 3503 N s/m; optimised 294,580 N/m, 4904 N s/m "
         "(+40 % each); its ANN 294,580 N/m, 4903.8 N s/m (R = 0.99)."
     ),
+    setup_curves=quarter_car_setup_curves,
+    road_gains=quarter_car_road_gains,
 )
 
 MODELS = {model.name: model for model in (INDYCAR, QUARTER_CAR)}

@@ -35,9 +35,10 @@ import numpy as np
 
 from learn import inverse, report
 from learn.closed_loop import PASSES, close_loop
+from learn.curves import CURVES
 from learn.engine import simulate
 from learn.evaluate import replay_points, responses
-from learn.features import CURVES, FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
+from learn.features import FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
 from learn.inverse import CheckpointError
 from learn.space import space_from_record
 from replay.cli import OUT_REPLACED, Parser, command, folder_path

@@ -20,19 +20,12 @@ import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless back
 import numpy as np  # noqa: E402
 
 from learn.closed_loop import ClosedLoop  # noqa: E402
-from learn.features import CURVE_GRIDS, CURVES, curve_values  # noqa: E402
 from learn.inverse import SetupMap, correlation  # noqa: E402
 from learn.models import VehicleModel  # noqa: E402
 from replay.engine.platform import platform_metrics  # noqa: E402
 from replay.files import atomic_path, write_png  # noqa: E402
 from replay.output.record import write_spectra_png  # noqa: E402
-from replay.quarter_car.forces import QuarterCar  # noqa: E402
-from replay.quarter_car.linear import LinearQuarterCar  # noqa: E402
-from replay.quarter_car.setup import QuarterCarSetup  # noqa: E402
 
-QUARTER_CAR_CURVE_GRIDS = {"spring_force_n_vs_compression_m": np.linspace(-0.1, 0.1, 21)}
-QUARTER_CAR_CURVE_GRIDS["damper_force_n_vs_velocity_mps"] = np.linspace(-1.0, 1.0, 21)
-FRF_HZ = np.geomspace(0.5, 30.0, 300)
 UNITS = {
     "nm_per_deg": "N m/deg",
     "ns_per_m": "N s/m",
@@ -172,20 +165,10 @@ def spectra_png(path: Path, responses: dict, channels: dict[str, tuple[str, str,
     write_spectra_png(path, responses, panels, title="power spectra", styles=STYLES)
 
 
-def setup_curves(setup) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Every varied curve of a setup: name -> (grid, values). The car's as :func:`learn.features.curve_values`;
-    a quarter car's spring and damper."""
-    if isinstance(setup, QuarterCarSetup):
-        corner = setup.corner
-        tables = {"spring_force_n_vs_compression_m": corner.spring, "damper_force_n_vs_velocity_mps": corner.damper}
-        return {name: (grid, tables[name](grid)) for name, grid in QUARTER_CAR_CURVE_GRIDS.items()}
-    values = curve_values(setup)
-    return {curve: (CURVE_GRIDS[curve.split(".")[1]], values[curve]) for curve in CURVES}
-
-
-def curves_png(path: Path, setups: dict) -> None:
-    """Every varied curve, every setup overlaid (Figures 28-34 of the paper), in the setup sheet's units."""
-    values = {name: setup_curves(s) for name, s in setups.items()}
+def curves_png(path: Path, setups: dict, model: VehicleModel) -> None:
+    """Every varied curve of ``model``'s setups, every setup overlaid (Figures 28-34 of the paper), in the setup
+    sheet's units."""
+    values = {name: model.setup_curves(s) for name, s in setups.items()}
     names = list(next(iter(values.values())))
     rows = 2 if len(names) > 4 else 1
     fig, axes = plt.subplots(rows, -(-len(names) // rows), figsize=(18 if rows > 1 else 10, 3.75 * rows + 0.5))
@@ -201,15 +184,16 @@ def curves_png(path: Path, setups: dict) -> None:
     _save(fig, path)
 
 
-def frequency_response_png(path: Path, setups: dict[str, QuarterCarSetup]) -> None:
-    """Closed-form gains of travel and tyre deflection per unit road, every quarter-car setup overlaid (Figure 18)."""
-    car = QuarterCar.default()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for name, setup in setups.items():
-        gains = LinearQuarterCar.from_setup(car, setup).transfer(FRF_HZ)
+def frequency_response_png(path: Path, setups: dict, road_gains) -> None:
+    """Closed-form gains of each output per unit road (``road_gains`` of a setup: the frequencies and output ->
+    complex gain, as :func:`learn.curves.quarter_car_road_gains`), every setup overlaid (Figure 18)."""
+    gains = {name: road_gains(setup) for name, setup in setups.items()}
+    outputs = list(next(iter(gains.values()))[1])
+    fig, axes = plt.subplots(1, len(outputs), figsize=(5.5 * len(outputs), 4))
+    for name, (freq_hz, outputs_gain) in gains.items():
         colour, style = STYLES.get(name, ("tab:green", ":"))
-        for ax, output in zip(axes, ("travel_m", "tyre_deflection_m"), strict=True):
-            ax.loglog(FRF_HZ, np.abs(gains[output]), style, color=colour, label=name)
+        for ax, output in zip(axes, outputs, strict=True):
+            ax.loglog(freq_hz, np.abs(outputs_gain[output]), style, color=colour, label=name)
             ax.set_title(f"{output} / road", fontsize=9)
     for ax in axes:
         ax.set_xlabel("frequency [Hz]")
@@ -271,9 +255,9 @@ def write_comparison(
     figures = ["time", "spectra", "curves"]
     time_png(out / "time.png", responses, model.plot_channels)
     spectra_png(out / "spectra.png", responses, model.plot_channels)
-    curves_png(out / "curves.png", setups)
-    if all(isinstance(s, QuarterCarSetup) for s in setups.values()):
-        frequency_response_png(out / "frequency_response.png", setups)
+    curves_png(out / "curves.png", setups, model)
+    if model.road_gains is not None:
+        frequency_response_png(out / "frequency_response.png", setups, model.road_gains)
         figures.append("frequency_response")
     sections += ["## Figures", ""] + [line for f in figures for line in (f"![{f}]({f}.png)", "")]
     with atomic_path(out / "report.md") as tmp:

@@ -11,7 +11,7 @@ import pytest
 
 from replay.conventions import CORNERS
 from replay.engine.forces import ONSET_WIDTH_M, AntiRollBar, CoilSpring, Damper, Tyre
-from replay.engine.rig import mjcf_path
+from replay.engine.templates import mjcf_path
 from replay.full_car.car import Car
 from replay.full_car.forces import CarForces, wheel_kinematics
 from replay.sheets.sheet import SetupError

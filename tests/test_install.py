@@ -51,7 +51,7 @@ def test_wheel_installs_and_replays_a_lap_from_another_folder(tmp_path):
         [
             sys.executable,
             "-c",
-            "import replay.engine.rig as c; print(c.__file__); print(c.mjcf_path('full_car/scene.xml'))",
+            "import replay.engine.templates as c; print(c.__file__); print(c.mjcf_path('full_car/scene.xml'))",
         ],
         cwd=elsewhere,
         env=env,

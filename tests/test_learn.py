@@ -14,8 +14,8 @@ import torch
 
 from learn import inverse, optimize, predict, sensitivity, sweep, train
 from learn.closed_loop import close_loop
+from learn.curves import CURVES
 from learn.features import (
-    CURVES,
     PAPER_FEATURES,
     RICH_FEATURES,
     TABLE_NAMES,

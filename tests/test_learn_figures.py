@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from learn import report
-from learn.features import CURVES, TABLE_NAMES
+from learn.curves import CURVES
+from learn.features import TABLE_NAMES
 from learn.inverse import SetupMap
+from learn.models import INDYCAR
 from learn.space import NAMES, load_space
 
 
@@ -60,7 +62,7 @@ def test_outputs_png_labels_target_and_predicted_in_the_outputs_unit(figures):
 
 def test_curves_png_labels_both_axes_with_units(figures):
     space = load_space()
-    report.curves_png("curves.png", {"baseline": space.baseline})
+    report.curves_png("curves.png", {"baseline": space.baseline}, INDYCAR)
     [fig] = figures
     labels = {ax.get_title(): (ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes}
     assert set(labels) == set(CURVES)

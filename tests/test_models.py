@@ -13,7 +13,7 @@ from conftest import constant_drive
 
 from replay.conventions import CORNERS
 from replay.engine import callback
-from replay.engine.rig import mjcf_path
+from replay.engine.templates import mjcf_path
 from replay.full_car.car import Car
 from replay.full_car.rig import Rig
 from replay.full_car.setup import load_setup

@@ -394,9 +394,9 @@ def test_docs_inputs_states_the_ranges_the_code_checks():
     from learn.quarter_car_space import QUARTER_CAR_PARAMETERS
     from learn.space import PARAMETERS
     from learn.space_extras import GROUPS
+    from replay.conventions import SIGNAL_RANGES as TELEMETRY_RANGES
     from replay.road.drive import COLUMN_RANGES
     from replay.sheets.limits import CURVE_RANGES, RANGES
-    from replay.conventions import SIGNAL_RANGES as TELEMETRY_RANGES
 
     rows = [line for line in (pathlib.Path(__file__).parent.parent / "docs" / "inputs.md").read_text().splitlines()]
 

@@ -20,7 +20,7 @@ from learn.features import read_sweep
 from learn.space import SpaceError, load_space, space_from_record
 from replay import lap
 from replay.conventions import CORNERS
-from replay.engine.rig import mjcf_path
+from replay.engine.templates import mjcf_path
 from replay.full_car.car import DEFAULT_CAR, Car, CarError, load_car
 from replay.full_car.rig import Rig, car_spec
 

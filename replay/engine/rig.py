@@ -13,7 +13,6 @@ model's time step.
 from __future__ import annotations
 
 import dataclasses
-import importlib.resources
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -29,11 +28,6 @@ RIG_BANDWIDTH_HZ = 50.0
 """Road content the posts are asked to reproduce: wheel hop (16-20 Hz) with room to spare."""
 RIG_FILTER_SECTIONS = 2
 """Second-order sections of the zero-phase Butterworth low-pass at the bandwidth (4th order)."""
-
-
-def mjcf_path(name: str) -> Path:
-    """A file of the MJCF templates (``mjcf/`` at the top of the repository, installed as the package ``mjcf``)."""
-    return Path(str(importlib.resources.files("mjcf") / name))
 
 
 def batched_model(

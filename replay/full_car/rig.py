@@ -18,7 +18,8 @@ from replay.conventions import AXLES, CORNERS
 from replay.engine import callback
 from replay.engine.platform import aero_balance_front, aero_ride_height_m, axle_downforce_n
 from replay.engine.response import Response
-from replay.engine.rig import PostRig, mid_step, mjcf_path
+from replay.engine.rig import PostRig, mid_step
+from replay.engine.templates import mjcf_path
 from replay.full_car import kernel
 from replay.full_car.car import Car
 from replay.full_car.forces import CarForces, aeroloader_generalised_force, wheel_kinematics

@@ -9,7 +9,7 @@ import numpy as np
 
 from replay.conventions import GRAVITY_MPS2
 from replay.engine.forces import CoilSpring, Damper, Tyre, corner_elements
-from replay.engine.rig import mjcf_path
+from replay.engine.templates import mjcf_path
 from replay.quarter_car.setup import QuarterCarSetup
 
 QUARTER_CAR_XML = mjcf_path("quarter_car/scene.xml")
