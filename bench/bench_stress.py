@@ -39,7 +39,7 @@ CASES = {
         "-m",
         "replay.lap",
         "--setup",
-        str(ROOT / "replay" / "setups" / "heave_inerter.toml"),
+        str(ROOT / "replay" / "full_car" / "setups" / "heave_inerter.toml"),
         "--duration",
         "0.1",
         "--headless",

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import with_axles
 
-from replay.engine import callback, mujoco_structs
+from replay.engine import blocks, callback, mujoco_access, mujoco_structs
 from replay.engine.runner import rollout_rigs
 from replay.full_car import kernel
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
@@ -49,7 +49,7 @@ def random_drive(n_steps: int, seed: int = 0) -> Drive:
 def passive_force(rig: Rig, fn, qpos, qvel, userdata):
     data = mujoco.MjData(rig.model)
     data.qpos[:], data.qvel[:], data.userdata[:] = qpos, qvel, userdata
-    data.time = userdata[callback.UD_STEP_TIME] + 3e-4
+    data.time = userdata[blocks.UD_STEP_TIME] + 3e-4
     with callback.installed(fn):
         mujoco.mj_forward(rig.model, data)
     return data.qfrc_passive.copy()
@@ -65,7 +65,7 @@ def assert_compiled_is_the_reference_at_random_states(rig: Rig, seed: int, *, sp
         qvel = rng.normal(0.0, 0.5, rig.model.nv)
         userdata = rng.normal(0.0, 10.0, rig.model.nuserdata)
         if speed_mps is not None:
-            userdata[callback.UD_SPEED] = rng.uniform(*speed_mps)
+            userdata[blocks.UD_SPEED] = rng.uniform(*speed_mps)
         fast = passive_force(rig, compiled, qpos, qvel, userdata)
         slow = passive_force(rig, reference, qpos, qvel, userdata)
         np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12 * np.abs(slow).max())  # round-off
@@ -139,13 +139,13 @@ CACHE_PROBE = """
 import mujoco
 import numpy as np
 from replay.engine import callback, mujoco_structs
-from replay.full_car import kernel
+from replay.full_car import heave_inerter
 from replay.full_car.rig import Rig
 from replay.quarter_car.rig import QuarterCarRig
 from replay.full_car.setup import load_setup
 from replay.quarter_car.setup import load_quarter_car_setup
 
-print(kernel.compiled_control()[1].cache_hits)
+print(heave_inerter.compiled_control()[1].cache_hits)
 for rig in (Rig([load_setup()]), QuarterCarRig([load_quarter_car_setup()])):
     hits = rig.compiled_callback()[1].cache_hits
     forces = []
@@ -197,7 +197,7 @@ def test_installed_restores_the_previous_callbacks(baseline):
 def test_struct_offsets_hold_the_fields_of_another_model(baseline):
     """The offsets come from MuJoCo's description of its structs, checked on a probe; they must hold the fields of
     any model's structs, each read inside its struct."""
-    offsets = callback._struct_offsets()
+    offsets = mujoco_access.struct_offsets()
     model = Rig([baseline, baseline]).model
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -209,7 +209,7 @@ def test_struct_offsets_hold_the_fields_of_another_model(baseline):
         address = data._address if struct == "mjData" else model._address
         return kind.from_address(address + offset).value
 
-    for name in callback.DATA_FIELDS:
+    for name in mujoco_access.DATA_FIELDS:
         if name != "time":
             assert word("mjData", offsets[name]) == getattr(data, name).ctypes.data, name
     for name in ("numeric_data", "M_rownnz", "M_rowadr", "M_colind"):
@@ -238,7 +238,7 @@ def test_a_layout_that_disagrees_with_the_library_is_refused(monkeypatch):
         monkeypatch.undo()
         mujoco_structs.mirror.cache_clear()
         mujoco_structs._probe_checked.cache_clear()
-    assert mujoco_structs.field_offsets("mjData", ("qpos",))["qpos"] == callback._struct_offsets()["qpos"]
+    assert mujoco_structs.field_offsets("mjData", ("qpos",))["qpos"] == mujoco_access.struct_offsets()["qpos"]
 
 
 def test_a_model_that_is_not_a_rig_is_left_alone_by_the_installed_callbacks(baseline):

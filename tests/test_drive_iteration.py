@@ -12,7 +12,7 @@ from scipy import signal
 
 from learn.families import scaled_curve
 from replay.conventions import GRAVITY_MPS2
-from replay.engine import callback
+from replay.engine import blocks, callback
 from replay.fit import drive_iteration
 from replay.full_car.rig import Rig
 from replay.road.drive import Drive
@@ -43,8 +43,8 @@ def linearised_frequency_response(setup, freq_hz):
     def qacc(x):  # x = q (7), v (7), road (4), road rate (4)
         data.qpos[:], data.qvel[:], data.userdata[:], data.ctrl[:] = 0.0, 0.0, 0.0, 0.0
         data.qpos[car], data.qvel[car] = x[:7], x[7:14]
-        data.userdata[callback.UD_ROAD : callback.UD_ROAD + 4] = x[14:18]
-        data.userdata[callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = x[18:22]
+        data.userdata[blocks.UD_ROAD : blocks.UD_ROAD + 4] = x[14:18]
+        data.userdata[blocks.UD_ROAD_RATE : blocks.UD_ROAD_RATE + 4] = x[18:22]
         data.time = 0.0
         mujoco.mj_forward(model, data)
         return data.qacc[car].copy()

@@ -43,7 +43,7 @@ from learn import dataset, sweep
 from learn.space import NAMES, SpaceError, load_space, space_from_record
 from replay import lap
 from replay.conventions import AXLES
-from replay.engine import callback
+from replay.engine import blocks, callback
 from replay.engine.runner import rollout_rigs
 from replay.full_car import kernel
 from replay.full_car.forces import CarForces
@@ -142,8 +142,8 @@ def test_optional_keys_round_trip_and_absent_keys_add_nothing(tmp_path):
     assert not set(OPTIONAL_KEYS) & {key for axle in ("front", "rear") for key in baseline.to_dict()[axle]}
     rig = Rig([baseline])
     assert rig.model.ntendon == 0 and not np.any(rig.model.dof_armature)
-    block = rig.model.numeric_data[callback.HEADER : callback.HEADER + kernel.CAR_BLOCK.size]
-    stops = [block[kernel.table_slot(j, kernel.T_HEAVE_STOP) :][: callback.TABLE_SIZE] for j in range(2)]
+    block = rig.model.numeric_data[blocks.HEADER : blocks.HEADER + kernel.CAR_BLOCK.size]
+    stops = [block[kernel.table_slot(j, kernel.T_HEAVE_STOP) :][: blocks.TABLE_SIZE] for j in range(2)]
     assert not np.any(block[kernel.HEAVE_MR : kernel.HEAVE_STOP_ONSET + 2]) and not np.any(stops)
     for setup in (baseline, load_setup(HEAVE_SHEET), load_setup(HEAVE_INERTER_SHEET)):  # no coordinate, no constraint
         model = Rig([setup]).model
@@ -236,7 +236,7 @@ def test_a_heave_inerter_is_in_the_model_only_as_its_block_words():
     """The heave-inerter sheet's model is the heave sheet's, word for word, but for the two words of b_3 in the
     callback's block: the inerter is no body, joint, armature or constraint of the model."""
     models = [Rig([load_setup(path)], visuals=False).model for path in (HEAVE_SHEET, HEAVE_INERTER_SHEET)]
-    at = callback.HEADER + kernel.HEAVE_INERTER
+    at = blocks.HEADER + kernel.HEAVE_INERTER
     differ = np.flatnonzero(models[0].numeric_data != models[1].numeric_data)
     np.testing.assert_array_equal(differ, [at, at + 1])
     np.testing.assert_array_equal(models[1].numeric_data[differ], [20.0, 30.0])

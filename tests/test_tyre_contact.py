@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from replay.engine import callback
+from replay.engine import blocks, corner_helpers
 from replay.engine.forces import ONSET_WIDTH_M, SEPARATION_WIDTH, Tyre, smooth_ramp
 from replay.engine.response import flight_count
 from replay.sheets.tables import Table
@@ -88,16 +88,20 @@ def test_compiled_formulas_equal_the_numpy_reference():
     d = rng.uniform(-STATIC_DEFLECTION_M - 0.001, 0.01, 2000)
     rate = rng.uniform(-1.5, 1.5, 2000)
     reference = TYRE.force_n(d, rate)
-    compiled = np.array([callback.tyre_load(STATIC_N, K_T, C_T, a, b) for a, b in zip(d, rate, strict=True)])
+    compiled = np.array([corner_helpers.tyre_load(STATIC_N, K_T, C_T, a, b) for a, b in zip(d, rate, strict=True)])
     np.testing.assert_allclose(compiled, reference, rtol=1e-14, atol=1e-9)
     x = rng.uniform(-0.002, 0.002, 500)
-    np.testing.assert_allclose([callback.ramp(v, 0.001) for v in x], smooth_ramp(x, 0.001), rtol=1e-14, atol=1e-18)
+    np.testing.assert_allclose(
+        [corner_helpers.ramp(v, 0.001) for v in x], smooth_ramp(x, 0.001), rtol=1e-14, atol=1e-18
+    )
     for extrapolate in ("linear", "hold"):
         table = Table("t", np.sort(rng.uniform(-1, 1, 9)), rng.uniform(-5, 5, 9), extrapolate)
-        block = np.zeros(callback.TABLE_SIZE)
-        callback.pack_table(block, 0, table)
+        block = np.zeros(blocks.TABLE_SIZE)
+        blocks.pack_table(block, 0, table)
         x = rng.uniform(-2, 2, 500)
-        np.testing.assert_allclose([callback.table_value(block, 0, v) for v in x], table(x), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(
+            [corner_helpers.table_value(block, 0, v) for v in x], table(x), rtol=1e-13, atol=1e-13
+        )
 
 
 def test_flights_are_separate_spells_of_zero_load():

@@ -1,7 +1,7 @@
 """The force elements every vehicle is built from: coil spring with stops, damper, anti-roll bar, tyre (plain numpy).
 
 These are the readable reference of the per-corner forces the rig applies through its callback; the
-compiled helpers (:mod:`replay.engine.callback`) evaluate the same formulas and are checked against them.
+compiled helpers (:mod:`replay.engine.corner_helpers`) evaluate the same formulas and are checked against them.
 Each vehicle assembles them into its generalised forces (:mod:`replay.full_car.forces`,
 :mod:`replay.quarter_car.forces`). Every function takes arrays of any shape.
 
@@ -32,7 +32,7 @@ def smooth_ramp(x, width):
 
     With t = (x + width / 2) / width in [0, 1]: width (t^3 - t^4 / 2), whose first derivative is the smoothstep
     3 t^2 - 2 t^3 and whose second vanishes at both ends. The compiled callback has the same formula (:func:`
-    replay.engine.callback.ramp`).
+    replay.engine.corner_helpers.ramp`).
     """
     x = np.asarray(x, dtype=float)
     if width <= 0:

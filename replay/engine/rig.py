@@ -21,6 +21,20 @@ import numpy as np
 from scipy import signal
 
 from replay.engine import callback
+from replay.engine.blocks import (
+    HEADER,
+    N_USERDATA,
+    UD_AX,
+    UD_AY,
+    UD_ROAD,
+    UD_ROAD_ACCEL,
+    UD_ROAD_JERK,
+    UD_ROAD_RATE,
+    UD_SPEED,
+    UD_STEP_TIME,
+    BlockLayout,
+    pack_rig,
+)
 from replay.engine.runner import CONTROL_SPEC, rollout_rigs
 from replay.road.drive import MAX_STEPS, Drive, DriveError
 
@@ -38,7 +52,7 @@ def batched_model(
     timestep_s: float,
     integrator: int,
     car_spacing_m: float = 3.0,
-    n_userdata: int = callback.N_USERDATA,
+    n_userdata: int = N_USERDATA,
 ) -> mujoco.MjModel:
     """One MjModel holding every car spec (names prefixed ``car{k}/``), with ``n_userdata`` words of the callback's
     userdata and an empty ``rig_parameters`` numeric of ``block_size`` words per car (the compiled callback ignores
@@ -49,7 +63,7 @@ def batched_model(
     world.option.integrator = integrator
     world.option.gravity = template.option.gravity
     world.nuserdata = n_userdata
-    world.add_numeric(name="rig_parameters", size=callback.HEADER + len(specs) * block_size)
+    world.add_numeric(name="rig_parameters", size=HEADER + len(specs) * block_size)
     for k, spec in enumerate(specs):
         spec.option.timestep, spec.option.integrator = timestep_s, integrator
         spec.nuserdata = n_userdata
@@ -85,7 +99,7 @@ class PostRig:
     POST_JOINTS: tuple[str, ...]
     SANE_LIMITS: np.ndarray
     SANE_UNITS: tuple[str, ...]
-    LAYOUT: callback.BlockLayout
+    LAYOUT: BlockLayout
     """The vehicle's block of ``rig_parameters``."""
     KIND: float
     """The header word that names the vehicle: its compiled callback acts on this rig's model only."""
@@ -113,7 +127,7 @@ class PostRig:
             timestep_s=timestep_s or template.option.timestep,
             integrator=template.option.integrator if integrator is None else integrator,
             car_spacing_m=self.CAR_SPACING_M if car_spacing_m is None else car_spacing_m,
-            n_userdata=callback.N_USERDATA + self.USERDATA_WORDS_PER_CAR * len(setups),
+            n_userdata=N_USERDATA + self.USERDATA_WORDS_PER_CAR * len(setups),
         )
         self.setups = tuple(setups)
         self.tyre_on_road_input = tyre_on_road_input
@@ -137,7 +151,7 @@ class PostRig:
         self.forces = tuple(self.car_forces(p, s) for p, s in zip(self.prefixes, setups, strict=True))
         hold = self._hold_forces()
         blocks = [self.block(f, q, h) for f, q, h in zip(self.forces, self.qadr, hold, strict=True)]
-        self.model.numeric_data[: callback.HEADER + self.n_cars * self.LAYOUT.size] = callback.pack_rig(
+        self.model.numeric_data[: HEADER + self.n_cars * self.LAYOUT.size] = pack_rig(
             blocks, self.KIND, self.LAYOUT.size
         )
 
@@ -186,7 +200,7 @@ class PostRig:
         return bias[self.car_qadr]
 
     def _block(self, car: int) -> np.ndarray:
-        start = callback.HEADER + car * self.LAYOUT.size
+        start = HEADER + car * self.LAYOUT.size
         return self.model.numeric_data[start : start + self.LAYOUT.size]
 
     def hold(self, car: int) -> None:
@@ -236,14 +250,14 @@ class PostRig:
         for k in range(self.n_cars):
             control[:, self.post_actuators[k]] = drive.road_m[:, : len(self.POST_JOINTS)]
         user = control[:, self.model.nu :]
-        user[:, callback.UD_STEP_TIME] = drive.time_s
-        user[:, callback.UD_AX] = mid_step(drive.ax_mps2)
-        user[:, callback.UD_AY] = mid_step(drive.ay_mps2)
-        user[:, callback.UD_SPEED] = mid_step(drive.speed_mps)
-        user[:, callback.UD_ROAD : callback.UD_ROAD + 4] = drive.road_m
-        user[:, callback.UD_ROAD_RATE : callback.UD_ROAD_RATE + 4] = road_rate
-        user[:, callback.UD_ROAD_ACCEL : callback.UD_ROAD_ACCEL + 4] = road_accel
-        user[:, callback.UD_ROAD_JERK : callback.UD_ROAD_JERK + 4] = road_jerk
+        user[:, UD_STEP_TIME] = drive.time_s
+        user[:, UD_AX] = mid_step(drive.ax_mps2)
+        user[:, UD_AY] = mid_step(drive.ay_mps2)
+        user[:, UD_SPEED] = mid_step(drive.speed_mps)
+        user[:, UD_ROAD : UD_ROAD + 4] = drive.road_m
+        user[:, UD_ROAD_RATE : UD_ROAD_RATE + 4] = road_rate
+        user[:, UD_ROAD_ACCEL : UD_ROAD_ACCEL + 4] = road_accel
+        user[:, UD_ROAD_JERK : UD_ROAD_JERK + 4] = road_jerk
         return control
 
     def prepare(self, drive: Drive, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:

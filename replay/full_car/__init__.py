@@ -8,6 +8,7 @@ Any car with a vehicle sheet runs on it; the paper's IndyCar is the default shee
 - :mod:`~replay.full_car.forces`: its reference forces (suspension, tyres, load transfer, roll-centre migration)
   from the force elements of :mod:`replay.engine.forces`;
 - :mod:`~replay.full_car.kernel`: its callback block, declared once, and its compiled kernel;
+- :mod:`~replay.full_car.heave_inerter`: its heave inerters' control callback, which corrects the acceleration;
 - :mod:`~replay.full_car.rig`: its spec on the posts, its rig with the aeroloaders, and its response.
 
 Its MJCF is ``mjcf/full_car/``: ``car.xml`` the car, ``scene.xml`` the seven-post rig that includes it.

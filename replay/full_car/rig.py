@@ -15,12 +15,12 @@ import mujoco
 import numpy as np
 
 from replay.conventions import AXLES, CORNERS
-from replay.engine import callback
+from replay.engine import blocks, callback
 from replay.engine.platform import aero_balance_front, aero_ride_height_m, axle_downforce_n
 from replay.engine.response import Response
 from replay.engine.rig import PostRig, mid_step
 from replay.engine.templates import mjcf_path
-from replay.full_car import kernel
+from replay.full_car import heave_inerter, kernel
 from replay.full_car.car import Car
 from replay.full_car.forces import CarForces, aeroloader_generalised_force, wheel_kinematics
 from replay.full_car.setup import Aero, Setup
@@ -66,8 +66,9 @@ def add_heave_and_inerters(spec: mujoco.MjSpec, setup: Setup) -> None:
     joint's rate is the inerter's relative velocity. An axle's linear third spring and damper are a fixed tendon
     x = MR (s_l + s_r) / 2 on its travel joints, with stiffness k and damping c at the element and zero spring
     length: MuJoCo applies -J^T (k x + c x') to both travels (its heave stop is the kernel's). A heave inerter is
-    no element of the model: the control callback adds its mass (:func:`replay.full_car.kernel.heave_inerter_forces`).
-    An axle without an element gets nothing, so the paper's car's model is what it was.
+    no element of the model: the control callback adds its mass
+    (:func:`replay.full_car.heave_inerter.heave_inerter_forces`). An axle without an element gets nothing, so the
+    paper's car's model is what it was.
     """
     for i, corner in enumerate(CORNERS):
         axle = setup.axles[i // 2]
@@ -109,7 +110,7 @@ class Rig(PostRig):
     def __init__(self, setups: Sequence[Setup], *, car: Car | None = None, **options):
         self.car = car or Car.default()
         super().__init__(setups, **options)
-        first = self.model.nu + callback.N_USERDATA + kernel.AEROLOADER_WORDS * np.arange(self.n_cars)
+        first = self.model.nu + blocks.N_USERDATA + kernel.AEROLOADER_WORDS * np.arange(self.n_cars)
         self.aero_columns = first[:, None] + np.arange(kernel.AEROLOADER_WORDS)
 
     def spec(self, setup: Setup, *, visuals: bool) -> mujoco.MjSpec:
@@ -145,8 +146,8 @@ class Rig(PostRig):
     def python_control(self):
         """The plain-Python reference of the control callback: ``mjcb_control(m, d)`` adding each car's heave-inerter
         forces, from the mass matrix itself: the car's acceleration a solves (M + C B C^T) a = f, f the forces summed
-        so far, and the inerters push with -C B C^T a (what :func:`replay.full_car.kernel.heave_inerter_forces` gets by
-        Woodbury's identity)."""
+        so far, and the inerters push with -C B C^T a (what
+        :func:`replay.full_car.heave_inerter.heave_inerter_forces` gets by Woodbury's identity)."""
         cars = []
         for dofs, setup in zip(self.car_qadr, self.setups, strict=True):
             columns = np.zeros((len(CAR_JOINTS), 2))  # c_j = MR_j / 2 on the axle's travels
@@ -173,7 +174,7 @@ class Rig(PostRig):
     def callbacks(self, *, compiled: bool = True):
         """:meth:`PostRig.callbacks`, with the heave inerters' control callback."""
         if compiled:
-            return self.compiled_callback()[0], kernel.compiled_control()[0]
+            return self.compiled_callback()[0], heave_inerter.compiled_control()[0]
         return self.python_callback(), self.python_control()
 
     def block(self, forces: CarForces, qadr: np.ndarray, hold_force: np.ndarray) -> np.ndarray:

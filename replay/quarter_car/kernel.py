@@ -14,19 +14,9 @@ import functools
 import numba
 import numpy as np
 
-from replay.engine.callback import (
-    CORNER_TABLES,
-    TABLE_SIZE,
-    UD_STEP_TIME,
-    BlockLayout,
-    PostServo,
-    compile_passive,
-    pack_table,
-    post_feed_forward,
-    suspension_force,
-    tyre_base,
-    tyre_load,
-)
+from replay.engine.blocks import CORNER_TABLES, TABLE_SIZE, UD_STEP_TIME, BlockLayout, pack_table
+from replay.engine.callback import PostServo, compile_passive
+from replay.engine.corner_helpers import post_feed_forward, suspension_force, tyre_base, tyre_load
 
 KIND = 7.0e7 + 2.0
 """First word of ``rig_parameters`` for a model of quarter cars: :func:`compiled_callback` leaves any other alone."""

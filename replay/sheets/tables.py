@@ -155,7 +155,7 @@ def hermite(t, h, y0, y1, d0, d1):
     """The cubic Hermite on a segment of length h at t = (x - x0) / h in [0, 1], with end values y and slopes d.
 
     The compiled callback evaluates the same expression in the same order
-    (:func:`replay.engine.callback.table_value`)."""
+    (:func:`replay.engine.corner_helpers.table_value`)."""
     u = 1.0 - t
     return (y0 * (1.0 + 2.0 * t) + h * d0 * t) * u * u + (y1 * (3.0 - 2.0 * t) - h * d1 * u) * t * t
 
