@@ -13,6 +13,7 @@ process's CPU time: the machine is shared, and wall time there measures the neig
 from __future__ import annotations
 
 import dataclasses
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,16 +29,8 @@ from replay.road.track import default_lap
 from replay.telemetry.logged_lap import write_lap_csv
 from replay.telemetry.read import read_telemetry, select_lap
 
-FACTORS = {
-    "front.roll_stiffness_nm_per_deg": 1.25,
-    "rear.roll_stiffness_nm_per_deg": 0.8,
-    "front.spring_wheel_rate_n_per_m": 0.8,
-    "rear.spring_wheel_rate_n_per_m": 1.2,
-    "cog_height_m": 1.15,
-    "aero.cl_a_m2": 1.2,
-    "aero.front_share": 0.9,
-}
-"""The logged car: the baseline with these scaled (tests/test_identify.py's)."""
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from cases import LOGGED_CAR_FACTORS  # noqa: E402 (tests/ is not a package)
 
 
 def bare_engine_lap_s() -> float:
@@ -51,7 +44,7 @@ def bare_engine_lap_s() -> float:
 def main() -> None:
     car = Car.default()
     start = identification.Start(car, load_setup(), slow_response.PARAMETERS)
-    _, logged_setup = start.candidate(np.log([FACTORS.get(p.name, 1.0) for p in slow_response.PARAMETERS]))
+    _, logged_setup = start.candidate(np.log([LOGGED_CAR_FACTORS.get(p.name, 1.0) for p in slow_response.PARAMETERS]))
     truth = {p.name: p.value(car, logged_setup) for p in slow_response.PARAMETERS}
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "changed_indycar.csv"

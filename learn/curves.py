@@ -12,7 +12,7 @@ import numpy as np
 
 from replay.conventions import AXLES
 from replay.full_car.setup import Setup
-from replay.quarter_car.forces import QuarterCar
+from replay.quarter_car.car import QuarterCar
 from replay.quarter_car.linear import LinearQuarterCar
 from replay.quarter_car.setup import QuarterCarSetup
 

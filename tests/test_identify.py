@@ -18,6 +18,7 @@ import types
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from cases import LOGGED_CAR_FACTORS
 from test_telemetry import write_ibt
 
 from replay import identify, lap
@@ -29,16 +30,6 @@ from replay.full_car.setup import load_setup, setup_from_dict
 from replay.road.track import default_lap
 from replay.telemetry.logged_lap import write_lap_csv
 
-FACTORS = {
-    "front.roll_stiffness_nm_per_deg": 1.25,
-    "rear.roll_stiffness_nm_per_deg": 0.8,
-    "front.spring_wheel_rate_n_per_m": 0.8,
-    "rear.spring_wheel_rate_n_per_m": 1.2,
-    "cog_height_m": 1.15,
-    "aero.cl_a_m2": 1.2,
-    "aero.front_share": 0.9,
-}
-"""The logged car: the IndyCar baseline with these changed by these factors (by up to +-30 %)."""
 GAINS = {"front.travel_gain": 0.85, "rear.travel_gain": 1.15}
 """Its logger's travel per wheel travel (pots on the dampers, motion ratios the map does not know)."""
 LAP_S = 30.0
@@ -56,13 +47,13 @@ def _read_by_pots(lap):
 def _changed_setup(car: Car):
     data = copy.deepcopy(load_setup().to_dict())
     for axle in ("front", "rear"):
-        data[axle]["roll_stiffness_nm_per_deg"] *= FACTORS[f"{axle}.roll_stiffness_nm_per_deg"]
-        spring = FACTORS[f"{axle}.spring_wheel_rate_n_per_m"]
+        data[axle]["roll_stiffness_nm_per_deg"] *= LOGGED_CAR_FACTORS[f"{axle}.roll_stiffness_nm_per_deg"]
+        spring = LOGGED_CAR_FACTORS[f"{axle}.spring_wheel_rate_n_per_m"]
         curve = data[axle]["spring_force_n_vs_compression_m"]
         data[axle]["spring_force_n_vs_compression_m"] = [[x, y * spring] for x, y in curve]
-    data["cog_height_m"] *= FACTORS["cog_height_m"]
-    data["aero"]["cl_a_m2"] *= FACTORS["aero.cl_a_m2"]
-    data["aero"]["front_share"] *= FACTORS["aero.front_share"]
+    data["cog_height_m"] *= LOGGED_CAR_FACTORS["cog_height_m"]
+    data["aero"]["cl_a_m2"] *= LOGGED_CAR_FACTORS["aero.cl_a_m2"]
+    data["aero"]["front_share"] *= LOGGED_CAR_FACTORS["aero.front_share"]
     return setup_from_dict(data, car=car)
 
 
@@ -80,7 +71,9 @@ def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
     found = {p["name"]: p for p in report["parameters"]}
     truth = {p.name: p.value(car, logged_setup) for p in slow_response.PARAMETERS} | GAINS
     determined = {name for name, p in found.items() if p["verdict"] == "determined"}
-    assert set(FACTORS) | set(GAINS) <= determined, f"not determined: {sorted(set(FACTORS) - determined)}"
+    assert set(LOGGED_CAR_FACTORS) | set(GAINS) <= determined, (
+        f"not determined: {sorted(set(LOGGED_CAR_FACTORS) - determined)}"
+    )
     for name in determined:
         if name.startswith("travel_offset"):  # the log's zero is the design position: offsets ~ 0
             assert abs(found[name]["identified"]) < 0.1e-3, name

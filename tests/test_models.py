@@ -105,7 +105,7 @@ def test_rig_steps_one_second_with_the_compiled_callback_and_the_car_at_rest(bas
 
 
 def test_compiled_callback_leaves_a_model_without_rig_parameters_alone(rig_model):
-    """rig.xml alone has no ``rig_parameters``: the installed callback must not touch it (plain free fall)."""
+    """scene.xml alone has no ``rig_parameters``: the installed callback must not touch it (plain free fall)."""
     reference = mujoco.MjData(rig_model)
     with_callback = mujoco.MjData(rig_model)
     for _ in range(100):

@@ -11,7 +11,7 @@ import pytest
 from replay.conventions import GRAVITY_MPS2
 from replay.engine import callback
 from replay.engine.runner import rollout_rigs
-from replay.quarter_car.forces import QuarterCar
+from replay.quarter_car.car import QuarterCar
 from replay.quarter_car.frf import frequency_response
 from replay.quarter_car.linear import LinearQuarterCar, resonances
 from replay.quarter_car.rig import QuarterCarRig

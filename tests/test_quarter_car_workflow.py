@@ -13,7 +13,7 @@ from learn import optimize, predict, sweep, train
 from learn.features import read_sweep
 from learn.space import QUARTER_CAR_SPACE, load_space
 from replay.quarter_car import cli
-from replay.quarter_car.forces import QuarterCar
+from replay.quarter_car.car import QuarterCar
 from replay.quarter_car.linear import LinearQuarterCar
 from replay.quarter_car.rig import QuarterCarRig
 from replay.quarter_car.setup import load_quarter_car_setup

@@ -387,7 +387,7 @@ def test_ray_runs_the_same_chunks_on_a_local_cluster(tmp_path, space, lap):
     assert_same_dataset(dataset.read_samples(tmp_path / "ray"), dataset.read_samples(tmp_path / "local"))
 
 
-@pytest.mark.parametrize("changed", ["train.py", "response.py", "rig.xml", "indycar.toml"])
+@pytest.mark.parametrize("changed", ["train.py", "response.py", "scene.xml", "indycar.toml"])
 def test_the_code_hash_covers_every_file_of_the_packages(monkeypatch, changed):
     """A file outside the old hand-kept list (learn/train.py, the default car sheet) moves the hash too."""
     before = dataset.code_version()["sources_sha256"]

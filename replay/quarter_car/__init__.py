@@ -8,7 +8,8 @@ feed-forward, drive preparation, batched rollout and divergence handling as the 
 drive's first road column (front left) is the road under its wheel.
 
 - :mod:`~replay.quarter_car.setup`: its setup sheet;
-- :mod:`~replay.quarter_car.forces`: its fixed data and reference forces;
+- :mod:`~replay.quarter_car.car`: its fixed data (its masses, read from its MJCF);
+- :mod:`~replay.quarter_car.forces`: its reference forces;
 - :mod:`~replay.quarter_car.kernel`: its callback block and compiled kernel;
 - :mod:`~replay.quarter_car.rig`: its MJCF spec, rig and response;
 - :mod:`~replay.quarter_car.linear`: the closed-form linear model (transfer functions, modes);

@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from replay.quarter_car.forces import QuarterCar
+from replay.quarter_car.car import QuarterCar
 from replay.quarter_car.setup import QuarterCarSetup
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from replay.files import write_png
-from replay.quarter_car.forces import QuarterCar
+from replay.quarter_car.car import QuarterCar
 from replay.quarter_car.linear import LinearQuarterCar
 from replay.quarter_car.rig import QuarterCarResponse, quarter_car_spec
 from replay.quarter_car.setup import QuarterCarSetup

@@ -11,7 +11,8 @@ import numpy as np
 from replay.engine import callback
 from replay.engine.rig import PostRig
 from replay.quarter_car import kernel
-from replay.quarter_car.forces import QUARTER_CAR_XML, QuarterCar, QuarterCarForces
+from replay.quarter_car.car import QUARTER_CAR_XML, QuarterCar
+from replay.quarter_car.forces import QuarterCarForces
 from replay.quarter_car.setup import QuarterCarSetup
 from replay.road.drive import Drive
 
