@@ -1,8 +1,8 @@
 """Convergence of the replay with the step: every step from 0.125 ms to the production step against the finest.
 
-The default lap is prepared once at the finest step (the road low-passed at the rig's bandwidth)
-and every coarser run takes its samples at its own times, so that the runs differ by the step
-alone. Each is compared with the finest run at the coarse run's output times, per corner, on the
+Each run prepares the default lap at its own step, as ``python -m replay.lap --step S`` does: the road is
+low-passed at the rig's bandwidth on the lap's own samples and each step samples that road's spline, so the runs
+differ by the step alone. Each is compared with the finest run at the coarse run's output times, per corner, on the
 dynamic part of each channel (about its lap mean); the table gives the worst corner:
 
 - waveform error: RMS of the difference / RMS of the finest run's signal;
@@ -46,13 +46,13 @@ class StepError:
     wall_s: float
 
 
-def replay_at(drive: Drive, step_s: float, setup) -> tuple[Response, float]:
-    """The response of ``setup`` to ``drive`` (already prepared at a finer step) sampled at ``step_s``."""
+def replay_at(lap: Drive, step_s: float, setup, duration_s: float | None) -> tuple[Response, float]:
+    """The response of ``setup`` to ``lap`` prepared and replayed at ``step_s``, and the wall time of the replay."""
     rig = Rig([setup], timestep_s=step_s)
-    coarse = drive.resampled(step_s)
+    drive = rig.prepare(lap, duration_s=duration_s)
     started = time.perf_counter()
-    qpos, qvel = rig.run(coarse)
-    return rig.responses(coarse, qpos, qvel)[0], time.perf_counter() - started
+    qpos, qvel = rig.run(drive)
+    return rig.responses(drive, qpos, qvel)[0], time.perf_counter() - started
 
 
 def errors(response: Response, reference: Response, every: int) -> tuple[dict[str, float], dict[str, float]]:
@@ -75,14 +75,14 @@ def convergence(
     """Errors of each step (the first, finest, is the reference) on the default lap; and the reference response."""
     setup = setup or load_setup()
     finest = steps_s[0]
-    drive = Rig([setup], timestep_s=finest).prepare(default_lap(dt_s=finest), duration_s=duration_s)
-    reference, wall_s = replay_at(drive, finest, setup)
+    lap = default_lap()
+    reference, wall_s = replay_at(lap, finest, setup, duration_s)
     out = [StepError(finest, dict.fromkeys(CHANNELS, 0.0), dict.fromkeys(CHANNELS, 0.0), wall_s)]
     for step_s in steps_s[1:]:
         every = round(step_s / finest)
         if not np.isclose(every * finest, step_s):
             raise ValueError(f"steps: expected multiples of the finest step {finest}, got {step_s}")
-        response, wall_s = replay_at(drive, step_s, setup)
+        response, wall_s = replay_at(lap, step_s, setup, duration_s)
         out.append(StepError(step_s, *errors(response, reference, every), wall_s))
     return out, reference
 

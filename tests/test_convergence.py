@@ -1,22 +1,29 @@
 """The production step against an 8 times finer one on the default lap: the accuracy budget, and the order.
 
-The lap's first 20 s (the fade-in, the start straight, braking into T1 over its kerb, T2 and its
-kerb: both kerbs throw a wheel off the road) are prepared once at the finest step, and each run
-takes the samples at its own times, so that the runs differ by the step alone (bench/bench_convergence.py
-prints the whole lap's table). Errors are on each corner's signal about its mean, against the finest run.
+Each run is ``python -m replay.lap --step S`` on the lap's first 20 s (the fade-in, the start straight, braking
+into T1 over its kerb, T2 and its kerb: both kerbs throw a wheel off the road), as a user checks convergence.
+The road is conditioned on the lap's own samples, not on a step's grid, so every run's posts follow the same road
+and the runs differ by the step alone (bench/bench_convergence.py prints the whole lap's table). Errors are on
+each corner's signal about its mean, against the finest run.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
-from replay.full_car.rig import PRODUCTION_STEP_S, Rig
-from replay.full_car.setup import load_setup
-from replay.road.track import default_lap
+from replay import lap
+from replay.conventions import CORNERS
+from replay.full_car.rig import PRODUCTION_STEP_S
 
 DURATION_S = 20.0
 FINEST_S = PRODUCTION_STEP_S / 8
+CHANNELS = {"road_m": "road_{}_m", "travel_m": "travel_{}_m", "tyre_load_n": "tyre_load_{}_n"}
+"""The response's columns a run keeps, per corner."""
 
 
 def dynamic(x: np.ndarray) -> np.ndarray:
@@ -33,22 +40,30 @@ def rms_error(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def runs():
-    setup = load_setup()
-    drive = Rig([setup], timestep_s=FINEST_S).prepare(default_lap(dt_s=FINEST_S), duration_s=DURATION_S)
+def runs(tmp_path_factory):
+    """Per multiple of the finest step: the replay's road, tyre loads and travels, (n, 4) each, from its parquet."""
     out = {}
     for every in (1, 4, 8):
-        step_s = every * FINEST_S
-        rig = Rig([setup], timestep_s=step_s)
-        coarse = drive.resampled(step_s)
-        out[every] = rig.responses(coarse, *rig.run(coarse))[0]
+        folder = tmp_path_factory.mktemp(f"step{every}")
+        argv = ["--duration", str(DURATION_S), "--step", repr(every * FINEST_S), "--out", str(folder), "--name", "lap"]
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            assert lap.main([*argv, "--headless"]) == 0
+        table = pq.read_table(folder / "lap.response.parquet")
+        out[every] = {n: np.column_stack([table.column(f.format(c)) for c in CORNERS]) for n, f in CHANNELS.items()}
     return out
 
 
 def on_grid(runs, every: int, name: str) -> tuple[np.ndarray, np.ndarray]:
     """Run ``every``'s channel and the finest run's at the same times."""
-    ours = getattr(runs[every], name)
-    return ours, getattr(runs[1], name)[::every][: ours.shape[0]]
+    ours = runs[every][name]
+    return ours, runs[1][name][::every][: ours.shape[0]]
+
+
+def test_every_step_replays_the_same_road(runs):
+    """The posts' road at the production step and at an eighth of it, at the same times: within 0.01 % of its RMS
+    (before, the road was low-passed on each step's own grid: 1.16 % apart on the default lap)."""
+    road, reference = on_grid(runs, 8, "road_m")
+    assert (np.abs(road - reference).max(axis=0) < 1e-4 * np.std(reference, axis=0)).all()
 
 
 def test_the_production_step_keeps_the_accuracy_budget(runs):

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from scipy import signal
 
 from replay.engine import callback
 from replay.engine.blocks import (
@@ -261,14 +260,18 @@ class PostRig:
         return control
 
     def prepare(self, drive: Drive, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:
-        """The drive as the rig replays it: on the model's step, the road low-passed at the rig's bandwidth.
+        """The drive as the rig replays it: the road low-passed at the rig's bandwidth, then on the model's step.
 
         A servo-hydraulic post reproduces its command up to a few tens of Hz; content above
         ``RIG_BANDWIDTH_HZ`` (wavelengths shorter than the tyre's contact patch at speed) is removed
-        with a zero-phase Butterworth filter, so that what the posts are commanded is what they do.
+        with a zero-phase Butterworth filter, so that what the posts are commanded is what they do. The filter
+        runs on the drive's own samples and the step then samples the filtered road's C2 spline
+        (:meth:`replay.road.drive.Drive.low_passed`, :meth:`~replay.road.drive.Drive.resampled`): the road is
+        the same at any step, and a change of step changes the integration alone.
         """
+        drive = drive.low_passed(RIG_BANDWIDTH_HZ, 2 * RIG_FILTER_SECTIONS)
         drive = drive.resampled(self.timestep_s, duration_s=duration_s, max_steps=max_steps)
-        shortest = 3 * (2 * RIG_FILTER_SECTIONS + 1) + 1  # what the zero-phase filter's edge padding needs
+        shortest = 3 * (2 * RIG_FILTER_SECTIONS + 1) + 1  # the shortest drive: as many steps as the filter's padding
         if drive.time_s.size < shortest:
             raise DriveError(
                 f"{drive.name}: expected at least {shortest} samples ({shortest * self.timestep_s * 1e3:.0f} ms) "
@@ -281,11 +284,7 @@ class PostRig:
                 f"{drive.name}: road_m: expected road heights within the posts' stroke {stroke_m[0]:g} to "
                 f"{stroke_m[1]:g} m, got {used.min():.3g} to {used.max():.3g} m"
             )
-        if RIG_BANDWIDTH_HZ >= 0.5 / self.timestep_s:  # a grid this coarse holds nothing above the bandwidth
-            return drive
-        sos = signal.butter(2 * RIG_FILTER_SECTIONS, RIG_BANDWIDTH_HZ, fs=1.0 / self.timestep_s, output="sos")
-        road = signal.sosfiltfilt(sos, drive.road_m - drive.road_m[0], axis=0) + drive.road_m[0]
-        return dataclasses.replace(drive, road_m=road)
+        return drive
 
     # -- stepping -------------------------------------------------------------------------------
 

@@ -19,6 +19,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from scipy import interpolate, signal
 
 from replay.conventions import CORNERS, SIGNAL_RANGES, Range
 from replay.files import atomic_path
@@ -32,6 +33,9 @@ CORRECTION_COLUMNS = ("heave_correction_n", "pitch_correction_nm", "roll_correct
 
 MAX_STEPS = 2_000_000
 """The most samples a drive may have on its grid (6000 s at the 3 ms step; ``--max-steps`` raises it)."""
+FINEST_SPACING_S = 1e-4
+"""The finest grid a drive is low-passed on (10 kHz, far above any road content a rig reproduces): finer samples
+would make the filter's design singular."""
 MAX_CELL_CHARS = 100
 """The longest cell of a road CSV: a number needs far fewer characters."""
 COLUMN_RANGES = {
@@ -164,12 +168,37 @@ class Drive:
                 candidates.append((limits.share(values[k]), text))
         return max(candidates)
 
-    def resampled(self, dt_s: float, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:
-        """This drive on a uniform grid of step ``dt_s`` from t = 0, linearly interpolated.
+    def low_passed(self, cutoff_hz: float, order: int) -> Drive:
+        """This drive with its road low-passed at ``cutoff_hz`` (zero-phase Butterworth of ``order``) on its own
+        samples, never on a step's grid, so that the road is the same whatever step samples it. A drive not
+        sampled evenly, or finer than :data:`FINEST_SPACING_S`, is first put on an even grid of its median spacing
+        (at least that, linearly); one whose samples hold nothing above the cutoff (their Nyquist frequency at or
+        below it) is returned as it is."""
+        steps = np.diff(self.time_s)
+        spacing_s = max(float(np.median(steps)), FINEST_SPACING_S)
+        if cutoff_hz >= 0.5 / spacing_s:
+            return self
+        drive = self
+        if np.ptp(steps) > 1e-6 * spacing_s or steps.min() < FINEST_SPACING_S:
+            drive = self.resampled(spacing_s, duration_s=math.floor(self.duration_s / spacing_s) * spacing_s)
+        sos = signal.butter(order, cutoff_hz, fs=1.0 / spacing_s, output="sos")
+        needed = 3 * (2 * sos.shape[0] + 1) + 1  # the zero-phase filter's edge padding, and one sample
+        if drive.time_s.size < needed:
+            raise DriveError(
+                f"{self.name}: expected at least {needed} samples to low-pass its road at {cutoff_hz:g} Hz "
+                f"({needed * spacing_s * 1e3:.0f} ms at its {spacing_s:g} s spacing), got {drive.time_s.size}"
+            )
+        start = drive.road_m[0]
+        return dataclasses.replace(drive, road_m=signal.sosfiltfilt(sos, drive.road_m - start, axis=0) + start)
 
-        Time is shifted so that the first sample is at 0. ``duration_s`` cuts the drive short; asking
-        for more than it holds is an error, not a silent hold of the last value. More than ``max_steps``
-        samples is refused before they are allocated.
+    def resampled(self, dt_s: float, *, duration_s: float | None = None, max_steps: int = MAX_STEPS) -> Drive:
+        """This drive on a uniform grid of step ``dt_s`` from t = 0: the road from its samples' C2 (not-a-knot
+        cubic) spline, as the posts follow it between steps, the other columns linearly interpolated.
+
+        Time is shifted so that the first sample is at 0. A grid that is the drive's own (to a billionth of a
+        step) takes its samples as they are. ``duration_s`` cuts the drive short; asking for more than it holds
+        is an error, not a silent hold of the last value. More than ``max_steps`` samples is refused before they
+        are allocated.
         """
         if not dt_s > 0:
             raise DriveError(f"dt_s: expected a positive step, got {dt_s}")
@@ -190,10 +219,16 @@ class Drive:
         def on_grid(values: np.ndarray) -> np.ndarray:
             return np.interp(t_new, t_old, values)
 
+        if t_old.size >= n_steps and np.allclose(t_old[:n_steps], t_new, rtol=0.0, atol=1e-9 * dt_s):
+            road_m = self.road_m[:n_steps]
+        elif t_old.size >= 4:
+            road_m = interpolate.CubicSpline(t_old, self.road_m, axis=0)(t_new)
+        else:
+            road_m = np.column_stack([on_grid(self.road_m[:, i]) for i in range(4)])
         return Drive(
             name=self.name,
             time_s=t_new,
-            road_m=np.column_stack([on_grid(self.road_m[:, i]) for i in range(4)]),
+            road_m=road_m,
             ax_mps2=on_grid(self.ax_mps2),
             ay_mps2=on_grid(self.ay_mps2),
             speed_mps=on_grid(self.speed_mps),
