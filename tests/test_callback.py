@@ -29,6 +29,7 @@ def other_setups(baseline):
     return [
         dataclasses.replace(softer, name="soft", cog_height_m=0.28),
         dataclasses.replace(baseline, name="more_aero", aero=Aero(cl_a_m2=2.5, front_share=0.45)),
+        dataclasses.replace(with_axles(baseline, tyre_model="linear"), name="linear_tyres"),
     ]
 
 

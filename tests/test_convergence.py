@@ -1,6 +1,7 @@
 """The production step against an 8 times finer one on the default lap: the accuracy budget, and the order.
 
-Each run is ``python -m replay.lap --step S`` on the lap's first 20 s (the fade-in, the start straight, braking
+Each run is ``python -m replay.lap --step S`` with the baseline sheet (with each tyre a sheet can choose) on the
+lap's first 20 s (the fade-in, the start straight, braking
 into T1 over its kerb, T2 and its kerb: both kerbs throw a wheel off the road), as a user checks convergence.
 The road is conditioned on the lap's own samples, not on a step's grid, so every run's posts follow the same road
 and the runs differ by the step alone (bench/bench_convergence.py prints the whole lap's table). Errors are on
@@ -15,10 +16,13 @@ import io
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from conftest import with_axles
 
 from replay import lap
 from replay.conventions import CORNERS
 from replay.full_car.rig import PRODUCTION_STEP_S
+from replay.full_car.setup import load_setup
+from replay.sheets.corner_setup import TYRE_MODELS
 
 DURATION_S = 20.0
 FINEST_S = PRODUCTION_STEP_S / 8
@@ -39,13 +43,17 @@ def rms_error(x: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return np.abs(np.std(x, axis=0) / np.std(reference, axis=0) - 1.0)
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """Per multiple of the finest step: the replay's road, tyre loads and travels, (n, 4) each, from its parquet."""
+@pytest.fixture(scope="module", params=TYRE_MODELS)
+def runs(request, tmp_path_factory):
+    """Per multiple of the finest step: the replay's road, tyre loads and travels, (n, 4) each, from its parquet;
+    the baseline with each of the tyres a sheet can choose."""
+    sheet = tmp_path_factory.mktemp("sheet") / f"baseline_{request.param}.toml"
+    with_axles(load_setup(), tyre_model=request.param).write(sheet)
     out = {}
     for every in (1, 4, 8):
         folder = tmp_path_factory.mktemp(f"step{every}")
         argv = ["--duration", str(DURATION_S), "--step", repr(every * FINEST_S), "--out", str(folder), "--name", "lap"]
+        argv += ["--setup", str(sheet)]
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             assert lap.main([*argv, "--headless"]) == 0
         table = pq.read_table(folder / "lap.response.parquet")

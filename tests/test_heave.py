@@ -493,14 +493,17 @@ def reference_response(car, setup, freq_hz: np.ndarray, posts=IN_PHASE) -> np.nd
     return out
 
 
-def stepped_sine_response(setup, freq_hz: np.ndarray, posts=IN_PHASE) -> np.ndarray:
-    """(n_freq, 4) complex travel per unit post displacement of the rig stepped (RK4, compiled callback,
-    Hunt-Crossley tyres) under a 1 mm sine on each post i times posts[i], from its last whole periods."""
+def stepped_sine_response(
+    setup, freq_hz: np.ndarray, posts=IN_PHASE, *, amplitude_m: float = 1e-3, timestep_s: float | None = None
+) -> np.ndarray:
+    """(n_freq, 4) complex travel per unit post displacement of the rig stepped (RK4, compiled callback, the
+    setup's tyres; at ``timestep_s``, default the production step) under a sine of ``amplitude_m`` on each post i
+    times posts[i], from its last whole periods."""
     settle_s, fit_s = 4.0, 2.0
-    rigs = [Rig([setup], visuals=False) for _ in freq_hz]
+    rigs = [Rig([setup], visuals=False, timestep_s=timestep_s) for _ in freq_hz]
     drives = []
     for rig, f in zip(rigs, freq_hz, strict=True):
-        sine = sine_drive(f, 1e-3, settle_s + fit_s, dt_s=rig.timestep_s)
+        sine = sine_drive(f, amplitude_m, settle_s + fit_s, dt_s=rig.timestep_s)
         drives.append(rig.prepare(dataclasses.replace(sine, road_m=sine.road_m * posts)))
     rolled = rollout_rigs(
         rigs,

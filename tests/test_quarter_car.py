@@ -118,7 +118,8 @@ def test_the_inerter_changes_the_response_the_test_above_could_see(sheet):
 
 
 def test_compiled_callback_matches_the_python_reference(sheet):
-    setups = [sheet, dataclasses.replace(sheet, inerter_kg=INERTER_KG)]
+    hunt_crossley = dataclasses.replace(sheet.corner, tyre_model="hunt_crossley")
+    setups = [sheet, dataclasses.replace(sheet, inerter_kg=INERTER_KG, corner=hunt_crossley)]
     rig = QuarterCarRig(setups, visuals=False)
     drive = rig.prepare(sine_drive(7.0, 0.01, 0.4))
     control, state = rig.controls(drive), rig.initial_state(drive)

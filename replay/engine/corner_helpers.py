@@ -104,9 +104,23 @@ def tyre_base(road_input, post, i, qpos, qvel, userdata, tau):
 
 
 @numba.njit
-def tyre_load(static_n, stiffness, damping, deflection, deflection_rate):
-    """Total tyre load, Hunt-Crossley with rounded touchdown and separation (:class:`replay.engine.forces.Tyre`)."""
-    elastic = ramp(static_n / stiffness + deflection, ONSET_WIDTH_M)
+def step(x, width):
+    """0 below -width / 2, 1 above, a C2 quintic between (:func:`replay.engine.forces.smooth_step`)."""
+    if width <= 0.0:
+        return 1.0 if x > 0.0 else 0.0
+    t = min(max((x + 0.5 * width) / width, 0.0), 1.0)
+    return t * t * t * (10.0 + t * (6.0 * t - 15.0))
+
+
+@numba.njit
+def tyre_load(static_n, stiffness, damping, deflection, deflection_rate, linear):
+    """Total tyre load with rounded touchdown and separation (:class:`replay.engine.forces.Tyre`): Hunt-Crossley,
+    or with ``linear`` the paper's k_t deflection + c_t rate."""
+    total = static_n / stiffness + deflection
+    elastic = ramp(total, ONSET_WIDTH_M)
+    if linear:
+        load = (stiffness * elastic + damping * deflection_rate) / static_n
+        return step(total, ONSET_WIDTH_M) * static_n * ramp(load, SEPARATION_WIDTH)
     return stiffness * elastic * ramp(1.0 + damping / static_n * deflection_rate, SEPARATION_WIDTH)
 
 

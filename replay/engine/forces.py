@@ -41,6 +41,17 @@ def smooth_ramp(x, width):
     return np.where(x >= 0.5 * width, x, width * t * t * t * (1.0 - 0.5 * t))
 
 
+def smooth_step(x, width):
+    """0 below -width / 2, 1 above width / 2, between them the C2 quintic 6 t^5 - 15 t^4 + 10 t^3 of
+    t = (x + width / 2) / width (a step at 0 for width <= 0). The compiled callback has the same formula
+    (:func:`replay.engine.corner_helpers.step`)."""
+    x = np.asarray(x, dtype=float)
+    if width <= 0:
+        return (x > 0).astype(float)
+    t = np.clip((x + 0.5 * width) / width, 0.0, 1.0)
+    return t * t * t * (10.0 + t * (6.0 * t - 15.0))
+
+
 @dataclasses.dataclass(frozen=True)
 class CoilSpring:
     """Coil spring on its perch, with bump and rebound stops, between body and wheel.
@@ -116,17 +127,30 @@ class Tyre:
     zero only when the tyre is off the road (delta <= -ONSET_WIDTH_M / 2), or when the wheel rises faster
     than the tread can follow, d' <= -(1 + SEPARATION_WIDTH / 2) N_static / c_t (0.7-1 m/s on the
     baseline: a wheel thrown off a kerb). Choice and sources: docs/tyre_contact.md.
+
+    With ``linear`` it is the paper's tyre instead: N = S(delta) N_static R((k_t R(delta) + c_t d') / N_static),
+    S the C2 step of :func:`smooth_step` over the same onset (nothing, damping included, off the road), the outer
+    R over :data:`SEPARATION_WIDTH` of the static load (it never pulls). Wherever it carries more than a
+    twentieth of its static load it is exactly N_static + k_t d + c_t d', the paper's eq. 1-2 and Table 1.
     """
 
     stiffness_n_per_m: float
     damping_ns_per_m: float
     static_load_n: float
+    linear: bool = False
 
     def force_n(self, deflection_m, deflection_rate_mps):
         k, c, static = self.stiffness_n_per_m, self.damping_ns_per_m, self.static_load_n
-        elastic = smooth_ramp(static / k + np.asarray(deflection_m), ONSET_WIDTH_M)
-        damping_factor = smooth_ramp(1.0 + c / static * np.asarray(deflection_rate_mps), SEPARATION_WIDTH)
-        return k * elastic * damping_factor
+        total = static / k + np.asarray(deflection_m)
+        rate = np.asarray(deflection_rate_mps)
+        elastic = smooth_ramp(total, ONSET_WIDTH_M)
+        if self.linear:
+            return (
+                smooth_step(total, ONSET_WIDTH_M)
+                * static
+                * smooth_ramp((k * elastic + c * rate) / static, SEPARATION_WIDTH)
+            )
+        return k * elastic * smooth_ramp(1.0 + c / static * rate, SEPARATION_WIDTH)
 
 
 def corner_elements(
@@ -141,4 +165,10 @@ def corner_elements(
         rebound_stop=corner.rebound_stop,
     )
     damper = Damper(corner.damper, corner.damper_motion_ratio)
-    return spring, damper, Tyre(corner.tyre_stiffness_n_per_m, corner.tyre_damping_ns_per_m, static_tyre_load_n)
+    tyre = Tyre(
+        corner.tyre_stiffness_n_per_m,
+        corner.tyre_damping_ns_per_m,
+        static_tyre_load_n,
+        linear=corner.tyre_model == "linear",
+    )
+    return spring, damper, tyre

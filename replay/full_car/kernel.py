@@ -71,6 +71,7 @@ CAR_BLOCK = BlockLayout(
         ("tyre_k", 4),
         ("tyre_c", 4),
         ("tyre_static", 4),
+        ("tyre_linear", 4),  # 1: the paper's linear tyre, 0: Hunt-Crossley
         ("arb_rate", 2),
         ("axle_sprung_mass", 2),
         ("axle_unsprung_mass", 2),
@@ -124,6 +125,7 @@ CAR_BLOCK = BlockLayout(
     TYRE_K,
     TYRE_C,
     TYRE_STATIC,
+    TYRE_LINEAR,
     ARB_RATE,
     AXLE_SPRUNG_MASS,
     AXLE_UNSPRUNG_MASS,
@@ -199,6 +201,7 @@ def pack_car(
             "tyre_k": [t.stiffness_n_per_m for t in forces.tyres],
             "tyre_c": [t.damping_ns_per_m for t in forces.tyres],
             "tyre_static": [t.static_load_n for t in forces.tyres],
+            "tyre_linear": [float(t.linear) for t in forces.tyres],
             "arb_rate": [a.wheel_rate_n_per_m for a in forces.arbs],
             "axle_sprung_mass": car.axle_sprung_mass_kg,
             "axle_unsprung_mass": car.axle_unsprung_mass_kg,
@@ -397,7 +400,12 @@ def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
         else:
             road_rear_sum += road
         tyre = tyre_load(
-            p[b + TYRE_STATIC + i], p[b + TYRE_K + i], p[b + TYRE_C + i], road - height, road_rate - height_rate
+            p[b + TYRE_STATIC + i],
+            p[b + TYRE_K + i],
+            p[b + TYRE_C + i],
+            road - height,
+            road_rate - height_rate,
+            p[b + TYRE_LINEAR + i] > 0.5,
         )
 
         # load the links and unsprung masses move onto the tyre (it bypasses the springs)

@@ -27,13 +27,14 @@ def phasor(time_s: np.ndarray, values: np.ndarray, frequency_hz: float) -> compl
 
 
 def frequency_response(
-    setup: QuarterCarSetup, freq_hz: Sequence[float], *, amplitude_m: float = 1e-3
+    setup: QuarterCarSetup, freq_hz: Sequence[float], *, amplitude_m: float = 1e-3, timestep_s: float | None = None
 ) -> dict[str, np.ndarray]:
-    """Complex gains of body, wheel, travel and tyre deflection per unit post displacement, measured on the rig:
-    one stepped sine per frequency (one quarter car each, all in one rollout), its steady state fitted over
-    :data:`FIT_WINDOW_S` after :data:`SETTLE_S`. Small ``amplitude_m`` keeps the tyre on the ground."""
+    """Complex gains of body, wheel, travel and tyre deflection per unit post displacement, measured on the rig
+    (at ``timestep_s``, default the production step): one stepped sine per frequency (one quarter car each, all in
+    one rollout), its steady state fitted over :data:`FIT_WINDOW_S` after :data:`SETTLE_S`. Small ``amplitude_m``
+    keeps the tyre on the ground."""
     freq_hz = np.asarray(freq_hz, dtype=float)
-    rigs = [QuarterCarRig([setup], visuals=False) for _ in freq_hz]
+    rigs = [QuarterCarRig([setup], visuals=False, timestep_s=timestep_s) for _ in freq_hz]
     drives = [
         rig.prepare(sine_drive(f, amplitude_m, SETTLE_S + FIT_WINDOW_S, dt_s=rig.timestep_s))
         for rig, f in zip(rigs, freq_hz, strict=True)

@@ -31,6 +31,7 @@ QUARTER_CAR_BLOCK = BlockLayout(
         ("tyre_k", 1),
         ("tyre_c", 1),
         ("tyre_static", 1),
+        ("tyre_linear", 1),  # 1: the paper's linear tyre, 0: Hunt-Crossley
         ("post_kp", 1),
         ("post_kv", 1),
         ("post_mass", 1),
@@ -49,6 +50,7 @@ QUARTER_CAR_BLOCK = BlockLayout(
     TYRE_K,
     TYRE_C,
     TYRE_STATIC,
+    TYRE_LINEAR,
     POST_KP,
     POST_KV,
     POST_MASS,
@@ -72,6 +74,7 @@ def pack_quarter_car(forces, qadr: np.ndarray, servo: PostServo, *, tyre_on_road
             "tyre_k": forces.tyre.stiffness_n_per_m,
             "tyre_c": forces.tyre.damping_ns_per_m,
             "tyre_static": forces.tyre.static_load_n,
+            "tyre_linear": float(forces.tyre.linear),
             "post_kp": servo.kp_n_per_m,
             "post_kv": servo.kv_ns_per_m,
             "post_mass": servo.post_mass_kg,
@@ -114,6 +117,7 @@ def quarter_car_forces(p, b, qpos, qvel, userdata, user_at, time, qfrc):
         p[b + TYRE_C],
         road - qpos[heave] - s,
         road_rate - qvel[heave] - s_rate,
+        p[b + TYRE_LINEAR] > 0.5,
     )
     qfrc[heave] += tyre
     qfrc[travel] += tyre

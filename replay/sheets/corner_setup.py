@@ -29,6 +29,7 @@ class CornerSetup:
         rebound_stop: force vs wheel travel, zero above its last point (negative values).
         damper: force vs shaft velocity, > 0 in bump.
         tyre_stiffness_n_per_m, tyre_damping_ns_per_m: vertical tyre.
+        tyre_model: its contact law, one of :data:`TYRE_MODELS` (:class:`replay.engine.forces.Tyre`).
     """
 
     spring_motion_ratio: float
@@ -39,6 +40,7 @@ class CornerSetup:
     damper: Table
     tyre_stiffness_n_per_m: float
     tyre_damping_ns_per_m: float
+    tyre_model: str
 
     @property
     def spring_wheel_rate_n_per_m(self) -> float:
@@ -49,8 +51,17 @@ class CornerSetup:
         """The corner's keys of a setup sheet (TOML-ready)."""
         section = {key: getattr(self, field) for key, field in _CORNER_SCALARS.items()}
         section.update({key: getattr(self, field).points() for key, (field, _) in _CORNER_TABLES.items()})
+        if self.tyre_model != DEFAULT_TYRE_MODEL:  # a sheet that names no tyre reads back as it was
+            section[TYRE_MODEL_KEY] = self.tyre_model
         return section
 
+
+TYRE_MODELS = ("hunt_crossley", "linear")
+"""The tyre's contact laws a sheet chooses from (docs/tyre_contact.md): Hunt-Crossley damping that fades with the
+deflection, what a tyre does, or the paper's linear tyre, k_t deflection + c_t rate."""
+TYRE_MODEL_KEY = "tyre_model"
+DEFAULT_TYRE_MODEL = "hunt_crossley"
+"""The contact law of a sheet that names none."""
 
 CORNER_SECTIONS = ("front_left", "front_right", "rear_left", "rear_right")
 """The optional per-corner sections of a sheet, fl, fr, rl, rr: each overrides its axle's short form."""
@@ -95,7 +106,11 @@ _CORNER_TABLES = {
     "rebound_stop_force_n_vs_travel_m": ("rebound_stop", "linear"),
     "damper_force_n_vs_velocity_mps": ("damper", "linear"),
 }
-_CORNER_FIELDS = {**_CORNER_SCALARS, **{key: field for key, (field, _) in _CORNER_TABLES.items()}}
+_CORNER_FIELDS = {
+    **_CORNER_SCALARS,
+    **{key: field for key, (field, _) in _CORNER_TABLES.items()},
+    TYRE_MODEL_KEY: "tyre_model",
+}
 """Every corner key of a sheet -> its CornerSetup field."""
 _PERCH_OFFSET_KEY = "spring_perch_offset_m"
 
@@ -105,8 +120,13 @@ def corner_fields(source: str, where: str, data, extra: tuple[str, ...] = (), op
     ``optional`` ones it may have) to the caller; every error names the file and the key."""
     if not isinstance(data, dict):
         raise SetupError(f"{source}: {where}: expected a table of keys, got {data!r:.60}")
-    check_keys(source, where, data, [*_CORNER_SCALARS, *_CORNER_TABLES, *extra], optional)
-    fields = {}
+    check_keys(source, where, data, [*_CORNER_SCALARS, *_CORNER_TABLES, *extra], (*optional, TYRE_MODEL_KEY))
+    fields = {"tyre_model": data.get(TYRE_MODEL_KEY, DEFAULT_TYRE_MODEL)}
+    if fields["tyre_model"] not in TYRE_MODELS:
+        raise SetupError(
+            f"{source}: {where}.{TYRE_MODEL_KEY}: expected one of {', '.join(map(repr, TYRE_MODELS))}, "
+            f"got {fields['tyre_model']!r:.60}"
+        )
     for key, field in _CORNER_SCALARS.items():
         fields[field] = sheet_number(source, f"{where}.{key}", data[key])
     for key, (field, extrapolate) in _CORNER_TABLES.items():
