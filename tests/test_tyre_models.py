@@ -2,9 +2,11 @@
 tyre, checked against answers by hand, the compiled helper against the reference, and the linear tyre's rig
 against the closed-form linear models at the amplitudes a rig runs (1 mm on the quarter car, 3 mm on the car).
 
-The stepped sines run at 0.5 ms so that the integration's own error (0.3-0.8 % at 20-30 Hz at the production
-step, the same for both tyres) does not hide the tyre's: what is left is the model's difference from the linear
-one, about 0.01 % with the linear tyre and 0.5-0.7 % with the Hunt-Crossley tyre at 3 mm (docs/results.md).
+The car's stepped sines run at 0.5 ms so that the integration's own error (up to 0.3 % at 24 Hz at the
+production step, the same for both tyres) does not hide the tyre's: what is left is the model's difference from
+the linear one, about 0.01 % with the linear tyre and 0.5-0.7 % with the Hunt-Crossley tyre at 3 mm; at the
+production step the linear car is held within 0.5 %, as a user's run through the rig finds it (docs/results.md).
+The quarter car runs at its production step.
 """
 
 from __future__ import annotations
@@ -101,7 +103,7 @@ def test_the_quarter_car_at_1_mm_against_its_closed_form(tyre_model):
     sheet = load_quarter_car_setup()
     setup = dataclasses.replace(sheet, corner=dataclasses.replace(sheet.corner, tyre_model=tyre_model))
     freq_hz = np.geomspace(0.5, 30.0, 10)
-    measured = frequency_response(setup, freq_hz, amplitude_m=1e-3, timestep_s=FINE_STEP_S)
+    measured = frequency_response(setup, freq_hz, amplitude_m=1e-3)
     closed = LinearQuarterCar.from_setup(QuarterCar.default(), setup).transfer(freq_hz)
     worst = max(np.max(np.abs(measured[k] / closed[k] - 1)) for k in ("body_m", "travel_m", "tyre_deflection_m"))
     print(f"quarter car, {tyre_model} tyre, 1 mm: worst {100 * worst:.3f} % off the closed form")
@@ -110,15 +112,21 @@ def test_the_quarter_car_at_1_mm_against_its_closed_form(tyre_model):
 
 
 @pytest.mark.parametrize("posts", [IN_PHASE, WARP], ids=["heave", "warp"])
-@pytest.mark.parametrize("tyre_model", ["linear", "hunt_crossley"])
-def test_the_car_with_heave_elements_and_inerters_at_3_mm_against_its_closed_form(tyre_model, posts):
+@pytest.mark.parametrize(
+    "tyre_model, timestep_s, tolerance",
+    [("linear", FINE_STEP_S, LINEAR_TOLERANCE), ("linear", None, 0.005), ("hunt_crossley", FINE_STEP_S, None)],
+    ids=["linear", "linear-production-step", "hunt_crossley"],
+)
+def test_the_car_with_heave_elements_and_inerters_at_3_mm_against_its_closed_form(
+    tyre_model, timestep_s, tolerance, posts
+):
     setup = all_elements(with_axles(damped_setup(), tyre_model=tyre_model))
     freq_hz = np.array([1.5, 2.5, 4.0, 8.0, 12.0, 16.0, 19.0, 24.0])
-    measured = stepped_sine_response(setup, freq_hz, posts, amplitude_m=3e-3, timestep_s=FINE_STEP_S)
+    measured = stepped_sine_response(setup, freq_hz, posts, amplitude_m=3e-3, timestep_s=timestep_s)
     closed = reference_response(Rig([setup]).car, setup, freq_hz, posts)
     worst = np.max(np.abs(measured / closed - 1))
-    print(f"car, {tyre_model} tyre, 3 mm: worst {100 * worst:.3f} % off the closed form")
-    if tyre_model == "linear":
-        assert worst < LINEAR_TOLERANCE
+    print(f"car, {tyre_model} tyre, 3 mm, step {timestep_s}: worst {100 * worst:.3f} % off the closed form")
+    if tolerance is not None:
+        assert worst < tolerance
     else:
         assert worst > 2 * LINEAR_TOLERANCE  # the Hunt-Crossley tyre is not the linear model at rig amplitudes

@@ -11,8 +11,10 @@
     <default class="post">
       <geom contype="0" conaffinity="0" group="2" density="0"/>
       <joint type="slide" axis="0 0 1"/>
-      <!-- the rig's post servo (mjcf/full_car/scene.xml): kp N/m, kv N s/m at 0.7 of critical for 50 kg; stroke, m -->
-      <position kp="3e7" kv="54221" ctrlrange="-0.2 0.2"/>
+      <!-- the rig's post servo (mjcf/full_car/scene.xml): kp N/m, kv N s/m at 0.7 of critical for 50 kg; stroke, m.
+           Soft, as the car's: the feed-forward makes the post follow the road, and a stiff servo's RK4 stages
+           were the error at the step (docs/tyre_contact.md) -->
+      <position kp="3e6" kv="17146" ctrlrange="-0.2 0.2"/>
     </default>
   </default>
 
