@@ -88,7 +88,8 @@ def test_compiled_formulas_equal_the_numpy_reference():
     d = rng.uniform(-STATIC_DEFLECTION_M - 0.001, 0.01, 2000)
     rate = rng.uniform(-1.5, 1.5, 2000)
     reference = TYRE.force_n(d, rate)
-    compiled = np.array([corner_helpers.tyre_load(STATIC_N, K_T, C_T, a, b) for a, b in zip(d, rate, strict=True)])
+    linear_tyre = False  # TYRE is the Hunt-Crossley one
+    compiled = [corner_helpers.tyre_load(STATIC_N, K_T, C_T, a, b, linear_tyre) for a, b in zip(d, rate, strict=True)]
     np.testing.assert_allclose(compiled, reference, rtol=1e-14, atol=1e-9)
     x = rng.uniform(-0.002, 0.002, 500)
     np.testing.assert_allclose(

@@ -19,8 +19,9 @@ from conftest import with_axles
 from test_heave import IN_PHASE, all_elements, reference_response, stepped_sine_response
 from test_modes import damped_setup
 
+from replay.engine.corner_helpers import step as step_helper
 from replay.engine.corner_helpers import tyre_load
-from replay.engine.forces import ONSET_WIDTH_M, Tyre
+from replay.engine.forces import ONSET_WIDTH_M, Tyre, smooth_step
 from replay.full_car.rig import Rig
 from replay.full_car.setup import load_setup, setup_from_dict
 from replay.quarter_car.car import QuarterCar
@@ -65,6 +66,18 @@ def test_the_linear_tyre_is_exactly_the_papers_wherever_it_carries_a_twentieth_o
     assert loaded.mean() > 0.5 and (tyre.force_n(deflection, rate) >= 0.0).all()
     hunt_crossley = Tyre(K_N_PER_M, C_NS_PER_M, STATIC_N).force_n(deflection[loaded], rate[loaded])
     assert np.abs(hunt_crossley / papers[loaded] - 1).max() > 0.1  # the other law: the test can tell them apart
+
+
+def test_the_contact_step_is_0_and_1_outside_its_width_and_c2_inside():
+    width = 2.0
+    x = np.linspace(-3.0, 3.0, 60001)
+    step = smooth_step(x, width)
+    outside = np.abs(x) >= width / 2
+    np.testing.assert_array_equal(step[outside], (x[outside] > 0).astype(float))
+    h = x[1] - x[0]
+    second = np.diff(step, 2) / h**2
+    assert np.abs(second[[0, -1]]).max() < 1e-6 and np.abs(np.diff(second)).max() < 100 * h  # no jump
+    assert [step_helper(v, width) for v in (-1.0, 0.0, 1.0)] == [0.0, 0.5, 1.0]
 
 
 @pytest.mark.parametrize("linear", [False, True], ids=["hunt_crossley", "linear"])
