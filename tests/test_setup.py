@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 import re
@@ -420,3 +421,65 @@ def test_docs_inputs_states_the_ranges_the_code_checks():
     for parameter in (*PARAMETERS, *QUARTER_CAR_PARAMETERS, *(p for group in GROUPS.values() for p in group)):
         key = re.sub(r"_(front|rear)(_|$)", r"_{front,rear}\2", parameter.name)
         assert f"| {parameter.limits} |" in row("Search spaces", key)
+
+
+# -- sheets on sheets --------------------------------------------------------------------------------------
+
+
+def test_the_papers_sheet_is_the_baseline_with_the_linear_tyre_and_no_aero(baseline):
+    paper = load_setup(BASELINE.parent / "paper.toml")
+    assert [axle.tyre_model for axle in paper.axles] == ["linear", "linear"]
+    assert paper.aero.cl_a_m2 == 0.0 and paper.name == "paper"
+    as_baseline = dataclasses.replace(
+        paper,
+        name=baseline.name,
+        description=baseline.description,
+        front=dataclasses.replace(paper.front, tyre_model=baseline.front.tyre_model),
+        rear=dataclasses.replace(paper.rear, tyre_model=baseline.rear.tyre_model),
+        aero=baseline.aero,
+    )
+    assert as_baseline == baseline  # nothing else changed
+
+
+def test_a_sheet_on_a_sheet_by_path_merges_its_tables_key_by_key(tmp_path, baseline):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "soft_rear.toml").write_text(
+        f'base = "{BASELINE}"\nname = "soft_rear"\n[rear]\nroll_stiffness_nm_per_deg = 1500.0\n'
+    )
+    (tmp_path / "mine" / "softer.toml").write_text('base = "soft_rear.toml"\nname = "softer"\ncog_height_m = 0.32\n')
+    softer = load_setup(tmp_path / "mine" / "softer.toml")
+    assert softer.name == "softer" and softer.cog_height_m == 0.32
+    assert softer.rear.roll_stiffness_nm_per_rad == pytest.approx(math.degrees(1500.0))  # N m/deg in, N m/rad kept
+    assert softer.rear.spring == baseline.rear.spring and softer.front == baseline.front
+
+
+@pytest.mark.parametrize(
+    "sheets, expected",
+    [
+        ({"a.toml": "base = 3\n"}, r"a.toml: base: expected a setup sheet's name or path, got 3$"),
+        (
+            {"a.toml": 'base = "missing.toml"\n'},
+            r"a.toml: base: no setup sheet 'missing.toml' \(looked for .*missing.toml\)$",
+        ),
+        (
+            {"a.toml": 'base = "b.toml"\n', "b.toml": 'base = "a.toml"\n'},
+            r"a.toml: base: .*a.toml is its own base, through 2 sheets$",
+        ),
+    ],
+    ids=["not a name", "missing", "a cycle"],
+)
+def test_a_bad_base_is_one_line_naming_the_sheet(tmp_path, sheets, expected):
+    for name, text in sheets.items():
+        (tmp_path / name).write_text(text)
+    with pytest.raises(SetupError, match=expected):
+        load_setup(tmp_path / "a.toml")
+
+
+def test_a_chain_of_sheets_deeper_than_the_limit_is_refused(tmp_path):
+    from replay.sheets.sheet import MAX_BASES
+
+    for k in range(MAX_BASES + 2):
+        (tmp_path / f"s{k}.toml").write_text(f'base = "s{k + 1}.toml"\n')
+    (tmp_path / f"s{MAX_BASES + 2}.toml").write_text(BASELINE.read_text())
+    with pytest.raises(SetupError, match=rf"s0.toml: base: expected at most {MAX_BASES} sheets under it"):
+        load_setup(tmp_path / "s0.toml")

@@ -41,7 +41,7 @@ from replay.sheets.sheet import (
     check_model,
     leaves,
     name_and_description,
-    read_toml,
+    read_sheet,
     sheet_curve,
     sheet_number,
 )
@@ -265,4 +265,4 @@ def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None
 def load_setup(path: Path = BASELINE, *, car: Car | None = None) -> Setup:
     """Read and validate a setup sheet (TOML)."""
     path = Path(path)
-    return setup_from_dict(read_toml(path), source=str(path), car=car)
+    return setup_from_dict(read_sheet(path, SETUPS_DIR), source=str(path), car=car)

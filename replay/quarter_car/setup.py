@@ -10,7 +10,7 @@ import tomli_w
 
 from replay.files import write_atomically
 from replay.sheets.corner_setup import CornerSetup, corner_fields
-from replay.sheets.sheet import check_keys, check_model, name_and_description, read_toml, sheet_number
+from replay.sheets.sheet import check_keys, check_model, name_and_description, read_sheet, sheet_number
 
 QUARTER_CAR_BASELINE = Path(__file__).resolve().parent / "setups" / "quarter_car.toml"
 
@@ -54,4 +54,4 @@ def quarter_car_setup_from_dict(data: dict, *, source: str = "setup") -> Quarter
 def load_quarter_car_setup(path: Path = QUARTER_CAR_BASELINE) -> QuarterCarSetup:
     """Read and validate a quarter car's setup sheet (TOML)."""
     path = Path(path)
-    return quarter_car_setup_from_dict(read_toml(path), source=str(path))
+    return quarter_car_setup_from_dict(read_sheet(path, QUARTER_CAR_BASELINE.parent), source=str(path))

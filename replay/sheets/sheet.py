@@ -90,6 +90,48 @@ def read_toml(path: Path) -> dict:
     return input_files.read_toml(path, "setup file", SetupError)
 
 
+BASE_KEY = "base"
+MAX_BASES = 8
+"""The longest chain of sheets on sheets: a sheet that names another as its ``base`` changes a few of its keys."""
+
+
+def read_sheet(path: Path, setups_dir: Path) -> dict:
+    """A setup sheet's table with its ``base`` sheet under it: a sheet may name another (a name of a sheet in
+    ``setups_dir``, its vehicle's, or a path relative to itself) and give only what it changes; its tables are
+    merged into the base's key by key, its other values replace the base's. Chains of up to :data:`MAX_BASES`."""
+    path = Path(path)
+    chain: list[Path] = []
+    layers = []
+    while True:
+        if path.resolve() in chain:
+            raise SetupError(f"{chain[0]}: {BASE_KEY}: {path} is its own base, through {len(chain)} sheets")
+        chain.append(path.resolve())
+        data = read_toml(path)
+        layers.append(data)
+        if BASE_KEY not in data:
+            break
+        base = data.pop(BASE_KEY)
+        if not isinstance(base, str) or not base:
+            raise SetupError(f"{path}: {BASE_KEY}: expected a setup sheet's name or path, got {base!r:.60}")
+        if len(chain) > MAX_BASES:
+            raise SetupError(f"{chain[0]}: {BASE_KEY}: expected at most {MAX_BASES} sheets under it, got more")
+        named = setups_dir / f"{base}.toml" if Path(base).suffix == "" else path.parent / base
+        if not named.is_file():
+            raise SetupError(f"{path}: {BASE_KEY}: no setup sheet {base!r:.80} (looked for {str(named):.120})")
+        path = named
+    merged: dict = {}
+    for layer in reversed(layers):
+        merged = _merged(merged, layer)
+    return merged
+
+
+def _merged(base: dict, layer: dict) -> dict:
+    out = dict(base)
+    for key, value in layer.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def check_model(source: str, data: dict, expected: str) -> None:
     """A sheet of the other model (a quarter car's ``[corner]`` where a car's axles are expected, or the reverse)
     is a model mismatch, not a misspelt key."""
