@@ -35,6 +35,9 @@ PASSES = 10
 """The network and nine corrections: on 20 held-out targets of the 20 s drive, every one then lands within 2 %
 of all 80 rich metrics (within 1 % after three corrections for most; the last few are peaks at bump-stop
 contact, which take the longest)."""
+STALL_PASSES = 3
+"""Passes in a row that make no target's worst error smaller, after which a prediction stops: corrections that no
+longer help (:func:`close_loop`'s ``patience``)."""
 DAMPING = 1e-3
 """Weight of the network's answer against the metric errors: a prior of the sweep's spread (range / sqrt 12)
 against 1 % metric errors."""
@@ -89,9 +92,11 @@ def close_loop(
     *,
     passes: int = PASSES,
     damping: float = DAMPING,
+    patience: int | None = None,
 ) -> ClosedLoop:
     """Predict with ``model``, replay, and correct with ``surrogate`` ``passes`` times in all, for every row of
-    ``target`` (n, len(model inputs)); the surrogate maps parameters to the log of the same metrics."""
+    ``target`` (n, len(model inputs)); the surrogate maps parameters to the log of the same metrics. With
+    ``patience``, stop sooner once that many passes in a row made no target's worst error smaller."""
     if passes < 1:
         raise ValueError(f"passes: expected at least 1, got {passes}")
     names = tuple(model.schema["inputs"])
@@ -104,13 +109,17 @@ def close_loop(
     jac = jacobians(surrogate, values, span)
     last_ok, last_log, step = values.copy(), np.full((target.shape[0], len(names)), np.nan), np.zeros_like(values)
     parameters, achieved, status = [], [], []
+    best_worst, stalled = np.full(target.shape[0], np.inf), 0
     for k in range(passes):
         replayed = replay_points(space, drive, values)
         got = replayed.metrics[:, columns]
         parameters.append(values)
         achieved.append(got)
         status.append(replayed.status)
-        if k == passes - 1:
+        worst = np.nan_to_num(np.max(np.abs(got / target - 1), axis=1), nan=np.inf)
+        stalled = 0 if (worst < best_worst).any() else stalled + 1
+        best_worst = np.minimum(best_worst, worst)
+        if k == passes - 1 or (patience is not None and stalled >= patience):
             break
         ok = np.all(np.isfinite(got) & (got > 0), axis=1)
         moved = ok & np.isfinite(last_log[:, 0])

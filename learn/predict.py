@@ -12,11 +12,15 @@
   column (``roll_rad_rms``) or a channel (``roll``, ``weight_transfer``, ``travel_fl``, ...), which moves
   every metric of that channel the network reads; the metrics not named keep their baseline values.
 
-The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`), and the
-target against what was achieved is printed per metric. It writes into ``--out`` (default
-``logs/predict``): ``predicted.toml``, ``prediction.json`` and the comparison report ``report.md`` with
-``time.png``, ``spectra.png`` and ``curves.png`` (baseline, target setup where known, predicted). Bad
-input exits with status 2 and one line, and writes nothing.
+The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`, until a pass no
+longer helps), and the target against what was reached is printed per metric, then whether every metric came
+within ``--tolerance``: if not, the verdict names the metric that missed most and the setup parameters held at
+their bounds, which the search space would have to widen. It writes into ``--out`` (default ``logs/predict``):
+``predicted.toml``, ``prediction.json`` and the comparison report ``report.md`` with ``time.png``,
+``spectra.png`` and ``curves.png`` (baseline, target setup where known, predicted).
+
+Exit status: 0 when the target was reached, :data:`MISSED_STATUS` (3) when it was not (the best setup found is
+still written, as advice that missed), 2 on bad input, with one line, writing nothing.
 """
 
 from __future__ import annotations
@@ -34,14 +38,14 @@ from pathlib import Path
 import numpy as np
 
 from learn import inverse, report
-from learn.closed_loop import PASSES, close_loop
+from learn.closed_loop import PASSES, STALL_PASSES, close_loop
 from learn.curves import CURVES
 from learn.engine import simulate
 from learn.evaluate import replay_points, responses
 from learn.features import FeatureError, curve_errors, drive_from_record, response_metrics, table_vector
 from learn.inverse import CheckpointError
 from learn.space import space_from_record
-from replay.cli import OUT_REPLACED, Parser, command, folder_path
+from replay.cli import OUT_REPLACED, Parser, bounded_number, command, folder_path
 from replay.files import output_folder, replaced_folder
 from replay.input_files import read_json
 from replay.sheets.sheet import SetupError
@@ -50,6 +54,10 @@ COMMAND = "python -m learn.predict"
 """The command, as it names itself in its help and in the output folders it makes."""
 GOAL_SUGGESTIONS = 5
 """How many of the closest metric and channel names a misspelt goal is answered with."""
+MISSED_STATUS = 3
+"""The exit status of a prediction that did not reach its target within ``--tolerance``."""
+TOLERANCE_PCT = 2.0
+"""A reached target: every targeted metric within this of it (the closed loop's held-out targets come within it)."""
 GOAL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*([+-]\s*\d+(?:\.\d+)?|\d+(?:\.\d+)?)\s*%\s*$")
 
 
@@ -177,7 +185,8 @@ def run(args: argparse.Namespace) -> dict:
             f"--target {args.target}: {unreadable} would be {wanted[unreadable]:.4g}, expected a finite value above 0 "
             f"(the baseline's {baseline[unreadable]:.4g}; a change above -100 %)"
         )
-    loop = close_loop(model, surrogate, space, drive, np.array([[wanted[name] for name in inputs]]), passes=args.passes)
+    target = np.array([[wanted[name] for name in inputs]])
+    loop = close_loop(model, surrogate, space, drive, target, passes=args.passes, patience=STALL_PASSES)
     best = loop.best("parameters")[0]
     if not np.isfinite(loop.best("worst")[0]):
         raise PredictError(f"--target {args.target}: no pass gave a setup that could be simulated")
@@ -190,6 +199,9 @@ def run(args: argparse.Namespace) -> dict:
         "achieved_per_pass": loop.achieved[:, 0].tolist(),
         "worst_error_per_pass": loop.worst[:, 0].tolist(),
         "kept_pass": int(loop.best_pass[0]),
+        "tolerance_pct": args.tolerance,
+        "reached": bool(loop.best("worst")[0] <= args.tolerance / 100),
+        "parameters_at_bounds": at_bounds(space, best),
         "parameters": dict(zip(names, best.tolist(), strict=True)),
         "network_parameters": dict(zip(names, loop.parameters[0, 0].tolist(), strict=True)),
     }
@@ -218,7 +230,7 @@ def run(args: argparse.Namespace) -> dict:
             notes=[
                 f"Target: {described}. Model: `{args.model}` ({schema['features']} features, "
                 f"{len(inputs)} metrics); predicted setup replayed on the sweep's drive ({drive.duration_s:.1f} s of "
-                f"{drive.name}), pass {record['kept_pass']} of {args.passes} kept "
+                f"{drive.name}), pass {record['kept_pass']} of {len(loop.worst)} kept "
                 f"(worst metric error {100 * loop.best('worst')[0]:.2f} %). The network column is the network's "
                 f"own prediction (pass 0, worst metric error {100 * loop.worst[0, 0]:.2f} %), predicted the setup "
                 "after the closed-loop corrections.",
@@ -237,15 +249,41 @@ def run(args: argparse.Namespace) -> dict:
     return record
 
 
+def at_bounds(space, values: np.ndarray) -> dict[str, str]:
+    """The parameters of a point of the space that sit at a bound: name -> ``lower`` or ``upper``."""
+    span = space.upper - space.lower
+    out = {}
+    for name, value, low, high, width in zip(space.names, values, space.lower, space.upper, span, strict=True):
+        if value <= low + 1e-6 * width or value >= high - 1e-6 * width:
+            out[name] = "lower" if value <= low + 1e-6 * width else "upper"
+    return out
+
+
 def format_prediction(record: dict, wanted: dict, achieved: dict) -> str:
-    lines = [f"target: {record['target']}", f"{'metric':<44} {'target':>12} {'achieved':>12} {'error':>9}"]
+    lines = [f"target: {record['target']}", f"{'metric':<44} {'target':>12} {'reached':>12} {'gap':>9}"]
+    gap = {name: 100 * (achieved[name] / wanted[name] - 1) for name in record["metrics"]}
     for name in record["metrics"]:
-        error = 100 * (achieved[name] / wanted[name] - 1)
-        lines.append(f"{name:<44} {wanted[name]:>12.5g} {achieved[name]:>12.5g} {error:>+8.2f} %")
+        lines.append(f"{name:<44} {wanted[name]:>12.5g} {achieved[name]:>12.5g} {gap[name]:>+8.2f} %")
     worst = record["worst_error_per_pass"]
-    lines.append("worst |error| per pass: " + ", ".join(f"{100 * w:.2f} %" for w in worst))
+    lines.append("worst |gap| per pass: " + ", ".join(f"{100 * w:.2f} %" for w in worst))
     lines += comparison_lines(record)
+    lines.append(verdict(record, gap))
     return "\n".join(lines)
+
+
+def verdict(record: dict, gap: dict[str, float]) -> str:
+    """One line: reached, or missed with the metric that missed most and the parameters held at their bounds."""
+    name = max(gap, key=lambda n: abs(gap[n]))
+    tolerance = record["tolerance_pct"]
+    if record["reached"]:
+        return f"reached: every targeted metric within {tolerance:g} % (the worst, {name}, {gap[name]:+.2f} %)"
+    bounds = record["parameters_at_bounds"]
+    held = (
+        "held at a bound of the search space: " + ", ".join(f"{n} ({side})" for n, side in bounds.items())
+        if bounds
+        else "no parameter at a bound: the space holds no setup that gives this response, or not near the network's"
+    )
+    return f"missed: {name} {gap[name]:+.2f} % off its target, beyond the {tolerance:g} % tolerance; {held}"
 
 
 def comparison_lines(record: dict) -> list[str]:
@@ -266,7 +304,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog=COMMAND, description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", type=Path, required=True, help="a python -m learn.train folder or its model.json")
     parser.add_argument("--target", required=True, help="response file, setup sheet, or goals like 'roll -10 %%'")
-    parser.add_argument("--passes", type=int, default=PASSES, help="closed-loop passes. Default: %(default)s")
+    parser.add_argument(
+        "--passes",
+        type=int,
+        default=PASSES,
+        help=f"closed-loop passes at most; it stops sooner after {STALL_PASSES} that do not help. Default: %(default)s",
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=bounded_number(0.01, 100.0, "a tolerance in %"),
+        default=TOLERANCE_PCT,
+        metavar="PCT",
+        help=f"a metric within PCT %% of its target is reached; exit {MISSED_STATUS} if one is not. "
+        "Default: %(default)s",
+    )
     parser.add_argument(
         "--out",
         type=folder_path,
@@ -283,11 +334,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.passes < 1:
             raise PredictError(f"--passes: expected at least 1, got {args.passes}")
-        run(args)
+        record = run(args)
     except (PredictError, FeatureError, CheckpointError, SetupError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    return 0
+    return 0 if record["reached"] else MISSED_STATUS
 
 
 if __name__ == "__main__":

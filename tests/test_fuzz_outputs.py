@@ -276,7 +276,8 @@ def test_train_and_predict_replace_their_own_folders_and_leave_no_torch_cache(wo
     (tmp_path / "model" / OUTPUT_MARKER).write_text(json.dumps({**marker, "files": [*marker["files"], stale.name]}))
     runs = [
         ["learn.train", "--data", str(work / "sweep"), "--epochs", "5", "--verify", "0", "--out", "model"],
-        ["learn.predict", "--model", str(work / "model"), "--target", "travel -5 %", "--passes", "1", "--out", "p"],
+        ["learn.predict", "--model", str(work / "model"), "--target", "travel -5 %", "--passes", "1"]
+        + ["--tolerance", "100", "--out", "p"],  # a tiny model: reached or not, it writes the same files
     ]
     processes = [  # side by side, to take less time
         subprocess.Popen(

@@ -342,7 +342,9 @@ def test_closed_loop_on_a_tiny_case(tiny_sweep, tiny_model):
 
 def test_predict_goals_writes_sheet_and_report(tiny_model, tmp_path, capsys):
     out = tmp_path / "predict"
-    assert predict.main(["--model", str(tiny_model), "--target", "roll -5 %", "--passes", "2", "--out", str(out)]) == 0
+    argv = ["--model", str(tiny_model), "--target", "roll -5 %", "--passes", "2", "--tolerance", "100"]
+    argv += ["--out", str(out)]
+    assert predict.main(argv) == 0
     assert {p.name for p in out.iterdir()} == {
         OUTPUT_MARKER,
         "predicted.toml",
@@ -353,8 +355,41 @@ def test_predict_goals_writes_sheet_and_report(tiny_model, tmp_path, capsys):
         "curves.png",
     }
     printed = capsys.readouterr().out
-    assert "roll_rad_rms" in printed and "worst |error| per pass" in printed
+    assert "roll_rad_rms" in printed and "worst |gap| per pass" in printed
+    assert "reached: every targeted metric within 100 %" in printed
     assert "| `roll_rad_rms` |" in (out / "report.md").read_text()
+
+
+def test_a_prediction_that_misses_says_so_names_the_bounds_and_exits_3(tiny_model, tmp_path, capsys):
+    """Roll down by 90 % is beyond any setup of the space: the best setup found is written, the verdict names the
+    metric that missed and the parameters the search ran into, and the status is the documented one."""
+    out = tmp_path / "predict"
+    argv = ["--model", str(tiny_model), "--target", "roll -90 %", "--passes", "4", "--out", str(out)]
+    assert predict.main(argv) == predict.MISSED_STATUS == 3
+    printed = capsys.readouterr().out
+    missed = [line for line in printed.splitlines() if line.startswith("missed: ")]
+    assert len(missed) == 1 and "beyond the 2 % tolerance" in missed[0], printed
+    record = json.loads((out / "prediction.json").read_text())
+    assert record["reached"] is False and record["tolerance_pct"] == 2.0
+    assert record["parameters_at_bounds"] and "held at a bound of the search space: " in missed[0]
+    assert all(name in missed[0] for name in record["parameters_at_bounds"])
+    assert (out / "predicted.toml").is_file()
+
+
+def test_the_closed_loop_stops_when_passes_stop_helping(tiny_sweep, tiny_model, monkeypatch):
+    """A simulator that gives the same response whatever the setup: no pass after the first helps, so with a
+    patience of 2 the loop stops after three passes of the ten it may run."""
+    from learn import closed_loop
+
+    model, surrogate = inverse.load(tiny_model / "model"), inverse.load(tiny_model / "surrogate")
+    data = read_sweep(tiny_sweep)
+    space = space_from_record(data.manifest["space"])
+    drive = drive_from_record(data.manifest["drive"], space)
+    fixed = closed_loop.replay_points(space, drive, space.baseline_values()[None])
+    monkeypatch.setattr(closed_loop, "replay_points", lambda space, drive, values: fixed)
+    loop = close_loop(model, surrogate, space, drive, data.features("rich")[:1], passes=10, patience=2)
+    assert loop.worst.shape[0] == 3
+    assert close_loop(model, surrogate, space, drive, data.features("rich")[:1], passes=4).worst.shape[0] == 4
 
 
 def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, capsys):
@@ -374,6 +409,8 @@ def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, ca
                 str(out / "optimised.json"),
                 "--passes",
                 "1",
+                "--tolerance",
+                "100",  # a tiny model's one pass: what is checked here is the comparison, not the verdict
                 "--out",
                 str(tmp_path / "p"),
             ]
