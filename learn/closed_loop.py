@@ -36,8 +36,10 @@ PASSES = 10
 of all 80 rich metrics (within 1 % after three corrections for most; the last few are peaks at bump-stop
 contact, which take the longest)."""
 STALL_PASSES = 3
-"""Passes in a row that make no target's worst error smaller, after which a prediction stops: corrections that no
-longer help (:func:`close_loop`'s ``patience``)."""
+"""Passes in a row that make no target's worst error smaller by :data:`HELPFUL_GAIN` of itself, after which a
+prediction stops: corrections that no longer help (:func:`close_loop`'s ``patience``)."""
+HELPFUL_GAIN = 0.01
+"""A pass helps where it cuts a target's best worst error so far by at least this share of it."""
 DAMPING = 1e-3
 """Weight of the network's answer against the metric errors: a prior of the sweep's spread (range / sqrt 12)
 against 1 % metric errors."""
@@ -96,7 +98,8 @@ def close_loop(
 ) -> ClosedLoop:
     """Predict with ``model``, replay, and correct with ``surrogate`` ``passes`` times in all, for every row of
     ``target`` (n, len(model inputs)); the surrogate maps parameters to the log of the same metrics. With
-    ``patience``, stop sooner once that many passes in a row made no target's worst error smaller."""
+    ``patience``, stop sooner once that many passes in a row made no target's worst error smaller by
+    :data:`HELPFUL_GAIN` of it."""
     if passes < 1:
         raise ValueError(f"passes: expected at least 1, got {passes}")
     names = tuple(model.schema["inputs"])
@@ -117,7 +120,7 @@ def close_loop(
         achieved.append(got)
         status.append(replayed.status)
         worst = np.nan_to_num(np.max(np.abs(got / target - 1), axis=1), nan=np.inf)
-        stalled = 0 if (worst < best_worst).any() else stalled + 1
+        stalled = 0 if (worst < best_worst * (1 - HELPFUL_GAIN)).any() else stalled + 1
         best_worst = np.minimum(best_worst, worst)
         if k == passes - 1 or (patience is not None and stalled >= patience):
             break
