@@ -61,6 +61,7 @@ from learn.space import DEFAULT_SPACES, SpaceError, load_space
 from replay.cli import Parser, command, folder_path, seed_argument
 from replay.engine.runner import DivergedError
 from replay.files import output_folder
+from replay.fit.pipeline import check_drive_car
 from replay.full_car.car import CarError, load_car
 from replay.road.crg import CrgError
 from replay.road.drive import MAX_STEPS, Drive, DriveError, read_road_csv
@@ -263,6 +264,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         space = load_space_for(args)
         drive, source = load_drive(args, space.model)
+        if args.lap or args.road:  # a quarter car's space has no vehicle sheet: a car's drive is never its car's
+            car_option = str(args.car) if args.car else f"the {space.model.name} space's car"
+            check_drive_car(args.lap or args.road, getattr(space, "car", None), car_option)
         try:
             statuses, reasons = sweep(
                 samples=args.samples,

@@ -43,7 +43,7 @@ from replay.engine.response import summary_metrics
 from replay.engine.runner import DivergedError
 from replay.files import output_folder
 from replay.fit.credibility import not_credible
-from replay.fit.pipeline import drive_from_telemetry
+from replay.fit.pipeline import check_drive_car, drive_from_telemetry
 from replay.fit.slow_response import IdentifyError
 from replay.full_car.car import DEFAULT_CAR, Car, CarError, load_car
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
@@ -236,6 +236,7 @@ def main(argv: list[str] | None = None) -> int:
                 channel_map=args.channel_map,
                 name=args.name,
                 car=car,
+                car_sheet=args.car or DEFAULT_CAR,
                 identify_car=not (args.car and args.setup),
                 fit_travel_gains=args.fit_travel_gains,
                 tie_rear_road=args.tie_rear_road,
@@ -244,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             drive = read_road_csv(args.road) if args.road else default_lap()
+            if args.road:
+                check_drive_car(args.road, car, str(args.car) if args.car else f"the default car, {DEFAULT_CAR}")
     except (DriveError, TelemetryError, SetupError, TableError, CarError, IdentifyError, DivergedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

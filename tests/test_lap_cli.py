@@ -8,6 +8,7 @@ stderr that names the file (or argument) and what was wrong, and write nothing.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -25,7 +26,8 @@ import tomli_w
 
 from replay import identify, lap
 from replay.conventions import CORNERS
-from replay.full_car.car import DEFAULT_CAR
+from replay.fit.pipeline import car_digest
+from replay.full_car.car import DEFAULT_CAR, Car
 from replay.full_car.rig import Rig
 from replay.full_car.setup import BASELINE, load_setup
 from replay.output.record import OUTPUT_SUFFIXES
@@ -387,14 +389,53 @@ def test_telemetry_identifies_a_drive_that_replays_with_road(tmp_path):
     argv = ["--telemetry", str(log), "--out", str(out), "--name", "found_1.5", "--headless"]  # a dot in the name
     argv += ["--car", str(DEFAULT_CAR), "--setup", str(BASELINE)]  # the logged car, as it is: not identified
     assert lap.main(argv) == 0
-    for suffix in (".drive.csv", ".drive.mcap", ".iteration.png", ".rrd", ".summary.json"):
+    for suffix in (".drive.csv", ".drive.mcap", ".iteration.png", ".drive.json", ".rrd", ".summary.json"):
         assert (out / f"found_1.5{suffix}").is_file(), suffix
+    found_for = json.loads((out / "found_1.5.drive.json").read_text())["car"]
+    assert found_for["sheet"] == str(DEFAULT_CAR) and found_for["sha256"] == car_digest(Car.default())
     argv = ["--road", str(out / "found_1.5.drive.csv"), "--out", str(out), "--name", "again", "--headless"]
     assert lap.main(argv) == 0
     replayed = pq.read_table(out / "again.response.parquet")
     travel = np.column_stack([replayed.column(f"travel_{c}_m").to_numpy() for c in CORNERS])
     error = np.std((travel - logged.travel_m)[on_road], axis=0) / np.std(logged.travel_m[on_road], axis=0)
     assert error.max() < 0.15, error  # the saved drive makes the car move as logged (mean removed)
+
+
+def drive_found_for(folder: Path, car: Car, sheet: str) -> Path:
+    """A short drive file with the record beside it that drive-file iteration writes: found for ``car``."""
+    drive = default_lap().resampled(1e-3, duration_s=0.5)
+    path = folder / "found.drive.csv"
+    drive.write_csv(path)
+    record = {"car": {"name": car.name, "sheet": sheet, "sha256": car_digest(car)}, "setup": str(BASELINE)}
+    (folder / "found.drive.json").write_text(json.dumps(record))
+    return path
+
+
+def test_a_drive_replayed_on_another_car_than_its_own_warns_in_one_line(tmp_path):
+    """The identified car's drive on the default car: the road fits the other car's travels, and it says so; on
+    its own car, nothing is said."""
+    heavier = Car.from_dict({**Car.default().to_dict(), "name": "heavier"}, source="test")
+    heavier = dataclasses.replace(heavier, sprung_mass_kg=heavier.sprung_mass_kg * 1.1)
+    road = drive_found_for(tmp_path, heavier, "logs/run.car.toml")
+    status, _, stderr, _ = run_main(["--road", str(road), "--out", str(tmp_path / "out"), "--headless"])
+    lines = [line for line in stderr.splitlines() if "found for the car" in line]
+    assert status == 0 and len(lines) == 1, stderr
+    assert lines[0] == (
+        f"warning: {road}: found for the car of logs/run.car.toml, replayed here on the default car, {DEFAULT_CAR}: "
+        "the road fits that car's travels, not this one's (give --car logs/run.car.toml)"
+    )
+    road = drive_found_for(tmp_path, Car.default(), str(DEFAULT_CAR))
+    status, _, stderr, _ = run_main(["--road", str(road), "--out", str(tmp_path / "out"), "--headless"])
+    assert status == 0 and "found for the car" not in stderr, stderr
+
+
+def test_a_broken_drive_record_is_one_error_line(tmp_path, capsys):
+    road = drive_found_for(tmp_path, Car.default(), str(DEFAULT_CAR))
+    (tmp_path / "found.drive.json").write_text('{"car": "indycar"}')
+    assert lap.main(["--road", str(road), "--out", str(tmp_path / "out"), "--headless"]) == 2
+    assert capsys.readouterr().err == (
+        f"error: {tmp_path / 'found.drive.json'}: car: expected the car the drive was found for (name, sheet, sha256)\n"
+    )
 
 
 def test_road_and_telemetry_together_are_refused(tmp_path, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import re
 import shutil
@@ -21,6 +22,8 @@ from learn import dataset, engine, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
 from learn.space import NAMES, load_space
 from replay.engine.runner import DivergedError, rollout_rigs
+from replay.fit.pipeline import car_digest
+from replay.full_car.car import Car
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
 from replay.road.track import default_lap
 from replay.sheets.sheet import SetupError
@@ -349,6 +352,22 @@ def test_a_saved_lap_drive_is_swept(tmp_path, lap, capsys):
     assert sweep.main(["--samples", "3", "--lap", str(path), "--out", str(out), "--quiet", "--workers", "1"]) == 0
     assert dataset.read_samples(out).num_rows == 3
     assert "3 samples in" in capsys.readouterr().out
+
+
+def test_a_lap_drive_found_for_another_car_is_swept_with_a_warning(tmp_path, lap, capsys):
+    """The identified car's drive, swept on the default car's space: said in one line, and swept all the same."""
+    path = tmp_path / "calder.drive.csv"
+    lap.resampled(0.01, duration_s=1.0).write_csv(path)
+    identified = dataclasses.replace(Car.default(), name="identified", sprung_mass_kg=600.0)
+    record = {"car": {"name": "identified", "sheet": "logs/calder.car.toml", "sha256": car_digest(identified)}}
+    (tmp_path / "calder.drive.json").write_text(json.dumps(record))
+    argv = ["--samples", "2", "--lap", str(path), "--out", str(tmp_path / "lap"), "--quiet", "--workers", "1"]
+    assert sweep.main(argv) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if "found for the car" in line]
+    assert warned == [
+        f"warning: {path}: found for the car of logs/calder.car.toml, replayed here on the indycar space's car: "
+        "the road fits that car's travels, not this one's (give --car logs/calder.car.toml)"
+    ]
 
 
 def test_resuming_into_another_sweeps_folder_is_refused(tmp_path, space, lap, capsys):

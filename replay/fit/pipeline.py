@@ -10,8 +10,10 @@ identification's part, which ``python -m replay.identify`` runs alone.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +27,48 @@ from replay.fit.identification import MIN_SPEED_MPS, ROUNDS, Identification, ide
 from replay.fit.slow_response import SLOW_HZ
 from replay.full_car.car import Car
 from replay.full_car.setup import BASELINE, SAFE_NAME, Setup, load_setup
+from replay.input_files import read_json
 from replay.output.record import write_iteration_png, write_topics_mcap
-from replay.road.drive import MAX_STEPS, Drive, drive_channels
+from replay.road.drive import MAX_STEPS, Drive, DriveError, drive_channels
 from replay.telemetry.logged_lap import Lap
 from replay.telemetry.read import TelemetryError, read_telemetry, select_lap
 
-DRIVE_SUFFIXES = (".drive.csv", ".drive.mcap", ".iteration.png")
-"""What ``--telemetry`` writes beside the replay's outputs, after the stem."""
+DRIVE_SUFFIXES = (".drive.csv", ".drive.mcap", ".iteration.png", ".drive.json")
+"""What ``--telemetry`` writes beside the replay's outputs, after the stem; ``.drive.json`` is the car the drive was
+found for (:func:`check_drive_car`)."""
+DRIVE_CAR_SUFFIX = ".drive.json"
+
+
+def car_digest(car: Car) -> str:
+    """What tells one car from another: the SHA-256 of its vehicle sheet's data."""
+    return hashlib.sha256(json.dumps(car.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def drive_car_path(drive_csv: Path) -> Path:
+    """The record of the car a drive file was found for, beside it: ``<stem>.drive.json`` for ``<stem>.drive.csv``."""
+    name = Path(drive_csv).name
+    stem = name[: -len(".drive.csv")] if name.endswith(".drive.csv") else Path(name).stem
+    return Path(drive_csv).with_name(stem + DRIVE_CAR_SUFFIX)
+
+
+def check_drive_car(drive_csv: Path, car: Car | None, car_option: str) -> None:
+    """Warn in one line where the drive file ``drive_csv`` was found for another car than ``car`` (what
+    ``car_option`` names; None: a vehicle with no vehicle sheet, never that car): the road under it fits that car's
+    travels, not this one's. Silent for a drive with no record beside it (a road profile of the user's own)."""
+    record_path = drive_car_path(drive_csv)
+    if not record_path.is_file():
+        return
+    record = read_json(record_path, "drive record", DriveError)
+    found_for = record.get("car") if isinstance(record, dict) else None
+    if not isinstance(found_for, dict) or not isinstance(found_for.get("sha256"), str):
+        raise DriveError(f"{record_path}: car: expected the car the drive was found for (name, sheet, sha256)")
+    if car is None or found_for["sha256"] != car_digest(car):
+        sheet = found_for.get("sheet") or found_for.get("name")
+        warnings.warn(
+            f"{drive_csv}: found for the car of {sheet}, replayed here on {car_option}: the road fits that car's "
+            f"travels, not this one's (give --car {sheet})",
+            stacklevel=2,
+        )
 
 
 def sheet_name(log_path: Path) -> str:
@@ -84,10 +121,10 @@ def format_report(identification: Identification) -> str:
 
 def identified_sheets(
     lap: Lap, car: Car, setup: Setup, out_dir: Path, name: str, log_path: Path, fit_travel_gains: bool | None = None
-) -> tuple[Car, Path, Lap]:
+) -> tuple[Car, Path, Path, Lap]:
     """Identify the logged car from ``lap``, starting from ``car`` and ``setup``; write its sheets and report into
-    ``out_dir`` as ``<name>.car.toml`` etc. The identified car, its setup sheet's path, and the lap in its wheel
-    travels (the identified travel gains taken out)."""
+    ``out_dir`` as ``<name>.car.toml`` etc. The identified car, its vehicle and setup sheets' paths, and the lap in
+    its wheel travels (the identified travel gains taken out)."""
     identification = identify(lap, car, setup, fit_travel_gains=fit_travel_gains)
     identification = named(identification, sheet_name(log_path), log_path)
     paths = write_outputs(identification, out_dir, name)
@@ -99,7 +136,7 @@ def identified_sheets(
         f"identified the logged car ({determined} of {len(identification.estimates)} quantities determined, slow "
         f"travel error {np.round(identification.error_pct, 1)} %{read}): wrote {', '.join(map(str, paths.values()))}"
     )
-    return identification.car, paths["setup.toml"], identification.wheel_travel_lap(lap)
+    return identification.car, paths["car.toml"], paths["setup.toml"], identification.wheel_travel_lap(lap)
 
 
 def drive_from_telemetry(
@@ -111,6 +148,7 @@ def drive_from_telemetry(
     channel_map: Path | None,
     name: str | None,
     car: Car | None = None,
+    car_sheet: Path | None = None,
     identify_car: bool = False,
     fit_travel_gains: bool | None = None,
     tie_rear_road: bool = False,
@@ -118,8 +156,9 @@ def drive_from_telemetry(
     max_steps: int = MAX_STEPS,
 ) -> tuple[Drive, Car | None, Path]:
     """Find the drive that reproduces a logged lap's travels over the whole band and save it: on the car of
-    ``car`` and ``setup_path`` as they are or, with ``identify_car``, on the car identified from the log starting
-    from them (its sheets written beside the drive). The drive, and the car and setup sheet it was found on."""
+    ``car`` (read from ``car_sheet``) and ``setup_path`` as they are or, with ``identify_car``, on the car identified
+    from the log starting from them (its sheets written beside the drive); the car it was found for is recorded
+    beside it (:func:`check_drive_car`). The drive, and the car and setup sheet it was found on."""
     lap = select_lap(read_telemetry(path, channel_map=channel_map, max_steps=max_steps), lap_number)
     if tie_rear_road and lap.speed_mps.max() < MIN_SPEED_MPS:
         raise TelemetryError(
@@ -129,7 +168,7 @@ def drive_from_telemetry(
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
     setup_path = setup_path or BASELINE
     if identify_car:
-        car, setup_path, lap = identified_sheets(
+        car, car_sheet, setup_path, lap = identified_sheets(
             lap, car or Car.default(), load_setup(setup_path, car=car), out_dir, name or label, path, fit_travel_gains
         )
     with tqdm(total=drive_iteration.WHOLE_BAND_ITERATIONS + 1, unit="pass", desc="drive-file iteration") as bar:
@@ -155,6 +194,10 @@ def drive_from_telemetry(
     print(f"best: pass {result.best.number}, travel error in {band} {np.round(result.best.error_pct, 1)} % per corner")
     paths = {suffix: append_suffix(out_dir / (name or label), suffix) for suffix in DRIVE_SUFFIXES}
     result.drive.write_csv(paths[".drive.csv"])
+    car = car or Car.default()
+    sheet = str(car_sheet) if car_sheet else None
+    found_for = {"car": {"name": car.name, "sheet": sheet, "sha256": car_digest(car)}, "setup": str(setup_path)}
+    write_atomically(paths[DRIVE_CAR_SUFFIX], json.dumps(found_for, indent=1) + "\n")
     write_topics_mcap(
         paths[".drive.mcap"], drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}
     )
