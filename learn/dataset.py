@@ -261,15 +261,9 @@ def read_timeseries(out: Path) -> pa.Table:
 
 
 def drive_record(drive: Drive, source: str) -> dict:
-    """The manifest's description of the prepared drive: a hash of every sample decides whether chunks match."""
-    arrays = (drive.time_s, drive.road_m, drive.ax_mps2, drive.ay_mps2, drive.speed_mps, drive.body_load_correction)
-    return {
-        "name": drive.name,
-        "source": source,
-        "duration_s": drive.duration_s,
-        "n_steps": int(drive.time_s.size),
-        "sha256": sha256(b"".join(np.ascontiguousarray(a, dtype=np.float64).tobytes() for a in arrays)),
-    }
+    """The manifest's description of the prepared drive (:meth:`replay.road.drive.Drive.record`) and where it came
+    from: the hash of every sample decides whether chunks match."""
+    return {**drive.record(), "source": source}
 
 
 def input_source(name: str) -> str:

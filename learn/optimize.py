@@ -157,7 +157,7 @@ def optimise(space, drive: Drive, *, objective: str, evaluations: int, seed: int
         "baseline_parameters": dict(zip(space.names, base.tolist(), strict=True)),
         "metrics": _defined(columns, best_metrics),
         "baseline_metrics": _defined(columns, baseline_metrics),
-        "drive": drive.name,
+        "drive": drive.record(),
     }
 
 

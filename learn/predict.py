@@ -12,6 +12,8 @@
   column (``roll_rad_rms``) or a channel (``roll``, ``weight_transfer``, ``travel_fl``, ...), which moves
   every metric of that channel the network reads; the metrics not named keep their baseline values.
 
+A response file made on another drive than the model's (another lap, or another stretch of it) is refused
+unless ``--force``, and targeted metrics beyond :data:`OUTLIER_SIGMAS` of the training set are named in a warning.
 The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`, until a pass no
 longer helps), and the target against what was reached is printed per metric, then whether every metric came
 within ``--tolerance``: if not, the verdict names the metric that missed most and the setup parameters held at
@@ -33,6 +35,7 @@ import math
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +57,9 @@ COMMAND = "python -m learn.predict"
 """The command, as it names itself in its help and in the output folders it makes."""
 GOAL_SUGGESTIONS = 5
 """How many of the closest metric and channel names a misspelt goal is answered with."""
+OUTLIER_SIGMAS = 3.0
+"""A targeted metric further than this many of the training set's standard deviations from its mean (the
+logarithm's, as the network reads it) is outside what the model learnt from, and named."""
 MISSED_STATUS = 3
 """The exit status of a prediction that did not reach its target within ``--tolerance``."""
 TOLERANCE_PCT = 2.0
@@ -97,7 +103,27 @@ def goal_metrics(text: str, inputs, baseline: dict[str, float], channels) -> dic
     return target
 
 
-def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
+def check_target_drive(path: Path, made_on, drive, force: bool) -> None:
+    """A response file's metrics are a response to its drive: one made on another drive (or another stretch of it)
+    than the model learnt on is refused, or with ``force`` taken with a warning; one that does not say is taken
+    with a warning."""
+    if not isinstance(made_on, dict) or not isinstance(made_on.get("sha256"), str):
+        warnings.warn(f"--target {path}: says nothing of the drive it was made on: taken as the model's", stacklevel=3)
+        return
+    learnt = drive.record()
+    if made_on["sha256"] == learnt["sha256"]:
+        return
+    made = f"{made_on.get('name')!s:.60}, {made_on.get('duration_s', math.nan):.4g} s"
+    message = (
+        f"--target {path}: made on the drive {made}, but the model learnt on {learnt['name']}, "
+        f"{learnt['duration_s']:.4g} s: a response holds only on its own drive"
+    )
+    if not force:
+        raise PredictError(message + " (--force takes it anyway)")
+    warnings.warn(message + "; taken anyway (--force)", stacklevel=3)
+
+
+def read_target(text: str, inputs, space, drive, baseline: dict[str, float], force: bool = False):
     """(target metrics, the target's setup or None, its parameters or None, a description)."""
     path = Path(text)
     if path.suffix in (".json", ".toml"):
@@ -111,6 +137,7 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float]):
             return result.metrics, setup, None, f"the response of {path}"
         metrics = response_metrics(path)
         record = read_json(path, "response file", PredictError)
+        check_target_drive(path, record.get("drive") if isinstance(record, dict) else None, drive, force)
         parameters = record.get("parameters") if isinstance(record, dict) else None
         if parameters is not None:
             if sorted(parameters) != sorted(space.names):
@@ -175,7 +202,9 @@ def run(args: argparse.Namespace) -> dict:
     inputs, columns, names = schema["inputs"], space.model.metric_columns, space.names
     base_values = space.baseline_values()
     baseline = dict(zip(columns, replay_points(space, drive, base_values).metrics[0], strict=True))
-    wanted, reference, reference_values, described = read_target(args.target, inputs, space, drive, baseline)
+    wanted, reference, reference_values, described = read_target(
+        args.target, inputs, space, drive, baseline, force=args.force
+    )
     missing = [name for name in inputs if name not in wanted]
     if missing:
         raise PredictError(f"--target {args.target}: no metric {missing[0]!r}, which the model reads")
@@ -186,6 +215,16 @@ def run(args: argparse.Namespace) -> dict:
             f"(the baseline's {baseline[unreadable]:.4g}; a change above -100 %)"
         )
     target = np.array([[wanted[name] for name in inputs]])
+    standardised = model.scale_inputs(target).numpy()[0]
+    outside = {name: float(z) for name, z in zip(inputs, standardised, strict=True) if abs(z) > OUTLIER_SIGMAS}
+    if outside:
+        listed = ", ".join(f"{n} ({z:+.1f})" for n, z in sorted(outside.items(), key=lambda item: -abs(item[1]))[:5])
+        more = f" and {len(outside) - 5} more" if len(outside) > 5 else ""
+        warnings.warn(
+            f"--target {args.target}: {len(outside)} metrics beyond {OUTLIER_SIGMAS:g} standard deviations of the "
+            f"training set (from its mean): {listed}{more}; the network guesses there",
+            stacklevel=2,
+        )
     loop = close_loop(model, surrogate, space, drive, target, passes=args.passes, patience=STALL_PASSES)
     best = loop.best("parameters")[0]
     if not np.isfinite(loop.best("worst")[0]):
@@ -200,6 +239,7 @@ def run(args: argparse.Namespace) -> dict:
         "worst_error_per_pass": loop.worst[:, 0].tolist(),
         "kept_pass": int(loop.best_pass[0]),
         "tolerance_pct": args.tolerance,
+        "outside_training_sigmas": outside,
         "reached": bool(loop.best("worst")[0] <= args.tolerance / 100),
         "parameters_at_bounds": at_bounds(space, best),
         "parameters": dict(zip(names, best.tolist(), strict=True)),
@@ -317,6 +357,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PCT",
         help=f"a metric within PCT %% of its target is reached; exit {MISSED_STATUS} if one is not. "
         "Default: %(default)s",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="take a response file made on another drive than the model's (with a warning) instead of refusing it",
     )
     parser.add_argument(
         "--out",

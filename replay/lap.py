@@ -193,7 +193,13 @@ def replay_lap(
     name = name or f"{drive.name}_{setup.name}"
     geometry = CarGeometry.from_car(rig.car, cog_height_m=setup.cog_height_m)
     paths = write_all(
-        out_dir, name, response, setup_name=setup.name, setup_scalars=setup.scalars(), car_geometry=geometry
+        out_dir,
+        name,
+        response,
+        setup_name=setup.name,
+        setup_scalars=setup.scalars(),
+        car_geometry=geometry,
+        drive=drive.record(),
     )
     if not quiet:
         print(format_summary_table(summary_metrics(response)))

@@ -366,7 +366,10 @@ def test_a_prediction_that_misses_says_so_names_the_bounds_and_exits_3(tiny_mode
     out = tmp_path / "predict"
     argv = ["--model", str(tiny_model), "--target", "roll -90 %", "--passes", "4", "--out", str(out)]
     assert predict.main(argv) == predict.MISSED_STATUS == 3
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out
+    outside = [line for line in captured.err.splitlines() if "standard deviations of the training set" in line]
+    assert len(outside) == 1 and "roll_rad" in outside[0] and outside[0].startswith("warning: --target roll -90 %")
     missed = [line for line in printed.splitlines() if line.startswith("missed: ")]
     assert len(missed) == 1 and "beyond the 2 % tolerance" in missed[0], printed
     record = json.loads((out / "prediction.json").read_text())
@@ -374,6 +377,33 @@ def test_a_prediction_that_misses_says_so_names_the_bounds_and_exits_3(tiny_mode
     assert record["parameters_at_bounds"] and "held at a bound of the search space: " in missed[0]
     assert all(name in missed[0] for name in record["parameters_at_bounds"])
     assert (out / "predicted.toml").is_file()
+
+
+def test_a_target_made_on_another_drive_is_refused_or_forced(tiny_sweep, tiny_model, tmp_path, capsys):
+    """A response holds on its own drive only: the sweep's own drive is taken, another (here, another stretch of
+    it) refused in one line, or with --force taken with a warning, and a file that does not say is warned about."""
+    data = read_sweep(tiny_sweep)
+    space = space_from_record(data.manifest["space"])
+    drive = drive_from_record(data.manifest["drive"], space)
+    row = zip(space.model.metric_columns, data.metrics[0].tolist(), strict=True)
+    metrics = {name: value for name, value in row if math.isfinite(value)}  # JSON has no NaN
+    target = tmp_path / "target.json"
+    base = ["--model", str(tiny_model), "--target", str(target), "--passes", "1", "--tolerance", "100"]
+
+    def predicted(made_on, *extra) -> tuple[int, str]:
+        target.write_text(json.dumps({"metrics": metrics, **({"drive": made_on} if made_on else {})}))
+        status = predict.main([*base, *extra, "--out", str(tmp_path / "p")])
+        return status, capsys.readouterr().err
+
+    status, err = predicted(drive.record())
+    assert status == 0 and "drive" not in err, err
+    other = {**drive.record(), "duration_s": 66.5, "sha256": "0" * 64}
+    status, err = predicted(other)
+    assert status == 2 and err.count("\n") == 1 and "made on the drive" in err and "(--force takes it anyway)" in err
+    status, err = predicted(other, "--force")
+    assert status == 0 and "taken anyway (--force)" in err, err
+    status, err = predicted(None)
+    assert status == 0 and "says nothing of the drive it was made on" in err, err
 
 
 def test_the_closed_loop_stops_when_passes_stop_helping(tiny_sweep, tiny_model, monkeypatch):

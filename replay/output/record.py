@@ -76,15 +76,22 @@ def channel_units(names) -> dict[str, str]:
 
 
 def write_summary_json(
-    path: str | Path, *, setup_name: str, setup_scalars: dict[str, float], response: Response
+    path: str | Path,
+    *,
+    setup_name: str,
+    setup_scalars: dict[str, float],
+    response: Response,
+    drive: dict | None = None,
 ) -> None:
-    """Write the setup name, its scalar parameters (units in their names), each channel's RMS, peak and band RMS
+    """Write the setup name, its scalar parameters (units in their names), the drive it ran on where given
+    (:meth:`replay.road.drive.Drive.record`), each channel's RMS, peak and band RMS
     (:func:`replay.engine.response.summary_metrics`), and beside them ``units``: each channel's unit, and ``platform``:
     the aero platform and grip numbers (:func:`replay.engine.platform.platform_metrics`), as JSON."""
     metrics = summary_metrics(response)
     summary = {
         "setup_name": setup_name,
         "setup_scalars": {name: float(value) for name, value in setup_scalars.items()},
+        "drive": drive,
         "metrics": metrics,
         "platform": platform_metrics(response),
         "units": channel_units(metrics),
@@ -266,6 +273,7 @@ def write_all(
     setup_name: str,
     setup_scalars: dict[str, float],
     car_geometry: CarGeometry,
+    drive: dict | None = None,
 ) -> dict[str, Path]:
     """Write ``<name>.rrd``, ``.mcap``, ``.response.parquet`` and ``.summary.json`` into ``out_dir``.
 
@@ -286,7 +294,11 @@ def write_all(
         write_mcap(staging / paths["mcap"].name, response)
         write_parquet(staging / paths["parquet"].name, response)
         write_summary_json(
-            staging / paths["summary"].name, setup_name=setup_name, setup_scalars=setup_scalars, response=response
+            staging / paths["summary"].name,
+            setup_name=setup_name,
+            setup_scalars=setup_scalars,
+            response=response,
+            drive=drive,
         )
         write_spectra_png(staging / paths["spectra"].name, {name: response}, title=f"{name}: power spectra")
         for path in paths.values():

@@ -13,6 +13,7 @@ length is allocated: a two-row file must not ask for a billion steps.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import re
 from collections import Counter
@@ -155,6 +156,18 @@ class Drive:
     @property
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
+
+    def record(self) -> dict:
+        """What tells this drive from another: its name, duration, samples and a SHA-256 of every sample (a
+        sweep's manifest and a replay's summary both carry it, so that a response is only compared on its drive)."""
+        arrays = (self.time_s, self.road_m, self.ax_mps2, self.ay_mps2, self.speed_mps, self.body_load_correction)
+        digest = hashlib.sha256(b"".join(np.ascontiguousarray(a, dtype=np.float64).tobytes() for a in arrays))
+        return {
+            "name": self.name,
+            "duration_s": self.duration_s,
+            "n_steps": int(self.time_s.size),
+            "sha256": digest.hexdigest(),
+        }
 
     def nearest_limit(self) -> tuple[float, str]:
         """(share, "column = value") of the drive's sample nearest the end of its column's range (:meth:`Range.share`):
