@@ -291,12 +291,10 @@ def run(args: argparse.Namespace) -> dict:
 
 def at_bounds(space, values: np.ndarray) -> dict[str, str]:
     """The parameters of a point of the space that sit at a bound: name -> ``lower`` or ``upper``."""
-    span = space.upper - space.lower
-    out = {}
-    for name, value, low, high, width in zip(space.names, values, space.lower, space.upper, span, strict=True):
-        if value <= low + 1e-6 * width or value >= high - 1e-6 * width:
-            out[name] = "lower" if value <= low + 1e-6 * width else "upper"
-    return out
+    margin = 1e-6 * (space.upper - space.lower)
+    at_lower, at_upper = values <= space.lower + margin, values >= space.upper - margin
+    sides = zip(space.names, at_lower, at_upper, strict=True)
+    return {name: "lower" if low else "upper" for name, low, high in sides if low or high}
 
 
 def format_prediction(record: dict, wanted: dict, achieved: dict) -> str:

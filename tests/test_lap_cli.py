@@ -26,7 +26,6 @@ import tomli_w
 
 from replay import identify, lap
 from replay.conventions import CORNERS
-from replay.fit.pipeline import car_digest
 from replay.full_car.car import DEFAULT_CAR, Car
 from replay.full_car.rig import Rig
 from replay.full_car.setup import BASELINE, load_setup
@@ -392,7 +391,7 @@ def test_telemetry_identifies_a_drive_that_replays_with_road(tmp_path):
     for suffix in (".drive.csv", ".drive.mcap", ".iteration.png", ".drive.json", ".rrd", ".summary.json"):
         assert (out / f"found_1.5{suffix}").is_file(), suffix
     found_for = json.loads((out / "found_1.5.drive.json").read_text())["car"]
-    assert found_for["sheet"] == str(DEFAULT_CAR) and found_for["sha256"] == car_digest(Car.default())
+    assert found_for["sheet"] == str(DEFAULT_CAR) and found_for["sha256"] == Car.default().sheet_sha256
     argv = ["--road", str(out / "found_1.5.drive.csv"), "--out", str(out), "--name", "again", "--headless"]
     assert lap.main(argv) == 0
     replayed = pq.read_table(out / "again.response.parquet")
@@ -406,7 +405,7 @@ def drive_found_for(folder: Path, car: Car, sheet: str) -> Path:
     drive = default_lap().resampled(1e-3, duration_s=0.5)
     path = folder / "found.drive.csv"
     drive.write_csv(path)
-    record = {"car": {"name": car.name, "sheet": sheet, "sha256": car_digest(car)}, "setup": str(BASELINE)}
+    record = {"car": {"name": car.name, "sheet": sheet, "sha256": car.sheet_sha256}, "setup": str(BASELINE)}
     (folder / "found.drive.json").write_text(json.dumps(record))
     return path
 

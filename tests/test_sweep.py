@@ -22,7 +22,6 @@ from learn import dataset, engine, sweep
 from learn.metrics import METRIC_COLUMNS, TIMESERIES_CHANNELS
 from learn.space import NAMES, load_space
 from replay.engine.runner import DivergedError, rollout_rigs
-from replay.fit.pipeline import car_digest
 from replay.full_car.car import Car
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
 from replay.road.track import default_lap
@@ -359,7 +358,7 @@ def test_a_lap_drive_found_for_another_car_is_swept_with_a_warning(tmp_path, lap
     path = tmp_path / "calder.drive.csv"
     lap.resampled(0.01, duration_s=1.0).write_csv(path)
     identified = dataclasses.replace(Car.default(), name="identified", sprung_mass_kg=600.0)
-    record = {"car": {"name": "identified", "sheet": "logs/calder.car.toml", "sha256": car_digest(identified)}}
+    record = {"car": {"name": "identified", "sheet": "logs/calder.car.toml", "sha256": identified.sheet_sha256}}
     (tmp_path / "calder.drive.json").write_text(json.dumps(record))
     argv = ["--samples", "2", "--lap", str(path), "--out", str(tmp_path / "lap"), "--quiet", "--workers", "1"]
     assert sweep.main(argv) == 0

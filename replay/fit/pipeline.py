@@ -10,7 +10,6 @@ identification's part, which ``python -m replay.identify`` runs alone.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import re
 import warnings
@@ -39,11 +38,6 @@ found for (:func:`check_drive_car`)."""
 DRIVE_CAR_SUFFIX = ".drive.json"
 
 
-def car_digest(car: Car) -> str:
-    """What tells one car from another: the SHA-256 of its vehicle sheet's data."""
-    return hashlib.sha256(json.dumps(car.to_dict(), sort_keys=True).encode()).hexdigest()
-
-
 def drive_car_path(drive_csv: Path) -> Path:
     """The record of the car a drive file was found for, beside it: ``<stem>.drive.json`` for ``<stem>.drive.csv``."""
     name = Path(drive_csv).name
@@ -62,7 +56,7 @@ def check_drive_car(drive_csv: Path, car: Car | None, car_option: str) -> None:
     found_for = record.get("car") if isinstance(record, dict) else None
     if not isinstance(found_for, dict) or not isinstance(found_for.get("sha256"), str):
         raise DriveError(f"{record_path}: car: expected the car the drive was found for (name, sheet, sha256)")
-    if car is None or found_for["sha256"] != car_digest(car):
+    if car is None or found_for["sha256"] != car.sheet_sha256:
         sheet = found_for.get("sheet") or found_for.get("name")
         warnings.warn(
             f"{drive_csv}: found for the car of {sheet}, replayed here on {car_option}: the road fits that car's "
@@ -196,7 +190,7 @@ def drive_from_telemetry(
     result.drive.write_csv(paths[".drive.csv"])
     car = car or Car.default()
     sheet = str(car_sheet) if car_sheet else None
-    found_for = {"car": {"name": car.name, "sheet": sheet, "sha256": car_digest(car)}, "setup": str(setup_path)}
+    found_for = {"car": {"name": car.name, "sheet": sheet, "sha256": car.sheet_sha256}, "setup": str(setup_path)}
     write_atomically(paths[DRIVE_CAR_SUFFIX], json.dumps(found_for, indent=1) + "\n")
     write_topics_mcap(
         paths[".drive.mcap"], drive_channels(result.drive), {"/drive": list(drive_channels(result.drive))}

@@ -179,11 +179,14 @@ class Car:
         }
         return {"name": self.name, "description": self.description, "sprung": sprung, **axles, "rig": rig}
 
+    @property
+    def sheet_sha256(self) -> str:
+        """What tells one car from another: the SHA-256 of its sheet's data."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
     def record(self) -> dict:
         """What a sweep's manifest keeps of the car: its sheet, the sheet's hash and where it was read."""
-        sheet = self.to_dict()
-        digest = hashlib.sha256(json.dumps(sheet, sort_keys=True).encode()).hexdigest()
-        return {"sheet": sheet, "sheet_sha256": digest, "source": self.source}
+        return {"sheet": self.to_dict(), "sheet_sha256": self.sheet_sha256, "source": self.source}
 
     @classmethod
     def from_record(cls, record: dict) -> Car:
