@@ -8,6 +8,7 @@ import contextlib
 import functools
 import math
 import os
+import signal
 import sys
 import tempfile
 import warnings
@@ -97,10 +98,34 @@ def one_line_warnings() -> Iterator[None]:
         yield
 
 
+_pressed_while_importing: list[int] = []
+
+
+def _defer_interrupt(signum, frame) -> None:
+    """Ctrl-C while the command's modules import: taken once they have (:func:`_imports_done`), since an interrupt
+    inside an extension module's initialisation can abort the process (SIGABRT) instead of raising; pressed again,
+    at once."""
+    if _pressed_while_importing:
+        raise KeyboardInterrupt
+    _pressed_while_importing.append(signum)
+
+
+def _imports_done() -> None:
+    """Ctrl-C is Python's again; one pressed while the modules imported is raised now, where it is reported."""
+    if signal.getsignal(signal.SIGINT) is _defer_interrupt:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if _pressed_while_importing:
+            raise KeyboardInterrupt
+
+
 def interrupt_as_one_line() -> None:
     """A Ctrl-C that no :func:`command` catches, while a command's modules still import or after it returns, is one
     ``error: interrupted`` line and exit status :data:`INTERRUPTED` too, not a traceback: Python's hook for an
-    exception nobody caught, set by the package of a module run as ``python -m``."""
+    exception nobody caught, set by the package of a module run as ``python -m``. While the modules import, Ctrl-C
+    is held back until they have (:func:`_defer_interrupt`), where Python takes it at all (not in a job that
+    ignores it)."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _defer_interrupt)
     previous = sys.excepthook
 
     def hook(kind, value, traceback):
@@ -135,6 +160,7 @@ def command(main: Callable[[list[str] | None], int]) -> Callable[[list[str] | No
     @functools.wraps(main)
     def run(argv: list[str] | None = None) -> int:
         try:
+            _imports_done()
             with one_line_warnings(), _run_cache_folder():
                 return main(argv)
         except OutputFolderError as err:

@@ -355,3 +355,24 @@ def test_ctrl_c_is_one_line_and_leaves_nothing(command, started, work, tmp_path)
     assert status == INTERRUPTED and lines[-1] == "error: interrupted", (status, lines)
     assert all(line.startswith("warning: ") for line in lines[:-1]), lines
     assert not [p for p in tmp_path.rglob("*") if p.is_file()]
+
+
+def test_ctrl_c_while_the_modules_import_is_taken_once_they_have(tmp_path):
+    """A SIGINT that lands while a command's modules import (here sent by the process to itself, between the
+    package's import and the command's start) does not interrupt the import: it is taken when the command starts,
+    as one line and the interrupted status; a second Ctrl-C meanwhile is taken at once."""
+    script = (
+        "import os, signal, sys\n"
+        "sys.argv = ['-m']\n"
+        "import replay.cli\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "import numpy  # an import the interrupt must not break\n"
+        "print('imported', flush=True)\n"
+        "sys.exit(replay.cli.command(lambda argv: 0)())\n"
+    )
+    env = _environment(tmp_path)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=60)
+    assert (run.returncode, run.stdout, run.stderr) == (INTERRUPTED, "imported\n", "error: interrupted\n")
+    twice = script.replace("import numpy", "os.kill(os.getpid(), signal.SIGINT)\nimport numpy")
+    run = subprocess.run([sys.executable, "-c", twice], capture_output=True, text=True, env=env, timeout=60)
+    assert (run.returncode, run.stdout, run.stderr) == (INTERRUPTED, "", "error: interrupted\n")
