@@ -39,10 +39,11 @@ from pathlib import Path
 from tqdm import tqdm
 
 from replay.cli import OUT_WRITTEN_INTO, Parser, bounded_number, command, folder_path
+from replay.engine.platform import floor_strikes
 from replay.engine.response import summary_metrics
 from replay.engine.runner import DivergedError
 from replay.files import output_folder
-from replay.fit.credibility import not_credible
+from replay.fit.credibility import not_credible, strike_text
 from replay.fit.pipeline import check_drive_car, drive_from_telemetry
 from replay.fit.slow_response import IdentifyError
 from replay.full_car.car import DEFAULT_CAR, Car, CarError, load_car
@@ -197,16 +198,26 @@ def replay_lap(
         name,
         response,
         setup_name=setup.name,
-        setup_scalars=setup.scalars(),
+        setup_scalars=setup.scalars(rig.car),
         car_geometry=geometry,
         drive=drive.record(),
     )
     if not quiet:
         print(format_summary_table(summary_metrics(response)))
+        print(floor_line(response))
         print(f"\n{drive.duration_s:.1f} s of lap in {wall_s:.2f} s wall; wrote:")
         for path in paths.values():
             print(f"  {path}")
     return paths
+
+
+def floor_line(response) -> str:
+    """One line on where the floor met the road (:func:`replay.engine.platform.floor_strikes`)."""
+    struck = {axle: s for axle, s in floor_strikes(response).items() if s["strikes"]}
+    if not struck:
+        return "\nfloor: clear of the road all run"
+    parts = "; ".join(f"{axle} strikes the road {strike_text(s)}" for axle, s in struck.items())
+    return f"\nfloor: {parts} (the skid takes {response.strike_allowance_m * 1e3:g} mm)"
 
 
 def rerun_command() -> list[str]:

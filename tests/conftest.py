@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from replay.full_car.rig import PRODUCTION_STEP_S
-from replay.full_car.setup import load_setup
+from replay.full_car.setup import load_setup, setup_from_dict
 from replay.road.drive import Drive
 from replay.sheets.tables import Table
 
@@ -51,6 +51,14 @@ def constant_drive(
         np.full(n, float(ay_mps2)),
         np.full(n, float(speed_mps)),
     )
+
+
+def at_ride_heights(setup, front_m: float, rear_m: float):
+    """``setup`` at static ride heights (front, rear), read back as a sheet that gives them (the COG follows)."""
+    sheet = setup.to_dict()
+    sheet.pop("cog_height_m", None)
+    sheet["front"]["static_ride_height_m"], sheet["rear"]["static_ride_height_m"] = front_m, rear_m
+    return setup_from_dict(sheet, source=f"{setup.name} at {front_m * 1e3:g} / {rear_m * 1e3:g} mm")
 
 
 def with_axles(setup, **changes):

@@ -17,8 +17,9 @@ from conftest import with_axles
 from replay.engine import blocks, callback, mujoco_access, mujoco_structs
 from replay.engine.runner import rollout_rigs
 from replay.full_car import kernel
+from replay.full_car.car import Car
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
-from replay.full_car.setup import Aero
+from replay.full_car.setup import Aero, cog_height_at_ride_heights_m
 from replay.quarter_car.rig import QuarterCarRig
 from replay.quarter_car.setup import load_quarter_car_setup
 from replay.road.drive import Drive
@@ -30,6 +31,13 @@ def other_setups(baseline):
         dataclasses.replace(softer, name="soft", cog_height_m=0.28),
         dataclasses.replace(baseline, name="more_aero", aero=Aero(cl_a_m2=2.5, front_share=0.45)),
         dataclasses.replace(with_axles(baseline, tyre_model="linear"), name="linear_tyres"),
+        # a raked car low enough that the random states below strike its floor (the skid acts)
+        dataclasses.replace(
+            baseline,
+            name="low_rake",
+            static_ride_height_m=(0.004, 0.015),
+            cog_height_m=cog_height_at_ride_heights_m(Car.default(), (0.004, 0.015)),
+        ),
     ]
 
 

@@ -14,6 +14,7 @@ from learn.families import scaled_curve
 from replay.conventions import GRAVITY_MPS2
 from replay.engine import blocks, callback
 from replay.fit import drive_iteration
+from replay.full_car.car import Car
 from replay.full_car.rig import Rig
 from replay.road.drive import Drive
 from replay.road.track import default_lap
@@ -146,10 +147,18 @@ def test_secant_mix_recovers_a_linear_car_from_its_past_passes():
     assert same[0] is inputs  # no past pass: nothing to mix
 
 
+CLEAR_FLOOR = dataclasses.replace(
+    Car.default(), floor_below_cog_m=Car.default().floor_below_cog_m - 0.010, source="indycar, floor 10 mm higher"
+)
+"""The IndyCar with its floor 10 mm higher under the same COG, so that no setup below strikes it on the default lap.
+A found drive is the road under the tyres; the road under the floor, which a strike meets, is not in the travels,
+so a setup that strikes on the true road strikes differently on the found drive."""
+
+
 @pytest.fixture(scope="module")
 def identified_default_lap(baseline):
     """The hard case: the drive found for the whole nonlinear car from the default lap's travels alone."""
-    rig = Rig([baseline], timestep_s=drive_iteration.STEP_S)
+    rig = Rig([baseline], car=CLEAR_FLOOR, timestep_s=drive_iteration.STEP_S)
     lap = rig.prepare(default_lap())
     qpos, _ = rig.run(lap)
     loads = dataclasses.replace(lap, road_m=np.zeros_like(lap.road_m))  # the iteration never sees the road
@@ -183,7 +192,7 @@ def test_the_found_drive_replays_other_setups_as_the_true_road_does(baseline, id
     that road is not the true one (the tests below): its travels' and tyre loads' band RMS within 1 and 2 %
     (measured 0.1-0.4 % and 0.4-1.0 %), its travels in time within 6 % of their RMS (measured 2-5 %)."""
     lap, result = identified_default_lap
-    rig = Rig([scaled_setup(baseline, factor)], timestep_s=drive_iteration.STEP_S)
+    rig = Rig([scaled_setup(baseline, factor)], car=CLEAR_FLOOR, timestep_s=drive_iteration.STEP_S)
     window = drive_iteration.settled_window(lap.time_s)[:, None]
     on_true_road, on_found_drive = (rig.responses(d, *rig.run(d))[0] for d in (lap, result.drive))
     for channel, rms_tolerance in (("travel_m", 0.01), ("tyre_load_n", 0.02)):

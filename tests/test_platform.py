@@ -23,11 +23,13 @@ from replay.engine.platform import (
 )
 from replay.full_car.car import Car
 from replay.full_car.rig import Rig
-from replay.full_car.setup import Aero
+from replay.full_car.setup import Aero, load_setup
 from replay.output import record
 
 CAR = Car.default()
-H_M = 0.30
+SETUP = load_setup()  # the baseline sheet: it gives h, so its floor lies the car's floor_below_cog_m under the COG
+H_M = SETUP.cog_height_m
+STATIC_M = H_M - CAR.floor_below_cog_m  # its static ride heights, front and rear
 N = 20_000
 DT_S = 0.001
 TIME_S = np.arange(N) * DT_S  # 20 s: whole periods of every sine below
@@ -40,8 +42,8 @@ def body(heave_m=0.0, pitch_rad=0.0, roll_rad=0.0) -> np.ndarray:
 def test_a_sine_pitch_moves_each_ride_height_by_its_lever_arm():
     amplitude_rad = 0.005
     pitch = amplitude_rad * np.sin(2 * np.pi * 2.0 * TIME_S)
-    height = aero_ride_height_m(body(pitch_rad=pitch), np.zeros((N, 4)), CAR, H_M)
-    static = H_M - CAR.floor_below_cog_m
+    height = aero_ride_height_m(body(pitch_rad=pitch), np.zeros((N, 4)), CAR, SETUP)
+    static = STATIC_M
     for k, lever_m in enumerate((CAR.a1_m, CAR.a2_m)):
         assert np.std(height[:, k]) == pytest.approx(lever_m * amplitude_rad / np.sqrt(2), rel=1e-4)
         assert height[:, k].mean() == pytest.approx(static[k], abs=1e-5)
@@ -55,8 +57,8 @@ def test_heave_and_the_road_under_an_axle_move_its_ride_height_one_for_one():
     heave_m, road_m = 0.004 * np.sin(2 * np.pi * 1.0 * TIME_S), 0.01
     post = np.zeros((N, 4))
     post[:, :2] = road_m  # both front posts up: the road under the front axle rises
-    height = aero_ride_height_m(body(heave_m=heave_m), post, CAR, H_M)
-    static = H_M - CAR.floor_below_cog_m
+    height = aero_ride_height_m(body(heave_m=heave_m), post, CAR, SETUP)
+    static = STATIC_M
     np.testing.assert_allclose(height[:, 0], static[0] + heave_m - road_m, atol=1e-12)
     np.testing.assert_allclose(height[:, 1], static[1] + heave_m, atol=1e-12)
 
@@ -64,7 +66,7 @@ def test_heave_and_the_road_under_an_axle_move_its_ride_height_one_for_one():
 def test_roll_and_a_twisted_road_leave_the_centreline_ride_height_to_second_order():
     roll_rad = 0.01
     post = np.tile([0.01, -0.01, -0.01, 0.01], (N, 1))
-    height = aero_ride_height_m(body(roll_rad=roll_rad), post, CAR, H_M)
+    height = aero_ride_height_m(body(roll_rad=roll_rad), post, CAR, SETUP)
     # the floor point below the COG swings up by b (1 - cos(roll)) only
     np.testing.assert_allclose(height, np.tile(H_M - CAR.floor_below_cog_m * np.cos(roll_rad), (N, 1)), atol=1e-12)
 
@@ -124,6 +126,22 @@ def test_downforce_and_balance_variation_of_a_speed_that_swings():
         response_with(downforce_n=np.zeros((N, 2)), aero_balance_front=aero_balance_front(None, ride_height_m))
     )
     assert none["downforce_n_mean"] == 0.0 and none["aero_balance_front_mean"] is None
+
+
+def test_a_rear_floor_that_dips_into_the_road_twice_counts_two_strikes_and_their_deepest():
+    # two narrow dips of the rear floor, 40 and 50 mm deep from 30 mm: 10 and 20 mm into the road; the front stays up
+    dips = ((5.0, 0.04), (12.0, 0.05))
+    width_s, level_m = 0.1, 0.03
+    rear = level_m - sum(depth * np.exp(-(((TIME_S - at_s) / width_s) ** 2)) for at_s, depth in dips)
+    metrics = platform_metrics(response_with(ride_height_m=np.column_stack([np.full(N, level_m), rear])))
+    assert metrics["floor_strikes_rear"] == 2
+    assert metrics["floor_strike_depth_m_rear"] == pytest.approx(0.05 - level_m, abs=1e-9)
+    assert metrics["floor_strike_at_s_rear"] == pytest.approx(12.0, abs=DT_S)
+    # each dip is in the road while exp(-x^2) >= level / depth: for 2 width sqrt(ln(depth / level))
+    in_road_s = sum(2 * width_s * np.sqrt(np.log(depth / level_m)) for _, depth in dips)
+    assert metrics["floor_strike_s_rear"] == pytest.approx(in_road_s, abs=2 * 2 * DT_S)
+    assert metrics["floor_strikes_front"] == 0 and metrics["floor_strike_depth_m_front"] == 0.0
+    assert metrics["floor_strike_at_s_front"] is None and metrics["floor_strike_s_front"] == 0.0
 
 
 def test_on_the_rig_downforce_lowers_each_axle_by_its_load_over_spring_and_tyre_in_series(baseline):

@@ -125,6 +125,14 @@ def tyre_load(static_n, stiffness, damping, deflection, deflection_rate, linear)
 
 
 @numba.njit
+def skid_plank_force(stiffness, hunt_crossley, floor_height, floor_height_rate):
+    """The skid's push on the body at one floor reference point (:class:`replay.engine.forces.SkidPlank`)."""
+    return (
+        stiffness * ramp(-floor_height, ONSET_WIDTH_M) * ramp(1.0 - hunt_crossley * floor_height_rate, SEPARATION_WIDTH)
+    )
+
+
+@numba.njit
 def post_feed_forward(kp, kv, mass, i, userdata, tau):
     """The post servo's feed-forward (:class:`replay.engine.callback.PostServo`): with ctrl = r_k,
     kp (r - x) + kv (r' - x') + m r'' in all."""

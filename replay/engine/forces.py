@@ -153,6 +153,33 @@ class Tyre:
         return k * elastic * smooth_ramp(1.0 + c / static * rate, SEPARATION_WIDTH)
 
 
+@dataclasses.dataclass(frozen=True)
+class SkidPlank:
+    """The skid under the floor meeting the road at one of the floor's reference points: Hunt-Crossley as the tyre's,
+    carrying nothing while the floor clears the road.
+
+    P = k R(delta) R(1 + lambda delta') [N], > 0 pushing the body up, with delta = -(floor height above the road):
+    how far the skid is pressed into the road. R is :func:`smooth_ramp` over :data:`ONSET_WIDTH_M` of
+    delta and :data:`SEPARATION_WIDTH` of the damping factor, so a strike comes in C2, pushes the car up as a
+    real one is, and never pulls the floor down onto the road as it lifts. The stiffness is the floor's mount and
+    the skid in series, not the asphalt's; lambda (s/m) makes the contact lose energy at a strike (a coefficient of
+    restitution about 1 - 2 lambda v / 3 at impact speed v, Hunt & Crossley 1975). Choice: docs/physics.md.
+    """
+
+    stiffness_n_per_m: float = 5.0e6
+    hunt_crossley_s_per_m: float = 5.0
+    strike_allowance_m: float = 0.005
+    """The deepest a strike may press the skid into the road, m: its compliance and the floor's mounts take this
+    much before the floor itself is damaged. A run beyond it is no setup an engineer can run (the constraints,
+    :mod:`replay.fit.credibility`)."""
+
+    def force_n(self, floor_height_m, floor_height_rate_mps):
+        """The skid's push on the body, N, at the floor's height above the road and its rate."""
+        delta = -np.asarray(floor_height_m)
+        damping = smooth_ramp(1.0 - self.hunt_crossley_s_per_m * np.asarray(floor_height_rate_mps), SEPARATION_WIDTH)
+        return self.stiffness_n_per_m * smooth_ramp(delta, ONSET_WIDTH_M) * damping
+
+
 def corner_elements(
     corner: CornerSetup, static_spring_load_n: float, static_tyre_load_n: float
 ) -> tuple[CoilSpring, Damper, Tyre]:

@@ -8,8 +8,9 @@ loads, for the summary of ``python -m replay.lap``, a sweep's dataset columns (:
 reports.
 
 Ride height is the floor's height above the road at the two aero reference points (centreline, axle lines,
-:attr:`replay.full_car.car.Car.aero_reference_x_m`): the body point that sits ``floor_below_cog_m`` below the sprung
-COG, moved exactly as the body is (pitch about y, then roll about the pitched x, as
+:attr:`replay.full_car.car.Car.aero_reference_x_m`): the body point that sits at the setup's static ride height
+(:meth:`replay.full_car.setup.Setup.ride_heights_m`) at rest, moved exactly as the body is (pitch about y, then
+roll about the pitched x, as
 :func:`replay.engine.forces.wheel_kinematics`), less the road under it, which on the rig is the mean of that axle's
 two posts. Downforce is :func:`axle_downforce_n`: constant Cl A times dynamic pressure, which varies with speed
 only, or an aero map's (:class:`replay.full_car.setup.AeroMap`) at these ride heights, which the callback applies.
@@ -20,25 +21,31 @@ from __future__ import annotations
 import numpy as np
 
 from replay.conventions import AXLES, CORNERS
+from replay.engine.response import flight_count, flights
 
 LOW_LOAD_SHARE = 0.10
 """A contact patch with less than this share of its static load has next to no grip: the time it spends there."""
 
 
-def aero_ride_height_m(body_q: np.ndarray, post_m: np.ndarray, car, cog_height_m: float) -> np.ndarray:
+def aero_ride_height_m(body_q: np.ndarray, post_m: np.ndarray, car, setup) -> np.ndarray:
     """(n, 2) floor height above the road at the front and rear aero reference points of ``car`` (a
-    :class:`replay.full_car.car.Car`), m.
+    :class:`replay.full_car.car.Car`) with ``setup`` (a :class:`replay.full_car.setup.Setup`, whose ride heights
+    place the floor), m.
 
     Args:
         body_q: (n, 3) body motion from design: heave m, pitch rad (> 0 nose down), roll rad (> 0 left up).
         post_m: (n, 4) the posts under the tyres (the road), fl, fr, rl, rr.
-        cog_height_m: h, the COG's height above the road at design: static ride height = h - floor_below_cog_m.
     """
     heave, theta, phi = body_q[..., 0:1], body_q[..., 1:2], body_q[..., 2:3]
-    below = car.floor_below_cog_m
+    below = setup.floor_below_cog_m(car)
     body_rise_m = heave - car.aero_reference_x_m * np.sin(theta) - below * (np.cos(theta) * np.cos(phi) - 1)
-    road_m = np.stack([post_m[..., :2].mean(axis=-1), post_m[..., 2:].mean(axis=-1)], axis=-1)
-    return cog_height_m - below + body_rise_m - road_m
+    return setup.ride_heights_m(car) + body_rise_m - axle_road_m(post_m)
+
+
+def axle_road_m(post_m: np.ndarray) -> np.ndarray:
+    """(..., 2) the road under the floor's front and rear reference points: the mean of each axle's two posts
+    (fl, fr, rl, rr), or of their rates."""
+    return np.stack([post_m[..., :2].mean(axis=-1), post_m[..., 2:].mean(axis=-1)], axis=-1)
 
 
 def axle_downforce_n(aero, speed_mps: np.ndarray, ride_height_m: np.ndarray) -> np.ndarray:
@@ -69,7 +76,12 @@ def platform_metrics(response) -> dict[str, float | None]:
       (:func:`aero_balance_front`, at any speed; None without aero);
     - per corner ``tyre_load_variation_{c}_over_static``: the RMS of the contact-patch load about its mean over
       the static load (at rest, no downforce), and ``tyre_load_{c}_below_10pct_static_s``: the time spent below
-      :data:`LOW_LOAD_SHARE` of it, s (airborne included).
+      :data:`LOW_LOAD_SHARE` of it, s (airborne included);
+    - per axle ``floor_{strikes,strike_s,strike_depth_m,strike_at_s}_{axle}``: where the floor met the road
+      (:func:`floor_strikes`);
+    - per corner ``tyre_{c}_airborne_s``, the time its wheel spent in the air, and ``bump_stop_travel_{c}_m_max``, the
+      furthest it ran into its bump stop, and per axle ``packer_travel_{axle}_m_max``, its heave element's into the
+      packer, m (0 without one): what the searches constrain (:mod:`learn.constraints`).
     """
     out: dict[str, float | None] = {}
     for k, axle in enumerate(AXLES):
@@ -88,6 +100,34 @@ def platform_metrics(response) -> dict[str, float | None]:
         load, static = response.tyre_load_n[:, i], float(response.static_tyre_load_n[i])
         out[f"tyre_load_variation_{c}_over_static"] = rms_variation(load) / static
         out[f"tyre_load_{c}_below_10pct_static_s"] = float(np.count_nonzero(load < LOW_LOAD_SHARE * static) * dt_s)
+    for axle, strikes in floor_strikes(response).items():
+        out |= {f"floor_{name}_{axle}": value for name, value in strikes.items()}
+    airborne_s = flights(response)["airborne_s"]
+    n = response.time_s.size
+    bump, packer = response.stop_travel_m or (np.zeros((n, 4)), np.zeros((n, 2)))
+    for i, c in enumerate(CORNERS):
+        out[f"tyre_{c}_airborne_s"] = float(airborne_s[i])
+        out[f"bump_stop_travel_{c}_m_max"] = float(bump[:, i].max())
+    for k, axle in enumerate(AXLES):
+        out[f"packer_travel_{axle}_m_max"] = float(packer[:, k].max())
+    return out
+
+
+def floor_strikes(response) -> dict[str, dict[str, float | None]]:
+    """Per axle, where the floor met the road (its ride height at or below zero): ``strikes`` (count), ``strike_s``
+    (time in contact, s), ``strike_depth_m`` (the deepest, m, 0 without a strike) and ``strike_at_s`` (when it was,
+    None without one)."""
+    out = {}
+    for k, axle in enumerate(AXLES):
+        height = response.ride_height_m[:, k]
+        strikes, strike_s = flight_count(response.time_s, height)  # spells at or below zero, as a wheel's flights
+        deepest = int(np.argmin(height))
+        out[axle] = {
+            "strikes": float(strikes),
+            "strike_s": strike_s,
+            "strike_depth_m": float(max(0.0, -height[deepest])),
+            "strike_at_s": float(response.time_s[deepest]) if strikes else None,
+        }
     return out
 
 
@@ -102,6 +142,9 @@ PLATFORM_METRICS = (
         for c in CORNERS
         for name in (f"tyre_load_variation_{c}_over_static", f"tyre_load_{c}_below_10pct_static_s")
     ),
+    *(f"floor_{name}_{axle}" for axle in AXLES for name in ("strikes", "strike_s", "strike_depth_m", "strike_at_s")),
+    *(name for c in CORNERS for name in (f"tyre_{c}_airborne_s", f"bump_stop_travel_{c}_m_max")),
+    *(f"packer_travel_{axle}_m_max" for axle in AXLES),
 )
 """The names :func:`platform_metrics` returns, in its order."""
 

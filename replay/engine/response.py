@@ -56,6 +56,12 @@ class Response:
         aero_balance_front: (n,), the front axle's share of that downforce, defined at any speed, at rest too
             (:func:`replay.engine.platform.aero_balance_front`); NaN without aero.
         static_tyre_load_n: (4,), N, each tyre's load at rest with no downforce: what grip metrics are relative to.
+        skid_load_n: (n, 2), N, the skid's push where the floor strikes the road, front and rear
+            (:class:`replay.engine.forces.SkidPlank`); None for a vehicle without a floor.
+        strike_allowance_m: how deep a strike the skid takes
+            (:attr:`replay.engine.forces.SkidPlank.strike_allowance_m`).
+        stop_travel_m: how far each corner runs into its bump stop (n, 4) and each axle's heave element into its
+            packer (n, 2), m beyond first contact; None for a vehicle without them.
     """
 
     time_s: np.ndarray
@@ -79,6 +85,9 @@ class Response:
     downforce_n: np.ndarray
     aero_balance_front: np.ndarray
     static_tyre_load_n: np.ndarray
+    skid_load_n: np.ndarray | None = None
+    strike_allowance_m: float = 0.0
+    stop_travel_m: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def weight_transfer_n(self) -> np.ndarray:
@@ -131,6 +140,9 @@ class Response:
             out[f"ride_height_{axle}_m"] = self.ride_height_m[:, k]
         for k, axle in enumerate(("front", "rear")):
             out[f"downforce_{axle}_n"] = self.downforce_n[:, k]
+        if self.skid_load_n is not None:
+            for k, axle in enumerate(("front", "rear")):
+                out[f"skid_load_{axle}_n"] = self.skid_load_n[:, k]
         return out
 
 

@@ -14,6 +14,9 @@ The limits:
   car's data ends because its suspension does.
 - A wheel in the air for more than :data:`MAX_AIRBORNE_SHARE` of the run: a race car leaves the ground over a
   kerb or a crest, for a fraction of a second, not for a large part of the lap.
+- A floor strike deeper than the skid takes (:attr:`replay.engine.forces.SkidPlank.strike_allowance_m`): a car
+  strikes its floor over a bump, but one that presses its skid further into the road would break it; the ride
+  height is too low for the lap, or the road found under it is not the road.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from replay.conventions import CORNERS
+from replay.engine.platform import floor_strikes
 from replay.engine.response import Response, flights
 from replay.full_car.setup import Setup
 
@@ -59,4 +63,20 @@ def not_credible(response: Response, setup: Setup) -> list[str]:
             "likely the found road pulls it off to reach travels this car cannot make under the logged loads (its "
             "static loads, springs or roll stiffness are not the logged car's), else a travel channel's zero"
         )
+    for axle, strike in floor_strikes(response).items():
+        if strike["strike_depth_m"] > response.strike_allowance_m:
+            problems.append(
+                f"the {axle} floor strikes the road {strike_text(strike)}, beyond the "
+                f"{response.strike_allowance_m * 1e3:g} mm the skid takes: the {axle} ride height is too low for this "
+                "lap, else the road found under the car is not the road (a drive found for another car)"
+            )
     return problems
+
+
+def strike_text(strike: dict) -> str:
+    """One axle's strikes (:func:`replay.engine.platform.floor_strikes`) in words: count, time, deepest and when."""
+    count = int(strike["strikes"])
+    return (
+        f"{count} time{'s' if count != 1 else ''} ({strike['strike_s'] * 1e3:.0f} ms in all), "
+        f"{strike['strike_depth_m'] * 1e3:.1f} mm deep at t = {strike['strike_at_s']:.2f} s"
+    )

@@ -16,8 +16,17 @@ import dataclasses
 
 import numpy as np
 
-from replay.engine.forces import ONSET_WIDTH_M, AntiRollBar, CoilSpring, Damper, Tyre, corner_elements, smooth_ramp
-from replay.engine.platform import aero_ride_height_m
+from replay.engine.forces import (
+    ONSET_WIDTH_M,
+    AntiRollBar,
+    CoilSpring,
+    Damper,
+    SkidPlank,
+    Tyre,
+    corner_elements,
+    smooth_ramp,
+)
+from replay.engine.platform import aero_ride_height_m, axle_road_m
 from replay.full_car.car import Car
 from replay.full_car.setup import AeroMap, HeaveSetup, Setup
 from replay.sheets.tables import Table
@@ -124,6 +133,8 @@ class CarForces:
     arbs: tuple[AntiRollBar, AntiRollBar]
     tyres: tuple[Tyre, ...]
     heave: tuple[HeaveElement | None, HeaveElement | None] = (None, None)
+    plank: SkidPlank = SkidPlank()
+    """The skid under the floor, at both of its reference points."""
 
     @classmethod
     def build(cls, car: Car, setup: Setup) -> CarForces:
@@ -155,6 +166,18 @@ class CarForces:
             force[..., left] += f_left
             force[..., right] -= f_left
         return force
+
+    def stop_travel_m(self, travel_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """How far each corner runs into its bump stop, (..., 4), and each axle's heave element into its packer,
+        (..., 2), m beyond first contact (0 short of it, and for an axle without a packer)."""
+        gap = np.array([spring.bump_stop.x[0] for spring in self.springs])
+        bump = np.maximum(travel_m - gap, 0.0)
+        packer = np.zeros((*np.shape(travel_m)[:-1], 2))
+        for axle, element in enumerate(self.heave):
+            if element is not None and element.setup.bump_stop is not None:
+                compression = element.compression_m(travel_m[..., 2 * axle], travel_m[..., 2 * axle + 1])
+                packer[..., axle] = np.maximum(compression - element.setup.bump_stop.x[0], 0.0)
+        return bump, packer
 
     def heave_stop_force_n(self, travel_m: np.ndarray) -> np.ndarray:
         """(..., 4) each wheel's share MR F_stop / 2 of its axle's heave stop, > 0 pushing the body up."""
@@ -260,9 +283,35 @@ class CarForces:
         wheel_force = tyre_load - self.wheel_load_transfer_n(ax_mps2, ay_mps2, roll_centre)
         qfrc += np.einsum("...ij,...i->...j", jac, wheel_force)
         qfrc[..., 2] += self.roll_centre_migration_moment_nm(ay_mps2, roll_centre)
+        qfrc[..., :3] += self.floor_contact_force(q, v, road_m, road_rate_mps)
         if isinstance(self.setup.aero, AeroMap):
             qfrc[..., :3] += self.aero_map_force(q, road_m, speed_mps)
         return qfrc, tyre_load
+
+    def floor_contact_force(self, q, v, road_m, road_rate_mps) -> np.ndarray:
+        """(..., 3) heave, pitch, roll forces of the skid where the floor meets the road (:class:`SkidPlank`).
+
+        Each reference point's push P_k acts along the road's normal through the Jacobian of its floor height
+        (virtual work): heave P_k, pitch P_k (-x_k cos(theta) + b_k sin(theta) cos(phi)), roll P_k b_k cos(theta)
+        sin(phi), b_k the floor's depth under the COG (docs/physics.md, the floor).
+        """
+        j_pitch, j_roll = self._floor_jacobian(q)
+        push = self.skid_load_n(q, v, road_m, road_rate_mps)
+        return np.stack([push.sum(axis=-1), (push * j_pitch).sum(axis=-1), (push * j_roll).sum(axis=-1)], axis=-1)
+
+    def skid_load_n(self, q, v, road_m, road_rate_mps) -> np.ndarray:
+        """(..., 2) the skid's push on the body at the floor's front and rear reference points, N (0 clear of the
+        road)."""
+        j_pitch, j_roll = self._floor_jacobian(q)
+        height = aero_ride_height_m(q[..., :3], road_m, self.car, self.setup)
+        rate = v[..., 0:1] + j_pitch * v[..., 1:2] + j_roll * v[..., 2:3] - axle_road_m(road_rate_mps)
+        return self.plank.force_n(height, rate)
+
+    def _floor_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(..., 2) each floor reference point's height per pitch and per roll angle, m/rad."""
+        theta, phi = q[..., 1:2], q[..., 2:3]
+        x, below = self.car.aero_reference_x_m, self.setup.floor_below_cog_m(self.car)
+        return -x * np.cos(theta) + below * np.sin(theta) * np.cos(phi), below * np.cos(theta) * np.sin(phi)
 
     def aero_map_force(self, q, road_m, speed_mps) -> np.ndarray:
         """(..., 3) heave, pitch, roll forces of the aero map's downforce at the car's own ride heights.
@@ -272,7 +321,7 @@ class CarForces:
         the aero map).
         """
         car = self.car
-        ride_height = aero_ride_height_m(q[..., :3], road_m, car, self.setup.cog_height_m)
+        ride_height = aero_ride_height_m(q[..., :3], road_m, car, self.setup)
         downforce = self.setup.aero.axle_downforce_n(speed_mps, ride_height)
         theta, phi = q[..., 1], q[..., 2]
         out = np.zeros((*np.shape(q)[:-1], 3))

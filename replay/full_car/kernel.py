@@ -38,6 +38,7 @@ from replay.engine.corner_helpers import (
     packed_interval,
     post_feed_forward,
     ramp,
+    skid_plank_force,
     suspension_force,
     table_value,
     tyre_base,
@@ -91,12 +92,16 @@ CAR_BLOCK = BlockLayout(
         ("heave_mr", 2),  # per axle, the heave element's motion ratio (its spring and damper are a tendon's)
         ("heave_stop_onset", 2),  # force widths of the heave stops' rounded onsets, N
         #
+        # the floor: its reference points, where the skid meets the road and the aero map reads the ride heights
+        ("aero_reference_x", 2),  # front, rear, ahead of the COG
+        ("floor_below_cog", 2),  # with this setup's rake (Setup.floor_below_cog_m)
+        ("static_ride_height", 2),
+        ("plank_stiffness", 1),
+        ("plank_hunt_crossley", 1),
+        #
         # aero map
         ("aero_map", 1),  # 1: the downforce is the aero map's, evaluated here (else the aeroloaders carry it)
         ("air_density", 1),
-        ("aero_reference_x", 2),  # front, rear, ahead of the COG
-        ("floor_below_cog", 2),
-        ("cog_height", 1),
         ("aero_grid_size", 2),  # front, rear ride-height points
         ("aero_front_ride_height", AERO_MAP_MAX_POINTS),
         ("aero_rear_ride_height", AERO_MAP_MAX_POINTS),
@@ -144,11 +149,13 @@ CAR_BLOCK = BlockLayout(
     TABLES_AT,
     HEAVE_MR,
     HEAVE_STOP_ONSET,
-    AERO_MAP,
-    AIR_DENSITY,
     AERO_REFERENCE_X,
     FLOOR_BELOW_COG,
-    COG_HEIGHT,
+    STATIC_RIDE_HEIGHT,
+    PLANK_STIFFNESS,
+    PLANK_HUNT_CROSSLEY,
+    AERO_MAP,
+    AIR_DENSITY,
     AERO_GRID_SIZE,
     AERO_FRONT_RIDE_HEIGHT,
     AERO_REAR_RIDE_HEIGHT,
@@ -217,6 +224,11 @@ def pack_car(
             "post_mass": servo.post_mass_kg,
             "hold_force": np.zeros(7) if hold_force is None else hold_force,
             "arb_preload": [a.preload_n for a in forces.arbs],
+            "aero_reference_x": car.aero_reference_x_m,
+            "floor_below_cog": setup.floor_below_cog_m(car),
+            "static_ride_height": setup.ride_heights_m(car),
+            "plank_stiffness": forces.plank.stiffness_n_per_m,
+            "plank_hunt_crossley": forces.plank.hunt_crossley_s_per_m,
         }
     )
     for axle_index, axle in enumerate(setup.axles):
@@ -226,7 +238,7 @@ def pack_car(
         for k, table in enumerate((spring.coil, spring.bump_stop, spring.rebound_stop, damper.curve)):
             pack_table(block, corner_table_slot(i) + k * TABLE_SIZE, table)
     if isinstance(setup.aero, AeroMap):
-        pack_aero_map(block, setup.aero, car, setup.cog_height_m)
+        pack_aero_map(block, setup.aero)
     return block
 
 
@@ -258,14 +270,12 @@ def heave_stop_forces(p, b, qpos, qfrc):
         qfrc[right] -= share
 
 
-def pack_aero_map(block: np.ndarray, aero_map: AeroMap, car, cog_height_m: float) -> None:
-    """Write ``aero_map`` and the ride-height geometry of ``car`` into a car's block."""
+def pack_aero_map(block: np.ndarray, aero_map: AeroMap) -> None:
+    """Write ``aero_map`` into a car's block (the floor's geometry, which it reads the ride heights at, is
+    :func:`pack_car`'s)."""
     front, rear = np.asarray(aero_map.front_ride_height_m), np.asarray(aero_map.rear_ride_height_m)
     block[AERO_MAP] = 1.0
     block[AIR_DENSITY] = aero_map.air_density_kg_per_m3
-    block[AERO_REFERENCE_X : AERO_REFERENCE_X + 2] = car.aero_reference_x_m
-    block[FLOOR_BELOW_COG : FLOOR_BELOW_COG + 2] = car.floor_below_cog_m
-    block[COG_HEIGHT] = cog_height_m
     block[AERO_GRID_SIZE : AERO_GRID_SIZE + 2] = front.size, rear.size
     block[AERO_FRONT_RIDE_HEIGHT : AERO_FRONT_RIDE_HEIGHT + front.size] = front
     block[AERO_REAR_RIDE_HEIGHT : AERO_REAR_RIDE_HEIGHT + rear.size] = rear
@@ -300,14 +310,30 @@ def bilinear(p, at, i, t, j, u):
 
 
 @numba.njit
-def aero_map_force(p, b, z, st, ct, cp, road_front, road_rear, speed, qfrc, heave, pitch):
+def floor_height(p, b, k, z, st, ct, cp, road):
+    """The floor's height above the road at reference point ``k`` (0 front, 1 rear), as
+    :func:`replay.engine.platform.aero_ride_height_m`."""
+    below = p[b + FLOOR_BELOW_COG + k]
+    return p[b + STATIC_RIDE_HEIGHT + k] + (z - p[b + AERO_REFERENCE_X + k] * st) - below * (ct * cp - 1.0) - road
+
+
+@numba.njit
+def skid_plank(p, b, k, height, road_rate, qvel, heave, pitch, roll, st, ct, sp, cp, qfrc):
+    """Add the skid's push at floor reference point ``k`` (:meth:`CarForces.floor_contact_force`)."""
+    below = p[b + FLOOR_BELOW_COG + k]
+    j_pitch = -p[b + AERO_REFERENCE_X + k] * ct + below * st * cp
+    j_roll = below * ct * sp
+    rate = qvel[heave] + j_pitch * qvel[pitch] + j_roll * qvel[roll] - road_rate
+    push = skid_plank_force(p[b + PLANK_STIFFNESS], p[b + PLANK_HUNT_CROSSLEY], height, rate)
+    qfrc[heave] += push
+    qfrc[pitch] += j_pitch * push
+    qfrc[roll] += j_roll * push
+
+
+@numba.njit
+def aero_map_force(p, b, ride_front, ride_rear, ct, cp, speed, qfrc, heave, pitch):
     """Add the aero map's downforce at the car's own ride heights (:meth:`CarForces.aero_map_force`)."""
-    tilt = ct * cp - 1.0
-    below_f, below_r = p[b + FLOOR_BELOW_COG], p[b + FLOOR_BELOW_COG + 1]
     x_f, x_r = p[b + AERO_REFERENCE_X], p[b + AERO_REFERENCE_X + 1]
-    h = p[b + COG_HEIGHT]
-    ride_front = (h - below_f) + ((z - x_f * st) - below_f * tilt) - road_front
-    ride_rear = (h - below_r) + ((z - x_r * st) - below_r * tilt) - road_rear
     i, t = grid_cell(p, b + AERO_FRONT_RIDE_HEIGHT, int(p[b + AERO_GRID_SIZE]), ride_front)
     j, u = grid_cell(p, b + AERO_REAR_RIDE_HEIGHT, int(p[b + AERO_GRID_SIZE + 1]), ride_rear)
     dynamic_pressure = 0.5 * p[b + AIR_DENSITY] * speed**2
@@ -319,7 +345,8 @@ def aero_map_force(p, b, z, st, ct, cp, road_front, road_rear, speed, qfrc, heav
 
 @numba.njit
 def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
-    """Add one car's suspension, tyre, load-transfer and aero-map forces (:class:`replay.full_car.forces.CarForces`),
+    """Add one car's suspension, tyre, load-transfer, skid and aero-map forces
+    (:class:`replay.full_car.forces.CarForces`),
     and its aeroloaders' from ``userdata[aero_at:]`` (:func:`replay.full_car.forces.aeroloader_generalised_force`),
     to ``qfrc``.
 
@@ -358,8 +385,10 @@ def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
         / wheelbase
     )
 
-    road_front_sum = 0.0  # what the tyres stand on, summed per axle: the road under the aero reference points
+    road_front_sum = 0.0  # what the tyres stand on, summed per axle: the road under the floor's reference points
     road_rear_sum = 0.0
+    road_rate_front_sum = 0.0
+    road_rate_rear_sum = 0.0
     for i in range(4):
         j = i // 2
         right = i % 2
@@ -397,8 +426,10 @@ def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
         road, road_rate = tyre_base(road_input, post, i, qpos, qvel, userdata, tau)
         if j == 0:
             road_front_sum += road
+            road_rate_front_sum += road_rate
         else:
             road_rear_sum += road
+            road_rate_rear_sum += road_rate
         tyre = tyre_load(
             p[b + TYRE_STATIC + i],
             p[b + TYRE_K + i],
@@ -425,10 +456,12 @@ def car_forces(p, b, qpos, qvel, userdata, aero_at, time, qfrc):
         qfrc[post] += post_feed_forward(p[b + POST_KP], p[b + POST_KV], p[b + POST_MASS], i, userdata, tau)
 
     heave_stop_forces(p, b, qpos, qfrc)
+    ride_front = floor_height(p, b, 0, z, st, ct, cp, 0.5 * road_front_sum)
+    ride_rear = floor_height(p, b, 1, z, st, ct, cp, 0.5 * road_rear_sum)
+    skid_plank(p, b, 0, ride_front, 0.5 * road_rate_front_sum, qvel, heave, pitch, roll, st, ct, sp, cp, qfrc)
+    skid_plank(p, b, 1, ride_rear, 0.5 * road_rate_rear_sum, qvel, heave, pitch, roll, st, ct, sp, cp, qfrc)
     if p[b + AERO_MAP] > 0.5:
-        aero_map_force(
-            p, b, z, st, ct, cp, road_front_sum / 2, road_rear_sum / 2, userdata[UD_SPEED], qfrc, heave, pitch
-        )
+        aero_map_force(p, b, ride_front, ride_rear, ct, cp, userdata[UD_SPEED], qfrc, heave, pitch)
 
 
 @functools.cache

@@ -264,7 +264,7 @@ def response_from_states(forces: CarForces, drive: Drive, q, v, post_m, post_rat
         drive.ax_mps2, drive.ay_mps2, forces.roll_centre_height_m(travel)
     )
     damper_mr = np.array([d.motion_ratio for d in forces.dampers])
-    ride_height = aero_ride_height_m(q[:, :3], post_m, car, forces.setup.cog_height_m)
+    ride_height = aero_ride_height_m(q[:, :3], post_m, car, forces.setup)
     return Response(
         time_s=drive.time_s,
         heave_m=q[:, 0],
@@ -287,4 +287,7 @@ def response_from_states(forces: CarForces, drive: Drive, q, v, post_m, post_rat
         downforce_n=axle_downforce_n(forces.setup.aero, drive.speed_mps, ride_height),
         aero_balance_front=aero_balance_front(forces.setup.aero, ride_height),
         static_tyre_load_n=static,
+        skid_load_n=forces.skid_load_n(q, v, post_m, post_rate_mps),
+        stop_travel_m=forces.stop_travel_m(travel),
+        strike_allowance_m=forces.plank.strike_allowance_m,
     )

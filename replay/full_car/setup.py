@@ -57,17 +57,33 @@ def springs_roll_stiffness_nm_per_rad(spring_wheel_rate_n_per_m, track_m: float)
     return spring_wheel_rate_n_per_m * track_m**2 / 2
 
 
-def check_floor_above_road(source: str, key: str, cog_height_m: float, car: Car, error: type = SetupError) -> None:
-    """Raise ``error`` naming ``key`` unless, at COG height ``cog_height_m``, ``car``'s floor lies above the road at
-    rest at both aero reference points: a static ride height h - floor_below_cog_m > 0 on each axle. A car standing
-    on its floor is no car the rig models (it has no floor contact): its ride heights and aero would mean nothing."""
-    for axle_name, floor_m in zip(AXLES, car.floor_below_cog_m, strict=True):
-        ride_height_m = cog_height_m - floor_m
-        if not ride_height_m > 0:
+def cog_height_at_ride_heights_m(car: Car, ride_height_m) -> float:
+    """h of ``car`` standing at static ride heights (front, rear), m. The floor is rigid with the body and lies
+    ``floor_below_cog_m`` under the COG at the car's reference attitude, so ride-height changes d_f, d_r from it
+    (pushrods, perches) raise the COG by their value at the COG's x, (a2 d_f + a1 d_r) / l: the COG follows the
+    floor (docs/physics.md section 2)."""
+    at_cog = np.asarray(ride_height_m, dtype=float) + car.floor_below_cog_m
+    return float((car.a2_m * at_cog[0] + car.a1_m * at_cog[1]) / car.wheelbase_m)
+
+
+def check_floor(source: str, key: str, ride_height_m, car: Car, error: type = SetupError) -> None:
+    """Raise ``error`` naming ``key`` and ``car``'s sheet unless, at static ride heights ``ride_height_m`` (front,
+    rear), the floor lies above the road at rest and under the COG (:func:`cog_height_at_ride_heights_m`) at both
+    aero reference points. A car standing on its floor is no setup an engineer can run: its ride heights and aero
+    would mean nothing."""
+    below = cog_height_at_ride_heights_m(car, ride_height_m) - np.asarray(ride_height_m, dtype=float)
+    for axle_name, height_m, below_m, sheet_m in zip(AXLES, ride_height_m, below, car.floor_below_cog_m, strict=True):
+        if not height_m > 0:
             raise error(
-                f"{source}: {key}: {cog_height_m:g} m puts the floor at or below the road at rest at the {axle_name} "
-                f"axle (static ride height {ride_height_m * 1e3:.1f} mm: {car.source}: {axle_name}.floor_below_cog_m "
-                f"= {floor_m:g} m); expected a COG height above {max(car.floor_below_cog_m):g} m"
+                f"{source}: {key}: puts the floor at or below the road at rest at the {axle_name} axle (static ride "
+                f"height {height_m * 1e3:.1f} mm, {car.source}: {axle_name}.floor_below_cog_m = {sheet_m:g} m); "
+                "expected a ride height above 0"
+            )
+        if not below_m > 0:
+            raise error(
+                f"{source}: {key}: puts the COG at or below the floor at the {axle_name} axle ({-below_m * 1e3:.1f} mm "
+                f"above it, {car.source}: {axle_name}.floor_below_cog_m = {sheet_m:g} m); expected the floor under "
+                "the COG"
             )
 
 
@@ -132,6 +148,10 @@ class Setup:
     aero: Aero | AeroMap | None = None
     corners: tuple[CornerOverride, ...] = ()
     """Empty (the symmetric short form), or one :class:`CornerOverride` per corner, fl, fr, rl, rr."""
+    static_ride_height_m: tuple[float, float] | None = None
+    """Front and rear static ride heights, m (the floor above the road at rest at the aero reference points), where
+    the sheet sets them (each axle's ``static_ride_height_m``): ``cog_height_m`` then follows them
+    (:func:`cog_height_at_ride_heights_m`). None: the car's floor at ``cog_height_m``, h - floor_below_cog_m."""
 
     @property
     def axles(self) -> tuple[AxleSetup, AxleSetup]:
@@ -142,23 +162,39 @@ class Setup:
         axle = self.axles[i // 2]
         return dataclasses.replace(axle, **self.corners[i].fields()) if self.corners else axle
 
+    def ride_heights_m(self, car: Car) -> np.ndarray:
+        """(2,) static ride heights front and rear on ``car``, m."""
+        if self.static_ride_height_m is not None:
+            return np.array(self.static_ride_height_m, dtype=float)
+        return self.cog_height_m - car.floor_below_cog_m
+
+    def floor_below_cog_m(self, car: Car) -> np.ndarray:
+        """(2,) how far under the COG the floor's reference points lie on ``car`` with this setup, m: the car's,
+        changed by the rake the ride heights give (small angles: a lean of 0.1 degree is 5 mm over the wheelbase)."""
+        return self.cog_height_m - self.ride_heights_m(car)
+
     @property
     def spring_perch_offset_m(self) -> np.ndarray:
         """(4,) each corner's perch offset, m at the coil (:class:`CornerOverride`)."""
         return np.array([c.spring_perch_offset_m for c in self.corners] if self.corners else np.zeros(4))
 
-    def scalars(self) -> dict[str, float]:
-        """The paper's scalar setup parameters, in the sheet's units."""
+    def scalars(self, car: Car | None = None) -> dict[str, float]:
+        """The scalar setup parameters, in the sheet's units, on ``car`` (default: the IndyCar): the static ride
+        heights, the COG height that follows them (the paper's h), and the paper's roll stiffnesses."""
+        ride_height = self.ride_heights_m(car or Car.default())
         return {
+            "static_ride_height_front_m": float(ride_height[0]),
+            "static_ride_height_rear_m": float(ride_height[1]),
             "cog_height_m": self.cog_height_m,
             "roll_stiffness_front_nm_per_deg": math.radians(self.front.roll_stiffness_nm_per_rad),
             "roll_stiffness_rear_nm_per_deg": math.radians(self.rear.roll_stiffness_nm_per_rad),
         }
 
     def check_feasible(self, car: Car, source: str = "setup") -> None:
-        """Raise :class:`SetupError` if the COG height puts ``car``'s floor in the road (:func:`check_floor_above_road`)
-        or a k_phi is below what the springs alone give (a negative ARB)."""
-        check_floor_above_road(source, "cog_height_m", self.cog_height_m, car)
+        """Raise :class:`SetupError` if the ride heights put ``car``'s floor in the road or over the COG
+        (:func:`check_floor`) or a k_phi is below what the springs alone give (a negative ARB)."""
+        key = "cog_height_m" if self.static_ride_height_m is None else "static_ride_height_m"
+        check_floor(source, key, self.ride_heights_m(car), car)
         for axle_name, axle, track_m in zip(AXLES, self.axles, car.track_m, strict=True):
             if axle.arb_wheel_rate_n_per_m(track_m) < 0:
                 springs_only = springs_roll_stiffness_nm_per_rad(axle.spring_wheel_rate_n_per_m, track_m)
@@ -190,14 +226,14 @@ class Setup:
 
     def to_dict(self) -> dict:
         """The sheet as TOML-ready data (the inverse of :func:`setup_from_dict`)."""
-        out = {
-            "name": self.name,
-            "description": self.description,
-            "cog_height_m": self.cog_height_m,
-            "pitch_centre_height_m": self.pitch_centre_height_m,
-        }
-        for axle_name, axle in zip(AXLES, self.axles, strict=True):
+        out = {"name": self.name, "description": self.description}
+        if self.static_ride_height_m is None:
+            out["cog_height_m"] = self.cog_height_m
+        out["pitch_centre_height_m"] = self.pitch_centre_height_m
+        for k, (axle_name, axle) in enumerate(zip(AXLES, self.axles, strict=True)):
             out[axle_name] = axle.to_dict()
+            if self.static_ride_height_m is not None:
+                out[axle_name][_RIDE_HEIGHT_KEY] = self.static_ride_height_m[k]
         if isinstance(self.aero, Aero):
             out["aero"] = dataclasses.asdict(self.aero)
         elif isinstance(self.aero, AeroMap):
@@ -214,8 +250,8 @@ class Setup:
 
 _ROLL_STIFFNESS_KEY = "roll_stiffness_nm_per_deg"  # stored in N m/rad
 _ROLL_CENTRE_KEY = "roll_centre_height_m_vs_ride_height_change_m"  # held constant outside its points
-_TOP_SCALARS = ("cog_height_m", "pitch_centre_height_m")
 _ARB_PRELOAD_KEY = "arb_preload_n"
+_RIDE_HEIGHT_KEY = "static_ride_height_m"  # per axle; the COG height follows (the sheet then gives none)
 
 
 def _axle(source: str, axle_name: str, data) -> AxleSetup:
@@ -224,7 +260,7 @@ def _axle(source: str, axle_name: str, data) -> AxleSetup:
         axle_name,
         data,
         (_ROLL_STIFFNESS_KEY, _ROLL_CENTRE_KEY),
-        (_ARB_PRELOAD_KEY, *HEAVE_AND_INERTER_KEYS),
+        (_ARB_PRELOAD_KEY, _RIDE_HEIGHT_KEY, *HEAVE_AND_INERTER_KEYS),
     )
     k_phi = sheet_number(source, f"{axle_name}.{_ROLL_STIFFNESS_KEY}", data[_ROLL_STIFFNESS_KEY])
     preload = (
@@ -242,24 +278,61 @@ def _axle(source: str, axle_name: str, data) -> AxleSetup:
 
 
 def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None) -> Setup:
-    """A validated :class:`Setup` from parsed TOML; ``car`` (default: the IndyCar) checks feasibility."""
+    """A validated :class:`Setup` from parsed TOML; ``car`` (default: the IndyCar) checks feasibility and, for a
+    sheet that gives static ride heights, sets the COG height that follows them."""
     check_model(source, data, "full car")
-    check_keys(source, "", data, ["name", *_TOP_SCALARS, *AXLES], ("description", "aero", "aero_map", *CORNER_SECTIONS))
+    check_keys(
+        source,
+        "",
+        data,
+        ["name", "pitch_centre_height_m", *AXLES],
+        ("description", "cog_height_m", "aero", "aero_map", *CORNER_SECTIONS),
+    )
     name, description = name_and_description(source, data)
+    car = car or Car.default()
     aero = aero_from_dict(source, data)
+    front, rear = _axle(source, "front", data["front"]), _axle(source, "rear", data["rear"])
+    ride_height = _static_ride_heights(source, data)
     setup = Setup(
         name=name,
         description=description,
-        cog_height_m=sheet_number(source, "cog_height_m", data["cog_height_m"]),
+        cog_height_m=(
+            sheet_number(source, "cog_height_m", data["cog_height_m"])
+            if ride_height is None
+            else cog_height_at_ride_heights_m(car, ride_height)
+        ),
         pitch_centre_height_m=sheet_number(source, "pitch_centre_height_m", data["pitch_centre_height_m"]),
-        front=_axle(source, "front", data["front"]),
-        rear=_axle(source, "rear", data["rear"]),
+        front=front,
+        rear=rear,
         aero=aero,
+        static_ride_height_m=ride_height,
     )
     if any(section in data for section in CORNER_SECTIONS):
         setup = dataclasses.replace(setup, corners=corner_overrides(source, data, setup.axles))
-    setup.check_feasible(car or Car.default(), source)
+    setup.check_feasible(car, source)
     return setup
+
+
+def _static_ride_heights(source: str, data: dict) -> tuple[float, float] | None:
+    """The sheet's static ride heights (front, rear), or None where it gives the COG height instead: one or the
+    other, since the COG follows the floor."""
+    given = [axle for axle in AXLES if isinstance(data[axle], dict) and _RIDE_HEIGHT_KEY in data[axle]]
+    if not given:
+        if "cog_height_m" not in data:
+            raise SetupError(
+                f"{source}: missing key cog_height_m (or front.{_RIDE_HEIGHT_KEY} and rear.{_RIDE_HEIGHT_KEY})"
+            )
+        return None
+    if "cog_height_m" in data:
+        raise SetupError(
+            f"{source}: cog_height_m: not with {given[0]}.{_RIDE_HEIGHT_KEY}: the COG height follows the ride heights; "
+            "give one or the other"
+        )
+    if len(given) < len(AXLES):
+        missing = next(axle for axle in AXLES if axle not in given)
+        raise SetupError(f"{source}: missing key {missing}.{_RIDE_HEIGHT_KEY} (the sheet gives {given[0]}'s)")
+    heights = [sheet_number(source, f"{axle}.{_RIDE_HEIGHT_KEY}", data[axle][_RIDE_HEIGHT_KEY]) for axle in AXLES]
+    return (heights[0], heights[1])
 
 
 def load_setup(path: Path = BASELINE, *, car: Car | None = None) -> Setup:

@@ -14,6 +14,7 @@ from replay.conventions import Range
 
 RANGES = {
     "cog_height_m": Range(0.05, 0.6, "m"),
+    "static_ride_height_m": Range(0.0, 0.3, "m", low_inclusive=False),
     "pitch_centre_height_m": Range(0.0, 1.0, "m"),
     "roll_stiffness_nm_per_deg": Range(0.0, 20000.0, "N m/deg", low_inclusive=False),
     "spring_motion_ratio": Range(0.25, 2.0, ""),
