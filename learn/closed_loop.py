@@ -15,9 +15,11 @@ stay where the network put them instead of drifting::
 J starts as the forward surrogate's at the network's setup (:func:`learn.sensitivity.jacobians`) and is
 then corrected by what each step really did in the simulator (Broyden's update), so that where the
 surrogate is poor (wheels lifting at a high COG) the loop still converges; the error is always the
-simulator's. A setup that cannot be simulated is retried half-way from the last one that could. Each
-pass costs one simulation of every target at once; the pass whose worst relative error over the
-targeted metrics is smallest is kept.
+simulator's. A setup that cannot be simulated, or that breaks a constraint (:mod:`learn.constraints`: the floor
+struck deeper than the skid takes, a wheel too long in the air, a corner far into its bump stop), is retried
+half-way from the last one that could and did not, so that the loop creeps up to a limit instead of crossing it.
+Each pass costs one simulation of every target at once; of the passes within the constraints, the one whose worst
+relative error over the targeted metrics is smallest is kept.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import dataclasses
 
 import numpy as np
 
+from learn.constraints import Constraints
 from learn.evaluate import replay_points
 from learn.inverse import SetupMap
 from learn.sensitivity import jacobians
@@ -55,6 +58,8 @@ class ClosedLoop:
         parameters: (passes, n, n_parameters) the predicted setups (moved into the space's bounds).
         achieved: (passes, n, n_metrics) their replayed metrics, NaN where not simulated.
         status: (passes, n) ``ok``, ``diverged`` or ``infeasible``.
+        margins: (passes, n, len(learn.constraints.NAMES)) each constraint's margin, NaN where not simulated; None
+            for a vehicle without them.
     """
 
     names: tuple[str, ...]
@@ -62,6 +67,14 @@ class ClosedLoop:
     parameters: np.ndarray
     achieved: np.ndarray
     status: np.ndarray
+    margins: np.ndarray | None = None
+
+    @property
+    def within(self) -> np.ndarray:
+        """(passes, n) whether each pass's setup kept every constraint."""
+        if self.margins is None:
+            return np.ones(self.status.shape, dtype=bool)
+        return np.all(self.margins >= 0, axis=2)
 
     @property
     def error(self) -> np.ndarray:
@@ -76,8 +89,9 @@ class ClosedLoop:
 
     @property
     def best_pass(self) -> np.ndarray:
-        """(n,) the pass kept for each target."""
-        return np.argmin(self.worst, axis=0)
+        """(n,) the pass kept for each target: the best within the constraints, else the best of all."""
+        within = np.where(self.within, self.worst, np.inf)
+        return np.where(self.within.any(axis=0), np.argmin(within, axis=0), np.argmin(self.worst, axis=0))
 
     def best(self, name: str) -> np.ndarray:
         """``parameters``, ``achieved``, ``error`` or ``worst`` of each target's kept pass."""
@@ -95,11 +109,13 @@ def close_loop(
     passes: int = PASSES,
     damping: float = DAMPING,
     patience: int | None = None,
+    constraints: Constraints | None = None,
 ) -> ClosedLoop:
     """Predict with ``model``, replay, and correct with ``surrogate`` ``passes`` times in all, for every row of
     ``target`` (n, len(model inputs)); the surrogate maps parameters to the log of the same metrics. With
     ``patience``, stop sooner once that many passes in a row made no target's worst error smaller by
-    :data:`HELPFUL_GAIN` of it."""
+    :data:`HELPFUL_GAIN` of it. ``constraints`` (default :class:`Constraints`, none for a vehicle without a floor)
+    bound every pass."""
     if passes < 1:
         raise ValueError(f"passes: expected at least 1, got {passes}")
     names = tuple(model.schema["inputs"])
@@ -110,8 +126,11 @@ def close_loop(
     span = space.upper - space.lower
     values = predicted = space.feasible(model(target))
     jac = jacobians(surrogate, values, span)
-    last_ok, last_log, step = values.copy(), np.full((target.shape[0], len(names)), np.nan), np.zeros_like(values)
-    parameters, achieved, status = [], [], []
+    # until a pass runs within the constraints, "the last one that did" is the baseline: a retry goes half-way to it
+    last_ok = np.repeat(space.baseline_values()[None], target.shape[0], axis=0)
+    last_log, step = np.full((target.shape[0], len(names)), np.nan), values - last_ok
+    limits = (constraints or Constraints()) if space.model.platform else None
+    parameters, achieved, status, margins = [], [], [], []
     best_worst, stalled = np.full(target.shape[0], np.inf), 0
     for k in range(passes):
         replayed = replay_points(space, drive, values)
@@ -119,12 +138,17 @@ def close_loop(
         parameters.append(values)
         achieved.append(got)
         status.append(replayed.status)
+        within = np.ones(target.shape[0], dtype=bool)
+        if limits is not None:
+            margins.append(limits.margins(replayed.metrics, space.model.metric_columns, drive.duration_s))
+            within = np.all(margins[-1] >= 0, axis=1)
         worst = np.nan_to_num(np.max(np.abs(got / target - 1), axis=1), nan=np.inf)
+        worst = np.where(within, worst, np.inf)  # a pass that breaks a constraint helps no one
         stalled = 0 if (worst < best_worst * (1 - HELPFUL_GAIN)).any() else stalled + 1
         best_worst = np.minimum(best_worst, worst)
         if k == passes - 1 or (patience is not None and stalled >= patience):
             break
-        ok = np.all(np.isfinite(got) & (got > 0), axis=1)
+        ok = np.all(np.isfinite(got) & (got > 0), axis=1) & within
         moved = ok & np.isfinite(last_log[:, 0])
         jac[moved] = broyden(jac[moved], (values[moved] - last_ok[moved]) / span, np.log(got[moved]) - last_log[moved])
         last_ok[ok], last_log[ok] = values[ok], np.log(got[ok])
@@ -132,7 +156,8 @@ def close_loop(
         residual = np.log(target[ok]) - last_log[ok]
         step[ok] = projected_step(space, jac[ok], values[ok], residual, predicted[ok], damping)
         values = space.feasible(last_ok + step)
-    return ClosedLoop(names, target, np.array(parameters), np.array(achieved), np.array(status))
+    kept = np.array(margins) if margins else None
+    return ClosedLoop(names, target, np.array(parameters), np.array(achieved), np.array(status), kept)
 
 
 def broyden(jac: np.ndarray, du: np.ndarray, dy: np.ndarray) -> np.ndarray:

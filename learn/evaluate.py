@@ -14,6 +14,7 @@ import numpy as np
 
 from learn.engine import CARS_PER_MODEL, SweepContext, cores, plan_chunks, run_local
 from learn.models import VehicleModel
+from replay.fit.credibility import not_credible
 from replay.road.drive import Drive
 
 
@@ -53,3 +54,13 @@ def responses(setups: list, drive: Drive, model: VehicleModel) -> list:
     rig = model.rig(setups, visuals=False)
     qpos, qvel = rig.run(drive)
     return rig.responses(drive, qpos, qvel)
+
+
+def credibility(setups: list, drive: Drive, model: VehicleModel) -> list[list[str]]:
+    """What each of a few setups of the car does on the prepared ``drive`` that no car does
+    (:func:`replay.fit.credibility.not_credible`), each replayed whole: empty lists where they are credible."""
+    problems = []
+    for start in range(0, len(setups), CARS_PER_MODEL):  # a model's worth of whole responses at a time
+        group = setups[start : start + CARS_PER_MODEL]
+        problems += [not_credible(r, s) for r, s in zip(responses(group, drive, model), group, strict=True)]
+    return problems

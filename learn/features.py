@@ -49,7 +49,13 @@ from replay.road.drive import Drive, read_road_csv
 from replay.road.inputs import INPUTS
 
 TARGET_KINDS = ("parameters", "table")
-SCALARS = ("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg")
+SCALARS = (
+    "static_ride_height_front_m",
+    "static_ride_height_rear_m",
+    "cog_height_m",
+    "roll_stiffness_front_nm_per_deg",
+    "roll_stiffness_rear_nm_per_deg",
+)
 TABLE_NAMES = SCALARS + tuple(f"{c}@{x:.4g}" for c in CURVES for x in CURVE_GRIDS[c.split(".")[1]])
 
 
@@ -76,10 +82,11 @@ def target_names(kind: str, space=None) -> tuple[str, ...]:
 # -- curves ----------------------------------------------------------------------------------------
 
 
-def table_vector(setup: Setup) -> np.ndarray:
-    """(len(TABLE_NAMES),) the scalars, then every curve of :func:`curve_values`."""
+def table_vector(setup: Setup, car=None) -> np.ndarray:
+    """(len(TABLE_NAMES),) the scalars on ``car`` (:meth:`replay.full_car.setup.Setup.scalars`), then every curve of
+    :func:`curve_values`."""
     curves = curve_values(setup)
-    return np.concatenate([list(setup.scalars().values()), *(curves[c] for c in CURVES)])
+    return np.concatenate([list(setup.scalars(car).values()), *(curves[c] for c in CURVES)])
 
 
 def curves_of_table(vector: np.ndarray) -> dict[str, np.ndarray]:
@@ -139,7 +146,7 @@ class SweepData:
         """(n, n_targets) the setup parameters, or the table vector of each sample's setup."""
         if target_names(kind, self.space) == self.space.names:
             return self.parameters
-        return np.array([table_vector(self.space.setup(p)) for p in self.parameters])
+        return np.array([table_vector(self.space.setup(p), self.space.car) for p in self.parameters])
 
 
 def read_sweep(folder: Path) -> SweepData:

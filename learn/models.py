@@ -117,7 +117,12 @@ INDYCAR = VehicleModel(
     feature_modes={"paper": PAPER_FEATURES, "rich": RICH_FEATURES},
     objectives={"paper": PAPER_FEATURES, "tyre-load": TYRE_LOAD, "combined": PAPER_FEATURES + TYRE_LOAD},
     default_objective="combined",
-    exclusion_parameters=("cog_height_m", "roll_stiffness_front_nm_per_deg", "roll_stiffness_rear_nm_per_deg"),
+    exclusion_parameters=(
+        "static_ride_height_front_m",
+        "static_ride_height_rear_m",
+        "roll_stiffness_front_nm_per_deg",
+        "roll_stiffness_rear_nm_per_deg",
+    ),
     default_input="default-lap",
     curve_table=True,
     plot_channels={

@@ -48,7 +48,10 @@ import numpy as np
 from tqdm import tqdm
 
 from learn import pareto
-from learn.evaluate import replay_points
+from learn.constraints import Constraints, margins_record, margins_text
+from learn.constraints import add_arguments as add_constraint_arguments
+from learn.constraints import from_arguments as constraints_from_arguments
+from learn.evaluate import credibility, replay_points
 from learn.features import FeatureError, drive_from_record, read_sweep
 from replay.cli import OUT_REPLACED, Parser, command, folder_path, seed_argument
 from replay.files import atomic_path, output_folder, replaced_folder, write_png
@@ -64,6 +67,10 @@ EVALUATIONS = 800
 """``--evaluations`` unless told."""
 PENALTY = 10.0
 """Objective of a setup that is infeasible or diverged (the baseline scores 1)."""
+INFEASIBLE_STATUS = 3
+"""Exit status where the best setup found breaks a constraint (:mod:`learn.constraints`)."""
+VIOLATION_WEIGHT = 10.0
+"""What a constraint's violation adds to the objective per unit of its margin (:func:`penalised`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,22 +134,36 @@ def objective_values(metrics: np.ndarray, baseline: np.ndarray, names, columns_o
     return np.where(np.isfinite(values), values, PENALTY)
 
 
-def optimise(space, drive: Drive, *, objective: str, evaluations: int, seed: int) -> dict:
-    """Run CMA-ES for ``objective`` on ``drive``; the record ``optimised.json`` holds (see the module doc)."""
+def optimise(
+    space, drive: Drive, *, objective: str, evaluations: int, seed: int, constraints: Constraints | None = None
+) -> dict:
+    """Run CMA-ES for ``objective`` on ``drive`` within ``constraints`` (default: :class:`Constraints`; none for a
+    vehicle without a floor); the record ``optimised.json`` holds (see the module doc)."""
     span = space.upper - space.lower
     base = space.baseline_values()
     baseline_metrics = replay_points(space, drive, base).metrics[0]
     names, columns = space.model.objectives[objective], space.model.metric_columns
+    limits = (constraints or Constraints()) if space.model.platform else None
 
     def evaluate(unit: np.ndarray) -> np.ndarray:
         metrics = replay_points(space, drive, space.lower + unit * span).metrics
-        return objective_values(metrics, baseline_metrics, names, columns)
+        values = objective_values(metrics, baseline_metrics, names, columns)
+        if limits is None:
+            return values
+        return penalised(values, limits.margins(metrics, columns, drive.duration_s))
 
     started = time.perf_counter()
     found = minimise(evaluate, (base - space.lower) / span, evaluations=evaluations, seed=seed, progress=True)
     best = space.lower + found.x * span
     best_metrics = replay_points(space, drive, best).metrics[0]
-    return {
+    feasibility = {}
+    if limits is not None:
+        feasibility = {
+            "constraints": limits.record(),
+            "margins": margins_record(limits.margins(best_metrics[None], columns, drive.duration_s)[0]),
+            "baseline_margins": margins_record(limits.margins(baseline_metrics[None], columns, drive.duration_s)[0]),
+        }
+    return feasibility | {
         "objective": objective,
         "definition": f"mean over {', '.join(names)} of metric / baseline metric (RMS over the drive)",
         "value": float(objective_values(best_metrics[None], baseline_metrics, names, columns)[0]),
@@ -159,6 +180,14 @@ def optimise(space, drive: Drive, *, objective: str, evaluations: int, seed: int
         "baseline_metrics": _defined(columns, baseline_metrics),
         "drive": drive.record(),
     }
+
+
+def penalised(values: np.ndarray, margins: np.ndarray) -> np.ndarray:
+    """The objective CMA-ES sees: ``values`` where every margin (:mod:`learn.constraints`) is kept, else the value
+    plus 1 (worse than the baseline's 1 can be from any feasible setup near it) plus :data:`VIOLATION_WEIGHT` times
+    the sum of the violations, so that the search is led back inside and its best is a feasible setup."""
+    violation = np.nansum(np.maximum(-margins, 0.0), axis=1) + np.isnan(margins).any(axis=1)
+    return np.where(violation > 0, values + 1.0 + VIOLATION_WEIGHT * violation, values)
 
 
 def _defined(columns, values: np.ndarray) -> dict[str, float]:
@@ -196,6 +225,9 @@ def format_record(record: dict) -> str:
     rows += [(n, record["baseline_metrics"][n], record["metrics"][n]) for n in record["objective_metrics"]]
     for name, base, best in rows:
         lines.append(f"{name:<42} {base:>12.5g} {best:>12.5g} {100 * (best / base - 1):>+8.2f} %")
+    if "margins" in record:
+        lines.append(f"constraint margins (1 - value / limit): optimised {margins_text(record['margins'])}")
+        lines.append(f"{'':<30} baseline {margins_text(record['baseline_margins'])}")
     return "\n".join(lines)
 
 
@@ -230,6 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help=f"with --pareto: setups per NSGA-II generation. Default: {pareto.POPULATION}",
     )
+    add_constraint_arguments(parser)
     return parser
 
 
@@ -260,10 +293,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"got {args.objective!r}"
             )
         drive = drive_from_record(data.manifest["drive"], space)
+        constraints = constraints_from_arguments(args, FeatureError)
         if args.pareto:
             population = args.population or pareto.POPULATION
             record = pareto.pareto_front(
-                space, drive, evaluations=args.evaluations, population=population, seed=args.seed
+                space,
+                drive,
+                evaluations=args.evaluations,
+                population=population,
+                seed=args.seed,
+                constraints=constraints,
             )
     except FeatureError as err:
         print(f"error: {err}", file=sys.stderr)
@@ -274,11 +313,30 @@ def main(argv: list[str] | None = None) -> int:
         print(pareto.format_record(record))
         print(f"setup sheets: {out / 'setups'}; table: {out / 'front.csv'}; plot: {out / 'front.png'}")
         return 0
-    record = optimise(space, drive, objective=args.objective, evaluations=args.evaluations, seed=args.seed)
+    record = optimise(
+        space, drive, objective=args.objective, evaluations=args.evaluations, seed=args.seed, constraints=constraints
+    )
+    if space.model.platform:
+        record["not_credible"] = credibility([space.setup(record["parameters"])], drive, space.model)[0]
     with replaced_folder(out, COMMAND) as staging:
         write(staging, space, record)
     print(format_record(record))
     print(f"setup sheet: {out / 'optimised.toml'}; record: {out / 'optimised.json'}")
+    return verdict(record)
+
+
+def verdict(record: dict) -> int:
+    """Say whether the optimised setup is one the car can run; :data:`INFEASIBLE_STATUS` where it is not."""
+    broken = [name for name, margin in record.get("margins", {}).items() if margin < 0]
+    for problem in record.get("not_credible", []):
+        print(f"not credible: {problem}", file=sys.stderr)
+    if broken:
+        print(
+            f"error: the best setup the search found breaks the {', '.join(broken)} constraint: it is no setup to "
+            "run; widen the space or the limits (--max-strike-mm, --max-airborne, --max-stop-mm)",
+            file=sys.stderr,
+        )
+        return INFEASIBLE_STATUS
     return 0
 
 

@@ -39,7 +39,9 @@ from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 from tqdm import tqdm
 
-from learn.evaluate import replay_points
+from learn.constraints import NAMES as CONSTRAINT_NAMES
+from learn.constraints import Constraints, margins_record, margins_text
+from learn.evaluate import credibility, replay_points
 from learn.features import FeatureError
 from replay.conventions import CORNERS
 from replay.files import write_atomically, write_png
@@ -79,19 +81,24 @@ class SetupProblem(Problem):
     """The search space's box scaled to [0, 1]^n; each evaluation replays a whole population at once and keeps
     the objectives of every point it saw and whether it ran (``seen``)."""
 
-    def __init__(self, space, drive: Drive):
-        super().__init__(n_var=len(space.names), n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
-        self.space, self.drive = space, drive
-        self.seen: list[tuple[np.ndarray, np.ndarray]] = []
+    def __init__(self, space, drive: Drive, constraints: Constraints):
+        n_constraints = 1 + len(CONSTRAINT_NAMES)
+        super().__init__(n_var=len(space.names), n_obj=2, n_ieq_constr=n_constraints, xl=0.0, xu=1.0)
+        self.space, self.drive, self.constraints = space, drive, constraints
+        self.seen: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def _evaluate(self, x, out, *args, **kwargs):
         replayed = replay_points(self.space, self.drive, self.space.lower + x * (self.space.upper - self.space.lower))
-        values = objectives(replayed.metrics, self.space.model.metric_columns)
+        columns = self.space.model.metric_columns
+        values = objectives(replayed.metrics, columns)
         ok = (replayed.status == "ok") & np.isfinite(values).all(axis=1)
+        margins = self.constraints.margins(replayed.metrics, columns, self.drive.duration_s)
+        ok &= np.isfinite(margins).all(axis=1)
         values[~ok] = INFEASIBLE
         out["F"] = values
-        out["G"] = np.where(ok, -1.0, 1.0)[:, None]
-        self.seen.append((values, ok))
+        # pymoo's inequality constraints are kept where <= 0: each limit's margin, less its sign
+        out["G"] = np.column_stack([np.where(ok, -1.0, 1.0), np.where(ok[:, None], -margins, 1.0)])
+        self.seen.append((values, ok, ok & (margins >= 0).all(axis=1)))
 
 
 class _Progress(Callback):
@@ -104,9 +111,12 @@ class _Progress(Callback):
         self.bar.update(algorithm.evaluator.n_eval - self.bar.n)
 
 
-def pareto_front(space, drive: Drive, *, evaluations: int, population: int, seed: int) -> dict:
-    """NSGA-II over ``space`` on the prepared ``drive``, with a progress bar on stderr; the record ``front.json``
-    holds (see the module doc)."""
+def pareto_front(
+    space, drive: Drive, *, evaluations: int, population: int, seed: int, constraints: Constraints | None = None
+) -> dict:
+    """NSGA-II over ``space`` on the prepared ``drive`` within ``constraints`` (default :class:`Constraints`), with a
+    progress bar on stderr; the record ``front.json`` holds (see the module doc)."""
+    constraints = constraints or Constraints()
     if population < 2:
         raise FeatureError(f"--population: expected at least 2, got {population}")
     if evaluations < population:
@@ -114,7 +124,7 @@ def pareto_front(space, drive: Drive, *, evaluations: int, population: int, seed
     span = space.upper - space.lower
     values_first = np.vstack([space.baseline_values(), space.sample(population - 1, seed=seed)])
     first = (values_first - space.lower) / np.where(span > 0, span, 1.0)  # a fixed parameter's unit value is 0
-    problem = SetupProblem(space, drive)
+    problem = SetupProblem(space, drive, constraints)
     started = time.perf_counter()
     with tqdm(total=evaluations, unit="evaluation", desc="pareto") as bar:
         result = minimize(
@@ -126,12 +136,16 @@ def pareto_front(space, drive: Drive, *, evaluations: int, population: int, seed
             verbose=False,
         )
     if result.X is None:
-        raise FeatureError("no setup the search found could be simulated: no front")
-    x, values = np.atleast_2d(result.X), np.atleast_2d(result.F)
+        raise FeatureError(
+            "no setup the search found could be simulated within the constraints (--max-strike-mm, --max-airborne, "
+            "--max-stop-mm): no front"
+        )
+    x, values, limits = np.atleast_2d(result.X), np.atleast_2d(result.F), np.atleast_2d(result.G)
     order = np.argsort(values[:, 1])
-    x, values = x[order], values[order]
+    x, values, margins = x[order], values[order], -limits[order, 1:]
     points = space.lower + x * span
-    seen_f, seen_ok = (np.concatenate(parts) for parts in zip(*problem.seen, strict=True))
+    seen_f, seen_ok, seen_within = (np.concatenate(parts) for parts in zip(*problem.seen, strict=True))
+    problems = credibility([space.setup(p, name=f"point_{k:02d}") for k, p in enumerate(points)], drive, space.model)
     return {
         "objectives": {name: f"mean over {', '.join(names)}" for name, names in OBJECTIVES.items()},
         "front": [
@@ -139,14 +153,18 @@ def pareto_front(space, drive: Drive, *, evaluations: int, population: int, seed
                 "name": f"point_{k:02d}",
                 **dict(zip(OBJECTIVES, v.tolist(), strict=True)),
                 "parameters": dict(zip(space.names, p.tolist(), strict=True)),
+                "margins": margins_record(m),
+                "not_credible": problem,
             }
-            for k, (v, p) in enumerate(zip(values, points, strict=True))
+            for k, (v, p, m, problem) in enumerate(zip(values, points, margins, problems, strict=True))
         ],
+        "constraints": constraints.record(),
         "baseline": dict(zip(OBJECTIVES, seen_f[0].tolist(), strict=True)),
         "baseline_parameters": dict(zip(space.names, space.baseline_values().tolist(), strict=True)),
         "evaluated": {name: seen_f[seen_ok, k].tolist() for k, name in enumerate(OBJECTIVES)},
         "evaluations": int(seen_ok.size),
         "infeasible_or_diverged": int(np.count_nonzero(~seen_ok)),
+        "outside_constraints": int(np.count_nonzero(seen_ok & ~seen_within)),
         "population": population,
         "seed": seed,
         "seconds": time.perf_counter() - started,
@@ -211,8 +229,16 @@ def write(out: Path, space, record: dict) -> None:
 
 def format_record(record: dict) -> str:
     lines = [f"{len(record['front'])} front points from {record['evaluations']} evaluations:"]
-    lines.append(f"{'':<10} {'grip [%]':>10} {'platform [mm]':>14}")
+    lines.append(f"{'':<10} {'grip [%]':>10} {'platform [mm]':>14}  constraint margins (1 - value / limit)")
     rows = [("baseline", record["baseline"]), *((p["name"], p) for p in record["front"])]
     for name, values in rows:
-        lines.append(f"{name:<10} {100 * values['grip']:>10.3f} {1e3 * values['platform']:>14.4f}")
+        margins = f"  {margins_text(values['margins'])}" if "margins" in values else ""
+        lines.append(f"{name:<10} {100 * values['grip']:>10.3f} {1e3 * values['platform']:>14.4f}{margins}")
+    lines.append(
+        f"{record['outside_constraints']} of the setups evaluated broke a constraint and "
+        f"{record['infeasible_or_diverged']} could not be simulated; none of them is on the front"
+    )
+    for point in record["front"]:
+        for problem in point.get("not_credible", []):
+            lines.append(f"{point['name']}: not credible: {problem}")
     return "\n".join(lines)

@@ -13,11 +13,15 @@
   every metric of that channel the network reads; the metrics not named keep their baseline values.
 
 A response file made on another drive than the model's (another lap, or another stretch of it) is refused
-unless ``--force``, and targeted metrics beyond :data:`OUTLIER_SIGMAS` of the training set are named in a warning.
+unless ``--force``, targeted metrics beyond :data:`OUTLIER_SIGMAS` of the training set are named in a warning, and
+so are the settings of a target sheet that no setup of the model's space has (:func:`unrepresented`: a heave
+element, an aero map, a tyre the space holds at the baseline's), which the prediction drops.
 The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`, until a pass no
 longer helps), and the target against what was reached is printed per metric, then whether every metric came
-within ``--tolerance``: if not, the verdict names the metric that missed most and the setup parameters held at
-their bounds, which the search space would have to widen. It writes into ``--out`` (default ``logs/predict``):
+within ``--tolerance`` and the setup keeps the constraints (:mod:`learn.constraints`, ``--max-strike-mm``,
+``--max-airborne``, ``--max-stop-mm``; their margins are printed): if not, the verdict names the metric that missed
+most, the constraint that stopped a pass nearer the target, and the setup parameters held at their bounds, which
+the search space would have to widen. It writes into ``--out`` (default ``logs/predict``):
 ``predicted.toml``, ``prediction.json`` and the comparison report ``report.md`` with ``time.png``,
 ``spectra.png`` and ``curves.png`` (baseline, target setup where known, predicted).
 
@@ -28,6 +32,7 @@ still written, as advice that missed), 2 on bad input, with one line, writing no
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import difflib
 import itertools
 import json
@@ -42,6 +47,9 @@ import numpy as np
 
 from learn import inverse, report
 from learn.closed_loop import PASSES, STALL_PASSES, close_loop
+from learn.constraints import add_arguments as add_constraint_arguments
+from learn.constraints import from_arguments as constraints_from_arguments
+from learn.constraints import margins_record, margins_text
 from learn.curves import CURVES
 from learn.engine import simulate
 from learn.evaluate import replay_points, responses
@@ -51,7 +59,7 @@ from learn.space import space_from_record
 from replay.cli import OUT_REPLACED, Parser, bounded_number, command, folder_path
 from replay.files import output_folder, replaced_folder
 from replay.input_files import read_json
-from replay.sheets.sheet import SetupError
+from replay.sheets.sheet import SetupError, leaves
 
 COMMAND = "python -m learn.predict"
 """The command, as it names itself in its help and in the output folders it makes."""
@@ -134,6 +142,14 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float], for
             [result] = simulate([setup], drive, model=space.model)
             if result.metrics is None:
                 raise PredictError(f"--target {path}: the setup {result.status} on the sweep's drive ({result.reason})")
+            dropped = unrepresented(space, setup)
+            if dropped:
+                listed = ", ".join(dropped[:6]) + (f" and {len(dropped) - 6} more" if len(dropped) > 6 else "")
+                warnings.warn(
+                    f"--target {path}: {len(dropped)} of its settings are none the model's search space can give, "
+                    f"dropped from the prediction (the target is still the whole sheet's response): {listed}",
+                    stacklevel=3,
+                )
             return result.metrics, setup, None, f"the response of {path}"
         metrics = response_metrics(path)
         record = read_json(path, "response file", PredictError)
@@ -147,6 +163,29 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float], for
         return metrics, None, None, f"the response in {path}"
     goals = goal_metrics(text, inputs, baseline, space.model.metric_channels)
     return goals, None, None, f"the baseline's response with {text}"
+
+
+def unrepresented(space, setup) -> list[str]:
+    """The settings of a setup sheet that no point of ``space`` gives: an element its setups have not (a heave
+    element, inerters, an aero map, a corner's own values), or a value the space holds at its baseline's. A
+    prediction of the sheet's response can only drop them."""
+    car = getattr(space, "car", None)
+
+    def settings(candidate) -> dict:
+        if car is not None:  # a sheet of h and one of ride heights alike, as the space's setups give them
+            candidate = dataclasses.replace(candidate, static_ride_height_m=tuple(candidate.ride_heights_m(car)))
+        return {k: v for k, v in leaves(candidate.to_dict()) if k not in ("name", "description")}
+
+    ends = []
+    for values in (space.baseline_values(), space.lower, space.upper):
+        try:
+            ends.append(settings(space.setup(space.feasible(values)[0])))
+        except SetupError:  # a corner of the box that is no setup: the others still show what varies
+            continue
+    base, sheet = ends[0], settings(setup)
+    varied = {key for end in ends[1:] for key in base if end.get(key) != base[key]}
+    missing = [f"{key} (the sheet has none)" for key in base if key not in sheet]
+    return [key for key in sheet if key not in base or (key not in varied and sheet[key] != base[key])] + missing
 
 
 def check_names(stem: Path, model, surrogate, space) -> None:
@@ -225,7 +264,10 @@ def run(args: argparse.Namespace) -> dict:
             f"training set (from its mean): {listed}{more}; the network guesses there",
             stacklevel=2,
         )
-    loop = close_loop(model, surrogate, space, drive, target, passes=args.passes, patience=STALL_PASSES)
+    constraints = constraints_from_arguments(args, PredictError)
+    loop = close_loop(
+        model, surrogate, space, drive, target, passes=args.passes, patience=STALL_PASSES, constraints=constraints
+    )
     best = loop.best("parameters")[0]
     if not np.isfinite(loop.best("worst")[0]):
         raise PredictError(f"--target {args.target}: no pass gave a setup that could be simulated")
@@ -240,7 +282,8 @@ def run(args: argparse.Namespace) -> dict:
         "kept_pass": int(loop.best_pass[0]),
         "tolerance_pct": args.tolerance,
         "outside_training_sigmas": outside,
-        "reached": bool(loop.best("worst")[0] <= args.tolerance / 100),
+        "reached": bool(loop.best("worst")[0] <= args.tolerance / 100 and loop.best("within")[0]),
+        **constraint_record(loop, constraints),
         "parameters_at_bounds": at_bounds(space, best),
         "parameters": dict(zip(names, best.tolist(), strict=True)),
         "network_parameters": dict(zip(names, loop.parameters[0, 0].tolist(), strict=True)),
@@ -255,7 +298,7 @@ def run(args: argparse.Namespace) -> dict:
         for key, values in (("scalar_error", best), ("network_error", loop.parameters[0, 0])):
             record[key] = {n: values[names.index(n)] / reference_values[names.index(n)] - 1 for n in main}
         if space.model.curve_table:
-            errors = curve_errors(table_vector(predicted), table_vector(reference))
+            errors = curve_errors(table_vector(predicted, space.car), table_vector(reference, space.car))
             record["curve_error_of_range"] = {name: float(errors[name][0]) for name in CURVES}
     table_parameters["network"] = record["network_parameters"]
     table_parameters["predicted"] = record["parameters"]
@@ -289,6 +332,20 @@ def run(args: argparse.Namespace) -> dict:
     return record
 
 
+def constraint_record(loop, constraints) -> dict:
+    """The kept pass's constraint margins, and the constraints that stopped a pass nearer the target."""
+    if loop.margins is None:
+        return {}
+    kept = loop.best_pass[0]
+    nearer = [k for k in range(len(loop.worst)) if loop.worst[k, 0] < loop.worst[kept, 0] and not loop.within[k, 0]]
+    stopped = sorted({name for k in nearer for name, m in margins_record(loop.margins[k, 0]).items() if m < 0})
+    return {
+        "constraints": constraints.record(),
+        "margins": margins_record(loop.margins[kept, 0]),
+        "stopped_by_constraints": stopped,
+    }
+
+
 def at_bounds(space, values: np.ndarray) -> dict[str, str]:
     """The parameters of a point of the space that sit at a bound: name -> ``lower`` or ``upper``."""
     margin = 1e-6 * (space.upper - space.lower)
@@ -305,6 +362,8 @@ def format_prediction(record: dict, wanted: dict, achieved: dict) -> str:
     worst = record["worst_error_per_pass"]
     lines.append("worst |gap| per pass: " + ", ".join(f"{100 * w:.2f} %" for w in worst))
     lines += comparison_lines(record)
+    if "margins" in record:
+        lines.append(f"constraint margins (1 - value / limit): {margins_text(record['margins'])}")
     lines.append(verdict(record, gap))
     return "\n".join(lines)
 
@@ -315,12 +374,21 @@ def verdict(record: dict, gap: dict[str, float]) -> str:
     tolerance = record["tolerance_pct"]
     if record["reached"]:
         return f"reached: every targeted metric within {tolerance:g} % (the worst, {name}, {gap[name]:+.2f} %)"
+    broken = [n for n, m in record.get("margins", {}).items() if m < 0]
+    if broken:
+        return (
+            f"missed: no pass kept within the {', '.join(broken)} constraint (the setup written breaks it); "
+            f"{name} {gap[name]:+.2f} % off its target"
+        )
     bounds = record["parameters_at_bounds"]
     held = (
         "held at a bound of the search space: " + ", ".join(f"{n} ({side})" for n, side in bounds.items())
         if bounds
         else "no parameter at a bound: the space holds no setup that gives this response, or not near the network's"
     )
+    stopped = record.get("stopped_by_constraints")
+    if stopped:
+        held = f"stopped by the {', '.join(stopped)} constraint: a pass nearer the target broke it; {held}"
     return f"missed: {name} {gap[name]:+.2f} % off its target, beyond the {tolerance:g} % tolerance; {held}"
 
 
@@ -367,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=Path("logs") / "predict",
         help=f"{OUT_REPLACED}. Default: %(default)s",
     )
+    add_constraint_arguments(parser)
     return parser
 
 

@@ -1,7 +1,8 @@
 """The search space of a setup sweep: the paper's setup parameters, their bounds and sampling, and loading.
 
 Every setup parameter of the paper is a coordinate of the IndyCar's space (:class:`SearchSpace`):
-COG height h, per axle the roll stiffness k_phi, the roll-centre characteristic, the spring and the
+the static ride heights front and rear (the COG height h follows them), per axle the roll stiffness k_phi,
+the roll-centre characteristic, the spring and the
 damper characteristics. A curve is varied as a smooth family around the baseline sheet's curve
 (:mod:`learn.families`), a scale and a few shape parameters, so that every sample is a physical
 setup and the baseline values of the parameters give back the baseline curves exactly:
@@ -22,8 +23,12 @@ setup and the baseline values of the parameters give back the baseline curves ex
   design and ``roll_centre_slope_{axle}_m_per_m`` there; the baseline curve's deviation from its
   design height is scaled by slope / baseline slope and added to the new height.
 
-The scalars are ``cog_height_m`` and ``roll_stiffness_{axle}_nm_per_deg`` (N m/deg as in a setup
-sheet).
+The scalars are ``static_ride_height_{axle}_m`` (what an engineer sets with pushrods or perches: the floor's height
+above the road at rest at the axle's aero reference point) and ``roll_stiffness_{axle}_nm_per_deg`` (N m/deg as in a
+setup sheet). The COG height is no parameter: it follows the ride heights with the floor
+(:func:`replay.full_car.setup.cog_height_at_ride_heights_m`), so the paper's h change is a ride-height change here.
+Every other parameter is as measured at the setup's own ride height (a bump-stop gap, a roll-centre height at
+design), so a ride-height change moves nothing else.
 
 Optional groups of parameters (heave elements, inerters, the aero map, the wedge), which a space file names in
 ``extras``, are :mod:`learn.space_extras`'s; the default space has none, so its sweeps are what they were.
@@ -79,7 +84,8 @@ from replay.full_car.setup import (
     SETUPS_DIR,
     AxleSetup,
     Setup,
-    check_floor_above_road,
+    check_floor,
+    cog_height_at_ride_heights_m,
     load_setup,
     setup_from_dict,
     springs_roll_stiffness_nm_per_rad,
@@ -132,7 +138,14 @@ def _axle_parameters(axle: str) -> list[Parameter]:
 
 
 PARAMETERS: tuple[Parameter, ...] = (
-    Parameter("cog_height_m", "sprung-mass COG height h above the ground, m", RANGES["cog_height_m"]),
+    *(
+        Parameter(
+            f"static_ride_height_{axle}_m",
+            f"{axle} static ride height (pushrod / perch), floor above the road at rest, m",
+            RANGES["static_ride_height_m"],
+        )
+        for axle in AXLES
+    ),
     *(p for axle in AXLES for p in _axle_parameters(axle)),
 )
 NAMES = tuple(p.name for p in PARAMETERS)
@@ -209,11 +222,15 @@ class SearchSpace:
         for axle_name, axle in zip(AXLES, baseline.axles, strict=True):
             check_family_baseline(source, axle_name, axle, knee0)
         extras = space_extras.check_extras(source, data.get("extras", []), baseline)
-        base = baseline_values(baseline, knee0) | space_extras.baseline_values(extras, baseline)
+        base = _values_of(baseline, knee0, car, extras)
+        bounds = data.get("bounds")
+        if isinstance(bounds, dict) and "cog_height_m" in bounds:
+            raise SpaceError(
+                f"{source}: bounds.cog_height_m: not a setup parameter: the COG follows the floor; bound "
+                "static_ride_height_front_m and static_ride_height_rear_m instead"
+            )
         lower, upper, sampler = read_bounds(source, data, cls.parameters(extras), base)
-        given = "cog_height_m" in data.get("bounds", {})
-        key = "bounds.cog_height_m" if given else "cog_height_m (default_scale times the baseline's; set its [bounds])"
-        check_floor_above_road(source, f"{key}: its lower bound", lower[NAMES.index("cog_height_m")], car, SpaceError)
+        _check_rake(source, lower, upper, car)
         return cls(baseline, knee0, lower, upper, sampler, source, car, extras)
 
     @classmethod
@@ -246,8 +263,7 @@ class SearchSpace:
 
     def baseline_values(self) -> np.ndarray:
         """(n_parameters,) the baseline setup's values."""
-        values = baseline_values(self.baseline, self.knee0_mps)
-        values |= space_extras.baseline_values(self.extras, self.baseline)
+        values = _values_of(self.baseline, self.knee0_mps, self.car, self.extras)
         return np.array([values[name] for name in self.names])
 
     def to_dict(self) -> dict:
@@ -285,8 +301,15 @@ class SearchSpace:
             axle_name: self._axle(axle, axle_name, values)
             for axle_name, axle in zip(AXLES, self.baseline.axles, strict=True)
         }
-        candidate = dataclasses.replace(self.baseline, name=name, cog_height_m=values["cog_height_m"], **axles)
-        candidate = space_extras.apply(self.extras, candidate, values, self.car)
+        ride_height = (values["static_ride_height_front_m"], values["static_ride_height_rear_m"])
+        candidate = dataclasses.replace(
+            self.baseline,
+            name=name,
+            cog_height_m=cog_height_at_ride_heights_m(self.car, ride_height),
+            static_ride_height_m=ride_height,
+            **axles,
+        )
+        candidate = space_extras.apply(self.extras, candidate, values, self.baseline.ride_heights_m(self.car))
         return setup_from_dict(candidate.to_dict(), source=name, car=self.car)
 
     def _axle(self, axle: AxleSetup, axle_name: str, values: Mapping[str, float]) -> AxleSetup:
@@ -310,6 +333,21 @@ class SearchSpace:
                 axle.roll_centre, v("roll_centre_height_{axle}_m"), v("roll_centre_slope_{axle}_m_per_m")
             ),
         )
+
+
+def _values_of(baseline: Setup, knee0_mps: float, car: Car, extras: tuple[str, ...]) -> dict[str, float]:
+    """Every parameter's value in the baseline setup on ``car``."""
+    ride_height = baseline.ride_heights_m(car)
+    values = {f"static_ride_height_{axle}_m": float(h) for axle, h in zip(AXLES, ride_height, strict=True)}
+    return values | baseline_values(baseline, knee0_mps) | space_extras.baseline_values(extras, baseline)
+
+
+def _check_rake(source: str, lower: np.ndarray, upper: np.ndarray, car: Car) -> None:
+    """Raise SpaceError if a corner of the ride heights' bounds puts ``car``'s floor over its COG: the most rake
+    either way (the lower bounds are above 0 by their range, so the floor clears the road at rest)."""
+    front, rear = NAMES.index("static_ride_height_front_m"), NAMES.index("static_ride_height_rear_m")
+    for ride_height in ((upper[front], lower[rear]), (lower[front], upper[rear])):
+        check_floor(source, "bounds.static_ride_height_{front,rear}_m (most rake)", ride_height, car, SpaceError)
 
 
 SPACES = {INDYCAR.name: SearchSpace, QuarterCarSpace.model.name: QuarterCarSpace}

@@ -13,8 +13,8 @@ how a point's values make a setup (:func:`apply`):
 - ``inerters``: the corner inerters' ``inerter_{axle}_kg`` (at the inerter); the baseline must have them.
 - ``heave_inerters``: the heave inerters' ``heave_inerter_{axle}_kg`` (at the heave element); the baseline must have
   a heave element on both axles, with or without an inerter (0 is no inerter, so its bounds are the space file's).
-- ``aero_map``: a planar map about the static ride heights h_k,static (COG height less the vehicle sheet's
-  ``floor_below_cog_m``), (Cl A)_k = max(0, level_k + slope_k (h_k - h_k,static)) on a grid of
+- ``aero_map``: a planar map about the baseline's static ride heights h_k,static,
+  (Cl A)_k = max(0, level_k + slope_k (h_k - h_k,static)) on a grid of
   h_k,static +- :data:`MAP_HALF_SPAN_M`, front on the front ride height, rear on the rear. Its baseline is the
   baseline's constant ``[aero]``: levels Cl A x share and Cl A x (1 - share), slopes 0, a flat map that replays
   as the constant Cl A does.
@@ -32,7 +32,6 @@ import numpy as np
 from learn.bounds import Parameter, SpaceError
 from learn.families import bump_stop_curve
 from replay.conventions import AXLES, Range
-from replay.full_car.car import Car
 from replay.full_car.setup import CORNER_SECTIONS, Aero, AeroMap, AxleSetup, CornerOverride, Setup
 from replay.sheets.limits import RANGES
 
@@ -161,13 +160,14 @@ def baseline_values(extras, baseline: Setup) -> dict[str, float]:
     return values
 
 
-def apply(extras, setup: Setup, values: Mapping[str, float], car: Car) -> Setup:
-    """``setup`` with the extras' values of one point of the space."""
+def apply(extras, setup: Setup, values: Mapping[str, float], map_ride_height_m: np.ndarray) -> Setup:
+    """``setup`` with the extras' values of one point of the space; an aero map is built about the baseline's static
+    ride heights ``map_ride_height_m`` (front, rear), so that a ride-height change moves the car along it."""
     setup = dataclasses.replace(
         setup, **{name: _axle(extras, axle, name, values) for name, axle in zip(AXLES, setup.axles, strict=True)}
     )
     if "aero_map" in extras:
-        static_m = setup.cog_height_m - car.floor_below_cog_m
+        static_m = map_ride_height_m
         axes = [tuple(h + np.array([-MAP_HALF_SPAN_M, MAP_HALF_SPAN_M])) for h in static_m]
         grids = []
         for k, axle in enumerate(("front", "rear")):

@@ -99,7 +99,7 @@ def table_vectors(space, targets: str, predicted: np.ndarray) -> np.ndarray:
     rows = []
     for values in space.feasible(predicted):
         try:
-            rows.append(table_vector(space.setup(values)))
+            rows.append(table_vector(space.setup(values), space.car))
         except SetupError:
             rows.append(np.full(len(TABLE_NAMES), np.nan))
     return np.array(rows)

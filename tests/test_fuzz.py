@@ -285,6 +285,23 @@ def finite_json(path: Path) -> str:
     return f"{path.name}: non-finite {bad[0]}" if bad else ""
 
 
+def non_finite_in_ok_rows(table: pa.Table) -> list[str]:
+    """The floating columns of a sweep's samples with a non-finite value in an ok row, but where NaN means "none":
+    ``diverged_time_s`` (it did not diverge) and ``floor_strike_at_s_{axle}`` of a row whose floor never struck
+    there (``floor_strikes_{axle}`` = 0)."""
+    ok = np.array(table["status"].to_pylist()) == "ok"
+    bad = []
+    for name, kind in zip(table.column_names, table.schema.types, strict=True):
+        if not pa.types.is_floating(kind) or name == "diverged_time_s":
+            continue
+        rows = ok
+        if name.startswith("floor_strike_at_s_"):
+            rows = ok & (table[name.replace("strike_at_s", "strikes")].to_numpy() > 0)
+        if not np.isfinite(table[name].to_numpy()[rows]).all():
+            bad.append(name)
+    return bad
+
+
 def lap_outputs_finite(out: Path) -> str:
     summaries = list(out.glob("*.summary.json"))
     if len(summaries) != 1:
@@ -362,7 +379,7 @@ def test_fuzz_road_csvs(tmp_path, tiny_road):
 def test_fuzz_search_spaces(tmp_path, tiny_road):
     rng = np.random.default_rng(18)
     bases = [tomllib.loads(p.read_text()) for p in (DEFAULT_SPACE, QUARTER_CAR_SPACE)]
-    bases[0]["bounds"]["damper_rebound_ratio_front"] = [1.2, 1.8]
+    bases[0].setdefault("bounds", {})["damper_rebound_ratio_front"] = [1.2, 1.8]
     for base in bases:
         base["baseline"] = str(ROOT / "replay" / "full_car" / "setups" / f"{base.get('baseline', 'baseline')}.toml")
     cases = [("space.toml", dumps_toml(base)) for base in bases]
@@ -375,11 +392,8 @@ def test_fuzz_search_spaces(tmp_path, tiny_road):
         ]
 
     def outputs_finite(out: Path) -> str:
-        table = pq.read_table(out / "samples")
-        ok = np.array(table["status"].to_pylist()) == "ok"
-        numbers = [n for n, t in zip(table.column_names, table.schema.types, strict=True) if pa.types.is_floating(t)]
-        bad = [n for n in numbers if n != "diverged_time_s" and not np.isfinite(table[n].to_numpy()[ok]).all()]
-        return f"non-finite {bad[:3]} in an ok row" if bad else ""  # diverged_time_s: NaN where it did not
+        bad = non_finite_in_ok_rows(pq.read_table(out / "samples"))
+        return f"non-finite {bad[:3]} in an ok row" if bad else ""
 
     fuzz_command("search spaces", sweep.main, [(n, d, argv) for n, d in cases], tmp_path, outputs_finite)
 
@@ -611,9 +625,9 @@ SUBPROCESS_CASES = {
             "--samples",
             "2",
             "--space",
-            str(_write(tmp / "s.toml", "[bounds]\ncog_height_m = [0.3, 1e308]\n")),
+            str(_write(tmp / "s.toml", "[bounds]\nstatic_ride_height_front_m = [0.02, 1e308]\n")),
         ],
-        "bounds.cog_height_m: expected its upper bound in",
+        "bounds.static_ride_height_front_m: expected its upper bound in",
     ),
 }
 

@@ -9,7 +9,6 @@ nothing left in ``--out``; or accepted with finite outputs.
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import socket
 import tomllib
@@ -19,7 +18,7 @@ import numpy as np
 import pytest
 import test_fuzz
 import tomli_w
-from test_fuzz import judge, lap_outputs_finite, run_main
+from test_fuzz import judge, lap_outputs_finite, non_finite_in_ok_rows, run_main
 
 from learn import dataset, predict, sweep, train
 from learn.space import DEFAULT_SPACE, load_space
@@ -105,11 +104,11 @@ def test_a_sweep_over_a_road_without_speed_has_no_nan_in_its_ok_rows(tmp_path, t
     road.write_text("\n".join(",".join(line.split(",")[:5]) for line in lines) + "\n")
     out = tmp_path / "s"
     accepted(sweep.main, ["--samples", "4", "--road", str(road), "--workers", "1", "--quiet"], out)
-    rows = [r for r in dataset.read_samples(out).to_pylist() if r["status"] == "ok"]
+    table = dataset.read_samples(out)
+    rows = [r for r in table.to_pylist() if r["status"] == "ok"]
     assert rows
+    assert not non_finite_in_ok_rows(table)  # NaN only where it means none: no divergence, no floor strike
     for row in rows:
-        nan = [k for k, v in row.items() if isinstance(v, float) and math.isnan(v) and k != "diverged_time_s"]
-        assert not nan, nan
         assert row["aero_balance_front_mean"] == pytest.approx(load_setup().aero.front_share)
         assert row["downforce_n_mean"] == 0.0
 
@@ -158,13 +157,14 @@ def test_the_inerter_option_is_held_to_the_sheets_range(tmp_path, inerter):
     refused(quarter_car.main, ["--inerter", inerter], tmp_path / "q", "--inerter", "inerter_kg", "[0, 1000] kg")
 
 
-# -- cross-checks: a setup's COG height, its vehicle sheet's floor, a space's bounds ----------------------
+# -- cross-checks: a setup's COG height, its vehicle sheet's floor, a space's ride-height bounds -----------
 
 
 def test_a_setup_whose_cog_puts_the_floor_in_the_road_is_refused_naming_both_sheets(tmp_path, tiny_road):
     sheet = write_toml(tmp_path / "low.toml", BASELINE, lambda d: d.update(cog_height_m=0.2))
     argv = ["--setup", str(sheet), "--road", str(tiny_road), "--headless"]
-    refused(lap.main, argv, tmp_path / "out", "low.toml: cog_height_m", str(DEFAULT_CAR), "front.floor_below_cog_m")
+    named = ("low.toml: cog_height_m: puts the floor at or below the road", str(DEFAULT_CAR), "front.floor_below_cog_m")
+    refused(lap.main, argv, tmp_path / "out", *named)
 
 
 def test_a_vehicle_sheet_whose_floor_no_cog_lifts_off_the_road_is_refused(tmp_path, tiny_road):
@@ -176,22 +176,49 @@ def test_a_vehicle_sheet_whose_floor_no_cog_lifts_off_the_road_is_refused(tmp_pa
 def test_a_vehicle_sheet_whose_floor_the_setups_cog_leaves_in_the_road_is_refused(tmp_path, tiny_road):
     car = write_toml(tmp_path / "car.toml", DEFAULT_CAR, lambda d: d["front"].update(floor_below_cog_m=0.35))
     argv = ["--car", str(car), "--road", str(tiny_road), "--headless"]
-    refused(lap.main, argv, tmp_path / "out", "baseline.toml: cog_height_m", "car.toml: front.floor_below_cog_m")
+    named = ("baseline.toml: cog_height_m: puts the floor at or below the road", "car.toml: front.floor_below_cog_m")
+    refused(lap.main, argv, tmp_path / "out", *named)
+
+
+def test_a_space_that_bounds_the_cog_height_is_refused_naming_the_ride_heights(tmp_path, tiny_road):
+    """The COG follows the floor: a space bounds the ride heights, never h alone."""
+    space = tmp_path / "space.toml"
+    space.write_text("[bounds]\ncog_height_m = [0.28, 0.45]\n")
+    argv = [*QUICK_SWEEP, "--road", str(tiny_road), "--space", str(space)]
+    named = ("space.toml: bounds.cog_height_m", "static_ride_height_front_m", "static_ride_height_rear_m")
+    refused(sweep.main, argv, tmp_path / "s", *named)
+
+
+SHALLOW_FLOOR_M = 0.05
+"""A vehicle sheet's floor this far under the COG at both axles: within the ride heights' range (0, 0.3] m, a rake
+of (0.05 + 0.05 a2 / a1) m or more, front up, or (0.05 + 0.05 a1 / a2) m, rear up, lifts that end's floor over the
+COG (the COG follows the floor at the lerp of the two ride heights to its x)."""
 
 
 @pytest.mark.parametrize(
-    "space_text, named",
+    "bounds, axle",
     [
-        ("[bounds]\ncog_height_m = [0.2, 0.4]\n", "bounds.cog_height_m: its lower bound: 0.2 m"),
-        ("[bounds]\ncog_height_m = [0.27, 0.4]\n", "bounds.cog_height_m: its lower bound: 0.27 m"),
-        ("sampler = 'sobol'\n", "cog_height_m (default_scale times the baseline's; set its [bounds])"),
+        ("static_ride_height_front_m = [0.2, 0.3]\nstatic_ride_height_rear_m = [0.01, 0.3]\n", "front"),
+        ("static_ride_height_front_m = [0.01, 0.1]\nstatic_ride_height_rear_m = [0.2, 0.3]\n", "rear"),
     ],
 )
-def test_a_space_whose_lowest_cog_puts_the_floor_in_the_road_is_refused(tmp_path, tiny_road, space_text, named):
+def test_a_space_whose_rake_tips_the_floor_over_the_cog_is_refused(tmp_path, tiny_road, bounds, axle):
+    def shallow(data):
+        for name in ("front", "rear"):
+            data[name].update(floor_below_cog_m=SHALLOW_FLOOR_M)
+
+    car = write_toml(tmp_path / "car.toml", DEFAULT_CAR, shallow)
     space = tmp_path / "space.toml"
-    space.write_text(space_text)
-    argv = [*QUICK_SWEEP, "--road", str(tiny_road), "--space", str(space)]
-    refused(sweep.main, argv, tmp_path / "s", "space.toml", named, "floor_below_cog_m")
+    space.write_text("[bounds]\n" + bounds)
+    argv = [*QUICK_SWEEP, "--road", str(tiny_road), "--space", str(space), "--car", str(car)]
+    named = ("space.toml: bounds.static_ride_height_", "most rake", f"the COG at or below the floor at the {axle} axle")
+    refused(sweep.main, argv, tmp_path / "s", *named, f"car.toml: {axle}.floor_below_cog_m")
+
+
+def test_the_default_space_is_swept_its_ride_heights_the_baselines_plus_minus_50_percent(tmp_path, tiny_road):
+    """The paper's +-50 % of h put the floor in the road; the same of the ride heights keeps it off at rest."""
+    argv = [*QUICK_SWEEP, "--road", str(tiny_road), "--space", str(DEFAULT_SPACE)]
+    accepted(sweep.main, argv, tmp_path / "s", lambda out: ", ".join(non_finite_in_ok_rows(dataset.read_samples(out))))
 
 
 def test_the_shipped_sheets_and_spaces_pass_the_cross_checks():

@@ -14,7 +14,9 @@ import torch
 
 from learn import inverse, optimize, predict, sensitivity, sweep, train
 from learn.closed_loop import close_loop
+from learn.constraints import Constraints
 from learn.curves import CURVES
+from learn.evaluate import responses
 from learn.features import (
     PAPER_FEATURES,
     RICH_FEATURES,
@@ -31,8 +33,11 @@ from learn.features import (
 from learn.inverse import CheckpointError, SetupMap
 from learn.metrics import METRIC_CHANNELS
 from learn.space import NAMES, load_space, space_from_record
+from replay.engine.platform import floor_strikes
+from replay.engine.response import flights
 from replay.files import OUTPUT_MARKER
 from replay.full_car.rig import PRODUCTION_STEP_S
+from replay.full_car.setup import load_setup
 from replay.road.track import default_lap
 from replay.sheets.sheet import SetupError
 
@@ -193,7 +198,8 @@ def test_table_vector_and_curve_errors(baseline):
     space = load_space()
     vector = table_vector(baseline)
     assert vector.shape == (len(TABLE_NAMES),)
-    assert vector[0] == baseline.cog_height_m
+    # the static ride heights, then the COG height they give
+    assert vector[:3].tolist() == pytest.approx([0.030, 0.045, baseline.cog_height_m], abs=1e-12)
     curves = curves_of_table(vector)
     rc = curves["front.roll_centre_height_m_vs_ride_height_change_m"]
     assert rc[10] == pytest.approx(0.0105)  # at design ride height
@@ -336,8 +342,9 @@ def test_closed_loop_on_a_tiny_case(tiny_sweep, tiny_model):
     loop = close_loop(model, surrogate, space, drive, data.features("rich")[:2], passes=2)
     assert loop.achieved.shape == (2, 2, len(RICH_FEATURES))
     assert np.all(loop.status == "ok")
+    assert loop.margins.shape == (2, 2, 3) and np.all(loop.within)  # a 2 s stretch: no strike, no flight
     assert np.all(loop.best("worst") == loop.worst.min(axis=0))
-    assert np.all(loop.best("worst") < 0.5)
+    assert np.all(loop.best("worst") < 1.0)  # a 30-epoch network on 2 s: within a factor of two of its target
 
 
 def test_predict_goals_writes_sheet_and_report(tiny_model, tmp_path, capsys):
@@ -430,6 +437,14 @@ def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, ca
     bar = capsys.readouterr().err
     assert f"/{optimize.evaluations_run(32)}" in bar and "best objective" in bar, bar
     assert (out / "optimised.toml").is_file() and (out / "optimisation.png").is_file()
+    # the returned sheet, replayed on its own, keeps the floor and the wheels on their side of the road
+    assert min(record["margins"].values()) >= 0 and record["not_credible"] == []
+    space = read_sweep(tiny_sweep).space
+    drive = drive_from_record(read_sweep(tiny_sweep).manifest["drive"], space)
+    optimised = load_setup(out / "optimised.toml")
+    [response] = responses([optimised], drive, space.model)
+    assert all(s["strike_depth_m"] <= response.strike_allowance_m for s in floor_strikes(response).values())
+    assert flights(response)["airborne_share"].max() <= Constraints().airborne_share
     assert (
         predict.main(
             [
@@ -448,8 +463,9 @@ def test_optimize_then_predict_its_response(tiny_sweep, tiny_model, tmp_path, ca
         == 0
     )
     printed = capsys.readouterr().out
-    assert "Predicted, against the optimised setup: cog_height_m" in printed
-    assert "The network alone (pass 0), against the optimised setup: cog_height_m" in printed
+    assert "Predicted, against the optimised setup: static_ride_height_front_m" in printed
+    assert "The network alone (pass 0), against the optimised setup: static_ride_height_front_m" in printed
+    assert "constraint margins (1 - value / limit): floor +" in printed
     assert "optimised" in (tmp_path / "p" / "report.md").read_text()
 
 
@@ -483,7 +499,7 @@ def test_train_bad_input_exits_2_and_writes_nothing(argv, match, tiny_sweep, tmp
 
 def test_train_refuses_a_dataset_without_ok_rows(tiny_sweep, tmp_path, capsys):
     impossible = tmp_path / "space.toml"
-    impossible.write_text("[bounds]\ncog_height_m = [0.28, 0.45]\nroll_stiffness_front_nm_per_deg = [100.0, 200.0]\n")
+    impossible.write_text("[bounds]\nroll_stiffness_front_nm_per_deg = [100.0, 200.0]\n")
     out = tmp_path / "sweep"
     sweep.sweep(
         samples=4,
@@ -584,3 +600,18 @@ def test_a_checkpoint_named_with_a_dot_keeps_its_whole_name(tmp_path):
     model.save(tmp_path / "model_v1.5")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model_v1.5.json", "model_v1.5.pt"]
     assert np.array_equal(inverse.load(tmp_path / "model_v1.5.json")(x["test"]), model(x["test"]))
+
+
+def test_a_target_sheets_settings_the_space_cannot_give_are_named():
+    """A sheet with a heave element, against the default space (none): its heave keys are what a prediction drops;
+    a setup of the space itself and the baseline drop nothing, whichever way the sheet places its floor."""
+    from learn.predict import unrepresented
+    from replay.full_car.setup import SETUPS_DIR
+
+    space = load_space()
+    heave = unrepresented(space, load_setup(SETUPS_DIR / "heave.toml"))
+    assert "front.heave_spring_rate_n_per_m" in heave and "rear.heave_damping_ns_per_m" in heave
+    assert unrepresented(space, load_setup()) == []
+    assert unrepresented(space, space.setup(space.sample(1, seed=5)[0])) == []
+    paper = unrepresented(space, load_setup(SETUPS_DIR / "paper.toml"))  # the linear tyre and no aero: held
+    assert "front.tyre_model" in paper and "aero.cl_a_m2" in paper

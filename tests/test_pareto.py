@@ -12,6 +12,7 @@ import pytest
 from learn import optimize, pareto, sweep
 from learn.space import load_space
 from replay.files import OUTPUT_MARKER
+from replay.full_car.car import Car
 from replay.lap import replay_lap
 from replay.road.track import default_lap
 
@@ -104,8 +105,11 @@ def test_a_car_without_aero_has_no_balance_and_both_modes_still_write_valid_reco
     """The paper's model (no [aero] table): its aero balance is undefined, NaN in the sweep's rows; neither
     optimised.json nor front.json may carry a NaN (strict JSON)."""
     dataclasses.replace(baseline, aero=None).write(tmp_path / "no_aero.toml")
+    # ride heights that keep the floor above the road at rest: those of a level car with h from 0.28 to 0.45 m
+    front, rear = (f"[{0.28 - below_m:.3f}, {0.45 - below_m:.3f}]" for below_m in Car.default().floor_below_cog_m)
     (tmp_path / "space.toml").write_text(
-        'baseline = "no_aero.toml"\nbaseline_damper_knee_mps = 0.10\n[bounds]\ncog_height_m = [0.28, 0.45]\n'
+        'baseline = "no_aero.toml"\nbaseline_damper_knee_mps = 0.10\n[bounds]\n'
+        f"static_ride_height_front_m = {front}\nstatic_ride_height_rear_m = {rear}\n"
     )
     data = tmp_path / "sweep"
     sweep.sweep(

@@ -8,6 +8,7 @@ import pytest
 from learn.families import damper_branches
 from learn.space import DEFAULT_SPACE, NAMES, SearchSpace, SpaceError, load_space
 from replay.conventions import AXLES
+from replay.full_car.setup import cog_height_at_ride_heights_m
 from replay.sheets.sheet import SetupError
 
 CURVES = ("spring", "bump_stop", "rebound_stop", "damper", "roll_centre")
@@ -32,11 +33,12 @@ def test_baseline_values_give_back_the_baseline_sheet(space, baseline):
 
 def test_default_bounds_are_the_papers_plus_minus_50_percent(space):
     base = space.baseline_values()
-    lower = np.minimum(0.5 * base, 1.5 * base)
-    lower[NAMES.index("cog_height_m")] = 0.28  # not the paper's 0.15 m, which puts the floor in the road
-    np.testing.assert_allclose(space.lower, lower, rtol=1e-12)
+    np.testing.assert_allclose(space.lower, np.minimum(0.5 * base, 1.5 * base), rtol=1e-12)
     np.testing.assert_allclose(space.upper, np.maximum(0.5 * base, 1.5 * base), rtol=1e-12)
-    assert len(NAMES) == 19 and NAMES[0] == "cog_height_m"
+    # the paper's h is varied as the ride heights, the baseline's where its cog_height_m puts the car's floor
+    assert len(NAMES) == 20 and NAMES[:2] == ("static_ride_height_front_m", "static_ride_height_rear_m")
+    assert "cog_height_m" not in NAMES
+    np.testing.assert_allclose(base[:2], space.baseline.cog_height_m - space.car.floor_below_cog_m, rtol=1e-12)
 
 
 def values_of(space, **changes):
@@ -78,6 +80,35 @@ def test_families_have_the_asked_shape(space):
     )
 
 
+def test_a_setup_stands_at_its_ride_heights_and_its_cog_follows_the_floor(space):
+    """The floor is rigid with the body: its reference points (x = a1 and -a2) stand at the ride heights, the COG
+    (x = 0) the car's floor_below_cog_m over them, lerped to its x; lowering the front alone lowers the COG."""
+    car = space.car
+    ride_height = np.array([0.020, 0.050])
+    setup = space.setup(
+        values_of(space, static_ride_height_front_m=ride_height[0], static_ride_height_rear_m=ride_height[1])
+    )
+    over_the_floor = np.interp(0.0, [-car.a2_m, car.a1_m], (ride_height + car.floor_below_cog_m)[::-1])
+    assert setup.cog_height_m == pytest.approx(cog_height_at_ride_heights_m(car, tuple(ride_height)), rel=1e-12)
+    assert setup.cog_height_m == pytest.approx(over_the_floor, rel=1e-12)
+    np.testing.assert_allclose(setup.ride_heights_m(car), ride_height, rtol=1e-12)
+    np.testing.assert_allclose(setup.cog_height_m - setup.floor_below_cog_m(car), ride_height, rtol=1e-12)
+    # a sample lower at the front than the baseline, its rear as the baseline's: a lower COG, nothing else moved
+    base = dict(zip(NAMES, space.baseline_values(), strict=True))
+    samples = space.sample(64, seed=5)
+    front = samples[:, NAMES.index("static_ride_height_front_m")]
+    low_m = front[np.argmax(front < base["static_ride_height_front_m"])]
+    assert low_m < base["static_ride_height_front_m"]
+    lowered = space.setup(values_of(space, static_ride_height_front_m=low_m))
+    assert lowered.cog_height_m < space.baseline.cog_height_m
+    drop_m = base["static_ride_height_front_m"] - low_m
+    assert space.baseline.cog_height_m - lowered.cog_height_m == pytest.approx(drop_m * car.a2_m / car.wheelbase_m)
+    moved, again = lowered.to_dict(), space.setup(space.baseline_values()).to_dict()
+    assert moved["front"].pop("static_ride_height_m") == low_m
+    again["front"].pop("static_ride_height_m")
+    assert moved == again
+
+
 def test_every_sample_is_physical_or_infeasible_for_a_stated_reason(space):
     corners = np.array([space.lower, space.upper])
     samples = np.vstack([space.sample(256, seed=3), corners])
@@ -96,7 +127,7 @@ def test_every_sample_is_physical_or_infeasible_for_a_stated_reason(space):
 
 @pytest.mark.parametrize("sampler", ["sobol", "latin-hypercube"])
 def test_sampling_is_seeded_and_inside_the_bounds(space, sampler):
-    space = SearchSpace.from_dict({"sampler": sampler, "bounds": {"cog_height_m": [0.28, 0.45]}})
+    space = SearchSpace.from_dict({"sampler": sampler})
     a, b, c = space.sample(50, seed=7), space.sample(50, seed=7), space.sample(50, seed=8)
     assert a.tobytes() == b.tobytes()
     assert not np.array_equal(a, c)
@@ -112,10 +143,12 @@ def test_a_larger_sobol_design_starts_with_the_smaller_one(space):
 
 def test_bounds_in_toml_override_and_fix(tmp_path):
     path = tmp_path / "space.toml"
-    path.write_text("[bounds]\ncog_height_m = [0.28, 0.28]\nspring_rate_rear_n_per_m = [50000.0, 70000.0]\n")
+    path.write_text(
+        "[bounds]\nstatic_ride_height_front_m = [0.02, 0.02]\nspring_rate_rear_n_per_m = [50000.0, 70000.0]\n"
+    )
     space = load_space(path)
     samples = space.sample(16, seed=0)
-    assert np.all(samples[:, NAMES.index("cog_height_m")] == 0.28)
+    assert np.all(samples[:, NAMES.index("static_ride_height_front_m")] == 0.02)
     rear = samples[:, NAMES.index("spring_rate_rear_n_per_m")]
     assert rear.min() >= 50000.0 and rear.max() <= 70000.0
 
@@ -123,11 +156,17 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("[bounds]\ncog_height_m = [0.4, 0.2]\n", r"bounds\.cog_height_m: expected lower <= upper"),
+        (
+            "[bounds]\nstatic_ride_height_front_m = [0.04, 0.02]\n",
+            r"bounds\.static_ride_height_front_m: expected lower <= upper",
+        ),
         ("[bounds]\nspring_rate_front_n_per_m = [-1.0, 5.0]\n", r"bounds\.spring_rate_front_n_per_m: expected its low"),
         ("[bounds]\nwing_angle_deg = [1.0, 2.0]\n", r"bounds\.wing_angle_deg: unknown parameter"),
-        ("[bounds]\ncog_height_m = 0.3\n", r"bounds\.cog_height_m: expected \[lower, upper\]"),
-        ("[bounds]\ncog_height_m = ['a', 0.3]\n", r"bounds\.cog_height_m: expected a finite number"),
+        (
+            "[bounds]\nstatic_ride_height_rear_m = 0.03\n",
+            r"bounds\.static_ride_height_rear_m: expected \[lower, upper\]",
+        ),
+        ("[bounds]\nstatic_ride_height_rear_m = ['a', 0.05]\n", r"static_ride_height_rear_m: expected a finite number"),
         ("sampler = 'grid'\n", r"sampler: expected one of sobol, latin-hypercube"),
         ("default_scale = [1.5, 0.5]\n", r"default_scale: expected lower <= upper"),
         ("baseline_damper_knee_mps = 0.07\n", r"baseline_damper_knee_mps: expected a point of front\.damper"),
@@ -135,7 +174,15 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
         ("bounds = [\n", r"not valid TOML"),
         ("colour = 'red'\n", r"unknown key colour"),
         # a race car's ranges, the wrong types, a model mismatch
-        ("[bounds]\ncog_height_m = [0.3, 1e308]\n", r"cog_height_m: expected its upper bound in \[0\.05, 0\.6\] m"),
+        (
+            "[bounds]\nstatic_ride_height_front_m = [0.02, 1e308]\n",
+            r"bounds\.static_ride_height_front_m: expected its upper bound in \(0, 0\.3\] m",
+        ),
+        # a floor at or in the road at rest: no ride height an engineer can set
+        (
+            "[bounds]\nstatic_ride_height_rear_m = [0.0, 0.05]\n",
+            r"bounds\.static_ride_height_rear_m: expected its lower bound in \(0, 0\.3\] m, got 0",
+        ),
         ("[bounds]\nroll_centre_slope_rear_m_per_m = [-1e3, 1]\n", r"expected its lower bound in \[-20, 20\]"),
         ("default_scale = [0.5, 1%s]\n" % ("0" * 400), r"default_scale: expected a finite number"),
         ("model = ['indycar']\n", r"model: expected one of indycar, quarter-car, got \['indycar'\]"),
@@ -143,7 +190,16 @@ def test_bounds_in_toml_override_and_fix(tmp_path):
             "model = 'quarter-car'\nbaseline_damper_knee_mps = 0.1\n",
             r"model: 'quarter-car', but baseline_damper_knee_mps belongs to the indycar model's space: a model",
         ),
-        ("model = 'quarter-car'\n[bounds]\ncog_height_m = [0.2, 0.4]\n", r"cog_height_m belongs to the indycar"),
+        (
+            "model = 'quarter-car'\n[bounds]\nstatic_ride_height_rear_m = [0.03, 0.06]\n",
+            r"static_ride_height_rear_m belongs to the indycar",
+        ),
+        # the COG follows the floor: a space bounds the ride heights, never h alone
+        (
+            "[bounds]\ncog_height_m = [0.28, 0.45]\n",
+            r"bounds\.cog_height_m: not a setup parameter: the COG follows the floor; bound static_ride_height_front_m "
+            "and static_ride_height_rear_m instead",
+        ),
     ],
 )
 def test_bad_space_files_name_the_key(tmp_path, text, match):

@@ -28,7 +28,7 @@ from replay.road.track import default_lap
 from replay.sheets.sheet import SetupError
 
 ROOT = Path(__file__).resolve().parent.parent
-UNSTABLE_SPACE = "[bounds]\ncog_height_m = [0.28, 0.45]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.3e6]\n"
+UNSTABLE_SPACE = "[bounds]\nroll_stiffness_front_nm_per_deg = [3000.0, 1.3e6]\n"
 """Front anti-roll bars up to 1.1e7 N/m: the stiffest are beyond RK4's stability at the production step, the
 softest are not (the limit on a stiffness falls as the step squared)."""
 
@@ -325,7 +325,10 @@ def test_an_unstable_setup_is_recorded_as_diverged_and_the_sweep_goes_on(tmp_pat
         (["--samples", "-3"], "--samples: expected a positive number"),
         (["--samples", "4", "--road", "missing.csv"], "missing.csv: road file not found"),
         (["--samples", "4", "--space", "missing.toml"], "missing.toml: search-space file not found"),
-        (["--samples", "4", "--space", "bad.toml"], r"bad.toml: bounds\.cog_height_m: expected lower <= upper"),
+        (
+            ["--samples", "4", "--space", "bad.toml"],
+            r"bad.toml: bounds\.static_ride_height_front_m: expected lower <= upper",
+        ),
         (["--samples", "4", "--duration", "1000"], r"duration_s: expected a value in \(0, "),
         (["--samples", "4", "--chunk-size", "0"], "--chunk-size: expected a positive"),
         (["--samples", "4", "--lap", "missing.drive.csv"], "missing.drive.csv: lap drive file not found"),
@@ -334,7 +337,7 @@ def test_an_unstable_setup_is_recorded_as_diverged_and_the_sweep_goes_on(tmp_pat
 )
 def test_bad_input_exits_2_with_one_error_line(tmp_path, capsys, monkeypatch, arguments, match):
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "bad.toml").write_text("[bounds]\ncog_height_m = [0.4, 0.2]\n")
+    (tmp_path / "bad.toml").write_text("[bounds]\nstatic_ride_height_front_m = [0.04, 0.02]\n")
     (tmp_path / "lap.csv").write_text("time_s\n0\n")
     assert sweep.main([*arguments, "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
