@@ -7,6 +7,8 @@ candidate it simulates by three limits, from the sweep's own platform columns
 
 - ``floor``: the deepest floor strike on either axle, at most ``--max-strike-mm`` (default: what the skid takes,
   :attr:`replay.engine.forces.SkidPlank.strike_allowance_m`);
+- ``floor_contact``: the time either axle's floor spends on the road, at most ``--max-floor-contact`` of the run
+  (default 1 %: a strike over a bump or a kerb, not a floor that drags along the lap);
 - ``airborne``: the time any one wheel spends in the air, at most ``--max-airborne`` of the run (default: what a
   credible replay allows, :data:`replay.fit.credibility.MAX_AIRBORNE_SHARE`: a race car leaves the road over kerbs
   and crests, for a fraction of a second at a time, not for a large part of the lap);
@@ -30,7 +32,7 @@ from replay.conventions import AXLES, CORNERS
 from replay.engine.forces import SkidPlank
 from replay.fit.credibility import MAX_AIRBORNE_SHARE
 
-NAMES = ("floor", "airborne", "stops")
+NAMES = ("floor", "floor_contact", "airborne", "stops")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,11 +40,12 @@ class Constraints:
     """The limits of a search (see the module doc), in SI."""
 
     strike_depth_m: float = SkidPlank.strike_allowance_m
+    floor_contact_share: float = 0.01
     airborne_share: float = MAX_AIRBORNE_SHARE
     stop_travel_m: float = 0.010
 
     def values(self, metrics: np.ndarray, columns, duration_s: float) -> np.ndarray:
-        """(n, 3) each limit's quantity for metric rows (n, len(columns)), in :data:`NAMES` order."""
+        """(n, len(NAMES)) each limit's quantity for metric rows (n, len(columns)), in :data:`NAMES` order."""
 
         def worst(names) -> np.ndarray:
             return np.max(metrics[:, [columns.index(name) for name in names]], axis=1)
@@ -50,6 +53,7 @@ class Constraints:
         return np.column_stack(
             [
                 worst([f"floor_strike_depth_m_{axle}" for axle in AXLES]),
+                worst([f"floor_strike_s_{axle}" for axle in AXLES]) / duration_s,
                 worst([f"tyre_{c}_airborne_s" for c in CORNERS]) / duration_s,
                 worst(
                     [*(f"bump_stop_travel_{c}_m_max" for c in CORNERS), *(f"packer_travel_{a}_m_max" for a in AXLES)]
@@ -59,15 +63,16 @@ class Constraints:
 
     @property
     def limits(self) -> np.ndarray:
-        return np.array([self.strike_depth_m, self.airborne_share, self.stop_travel_m])
+        return np.array([self.strike_depth_m, self.floor_contact_share, self.airborne_share, self.stop_travel_m])
 
     def margins(self, metrics: np.ndarray, columns, duration_s: float) -> np.ndarray:
-        """(n, 3) ``1 - value / limit`` per limit (NaN where the setup did not run)."""
+        """(n, len(NAMES)) ``1 - value / limit`` per limit (NaN where the setup did not run)."""
         return 1.0 - self.values(metrics, columns, duration_s) / self.limits
 
     def record(self) -> dict:
         return {
             "floor_strike_depth_m": self.strike_depth_m,
+            "floor_contact_share": self.floor_contact_share,
             "airborne_share": self.airborne_share,
             "stop_travel_m": self.stop_travel_m,
         }
@@ -94,6 +99,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"(default {default.strike_depth_m * 1e3:g}: what the skid takes)",
     )
     parser.add_argument(
+        "--max-floor-contact",
+        type=float,
+        default=default.floor_contact_share,
+        help="largest share of the run either axle's floor may spend on the road "
+        f"(default {default.floor_contact_share:g})",
+    )
+    parser.add_argument(
         "--max-airborne",
         type=float,
         default=default.airborne_share,
@@ -111,9 +123,10 @@ def from_arguments(args: argparse.Namespace, error: type) -> Constraints:
     """The limits the flags set; ``error`` names a flag that is not a positive number."""
     for flag, value in (
         ("--max-strike-mm", args.max_strike_mm),
+        ("--max-floor-contact", args.max_floor_contact),
         ("--max-airborne", args.max_airborne),
         ("--max-stop-mm", args.max_stop_mm),
     ):
         if not (np.isfinite(value) and value > 0):
             raise error(f"{flag}: expected a positive number, got {value:g}")
-    return Constraints(args.max_strike_mm / 1e3, args.max_airborne, args.max_stop_mm / 1e3)
+    return Constraints(args.max_strike_mm / 1e3, args.max_floor_contact, args.max_airborne, args.max_stop_mm / 1e3)

@@ -333,7 +333,7 @@ def verdict(record: dict) -> int:
     if broken:
         print(
             f"error: the best setup the search found breaks the {', '.join(broken)} constraint: it is no setup to "
-            "run; widen the space or the limits (--max-strike-mm, --max-airborne, --max-stop-mm)",
+            "run; widen the space or the limits (--max-strike-mm, --max-floor-contact, --max-airborne, --max-stop-mm)",
             file=sys.stderr,
         )
         return INFEASIBLE_STATUS

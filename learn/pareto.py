@@ -18,7 +18,8 @@ first generation is the baseline and a seeded sample of the space. It makes the 
 ``logs/pareto``) whole beside it and then puts it in place (:func:`replay.files.replaced_folder`):
 ``setups/point_NN.toml`` (the setup sheet of each front point, NN from the best platform to the best grip),
 ``front.csv`` and ``front.json`` (each point's objectives and parameters; the JSON also the baseline's, the drive
-and the settings) and ``front.png`` (the front over every setup evaluated, the baseline marked). ``python -m
+and the settings) and ``front.png`` (the front over every setup evaluated within the constraints, the baseline
+marked). ``python -m
 replay.lap --setup setups/point_NN.toml`` reproduces a point's objectives from its summary's ``platform`` table
 (:func:`objectives_of_summary`).
 """
@@ -137,8 +138,8 @@ def pareto_front(
         )
     if result.X is None:
         raise FeatureError(
-            "no setup the search found could be simulated within the constraints (--max-strike-mm, --max-airborne, "
-            "--max-stop-mm): no front"
+            "no setup the search found could be simulated within the constraints (--max-strike-mm, "
+            "--max-floor-contact, --max-airborne, --max-stop-mm): no front"
         )
     x, values, limits = np.atleast_2d(result.X), np.atleast_2d(result.F), np.atleast_2d(result.G)
     order = np.argsort(values[:, 1])
@@ -161,7 +162,7 @@ def pareto_front(
         "constraints": constraints.record(),
         "baseline": dict(zip(OBJECTIVES, seen_f[0].tolist(), strict=True)),
         "baseline_parameters": dict(zip(space.names, space.baseline_values().tolist(), strict=True)),
-        "evaluated": {name: seen_f[seen_ok, k].tolist() for k, name in enumerate(OBJECTIVES)},
+        "evaluated": {name: seen_f[seen_within, k].tolist() for k, name in enumerate(OBJECTIVES)},
         "evaluations": int(seen_ok.size),
         "infeasible_or_diverged": int(np.count_nonzero(~seen_ok)),
         "outside_constraints": int(np.count_nonzero(seen_ok & ~seen_within)),
@@ -206,7 +207,7 @@ def write(out: Path, space, record: dict) -> None:
         y_pct * np.array(evaluated["grip"]),
         s=6,
         c="0.75",
-        label="every setup evaluated",
+        label="every setup evaluated within the limits",
     )
     ax.plot(
         [x_mm * p["platform"] for p in front],

@@ -19,9 +19,9 @@ element, an aero map, a tyre the space holds at the baseline's), which the predi
 The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`, until a pass no
 longer helps), and the target against what was reached is printed per metric, then whether every metric came
 within ``--tolerance`` and the setup keeps the constraints (:mod:`learn.constraints`, ``--max-strike-mm``,
-``--max-airborne``, ``--max-stop-mm``; their margins are printed): if not, the verdict names the metric that missed
-most, the constraint that stopped a pass nearer the target, and the setup parameters held at their bounds, which
-the search space would have to widen. It writes into ``--out`` (default ``logs/predict``):
+``--max-floor-contact``, ``--max-airborne``, ``--max-stop-mm``; their margins are printed): if not, the verdict
+names the metric that missed most, the constraint that stopped a pass nearer the target, and the setup parameters
+held at their bounds, which the search space would have to widen. It writes into ``--out`` (default ``logs/predict``):
 ``predicted.toml``, ``prediction.json`` and the comparison report ``report.md`` with ``time.png``,
 ``spectra.png`` and ``curves.png`` (baseline, target setup where known, predicted).
 

@@ -195,3 +195,19 @@ def test_a_run_that_drops_the_floor_through_the_road_is_not_credible(baseline):
         p for p in not_credible(dataclasses.replace(dropped, strike_allowance_m=deepest / 2), low) if "floor" in p
     ]
     assert problems and "floor strikes the road 2 times" in problems[0] and "the skid takes" in problems[0]
+
+
+def test_identification_scales_a_ride_height_sheets_cog_by_raising_its_floor_level(baseline):
+    """Identification's h of a sheet that gives ride heights: both raised alike, so h moves by the factor and the car's
+    rake and vehicle sheet stay as they were (as a sheet's h moves its floor)."""
+    from replay.fit import slow_response
+
+    [cog] = [p for p in slow_response.PARAMETERS if p.name == "cog_height_m"]
+    setup = at_ride_heights(baseline, 0.020, 0.050)
+    car_data, data = CAR.to_dict(), setup.to_dict()
+    cog.scale(car_data, data, 1.1)
+    scaled = setup_from_dict(data, source="scaled")
+    assert scaled.cog_height_m == pytest.approx(1.1 * setup.cog_height_m, rel=1e-12)
+    raised = scaled.ride_heights_m(CAR) - setup.ride_heights_m(CAR)
+    assert raised == pytest.approx([0.1 * setup.cog_height_m] * 2, rel=1e-12)
+    assert car_data == CAR.to_dict()

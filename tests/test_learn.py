@@ -14,6 +14,7 @@ import torch
 
 from learn import inverse, optimize, predict, sensitivity, sweep, train
 from learn.closed_loop import close_loop
+from learn.constraints import NAMES as CONSTRAINT_NAMES
 from learn.constraints import Constraints
 from learn.curves import CURVES
 from learn.evaluate import responses
@@ -342,7 +343,8 @@ def test_closed_loop_on_a_tiny_case(tiny_sweep, tiny_model):
     loop = close_loop(model, surrogate, space, drive, data.features("rich")[:2], passes=2)
     assert loop.achieved.shape == (2, 2, len(RICH_FEATURES))
     assert np.all(loop.status == "ok")
-    assert loop.margins.shape == (2, 2, 3) and np.all(loop.within)  # a 2 s stretch: no strike, no flight
+    # a 2 s stretch: no strike, no flight
+    assert loop.margins.shape == (2, 2, len(CONSTRAINT_NAMES)) and np.all(loop.within)
     assert np.all(loop.best("worst") == loop.worst.min(axis=0))
     assert np.all(loop.best("worst") < 1.0)  # a 30-epoch network on 2 s: within a factor of two of its target
 

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage, signal
 
-from replay.conventions import CORNERS
+from replay.conventions import AXLES, CORNERS
 from replay.full_car.car import Car
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
-from replay.full_car.setup import Setup, load_setup, setup_from_dict
+from replay.full_car.setup import Setup, cog_height_at_ride_heights_m, load_setup, setup_from_dict
 from replay.road.drive import Drive
 from replay.telemetry.logged_lap import Lap
 
@@ -87,11 +87,16 @@ def _scale_spring(axle: str) -> Callable[[dict, dict, float], None]:
     return scale
 
 
-def _scale_top(key: str) -> Callable[[dict, dict, float], None]:
-    def scale(car_data, setup_data, factor):
-        setup_data[key] *= factor
-
-    return scale
+def _scale_cog_height(car_data, setup_data, factor):
+    """h times ``factor``, as a setup sheet's h moves: the floor with it (a sheet of ride heights raises both by the
+    change), so that the car's own geometry, the vehicle sheet, stays as it was."""
+    if "cog_height_m" in setup_data:
+        setup_data["cog_height_m"] *= factor
+        return
+    ride_height = [setup_data[axle]["static_ride_height_m"] for axle in AXLES]
+    raised_m = cog_height_at_ride_heights_m(Car.from_dict(car_data), ride_height) * (factor - 1)
+    for axle in AXLES:
+        setup_data[axle]["static_ride_height_m"] += raised_m
 
 
 def _scale_aero(key: str) -> Callable[[dict, dict, float], None]:
@@ -134,7 +139,7 @@ PARAMETERS = (
         lambda car, setup: setup.rear.spring_wheel_rate_n_per_m,
         _scale_spring("rear"),
     ),
-    Parameter("cog_height_m", "m", lambda car, setup: setup.cog_height_m, _scale_top("cog_height_m")),
+    Parameter("cog_height_m", "m", lambda car, setup: setup.cog_height_m, _scale_cog_height),
     Parameter("front_weight_share", "", lambda car, setup: car.a2_m / car.wheelbase_m, _scale_front_weight_share),
     Parameter("aero.cl_a_m2", "m^2", lambda car, setup: setup.aero.cl_a_m2, _scale_aero("cl_a_m2"), aero=True),
     Parameter("aero.front_share", "", lambda car, setup: setup.aero.front_share, _scale_aero("front_share"), aero=True),
