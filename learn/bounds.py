@@ -128,6 +128,13 @@ def read_bounds(
 
 def record_bounds(record: Mapping, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, str, str]:
     bounds = record["bounds"]
+    missing = [name for name in names if name not in bounds]
+    if missing:
+        raise SpaceError(
+            f"sweep manifest: space.bounds: no {missing[0]}, a parameter of this version's space (it has "
+            f"{', '.join(sorted(set(bounds) - set(names))) or 'none other'} instead): a sweep of an older version; "
+            "sweep again"
+        )
     lower = np.array([bounds[n][0] for n in names], dtype=float)
     upper = np.array([bounds[n][1] for n in names], dtype=float)
     return lower, upper, record.get("sampler", "sobol"), "sweep manifest"

@@ -221,3 +221,16 @@ def test_default_space_file_is_the_documented_one():
 def test_negative_sample_count(space):
     with pytest.raises(SpaceError, match="samples: expected a positive number"):
         space.sample(-3, seed=0)
+
+
+def test_a_manifest_of_a_space_of_cog_height_is_an_older_sweep_named_as_such():
+    """A sweep made when h was a parameter holds cog_height_m bounds: it is refused naming the ride height it lacks
+    and what it has instead, not read as a space it is not."""
+    from learn.space import space_from_record
+
+    record = load_space().to_dict()
+    bounds = record["bounds"]
+    del bounds["static_ride_height_front_m"], bounds["static_ride_height_rear_m"]
+    record["bounds"] = {"cog_height_m": [0.28, 0.45], **bounds}
+    with pytest.raises(SpaceError, match=r"no static_ride_height_front_m.*has cog_height_m instead.*older version"):
+        space_from_record(record)
