@@ -24,7 +24,11 @@ For the quarter car (:data:`learn.models.QUARTER_CAR`):
 
 CMA-ES (the ``cma`` package) searches the box of the space with every coordinate scaled to [0, 1],
 from the baseline with a step of ``SIGMA0``; a population is simulated at once, as a sweep's chunks
-(:mod:`learn.evaluate`); an infeasible or diverged setup scores ``PENALTY``. It runs whole generations
+(:mod:`learn.evaluate`); an infeasible or diverged setup scores ``PENALTY``, and one beyond the car's limits
+(:mod:`learn.constraints`: floor strikes, a wheel in the air, travel into the stops) is penalised
+(:func:`penalised`), so that the best is one within them. The record carries each limit's margin, the optimised
+sheet is replayed whole for what no car does (:func:`learn.evaluate.credibility`), and the command exits with
+:data:`INFEASIBLE_STATUS` where even the best breaks a limit. It runs whole generations
 until it has done more than ``--evaluations`` (:func:`evaluations_run`), unless it converges first, with a
 progress bar of the evaluations, the best objective and the ETA. It makes the folder ``--out`` (default
 ``logs/optimise``) whole beside it and then puts it in place (:func:`replay.files.replaced_folder`):

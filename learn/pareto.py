@@ -13,8 +13,11 @@ better, from the car's platform and grip metrics (:func:`replay.engine.platform.
   (:data:`PLATFORM`).
 
 A generation is replayed as one batch, as a sweep's chunks (:func:`learn.evaluate.replay_points`); an
-infeasible or diverged setup is a violated constraint, which NSGA-II ranks behind every feasible one. The
-first generation is the baseline and a seeded sample of the space. It makes the folder ``--out`` (default
+infeasible or diverged setup is a violated constraint, and so is each of the car's limits it breaks
+(:mod:`learn.constraints`, one pymoo inequality constraint each), which NSGA-II ranks behind every feasible one:
+every front point is within them, with its margins in the record, and its sheet is replayed whole for what no car
+does (:func:`learn.evaluate.credibility`).
+The first generation is the baseline and a seeded sample of the space. It makes the folder ``--out`` (default
 ``logs/pareto``) whole beside it and then puts it in place (:func:`replay.files.replaced_folder`):
 ``setups/point_NN.toml`` (the setup sheet of each front point, NN from the best platform to the best grip),
 ``front.csv`` and ``front.json`` (each point's objectives and parameters; the JSON also the baseline's, the drive
