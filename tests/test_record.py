@@ -166,6 +166,9 @@ def test_rrd_reads_back_signals_rig_and_blueprint(tmp_path):
     for i, c in enumerate(("fl", "fr", "rl", "rr")):
         _, load = _temporal_column(path, f"/plots/tyre_load/{c}", "Scalars:scalars")
         np.testing.assert_array_equal(load[:, 0], response.tyre_load_n[:, i])
+    for k, axle in enumerate(("front", "rear")):  # the floor's ride heights: a strike shows below zero
+        _, height = _temporal_column(path, f"/plots/floor/{axle}", "Scalars:scalars")
+        np.testing.assert_array_equal(height[:, 0], response.ride_height_m[:, k])
 
     time_s, translation = _temporal_column(path, "/rig/body", "Transform3D:translation")
     np.testing.assert_allclose(time_s, response.time_s[::10], atol=1e-9)

@@ -76,7 +76,7 @@ def body_quaternion_xyzw(pitch_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndar
 
 
 def rig_blueprint() -> rrb.Blueprint:
-    """The viewer layout: the rig in 3D beside body, travel, tyre-load and weight-transfer plots."""
+    """The viewer layout: the rig in 3D beside body, travel, tyre-load, weight-transfer and floor plots."""
     plots = [
         rrb.TimeSeriesView(origin=f"/plots/{group}", name=name)
         for group, name in [
@@ -84,6 +84,7 @@ def rig_blueprint() -> rrb.Blueprint:
             ("travel", "Travel"),
             ("tyre_load", "Tyre load"),
             ("weight_transfer", "Weight transfer"),
+            ("floor", "Floor above the road (below 0: a strike)"),
         ]
     ]
     return rrb.Blueprint(
@@ -99,6 +100,8 @@ def _send_plots(rec: rr.RecordingStream, response: Response) -> None:
         "plots/weight_transfer/measured": (response.weight_transfer_n, "measured (N)", (230, 60, 60)),
         "plots/weight_transfer/steady_state": (response.weight_transfer_steady_n, "steady state (N)", (60, 110, 230)),
     }
+    for k, (axle, color) in enumerate((("front", (230, 60, 60)), ("rear", (60, 110, 230)))):
+        series[f"plots/floor/{axle}"] = (response.ride_height_m[:, k], f"{axle} ride height (m)", color)
     for i, c in enumerate(CORNERS):
         series[f"plots/travel/{c}"] = (response.travel_m[:, i], f"{c} travel (m)", CORNER_COLORS[c])
         series[f"plots/tyre_load/{c}"] = (response.tyre_load_n[:, i], f"{c} tyre load (N)", CORNER_COLORS[c])
