@@ -183,6 +183,7 @@ def optimise(
         "metrics": _defined(columns, best_metrics),
         "baseline_metrics": _defined(columns, baseline_metrics),
         "drive": drive.record(),
+        **({"car": space.car.identity()} if getattr(space, "car", None) is not None else {}),
     }
 
 

@@ -12,10 +12,11 @@
   column (``roll_rad_rms``) or a channel (``roll``, ``weight_transfer``, ``travel_fl``, ...), which moves
   every metric of that channel the network reads; the metrics not named keep their baseline values.
 
-A response file made on another drive than the model's (another lap, or another stretch of it) is refused
-unless ``--force``, targeted metrics beyond :data:`OUTLIER_SIGMAS` of the training set are named in a warning, and
-so are the settings of a target sheet that no setup of the model's space has (:func:`unrepresented`: a heave
-element, an aero map, a tyre the space holds at the baseline's), which the prediction drops.
+A response file made on another drive than the model's (another lap, or another stretch of it), or on another
+car (its vehicle sheet's hash), is refused unless ``--force``; targeted metrics beyond :data:`OUTLIER_SIGMAS` of
+the training set are named in a warning, and so are the settings of a target sheet that no setup of the model's
+space has (:func:`unrepresented`: a heave element, an aero map, a tyre the space holds at the baseline's), which
+the prediction drops.
 The network's setup is replayed on the sweep's drive and corrected (:mod:`learn.closed_loop`, until a pass no
 longer helps), and the target against what was reached is printed per metric, then whether every metric came
 within ``--tolerance`` and the setup keeps the constraints (:mod:`learn.constraints`, ``--max-strike-mm``,
@@ -131,6 +132,21 @@ def check_target_drive(path: Path, made_on, drive, force: bool) -> None:
     warnings.warn(message + "; taken anyway (--force)", stacklevel=3)
 
 
+def check_target_car(path: Path, made_on, space, force: bool) -> None:
+    """A response is the response of its car: one made on another vehicle sheet than the model's space is refused,
+    or with ``force`` taken with a warning. A file that does not say (older ones, a quarter car's) is taken."""
+    car = getattr(space, "car", None)
+    if car is None or not isinstance(made_on, dict) or made_on.get("sheet_sha256") in (None, car.sheet_sha256):
+        return
+    message = (
+        f"--target {path}: made on the car {made_on.get('name')!s:.60} ({made_on.get('source')!s:.80}), but the "
+        f"model learnt on {car.name} ({car.source}): a response holds only for its own car"
+    )
+    if not force:
+        raise PredictError(message + " (--force takes it anyway)")
+    warnings.warn(message + "; taken anyway (--force)", stacklevel=3)
+
+
 def read_target(text: str, inputs, space, drive, baseline: dict[str, float], force: bool = False):
     """(target metrics, the target's setup or None, its parameters or None, a description)."""
     path = Path(text)
@@ -154,6 +170,7 @@ def read_target(text: str, inputs, space, drive, baseline: dict[str, float], for
         metrics = response_metrics(path)
         record = read_json(path, "response file", PredictError)
         check_target_drive(path, record.get("drive") if isinstance(record, dict) else None, drive, force)
+        check_target_car(path, record.get("car") if isinstance(record, dict) else None, space, force)
         parameters = record.get("parameters") if isinstance(record, dict) else None
         if parameters is not None:
             if sorted(parameters) != sorted(space.names):

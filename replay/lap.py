@@ -201,6 +201,7 @@ def replay_lap(
         setup_scalars=setup.scalars(rig.car),
         car_geometry=geometry,
         drive=drive.record(),
+        car=rig.car.identity(),
     )
     if not quiet:
         print(format_summary_table(summary_metrics(response)))

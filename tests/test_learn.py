@@ -617,3 +617,22 @@ def test_a_target_sheets_settings_the_space_cannot_give_are_named():
     assert unrepresented(space, space.setup(space.sample(1, seed=5)[0])) == []
     paper = unrepresented(space, load_setup(SETUPS_DIR / "paper.toml"))  # the linear tyre and no aero: held
     assert "front.tyre_model" in paper and "aero.cl_a_m2" in paper
+
+
+def test_a_target_made_on_another_car_is_refused_unless_forced(tmp_path):
+    """A response file records the vehicle sheet it was made on: another car's response is no target for a model
+    of this one, refused naming both cars; --force takes it with a warning, and a file that does not say is taken."""
+    import dataclasses as dc
+
+    from learn.predict import PredictError, check_target_car
+    from replay.full_car.car import Car
+
+    space = load_space()
+    heavier = dc.replace(Car.default(), sprung_mass_kg=600.0, name="heavier", source="heavier.toml")
+    path = tmp_path / "other.summary.json"
+    with pytest.raises(PredictError, match=r"made on the car heavier \(heavier\.toml\), but the model learnt on"):
+        check_target_car(path, heavier.identity(), space, force=False)
+    with pytest.warns(UserWarning, match="taken anyway"):
+        check_target_car(path, heavier.identity(), space, force=True)
+    check_target_car(path, Car.default().identity(), space, force=False)  # its own car
+    check_target_car(path, None, space, force=False)  # says nothing of its car

@@ -188,6 +188,10 @@ class Car:
         """What a sweep's manifest keeps of the car: its sheet, the sheet's hash and where it was read."""
         return {"sheet": self.to_dict(), "sheet_sha256": self.sheet_sha256, "source": self.source}
 
+    def identity(self) -> dict:
+        """What a response file keeps of the car it was made on: the sheet's name, hash and where it was read."""
+        return {"name": self.name, "sheet_sha256": self.sheet_sha256, "source": self.source}
+
     @classmethod
     def from_record(cls, record: dict) -> Car:
         """The car of a manifest's :meth:`record`."""

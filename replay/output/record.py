@@ -82,16 +82,19 @@ def write_summary_json(
     setup_scalars: dict[str, float],
     response: Response,
     drive: dict | None = None,
+    car: dict | None = None,
 ) -> None:
-    """Write the setup name, its scalar parameters (units in their names), the drive it ran on where given
-    (:meth:`replay.road.drive.Drive.record`), each channel's RMS, peak and band RMS
-    (:func:`replay.engine.response.summary_metrics`), and beside them ``units``: each channel's unit, and ``platform``:
-    the aero platform and grip numbers (:func:`replay.engine.platform.platform_metrics`), as JSON."""
+    """Write the setup name, its scalar parameters (units in their names), the drive it ran on and the car where
+    given (:meth:`replay.road.drive.Drive.record`; :meth:`replay.full_car.car.Car.identity`), each channel's RMS,
+    peak and band RMS (:func:`replay.engine.response.summary_metrics`), and beside them ``units``: each channel's
+    unit, and ``platform``: the aero platform and grip numbers (:func:`replay.engine.platform.platform_metrics`), as
+    JSON."""
     metrics = summary_metrics(response)
     summary = {
         "setup_name": setup_name,
         "setup_scalars": {name: float(value) for name, value in setup_scalars.items()},
         "drive": drive,
+        **({"car": car} if car is not None else {}),
         "metrics": metrics,
         "platform": platform_metrics(response),
         "units": channel_units(metrics),
@@ -274,6 +277,7 @@ def write_all(
     setup_scalars: dict[str, float],
     car_geometry: CarGeometry,
     drive: dict | None = None,
+    car: dict | None = None,
 ) -> dict[str, Path]:
     """Write ``<name>.rrd``, ``.mcap``, ``.response.parquet`` and ``.summary.json`` into ``out_dir``.
 
@@ -299,6 +303,7 @@ def write_all(
             setup_scalars=setup_scalars,
             response=response,
             drive=drive,
+            car=car,
         )
         write_spectra_png(staging / paths["spectra"].name, {name: response}, title=f"{name}: power spectra")
         for path in paths.values():
