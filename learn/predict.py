@@ -123,13 +123,11 @@ def check_target_drive(path: Path, made_on, drive, force: bool) -> None:
     if made_on["sha256"] == learnt["sha256"]:
         return
     made = f"{made_on.get('name')!s:.60}, {made_on.get('duration_s', math.nan):.4g} s"
-    message = (
+    refuse_unless_forced(
         f"--target {path}: made on the drive {made}, but the model learnt on {learnt['name']}, "
-        f"{learnt['duration_s']:.4g} s: a response holds only on its own drive"
+        f"{learnt['duration_s']:.4g} s: a response holds only on its own drive",
+        force,
     )
-    if not force:
-        raise PredictError(message + " (--force takes it anyway)")
-    warnings.warn(message + "; taken anyway (--force)", stacklevel=3)
 
 
 def check_target_car(path: Path, made_on, space, force: bool) -> None:
@@ -138,13 +136,18 @@ def check_target_car(path: Path, made_on, space, force: bool) -> None:
     car = getattr(space, "car", None)
     if car is None or not isinstance(made_on, dict) or made_on.get("sheet_sha256") in (None, car.sheet_sha256):
         return
-    message = (
+    refuse_unless_forced(
         f"--target {path}: made on the car {made_on.get('name')!s:.60} ({made_on.get('source')!s:.80}), but the "
-        f"model learnt on {car.name} ({car.source}): a response holds only for its own car"
+        f"model learnt on {car.name} ({car.source}): a response holds only for its own car",
+        force,
     )
+
+
+def refuse_unless_forced(message: str, force: bool) -> None:
+    """Raise :class:`PredictError` with ``message``, or with ``force`` warn of it and go on."""
     if not force:
         raise PredictError(message + " (--force takes it anyway)")
-    warnings.warn(message + "; taken anyway (--force)", stacklevel=3)
+    warnings.warn(message + "; taken anyway (--force)", stacklevel=4)
 
 
 def read_target(text: str, inputs, space, drive, baseline: dict[str, float], force: bool = False):
