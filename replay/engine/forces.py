@@ -163,7 +163,7 @@ class SkidPlank:
     delta and :data:`SEPARATION_WIDTH` of the damping factor, so a strike comes in C2, pushes the car up as a
     real one is, and never pulls the floor down onto the road as it lifts. The stiffness is the floor's mount and
     the skid in series, not the asphalt's; lambda (s/m) makes the contact lose energy at a strike (a coefficient of
-    restitution about 1 - 2 lambda v / 3 at impact speed v, Hunt & Crossley 1975). Choice: docs/physics.md.
+    restitution about 1 - 2 lambda v / 3 at impact speed v, Hunt & Crossley 1975). Choice: docs/physics.md section 13.
     """
 
     stiffness_n_per_m: float = 5.0e6

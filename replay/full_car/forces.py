@@ -293,7 +293,7 @@ class CarForces:
 
         Each reference point's push P_k acts along the road's normal through the Jacobian of its floor height
         (virtual work): heave P_k, pitch P_k (-x_k cos(theta) + b_k sin(theta) cos(phi)), roll P_k b_k cos(theta)
-        sin(phi), b_k the floor's depth under the COG (docs/physics.md, the floor).
+        sin(phi), b_k the floor's depth under the COG (docs/physics.md section 13).
         """
         j_pitch, j_roll = self._floor_jacobian(q)
         push = self.skid_load_n(q, v, road_m, road_rate_mps)

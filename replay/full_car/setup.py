@@ -61,7 +61,7 @@ def cog_height_at_ride_heights_m(car: Car, ride_height_m) -> float:
     """h of ``car`` standing at static ride heights (front, rear), m. The floor is rigid with the body and lies
     ``floor_below_cog_m`` under the COG at the car's reference attitude, so ride-height changes d_f, d_r from it
     (pushrods, perches) raise the COG by their value at the COG's x, (a2 d_f + a1 d_r) / l: the COG follows the
-    floor (docs/physics.md section 2)."""
+    floor (docs/physics.md section 13)."""
     at_cog = np.asarray(ride_height_m, dtype=float) + car.floor_below_cog_m
     return float((car.a2_m * at_cog[0] + car.a1_m * at_cog[1]) / car.wheelbase_m)
 
