@@ -483,3 +483,18 @@ def test_a_chain_of_sheets_deeper_than_the_limit_is_refused(tmp_path):
     (tmp_path / f"s{MAX_BASES + 2}.toml").write_text(BASELINE.read_text())
     with pytest.raises(SetupError, match=rf"s0.toml: base: expected at most {MAX_BASES} sheets under it"):
         load_setup(tmp_path / "s0.toml")
+
+
+def test_a_misspelt_key_is_answered_with_the_nearest_and_a_vehicle_sheet_is_named_as_such():
+    """One line that says what was meant: the closest key of the section, and a sheet of the wrong kind by its kind."""
+    from replay.full_car.car import DEFAULT_CAR, CarError, load_car
+    from replay.full_car.setup import setup_from_dict
+
+    sheet = load_setup().to_dict()
+    sheet["front"]["spring_motion_ratoi"] = sheet["front"].pop("spring_motion_ratio")
+    with pytest.raises(SetupError, match=r"front\.spring_motion_ratoi \(did you mean spring_motion_ratio\?\)"):
+        setup_from_dict(sheet, source="typo.toml")
+    with pytest.raises(SetupError, match=r"indycar\.toml: a vehicle sheet \(it has \[rig\]\), not a setup sheet"):
+        load_setup(DEFAULT_CAR)
+    with pytest.raises(CarError, match=r"baseline\.toml: a setup sheet \(it has cog_height_m\), not a vehicle sheet"):
+        load_car(BASELINE)

@@ -26,6 +26,7 @@ import numpy as np
 from replay.conventions import AXLES, CORNERS, GRAVITY_MPS2
 from replay.input_files import read_toml
 from replay.sheets.limits import RANGES
+from replay.sheets.sheet import closest_key
 from replay.sheets.tables import real_number
 
 CARS_DIR = Path(__file__).resolve().parent / "cars"
@@ -100,6 +101,9 @@ class Car:
         """A validated car from a parsed vehicle sheet."""
         if not isinstance(data, dict):
             raise CarError(f"{source}: expected a table of keys, got {data!r:.60}")
+        setup_keys = sorted({"cog_height_m", "pitch_centre_height_m"} & set(data))
+        if setup_keys:
+            raise CarError(f"{source}: a setup sheet (it has {setup_keys[0]}), not a vehicle sheet: give it as --setup")
         _check_keys(source, "", data, ["name", "description", *SHEET_RANGES], optional=("description",))
         if not isinstance(data["name"], str) or not data["name"]:
             raise CarError(f"{source}: name: expected a non-empty string, got {data['name']!r}")
@@ -300,7 +304,10 @@ def _check_keys(source: str, where: str, data: dict, allowed: list[str], optiona
     prefix = f"{where}." if where else ""
     unknown = sorted(set(data) - set(allowed))
     if unknown:
-        raise CarError(f"{source}: unknown key {prefix}{unknown[0]}; expected one of {', '.join(allowed)}")
+        raise CarError(
+            f"{source}: unknown key {prefix}{unknown[0]}{closest_key(unknown[0], allowed)}; "
+            f"expected one of {', '.join(allowed)}"
+        )
     missing = [k for k in allowed if k not in data and k not in optional]
     if missing:
         raise CarError(f"{source}: missing key {prefix}{missing[0]}")

@@ -281,6 +281,11 @@ def setup_from_dict(data: dict, *, source: str = "setup", car: Car | None = None
     """A validated :class:`Setup` from parsed TOML; ``car`` (default: the IndyCar) checks feasibility and, for a
     sheet that gives static ride heights, sets the COG height that follows them."""
     check_model(source, data, "full car")
+    vehicle_sections = sorted({"sprung", "rig"} & set(data))
+    if vehicle_sections:
+        raise SetupError(
+            f"{source}: a vehicle sheet (it has [{vehicle_sections[0]}]), not a setup sheet: give it as --car"
+        )
     check_keys(
         source,
         "",

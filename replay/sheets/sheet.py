@@ -8,6 +8,7 @@ build on these.
 
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +42,21 @@ def sheet_number(source: str, key: str, value) -> float:
     return number
 
 
+def closest_key(key: str, known) -> str:
+    """`` (did you mean K?)`` for the known key nearest a misspelt ``key``, or nothing where none is near."""
+    near = difflib.get_close_matches(key, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {near[0]}?)" if near else ""
+
+
 def check_keys(source: str, where: str, data: dict, allowed, optional=()) -> None:
     unknown = sorted(set(data) - set(allowed) - set(optional))
     if unknown:
         prefix = f"{where}." if where else ""
-        expected = ", ".join(sorted([*allowed, *optional]))
-        raise SetupError(f"{source}: unknown key {prefix}{unknown[0]}; expected one of {expected}")
+        known = sorted([*allowed, *optional])
+        raise SetupError(
+            f"{source}: unknown key {prefix}{unknown[0]}{closest_key(unknown[0], known)}; "
+            f"expected one of {', '.join(known)}"
+        )
     missing = [k for k in allowed if k not in data]
     if missing:
         prefix = f"{where}." if where else ""
