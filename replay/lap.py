@@ -43,7 +43,7 @@ from replay.engine.platform import floor_strikes
 from replay.engine.response import summary_metrics
 from replay.engine.runner import DivergedError
 from replay.files import output_folder
-from replay.fit.credibility import not_credible, strike_text
+from replay.fit.credibility import not_credible, strike_text, verdict_line
 from replay.fit.pipeline import check_drive_car, drive_from_telemetry
 from replay.fit.slow_response import IdentifyError
 from replay.full_car.car import DEFAULT_CAR, Car, CarError, load_car
@@ -206,6 +206,7 @@ def replay_lap(
     if not quiet:
         print(format_summary_table(summary_metrics(response)))
         print(floor_line(response))
+        print(verdict_line(response, setup))
         print(f"\n{drive.duration_s:.1f} s of lap in {wall_s:.2f} s wall; wrote:")
         for path in paths.values():
             print(f"  {path}")
@@ -232,6 +233,17 @@ def rerun_command() -> list[str]:
     return ["rerun"] if on_path and Path(on_path).resolve() == script.resolve() else [str(script)]
 
 
+def telemetry_options(args: argparse.Namespace) -> dict[str, bool]:
+    """Whether each option that only reads a log was given."""
+    return {
+        "--lap": args.lap is not None,
+        "--channel-map": args.channel_map is not None,
+        "--fit-travel-gains": args.fit_travel_gains is not None,
+        "--tie-rear-road": args.tie_rear_road,
+        "--vertical-acceleration-weight": args.vertical_acceleration_weight != 0.0,
+    }
+
+
 @command
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
@@ -241,6 +253,10 @@ def main(argv: list[str] | None = None) -> int:
             "error: --road and --telemetry: give one of them (a saved drive, or a log to identify one from)",
             file=sys.stderr,
         )
+        return 2
+    unused = [flag for flag, given in telemetry_options(args).items() if given and not args.telemetry]
+    if unused:
+        print(f"error: {unused[0]}: only with --telemetry (it says how to read a log; none is given)", file=sys.stderr)
         return 2
     setup_path = args.setup or BASELINE
     try:

@@ -117,6 +117,25 @@ def test_default_lap_prints_the_summary_table(baseline_run):
     assert shlex.split(view.removeprefix("view it: ")) == [*lap.rerun_command(), str(out / "default_lap_baseline.rrd")]
 
 
+def test_default_lap_says_where_its_floor_was_and_that_the_run_is_credible(baseline_run):
+    """Two lines always: the floor's strikes or its clearance, and the credibility verdict with its limits."""
+    _, stdout, _, _ = baseline_run
+    lines = stdout.splitlines()
+    assert "floor: clear of the road all run" in lines  # the first 3 s of the lap: no strike
+    [verdict] = [line for line in lines if line.startswith(("credible:", "not credible:"))]
+    assert verdict.startswith("credible: roll at most ") and "(limit 4)" in verdict and "the skid takes 5" in verdict
+
+
+@pytest.mark.parametrize(
+    "option", [["--lap", "2"], ["--channel-map", "m.toml"], ["--tie-rear-road"], ["--fit-travel-gains"]]
+)
+def test_a_log_option_without_a_log_is_refused_naming_it(tmp_path, option):
+    status, stdout, stderr, _ = run_main([*option, "--out", str(tmp_path / "out"), "--headless"])
+    assert status == 2 and stdout == ""
+    assert stderr == f"error: {option[0]}: only with --telemetry (it says how to read a log; none is given)\n"
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
 def test_default_lap_summary_names_the_setup_and_its_scalars(baseline_run):
     _, _, out, _ = baseline_run
     summary = json.loads((out / "default_lap_baseline.summary.json").read_text())

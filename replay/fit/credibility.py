@@ -73,6 +73,21 @@ def not_credible(response: Response, setup: Setup) -> list[str]:
     return problems
 
 
+def verdict_line(response: Response, setup: Setup) -> str:
+    """One line, always: ``credible:`` with how far inside each limit the run stayed, or ``not credible:`` with how
+    many of them it broke (each named by :func:`not_credible`)."""
+    problems = not_credible(response, setup)
+    if problems:
+        return f"not credible: {len(problems)} of the checks failed (the warnings above say which and why)"
+    deepest = max(s["strike_depth_m"] for s in floor_strikes(response).values())
+    return (
+        f"credible: roll at most {np.degrees(np.abs(response.roll_rad)).max():.1f} deg (limit {MAX_ROLL_DEG:g}), "
+        f"travels inside the stops, a wheel in the air at most {flights(response)['airborne_share'].max():.1%} of "
+        f"the run (limit {MAX_AIRBORNE_SHARE:.0%}), floor strikes at most {deepest * 1e3:.1f} mm deep (the skid takes "
+        f"{response.strike_allowance_m * 1e3:g})"
+    )
+
+
 def strike_text(strike: dict) -> str:
     """One axle's strikes (:func:`replay.engine.platform.floor_strikes`) in words: count, time, deepest and when."""
     count = int(strike["strikes"])
