@@ -406,7 +406,7 @@ def test_a_target_made_on_another_drive_is_refused_or_forced(tiny_sweep, tiny_mo
         return status, capsys.readouterr().err
 
     status, err = predicted(drive.record())
-    assert status == 0 and "drive" not in err, err
+    assert status in (0, predict.MISSED_STATUS) and "drive" not in err, err  # taken: reached or not, it ran
     other = {**drive.record(), "duration_s": 66.5, "sha256": "0" * 64}
     status, err = predicted(other)
     assert status == 2 and err.count("\n") == 1 and "made on the drive" in err and "(--force takes it anyway)" in err
