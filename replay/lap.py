@@ -189,7 +189,8 @@ def replay_lap(
             ) from None
     wall_s = time.perf_counter() - started
     response = rig.responses(drive, qpos, qvel)[0]
-    for problem in not_credible(response, setup):
+    problems = not_credible(response, setup)
+    for problem in problems:
         warnings.warn(f"{setup_path}: {drive.name}: not credible: {problem}", stacklevel=2)
     name = name or f"{drive.name}_{setup.name}"
     geometry = CarGeometry.from_car(rig.car, cog_height_m=setup.cog_height_m)
@@ -206,7 +207,7 @@ def replay_lap(
     if not quiet:
         print(format_summary_table(summary_metrics(response)))
         print(floor_line(response))
-        print(verdict_line(response, setup))
+        print(verdict_line(response, problems))
         print(f"\n{drive.duration_s:.1f} s of lap in {wall_s:.2f} s wall; wrote:")
         for path in paths.values():
             print(f"  {path}")

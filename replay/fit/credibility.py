@@ -73,10 +73,9 @@ def not_credible(response: Response, setup: Setup) -> list[str]:
     return problems
 
 
-def verdict_line(response: Response, setup: Setup) -> str:
+def verdict_line(response: Response, problems: list[str]) -> str:
     """One line, always: ``credible:`` with how far inside each limit the run stayed, or ``not credible:`` with how
-    many of them it broke (each named by :func:`not_credible`)."""
-    problems = not_credible(response, setup)
+    many of them it broke (``problems``, :func:`not_credible` of the run)."""
     if problems:
         return f"not credible: {len(problems)} of the checks failed (the warnings above say which and why)"
     deepest = max(s["strike_depth_m"] for s in floor_strikes(response).values())

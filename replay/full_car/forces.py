@@ -295,23 +295,24 @@ class CarForces:
         (virtual work): heave P_k, pitch P_k (-x_k cos(theta) + b_k sin(theta) cos(phi)), roll P_k b_k cos(theta)
         sin(phi), b_k the floor's depth under the COG (docs/physics.md section 13).
         """
-        j_pitch, j_roll = self._floor_jacobian(q)
-        push = self.skid_load_n(q, v, road_m, road_rate_mps)
+        push, j_pitch, j_roll = self._skid(q, v, road_m, road_rate_mps)
         return np.stack([push.sum(axis=-1), (push * j_pitch).sum(axis=-1), (push * j_roll).sum(axis=-1)], axis=-1)
 
     def skid_load_n(self, q, v, road_m, road_rate_mps) -> np.ndarray:
         """(..., 2) the skid's push on the body at the floor's front and rear reference points, N (0 clear of the
         road)."""
-        j_pitch, j_roll = self._floor_jacobian(q)
-        height = aero_ride_height_m(q[..., :3], road_m, self.car, self.setup)
-        rate = v[..., 0:1] + j_pitch * v[..., 1:2] + j_roll * v[..., 2:3] - axle_road_m(road_rate_mps)
-        return self.plank.force_n(height, rate)
+        return self._skid(q, v, road_m, road_rate_mps)[0]
 
-    def _floor_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """(..., 2) each floor reference point's height per pitch and per roll angle, m/rad."""
+    def _skid(self, q, v, road_m, road_rate_mps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(..., 2) each: the skid's push at the floor's reference points, and their heights per pitch and per roll
+        angle, m/rad (the Jacobian its push acts through)."""
         theta, phi = q[..., 1:2], q[..., 2:3]
         x, below = self.car.aero_reference_x_m, self.setup.floor_below_cog_m(self.car)
-        return -x * np.cos(theta) + below * np.sin(theta) * np.cos(phi), below * np.cos(theta) * np.sin(phi)
+        j_pitch = -x * np.cos(theta) + below * np.sin(theta) * np.cos(phi)
+        j_roll = below * np.cos(theta) * np.sin(phi)
+        height = aero_ride_height_m(q[..., :3], road_m, self.car, self.setup)
+        rate = v[..., 0:1] + j_pitch * v[..., 1:2] + j_roll * v[..., 2:3] - axle_road_m(road_rate_mps)
+        return self.plank.force_n(height, rate), j_pitch, j_roll
 
     def aero_map_force(self, q, road_m, speed_mps) -> np.ndarray:
         """(..., 3) heave, pitch, roll forces of the aero map's downforce at the car's own ride heights.
