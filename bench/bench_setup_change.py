@@ -7,6 +7,9 @@ withheld as a real log comes. Four setups B each change one thing (:data:`CHANGE
 replays of the same drive. From log A alone, starting from the class's sheets, the car is identified and the drive
 that reproduces the log on it found (replay/fit/identification.py, replay/fit/drive_iteration.py); that drive is
 then replayed on the identified car with its setup as found (predicted A) and changed as B was (predicted B).
+The same is done with the identification perfect: the drive found for the true car itself, and the changes
+replayed on it. What those miss is the drive's share of the error (a drive that reproduces the travels is not the
+road, and a change can answer differently to the two); the rest is the identification's.
 
 Per class, change and corner it prints the true change B - A and the predicted one of the travel RMS (about the
 mean) and the tyre-load variation (the std of the tyre load over its static load), each over the whole band and in
@@ -17,6 +20,7 @@ class's wall time is also given as a ratio to one replay of the default lap by t
 
     python bench/bench_setup_change.py              # every class but the IndyCar
     python bench/bench_setup_change.py gt3 indycar  # the classes named
+    python bench/bench_setup_change.py --known-inertias  # the inertias known too, as from CAD or a swing test
 """
 
 from __future__ import annotations
@@ -63,6 +67,9 @@ between 0.05 and 0.1 m/s) past the sheets' 20000 N s/m slope limit (replay/sheet
 NO_CHANGE_SHARE = 0.01
 """A true change smaller than this share of the quantity's value is no change to predict: its % error says nothing."""
 OUT = Path(__file__).resolve().parent.parent / "logs" / "bench_setup_change.json"
+TRUE_CAR_KEY = "changes_on_the_true_car"
+"""The record's changes predicted with the identification perfect, on the true car over the drive found for it: the
+drive's share of the error."""
 
 
 def _pick(rng: np.random.Generator, low: float, high: float) -> float:
@@ -139,15 +146,20 @@ def changed(car: Car, setup: Setup, change: str) -> Setup:
     return setup_from_dict(data, source=f"{setup.name}, {change}", car=car)
 
 
-def known_facts(car: Car, setup: Setup) -> dict:
+def known_facts(car: Car, setup: Setup, inertias: bool = False) -> dict:
     """What a team knows of its car with setup A, in the known-facts form (replay/fit/known_facts.py): the scales'
     corner weights, each axle's coil rate, spring motion ratio and static ride height (where the sheet gives ride
-    heights), as a simulator's garage setup states them, and its dampers' dyno curves and motion ratios."""
+    heights), as a simulator's garage setup states them, and its dampers' dyno curves and motion ratios; with
+    ``inertias``, the sprung mass's three inertias as well (a setup sheet has none: they come from CAD or a swing
+    test, and the log does not determine them, docs/results.md)."""
     data = setup.to_dict()
     facts: dict = {
         "source": f"{setup.name}: the team's setup sheet",
         "corner_weights_n": [float(w) for w in car.static_tyre_load_n],
     }
+    if inertias:
+        sprung = car.to_dict()["sprung"]
+        facts |= {f"{axis}_inertia_kgm2": sprung[f"{axis}_inertia_kgm2"] for axis in ("roll", "pitch", "yaw")}
     for axle in AXLES:
         a = getattr(setup, axle)
         facts[axle] = {
@@ -161,10 +173,12 @@ def known_facts(car: Car, setup: Setup) -> dict:
     return facts
 
 
-def identify_from_log(log, name: str, true_car: Car, true_setup: Setup) -> identification.Identification:
+def identify_from_log(
+    log, name: str, true_car: Car, true_setup: Setup, inertias: bool = False
+) -> identification.Identification:
     """The car identified from ``log``, starting from class ``name``'s sheets, given what a team knows of its setup
     (:func:`known_facts`)."""
-    facts = known_facts(true_car, true_setup)
+    facts = known_facts(true_car, true_setup, inertias)
     known = KnownFacts.from_dict(facts, facts["source"])
     return identification.identify(log, *class_car_and_setup(name), known=known)
 
@@ -231,8 +245,9 @@ def physical(car: Car, setup: Setup) -> dict[str, float]:
     return {"sprung_mass_kg": car.sprung_mass_kg} | {p.name: p.value(car, setup) for p in _parameters(setup)}
 
 
-def run_class(name: str, seed: int, bar: tqdm) -> dict:
-    """One class's record: the unseen car, the identification and drive found, and the changes compared."""
+def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False) -> dict:
+    """One class's record: the unseen car, the identification and drive found, and the changes compared, as
+    predicted on the identified car and on the true car over the drive found for each."""
     started = time.perf_counter()
     car, setup_a, factors = unseen_car(name, seed)
     setups = [setup_a] + [changed(car, setup_a, change) for change in CHANGES]
@@ -241,7 +256,7 @@ def run_class(name: str, seed: int, bar: tqdm) -> dict:
     log = dataclasses.replace(replayed_lap(car, setup_a, drive, f"unseen_{name}"), road_m=None)
     true = replayed(car, setups, drive)
     bar.set_postfix_str(f"{name}: identifying from log A")
-    result = identify_from_log(log, name, car, setup_a)
+    result = identify_from_log(log, name, car, setup_a, known_inertias)
     bar.set_postfix_str(f"{name}: finding the drive")
 
     def at_pass(iteration: drive_iteration.Iteration) -> None:
@@ -253,6 +268,9 @@ def run_class(name: str, seed: int, bar: tqdm) -> dict:
     bar.set_postfix_str(f"{name}: replaying the found drive")
     predicted_setups = [result.setup] + [changed(result.car, result.setup, c) for c in CHANGES]
     predicted = replayed(result.car, predicted_setups, found.result.drive, found.rig.timestep_s)
+    bar.set_postfix_str(f"{name}: the drive of the true car")
+    found_for_true_car = drive_iteration.identify_logged_drive(log, car, setup_a, name)
+    on_true_car = replayed(car, setups, found_for_true_car.result.drive, found_for_true_car.rig.timestep_s)
     truth, identified = physical(car, setup_a), physical(result.car, result.setup)
     fitted = {e.name for e in result.estimates}
     whole, in_band = found.travel_error_pct()
@@ -260,7 +278,7 @@ def run_class(name: str, seed: int, bar: tqdm) -> dict:
         "class": name,
         "seed": seed,
         "unseen_car_factors": {k: round(v, 4) for k, v in factors.items()},
-        "known_facts": known_facts(car, setup_a),
+        "known_facts": known_facts(car, setup_a, known_inertias),
         "physical": {
             k: {
                 "true": truth[k],
@@ -273,6 +291,7 @@ def run_class(name: str, seed: int, bar: tqdm) -> dict:
         "slow_travel_error_pct": _corners(result.error_pct),
         "drive_travel_error_pct": {"whole band": _corners(whole), "in band": _corners(in_band)},
         "changes": compared(true, predicted),
+        TRUE_CAR_KEY: compared(true, on_true_car),
         "wall_s": time.perf_counter() - started,
     }
 
@@ -300,19 +319,39 @@ def print_record(record: dict) -> None:
                 _cell(v["true_change"][c], v["predicted_change"][c], v["error_pct_of_true_change"][c]) for c in CORNERS
             ]
             print(f"  {change:22s}{quantity:40s}" + "".join(cells))
+    print("  worst error of a change, % of the true change (corners within 10 % / with a change to predict):")
+    for change in record["changes"]:
+        line = ", ".join(
+            f"{how} {_worst(record[key][change])}"
+            for how, key in (("identified car", "changes"), ("on the true car", TRUE_CAR_KEY))
+        )
+        print(f"    {change:22s}{line}")
+
+
+def _worst(quantities: dict) -> str:
+    """A change's worst error over every corner and quantity with a change to predict, and how many are within 10 %."""
+    errors = [abs(e) for v in quantities.values() for e in v["error_pct_of_true_change"].values() if e is not None]
+    if not errors:
+        return "-"
+    return f"{max(errors):.1f} % ({sum(e < 10.0 for e in errors)}/{len(errors)})"
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     beside = [c for c in car_classes() if c != "indycar"]
     parser.add_argument("classes", nargs="*", choices=car_classes(), default=beside, metavar="CLASS")
-    classes = parser.parse_args(argv).classes
+    parser.add_argument(
+        "--known-inertias", action="store_true", help="give identification the unseen car's inertias too"
+    )
+    args = parser.parse_args(argv)
+    classes = args.classes
     records = []
     OUT.parent.mkdir(exist_ok=True)
     with tqdm(total=len(classes), desc="setup-change prediction", unit="class") as bar:
         for name in classes:
-            records.append(run_class(name, SEED + car_classes().index(name), bar))
-            write_atomically(OUT, json.dumps({"duration_s": DURATION_S, "classes": records}, indent=1))
+            records.append(run_class(name, SEED + car_classes().index(name), bar, args.known_inertias))
+            run = {"duration_s": DURATION_S, "known_inertias": args.known_inertias, "classes": records}
+            write_atomically(OUT, json.dumps(run, indent=1))
             print_record(records[-1])
             bar.update()
     bare_s = bare_engine_lap_s()
