@@ -22,6 +22,7 @@ from replay.conventions import CORNERS
 from replay.engine.runner import DivergedError
 from replay.fit.known_facts import KnownFacts
 from replay.fit.slow_response import (
+    BUMP_STOP_GAPS,
     COG_HEIGHT_OVER_FLOOR,
     INDEPENDENT_SHARE,
     PARAMETERS,
@@ -85,7 +86,15 @@ ASSUMED = {
 }
 """Quantities of the sheets the slow response does not see (or, the sprung mass, sees only against a known
 stiffness), each with the known fact that gives it: where none does and they are not fitted, they are the starting
-sheets' and the report says they were assumed; stops and tyres always are."""
+sheets' and the report says they were assumed; the stops (but the bump stops' gaps) and tyres always are."""
+REACH_PERCENTILE = 95.0
+"""The log's slow travel into bump at which a bump stop is tried and fitted from, a percentile of its samples
+(:func:`_bump_stops_within_reach`): a car on its stops is on them for more than the last 5 % of its log, so a
+stop begun there carries it where it was carried; one the car never reached then carries it where it was not."""
+STOPS_SHOWN_BY = 0.1
+"""How much of an axle's slow travel error its bump stops must explain for the log to show the car on them: the
+share it falls by with them begun at the log's reach (:func:`_bump_stops_shown`), and the share it rises by
+with the fitted ones put back (:func:`_undetermined_bump_stops_kept`)."""
 LIFT_MARGIN = 0.08
 """The tyre load, as a share of its static load, below which a replayed wheel the log shows on the road is taken as
 lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too,
@@ -399,6 +408,7 @@ def identify(
             candidates = [SPRING_MOTION_RATIOS[axle] if p.name == wheel_rate else p for p in candidates]
     if "sprung_mass_kg" in pinned or known.stiffness_known:
         candidates.insert(0, SPRUNG_MASS)
+    candidates += BUMP_STOP_GAPS.values()
     parameters = tuple(p for p in candidates if p.name not in pinned or pinned[p.name] is not None)
     log = SlowLog.from_lap(lap)
     setup = stops_outside_log(car, setup, lap)
@@ -407,6 +417,15 @@ def identify(
     start_gain = np.array([known.value(g) if g in known else 1.0 for g in TRAVEL_GAINS])
     fitting_gains = lap.fit_travel_gains if fit_travel_gains is None else fit_travel_gains
     gains = tuple(g for g in TRAVEL_GAINS if fitting_gains and (g not in pinned or pinned[g] is not None))
+    probe = _Fit(log, Start(car, setup, parameters), gains, start_gain)
+    if not np.all(np.isfinite(probe.residual(np.zeros(len(parameters) + len(gains))))):
+        raise IdentifyError(f"{lap.source}: the starting car ({car.source}, {setup.name}) diverges on the log's loads")
+    gap_starts = _bump_stops_shown(probe)
+    parameters = tuple(p for p in parameters if p not in BUMP_STOP_GAPS.values() or p.name in gap_starts)
+    for name, log_factor in gap_starts.items():
+        gap_mm = 1e3 * BUMP_STOP_GAPS[name.partition(".")[0]].value(car, setup)
+        begun_mm = gap_mm * math.exp(log_factor)
+        say(f"{name}: the log shows the car on them; fitted from {begun_mm:.1f} mm, its prior on {gap_mm:.1f} mm")
     names = [p.name for p in parameters] + list(gains)
     spread = np.array([pinned.get(name) or prior_spread for name in names])
     as_given = [f for f in known.facts.values() if f.fixed or known.informs(f.name) not in names]
@@ -420,9 +439,7 @@ def identify(
         )
     fit = _Fit(log, Start(car, setup, parameters), gains, start_gain, progress)
     n_travel = log.samples.size * 4  # the travel residual's rows; the lift penalty's follow
-    x = np.zeros(len(names))
-    if not np.all(np.isfinite(fit.residual(x))):
-        raise IdentifyError(f"{lap.source}: the starting car ({car.source}, {setup.name}) diverges on the log's loads")
+    x = np.array([gap_starts.get(name, 0.0) for name in names])
     noise = PRECISION**2 / INDEPENDENT_SHARE  # sigma^2 tau at its floor: the first fit all but unregularised
     for round_number in range(1, ROUNDS + 1):
         with fit.stage(f"fit {round_number}", MAX_EVALUATIONS, "evaluation") as bar:
@@ -440,16 +457,18 @@ def identify(
         )
         if settled:
             break
-    identified_car, identified_setup = fit.start.candidate(x[: len(parameters)])
-    simulated = fit.travel_m(x)
     at_limit = (x - fit.bounds[0] < FD_STEP) | (fit.bounds[1] - x < FD_STEP)
     units = [p.unit for p in parameters] + [""] * len(gains)
     starts = [p.value(car, setup) for p in parameters] + [start_gain[TRAVEL_GAINS.index(g)] for g in gains]
-    values = [p.value(identified_car, identified_setup) for p in parameters] + [
+    fitted_car, fitted_setup = fit.start.candidate(x[: len(parameters)])
+    values = [p.value(fitted_car, fitted_setup) for p in parameters] + [
         fit.gain(x)[2 * TRAVEL_GAINS.index(g)] for g in gains
     ]
     priors = [_prior_text(name, s, known, name in pinned, setup.name) for name, s in zip(names, spread, strict=True)]
     estimates = _estimates(names, units, starts, values, covariance, at_limit, spread, priors)
+    x, estimates = _undetermined_bump_stops_kept(fit, x, estimates)
+    identified_car, identified_setup = fit.start.candidate(x[: len(parameters)])
+    simulated = fit.travel_m(x)
     estimates += _offset_estimates(log, simulated, covariance, mean_jac, variance * tau)
     with fit.stage("verdicts", len(estimates), "quantities", timed=False) as bar:
         determined = sum(e.determined for e in estimates)
@@ -470,6 +489,70 @@ def identify(
         problems=tuple(_problems(estimates, class_ranges)),
         judged_class=class_ranges[0] if class_ranges else "",
     )
+
+
+def _bump_stops_within_reach(fit: _Fit, x: np.ndarray) -> np.ndarray:
+    """``x`` with each fitted bump-stop gap (:data:`BUMP_STOP_GAPS`) begun no further out than the log's slow travel
+    reaches (its :data:`REACH_PERCENTILE` over the axle's corners, in the model's wheel travel: the log's about its
+    mean, on the model's mean, over the travel gain). A stop beyond that moves no slow travel, so a fit begun there
+    could never find one the car runs on; one begun inside it is pushed out by a log that shows none. The prior
+    stays on the sheet's gap."""
+    log = fit.log
+    simulated = fit.travel_m(x)
+    reading = log.travel_m - log.mean_m(log.travel_m) + log.mean_m(simulated)
+    reach_m = np.percentile(reading, REACH_PERCENTILE, axis=0) / fit.gain(x)
+    out = x.copy()
+    for j, parameter in enumerate(fit.start.parameters):
+        if parameter in BUMP_STOP_GAPS.values():
+            axle = parameter.name.partition(".")[0]
+            corners = reach_m[[2, 3] if axle == "rear" else [0, 1]]
+            gap_m = parameter.value(fit.start.car, fit.start.setup)
+            out[j] = min(0.0, math.log(max(float(corners.max()), parameter.limits[0]) / gap_m))
+    return out
+
+
+def _bump_stops_shown(probe: _Fit) -> dict[str, float]:
+    """The bump-stop gaps the log shows the car on, each with the log factor of its sheet's gap it is fitted from:
+    those whose stops, begun at the log's reach (:func:`_bump_stops_within_reach`), take the starting car's slow
+    travel error on their axle down by :data:`STOPS_SHOWN_BY` or more. A stop the car stays off moves nothing
+    there, and one fitted anyway would only stand in for what else the model misses at the top of its travel."""
+    x = np.zeros(len(probe.start.parameters) + len(probe.gain_axles))
+    within = _bump_stops_within_reach(probe, x)
+    gaps = [j for j, p in enumerate(probe.start.parameters) if p in BUMP_STOP_GAPS.values() and within[j] < 0]
+    points = [x] + [np.where(np.arange(x.size) == j, within, x) for j in gaps]
+    errors = [probe.log.error_pct(travel) for travel, _ in probe.simulated(points)]
+    shown = {}
+    for k, j in enumerate(gaps, start=1):
+        parameter = probe.start.parameters[j]
+        corners = [2, 3] if parameter.name.startswith("rear") else [0, 1]
+        if 1 - np.mean(errors[k][corners]) / np.mean(errors[0][corners]) >= STOPS_SHOWN_BY:
+            shown[parameter.name] = float(within[j])
+    return shown
+
+
+def _undetermined_bump_stops_kept(
+    fit: _Fit, x: np.ndarray, estimates: list[Estimate]
+) -> tuple[np.ndarray, list[Estimate]]:
+    """A bump-stop gap the log does not show the car on is put back where it started (the sheet's, or a known one):
+    one it does not determine, or one without which, the rest as fitted, the axle's slow travel error would be
+    less than :data:`STOPS_SHOWN_BY` worse. The log then says only that the stops lie beyond its reach, not where;
+    and a stop fitted at the top of the log's travel there stands in for what else the model misses (the flat
+    road's, at speed), not for a stop the car runs on."""
+    x, estimates = x.copy(), list(estimates)
+    fitted_pct = fit.log.error_pct(fit.travel_m(x))
+    for j, parameter in enumerate(fit.start.parameters):
+        if parameter not in BUMP_STOP_GAPS.values() or x[j] == 0.0:
+            continue
+        at_start = x.copy()
+        at_start[j] = 0.0
+        corners = [2, 3] if parameter.name.startswith("rear") else [0, 1]
+        worse = float(np.mean(fit.log.error_pct(fit.travel_m(at_start))[corners]) / np.mean(fitted_pct[corners]) - 1)
+        if not estimates[j].determined or worse < STOPS_SHOWN_BY:
+            x[j] = 0.0
+            why = "not determined" if not estimates[j].determined else f"the slow error {worse:+.0%} without it"
+            note = f"{estimates[j].prior}; {why}: its start kept"
+            estimates[j] = dataclasses.replace(estimates[j], identified=estimates[j].start, prior=note)
+    return x, estimates
 
 
 def _prior_text(name: str, spread: float, known: KnownFacts, pinned: bool, sheet: str) -> str:

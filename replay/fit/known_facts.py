@@ -29,7 +29,7 @@ from pathlib import Path
 
 from replay.cli import closest
 from replay.conventions import AXLES, GRAVITY_MPS2
-from replay.fit.slow_response import raise_cog_over_floor, scale_cog_height, scaled_curve
+from replay.fit.slow_response import raise_cog_over_floor, scale_cog_height, scaled_curve, shifted_bump_stop
 from replay.full_car.car import Car, CarError
 from replay.full_car.setup import Setup, cog_height_at_ride_heights_m, setup_from_dict
 from replay.input_files import read_toml
@@ -57,6 +57,7 @@ KEYS = {
             "damper_force_n_vs_velocity_mps": ("N vs m/s", "damper's dyno curve, at the shaft", (-1e5, 1e5)),
             "wheel_rate_n_per_m": ("N/m", "spring rate at the wheel (coil x motion ratio^2)", (1e3, 2e6)),
             "static_ride_height_m": ("m", "static ride height", (0.005, 0.5)),
+            "bump_stop_gap_m": ("m", "wheel travel from static to where the bump stops begin", (0.002, 0.15)),
             "roll_stiffness_nm_per_deg": ("N m/deg", "roll stiffness, springs and anti-roll bar", (1.0, 20000.0)),
             "travel_gain": ("", "log channel's travel per wheel travel (a damper pot's motion ratio)", (0.2, 5.0)),
         }.items()
@@ -74,7 +75,7 @@ PINNED_AS_GIVEN = (
     "cog_height_m",
     "aero.cl_a_m2",
     "aero.front_share",
-    *(f"{axle}.{key}" for axle in AXLES for key in ("roll_stiffness_nm_per_deg", "travel_gain")),
+    *(f"{axle}.{key}" for axle in AXLES for key in ("roll_stiffness_nm_per_deg", "travel_gain", "bump_stop_gap_m")),
 )
 """The facts that are identification's parameters as they stand (the rest are turned into them, or set only)."""
 
@@ -233,6 +234,9 @@ class KnownFacts:
                 section["spring_force_n_vs_compression_m"] = scaled_curve(curve, factor)
             if f"{axle}.roll_stiffness_nm_per_deg" in self:
                 section["roll_stiffness_nm_per_deg"] = self.value(f"{axle}.roll_stiffness_nm_per_deg")
+            if f"{axle}.bump_stop_gap_m" in self:
+                key, gap_m = "bump_stop_force_n_vs_travel_m", self.value(f"{axle}.bump_stop_gap_m")
+                section[key] = shifted_bump_stop(section[key], gap_m)
         if self.ride_heights_known:
             data.pop("cog_height_m", None)
             for axle in AXLES:

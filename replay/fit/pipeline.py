@@ -170,7 +170,7 @@ def format_report(identification: Identification) -> str:
     if identification.assumed:
         lines.append(
             f"assumed (the starting sheets', neither known nor fitted): {', '.join(identification.assumed)}; and "
-            "every sheet's stops, tyres and geometry"
+            "every sheet's stop stiffnesses, rebound stops, tyres and geometry"
         )
     for label, values in (("start", identification.start_error_pct), ("identified", identification.error_pct)):
         corners = ", ".join(f"{c} {v:.1f} %" for c, v in zip(CORNERS, values, strict=True))

@@ -205,6 +205,38 @@ SPRING_MOTION_RATIOS = {
 """An axle's coil travel per wheel travel, in place of its wheel rate where the coil's rate is known and the ratio
 is not (a simulator's garage setup gives the coil): the wheel rate k MR^2 is fitted through the ratio, the coil as
 known."""
+
+
+def shifted_bump_stop(curve, gap_m: float) -> list[list[float]]:
+    """A bump stop's curve (``[[travel, force], ...]``, beginning where the stop does) moved whole to begin at
+    ``gap_m`` of wheel travel from static."""
+    shift_m = gap_m - curve[0][0]
+    return [[x + shift_m, f] for x, f in curve]
+
+
+def _scale_bump_stop_gap(axle: str) -> Callable[[dict, dict, float], None]:
+    def scale(car_data, setup_data, factor):
+        curve = setup_data[axle]["bump_stop_force_n_vs_travel_m"]
+        setup_data[axle]["bump_stop_force_n_vs_travel_m"] = shifted_bump_stop(curve, factor * curve[0][0])
+
+    return scale
+
+
+BUMP_STOP_GAPS = {
+    axle: Parameter(
+        f"{axle}.bump_stop_gap_m",
+        "m",
+        lambda car, setup, axle=axle: float(getattr(setup, axle).bump_stop.x[0]),
+        _scale_bump_stop_gap(axle),
+        limits=(0.002, 0.15),
+    )
+    for axle in AXLES
+}
+"""The wheel travel from static at which an axle's bump stops begin, their curve moved whole. A car the aero pushes
+onto its stops at speed travels no further there, and on springs alone its model would fit a softer downforce to
+the log; where its slow travel stays off them, the log says only that they lie beyond it
+(replay/fit/identification.py starts the gap inside the log's reach and keeps the sheet's where the log does not
+determine it)."""
 SPRUNG_MASS = Parameter("sprung_mass_kg", "kg", lambda car, setup: car.sprung_mass_kg, _scale_sprung_mass)
 """The sprung mass, its inertias with it. The slow travels see it only against a stiffness (a car twice as heavy
 on springs and bars twice as stiff, with twice the downforce, travels as far) and, its load transfer, only times
