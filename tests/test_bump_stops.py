@@ -10,6 +10,7 @@ there.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import sys
 from pathlib import Path
@@ -19,7 +20,8 @@ import pytest
 from replay.fit import identification
 from replay.fit.car_class import class_car_and_setup, class_drive
 from replay.fit.known_facts import KnownFacts
-from replay.fit.slow_response import replayed_lap
+from replay.fit.slow_response import replayed_lap, shifted_bump_stop
+from replay.full_car.setup import setup_from_dict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 import bench_setup_change as bench  # noqa: E402 (bench/ is not a package)
@@ -95,3 +97,16 @@ def test_a_known_gap_is_set_and_not_fitted():
         sheet.front.bump_stop.x[-1] - sheet.front.bump_stop.x[0]
     )
     assert known.pinned(class_car_and_setup("gt3")[0]) == {"front.bump_stop_gap_m": None}
+
+
+def test_a_stop_that_begins_at_static_is_left_as_it_is():
+    """A gap of nothing has no log factor to fit: the car identifies on it, its stops where the sheet has them."""
+    car, setup = class_car_and_setup("gt3")
+    data = copy.deepcopy(setup.to_dict())
+    front = data["front"]
+    front["bump_stop_force_n_vs_travel_m"] = shifted_bump_stop(front["bump_stop_force_n_vs_travel_m"], 0.0)
+    at_static = setup_from_dict(data, source="gt3, front bump stops at static", car=car)
+    log = dataclasses.replace(replayed_lap(car, at_static, class_drive("gt3", 20.0), "gt3_log"), road_m=None)
+    result = identification.identify(log, car, at_static)
+    assert "front.bump_stop_gap_m" not in _estimates(result)
+    assert result.setup.front.bump_stop.x[0] == 0.0

@@ -408,7 +408,7 @@ def identify(
             candidates = [SPRING_MOTION_RATIOS[axle] if p.name == wheel_rate else p for p in candidates]
     if "sprung_mass_kg" in pinned or known.stiffness_known:
         candidates.insert(0, SPRUNG_MASS)
-    candidates += BUMP_STOP_GAPS.values()
+    candidates += [p for p in BUMP_STOP_GAPS.values() if p.value(car, setup) >= p.limits[0]]  # not a stop at static
     parameters = tuple(p for p in candidates if p.name not in pinned or pinned[p.name] is not None)
     log = SlowLog.from_lap(lap)
     setup = stops_outside_log(car, setup, lap)
