@@ -146,14 +146,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --telemetry: the rear wheels' road is the front wheels' a wheelbase later, so that the found "
         "road is one road",
     )
-    parser.add_argument(
-        "--vertical-acceleration-weight",
-        type=bounded_number(0, 100, "a weight"),
-        default=0.0,
-        metavar="W",
-        help="with --telemetry, where the log has a vertical acceleration: match the body heave it integrates to as "
-        "well, a metre of it as W metres of travel. Default: %(default)s (off)",
-    )
+    for flag, matched in (
+        ("--vertical-acceleration-weight", "a vertical acceleration: match the body heave it integrates to"),
+        ("--ride-height-weight", "its four ride heights: match each axle's (the road's heave under the floor)"),
+    ):
+        parser.add_argument(
+            flag,
+            type=bounded_number(0, 100, "a weight"),
+            default=0.0,
+            metavar="W",
+            help=f"with --telemetry, where the log has {matched} as well, a metre of it as W metres of travel. "
+            "Default: %(default)s (off)",
+        )
     parser.add_argument("--out", type=folder_path, default=LOGS_DIR, help=f"{OUT_WRITTEN_INTO}. Default: %(default)s")
     parser.add_argument("--duration", type=float, help="replay only the first S seconds of the lap")
     parser.add_argument(
@@ -290,6 +294,7 @@ def telemetry_options(args: argparse.Namespace) -> dict[str, bool]:
         "--setup-file": args.setup_file is not None,
         "--tie-rear-road": args.tie_rear_road,
         "--vertical-acceleration-weight": args.vertical_acceleration_weight != 0.0,
+        "--ride-height-weight": args.ride_height_weight != 0.0,
     }
 
 
@@ -334,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
                 fit_travel_gains=args.fit_travel_gains,
                 tie_rear_road=args.tie_rear_road,
                 vertical_acceleration_weight=args.vertical_acceleration_weight,
+                ride_height_weight=args.ride_height_weight,
                 max_steps=args.max_steps,
                 known=known_facts(args.telemetry, args.setup_file, args.known),
                 car_class=args.car_class,

@@ -423,19 +423,36 @@ def test_a_logged_vertical_acceleration_is_matched_when_weighed(linear_lap):
     assert travel_weighed < 6.0
 
 
-def test_a_tied_road_without_speed_is_refused_in_one_line(tmp_path, capsys):
-    """A wheelbase later is a time only at speed: --tie-rear-road on a log with no speed is refused before anything
-    is identified or written."""
-    from replay import lap as lap_cli
+def _slow_travels_log(path, speed_mps: float):
+    """A 12 s log CSV of travels at 0.5 Hz, at a constant speed, nothing else: enough to be read, and refused."""
     from replay.telemetry.logged_lap import Lap, write_lap_csv
 
     time_s = np.arange(0.0, 12.0, 0.01)
     zeros = np.zeros_like(time_s)
     travel = 0.002 * np.sin(2 * np.pi * 0.5 * time_s)[:, None] * np.ones(4)
-    log = tmp_path / "no_speed.csv"
-    write_lap_csv(Lap("no_speed", time_s, zeros, zeros, zeros, zeros, travel), log)
-    out = tmp_path / "out"
+    write_lap_csv(Lap(path.stem, time_s, zeros, zeros, zeros, zeros + speed_mps, travel), path)
+    return path
+
+
+def test_a_tied_road_without_speed_is_refused_in_one_line(tmp_path, capsys):
+    """A wheelbase later is a time only at speed: --tie-rear-road on a log with no speed is refused before anything
+    is identified or written."""
+    from replay import lap as lap_cli
+
+    log, out = _slow_travels_log(tmp_path / "no_speed.csv", speed_mps=0.0), tmp_path / "out"
     assert lap_cli.main(["--telemetry", str(log), "--tie-rear-road", "--out", str(out), "--headless"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"error: {log}: speed_mps: --tie-rear-road needs"), err
+    assert not out.exists()
+
+
+def test_a_ride_height_weight_on_a_log_without_ride_heights_is_refused_in_one_line(tmp_path, capsys):
+    from replay import lap as lap_cli
+
+    log, out = _slow_travels_log(tmp_path / "no_ride_heights.csv", speed_mps=30.0), tmp_path / "out"
+    argv = ["--telemetry", str(log), "--ride-height-weight", "3", "--out", str(out), "--headless"]
+    assert lap_cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: {log}: ride_height_fl_m, "), err
+    assert "--ride-height-weight" in err
     assert not out.exists()

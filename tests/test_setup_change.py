@@ -9,15 +9,20 @@ drive and compared with the true car's replay of the true road.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "bench"))
 import bench_setup_change as bench  # noqa: E402 (bench/ is not a package)
 
+from replay.fit import drive_iteration  # noqa: E402
+from replay.fit.car_class import class_drive  # noqa: E402
+from replay.fit.slow_response import replayed_lap  # noqa: E402
 from replay.full_car.car import car_classes  # noqa: E402
 
 TOLERANCE_PCT = 10.0
@@ -50,3 +55,22 @@ def test_a_setup_change_is_predicted_at_every_corner(gt4_record, change):
                 judged += 1
                 assert abs(error) < tolerance, (change, quantity, corner, values)
     assert judged >= 6, f"{change}: only {judged} corners had a change to predict"
+
+
+def test_logged_ride_heights_pin_the_road_heave_the_travels_miss():
+    """The unseen F3 strikes its floor and runs on its bump stops: its drive found from the travels alone, even on
+    the true car, leaves 13-17 % of them unmatched over the whole band, as the road's heave under the floor, which
+    the travels hardly see, decides where. Its logged ride heights (each axle's at both corners) weighed as well pin
+    that heave (docs/results.md, "The car or the drive")."""
+    car, setup, _ = bench.unseen_car("f3", bench.SEED + car_classes().index("f3"))
+    drive = class_drive("f3", bench.DURATION_S)
+    true = bench.replayed(car, [setup], drive)[0]
+    log = dataclasses.replace(
+        replayed_lap(car, setup, drive, "f3"), road_m=None, ride_height_m=np.repeat(true.ride_height_m, 2, axis=1)
+    )
+    alone, weighed = (
+        drive_iteration.identify_logged_drive(log, car, setup, "f3", ride_height_weight=weight).travel_error_pct()[0]
+        for weight in (0.0, 3.0)
+    )
+    assert alone.min() > 10.0  # measured 13.5-17.4 %
+    assert weighed.max() < 0.4 * alone.min()  # measured 2.8-4.1 %

@@ -42,6 +42,7 @@ from collections.abc import Callable
 import numpy as np
 
 from replay.conventions import CORNERS
+from replay.engine.platform import aero_ride_height_m
 from replay.engine.runner import DivergedError
 from replay.fit.drive_signals import (
     band_passed,
@@ -169,6 +170,8 @@ class _Matching:
     window: np.ndarray
     heave_weight: float
     """Metres of travel a metre of body heave weighs as; 0: the travels alone are matched."""
+    ride_height_weight: float
+    """Metres of travel a metre of ride height (front and rear) weighs as; 0: not matched."""
     tie_rear_road: bool
     in_band_target: np.ndarray | None
     """The target travels in :data:`TRAVEL_BAND_HZ` where the band matched is another: each pass's error there too."""
@@ -183,6 +186,8 @@ class _Matching:
         tie_rear_road: bool,
         vertical_acceleration_mps2: np.ndarray | None,
         vertical_acceleration_weight: float,
+        ride_height_m: np.ndarray | None = None,
+        ride_height_weight: float = 0.0,
     ) -> _Matching:
         dt = rig.timestep_s
         target = band_passed(target_travel_m, dt, band_hz)
@@ -190,18 +195,29 @@ class _Matching:
         if weight > 0:
             logged_heave = heave_from_vertical_acceleration(vertical_acceleration_mps2, dt)
             target = np.hstack([target, weight * band_passed(logged_heave[:, None], dt, band_hz)])
+        height_weight = ride_height_weight if ride_height_m is not None else 0.0
+        if height_weight > 0:
+            target = np.hstack([target, height_weight * band_passed(ride_height_m, dt, band_hz)])
         in_band = None if tuple(band_hz) == TRAVEL_BAND_HZ else band_passed(target_travel_m, dt, TRAVEL_BAND_HZ)
         window = settled_window(loads.time_s)
-        return cls(rig, loads, band_hz, target, window, max(weight, 0.0), tie_rear_road, in_band)
+        return cls(
+            rig, loads, band_hz, target, window, max(weight, 0.0), max(height_weight, 0.0), tie_rear_road, in_band
+        )
 
     def outputs(self, qpos: np.ndarray) -> np.ndarray:
         """What is matched: the travels (n, 4), then the weighed body heave above
-        :data:`replay.fit.drive_signals.HEAVE_FROM_AZ_HZ` where the vertical acceleration is a target."""
-        travel = self.rig.travel_m(qpos)
-        if self.heave_weight <= 0:
-            return travel
-        heave = high_passed(qpos[:, self.rig.car_qadr[0][0]], self.rig.timestep_s, np.ones_like)
-        return np.column_stack([travel, self.heave_weight * heave])
+        :data:`replay.fit.drive_signals.HEAVE_FROM_AZ_HZ` where the vertical acceleration is a target, then the
+        weighed front and rear ride heights where they are."""
+        rig = self.rig
+        outputs = [rig.travel_m(qpos)]
+        if self.heave_weight > 0:
+            heave = high_passed(qpos[:, rig.car_qadr[0][0]], rig.timestep_s, np.ones_like)
+            outputs.append(self.heave_weight * heave[:, None])
+        if self.ride_height_weight > 0:
+            body_q, post_m = qpos[:, rig.car_qadr[0][:3]], qpos[:, rig.post_qadr[0]]
+            forces = rig.forces[0]
+            outputs.append(self.ride_height_weight * aero_ride_height_m(body_q, post_m, forces.car, forces.setup))
+        return np.hstack(outputs)
 
     def scored(self, number: int, output: np.ndarray | None) -> tuple[Iteration, np.ndarray | None]:
         """A pass's band travel error per corner and its windowed error history (every output, about its mean); a
@@ -255,6 +271,8 @@ def identify_drive(
     tie_rear_road: bool = False,
     vertical_acceleration_mps2: np.ndarray | None = None,
     vertical_acceleration_weight: float = 0.0,
+    ride_height_m: np.ndarray | None = None,
+    ride_height_weight: float = 0.0,
 ) -> IdentifiedDrive:
     """The drive (road, and body-load corrections) under which ``rig``'s first car reproduces
     ``target_travel_m`` ((n, 4), m, bump > 0).
@@ -271,11 +289,22 @@ def identify_drive(
     ``tie_rear_road`` every road tried is :func:`one_road`. A logged body vertical acceleration (n,), m/s^2,
     with a weight above 0 is a further target: the body heave it integrates to
     (:func:`heave_from_vertical_acceleration`), a metre of it weighed as ``vertical_acceleration_weight`` metres
-    of travel, which sees the road's slow heave where the travels hardly do.
+    of travel, which sees the road's slow heave where the travels hardly do. A logged ride height (n, 2: the floor
+    above the road at the front and rear aero reference points, m) with a weight above 0 is one too, a metre of it
+    weighed as ``ride_height_weight`` metres of travel: it sees the road's heave under the floor, which the travels
+    hardly see and the floor's strikes and the aero answer to.
     """
     dt = rig.timestep_s
     match = _Matching.of(
-        rig, loads, target_travel_m, band_hz, tie_rear_road, vertical_acceleration_mps2, vertical_acceleration_weight
+        rig,
+        loads,
+        target_travel_m,
+        band_hz,
+        tie_rear_road,
+        vertical_acceleration_mps2,
+        vertical_acceleration_weight,
+        ride_height_m,
+        ride_height_weight,
     )
     inputs = np.zeros((target_travel_m.shape[0], 7))  # pass 0: what the loads alone do
     response, output = identify_frequency_response(rig, match.drive_of(inputs), outputs=match.outputs)
@@ -355,11 +384,14 @@ def identify_logged_drive(
     *,
     tie_rear_road: bool = False,
     vertical_acceleration_weight: float = 0.0,
+    ride_height_weight: float = 0.0,
     progress: Callable[[Iteration], None] | None = None,
 ) -> LoggedDrive:
     """The whole-band drive under which ``car`` with ``setup`` reproduces a :class:`replay.telemetry.logged_lap.Lap`'s
     travels: the log's a_x, a_y and speed are the loads, its vertical acceleration a further target where it has
-    one (a log without a_z has zeros there) and ``vertical_acceleration_weight`` is above 0."""
+    one (a log without a_z has zeros there) and ``vertical_acceleration_weight`` is above 0, and its ride heights
+    where it has them and ``ride_height_weight`` is above 0 (each axle's two corners' mean, its mean left out as the
+    travels' is: a ride-height sensor's zero is not the model's floor)."""
     rig = Rig([setup], car=car, timestep_s=STEP_S)
     flat = np.zeros((lap.time_s.size, 4))
     loads = rig.prepare(Drive(name, lap.time_s, flat, lap.ax_mps2, lap.ay_mps2, lap.speed_mps))
@@ -369,6 +401,10 @@ def identify_logged_drive(
 
     target = np.column_stack([on_rig_step(lap.travel_m[:, i]) for i in range(4)])
     has_az = bool(np.any(lap.az_mps2 != 0))
+    ride_height = None
+    if lap.ride_height_m is not None:
+        axles = np.column_stack([lap.ride_height_m[:, :2].mean(axis=1), lap.ride_height_m[:, 2:].mean(axis=1)])
+        ride_height = np.column_stack([on_rig_step(axles[:, k]) for k in range(2)])
     result = identify_drive(
         rig,
         loads,
@@ -379,6 +415,8 @@ def identify_logged_drive(
         tie_rear_road=tie_rear_road,
         vertical_acceleration_mps2=on_rig_step(lap.az_mps2) if has_az else None,
         vertical_acceleration_weight=vertical_acceleration_weight,
+        ride_height_m=ride_height,
+        ride_height_weight=ride_height_weight,
     )
     return LoggedDrive(rig, loads, target, result)
 

@@ -270,6 +270,7 @@ def drive_from_telemetry(
     fit_travel_gains: bool | None = None,
     tie_rear_road: bool = False,
     vertical_acceleration_weight: float = 0.0,
+    ride_height_weight: float = 0.0,
     max_steps: int = MAX_STEPS,
     progress: bool = True,
     known: KnownFacts | None = None,
@@ -289,6 +290,12 @@ def drive_from_telemetry(
         raise TelemetryError(
             f"{path}: speed_mps: --tie-rear-road needs the car's speed (a wheelbase later is a time only at speed), "
             f"expected at least {MIN_SPEED_MPS:g} m/s, got at most {lap.speed_mps.max():.3g} m/s"
+        )
+    if ride_height_weight > 0 and lap.ride_height_m is None:
+        raise TelemetryError(
+            f"{path}: ride_height_fl_m, ride_height_fr_m, ride_height_rl_m, ride_height_rr_m: --ride-height-weight "
+            "matches the log's ride heights, expected all four in it (a channel map names them: docs/inputs.md), got "
+            "none"
         )
     label = f"{path.stem}_lap{lap_number}" if lap_number is not None else f"{path.stem}_fastest"
     proposal = propose_class(lap) if car is None and setup_path is None else None
@@ -335,6 +342,7 @@ def drive_from_telemetry(
             label,
             tie_rear_road=tie_rear_road,
             vertical_acceleration_weight=vertical_acceleration_weight,
+            ride_height_weight=ride_height_weight,
             progress=show,
         )
     result = found.result
