@@ -21,6 +21,7 @@ class's wall time is also given as a ratio to one replay of the default lap by t
     python bench/bench_setup_change.py              # every class but the IndyCar
     python bench/bench_setup_change.py gt3 indycar  # the classes named
     python bench/bench_setup_change.py --known-inertias  # the inertias known too, as from CAD or a swing test
+    python bench/bench_setup_change.py --ride-height-weight 3  # the logged ride heights matched too
 """
 
 from __future__ import annotations
@@ -245,7 +246,7 @@ def physical(car: Car, setup: Setup) -> dict[str, float]:
     return {"sprung_mass_kg": car.sprung_mass_kg} | {p.name: p.value(car, setup) for p in _parameters(setup)}
 
 
-def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False) -> dict:
+def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False, ride_height_weight: float = 0.0) -> dict:
     """One class's record: the unseen car, the identification and drive found, and the changes compared, as
     predicted on the identified car and on the true car over the drive found for each."""
     started = time.perf_counter()
@@ -253,8 +254,11 @@ def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False) -> 
     setups = [setup_a] + [changed(car, setup_a, change) for change in CHANGES]
     drive = class_drive(name, DURATION_S)
     bar.set_postfix_str(f"{name}: log A and the true setups B")
-    log = dataclasses.replace(replayed_lap(car, setup_a, drive, f"unseen_{name}"), road_m=None)
     true = replayed(car, setups, drive)
+    logged_ride_height_m = np.repeat(true[0].ride_height_m, 2, axis=1)  # each axle's at both its corners
+    log = dataclasses.replace(
+        replayed_lap(car, setup_a, drive, f"unseen_{name}"), road_m=None, ride_height_m=logged_ride_height_m
+    )
     bar.set_postfix_str(f"{name}: identifying from log A")
     result = identify_from_log(log, name, car, setup_a, known_inertias)
     bar.set_postfix_str(f"{name}: finding the drive")
@@ -262,14 +266,15 @@ def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False) -> 
     def at_pass(iteration: drive_iteration.Iteration) -> None:
         bar.set_postfix_str(f"{name}: drive pass {iteration.number}, {iteration.score:.1f} %")
 
+    weighed = {"ride_height_weight": ride_height_weight}
     found = drive_iteration.identify_logged_drive(
-        result.wheel_travel_lap(log), result.car, result.setup, name, progress=at_pass
+        result.wheel_travel_lap(log), result.car, result.setup, name, progress=at_pass, **weighed
     )
     bar.set_postfix_str(f"{name}: replaying the found drive")
     predicted_setups = [result.setup] + [changed(result.car, result.setup, c) for c in CHANGES]
     predicted = replayed(result.car, predicted_setups, found.result.drive, found.rig.timestep_s)
     bar.set_postfix_str(f"{name}: the drive of the true car")
-    found_for_true_car = drive_iteration.identify_logged_drive(log, car, setup_a, name)
+    found_for_true_car = drive_iteration.identify_logged_drive(log, car, setup_a, name, **weighed)
     on_true_car = replayed(car, setups, found_for_true_car.result.drive, found_for_true_car.rig.timestep_s)
     truth, identified = physical(car, setup_a), physical(result.car, result.setup)
     fitted = {e.name for e in result.estimates}
@@ -343,14 +348,27 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--known-inertias", action="store_true", help="give identification the unseen car's inertias too"
     )
+    parser.add_argument(
+        "--ride-height-weight",
+        type=float,
+        default=0.0,
+        metavar="W",
+        help="match the logged ride heights too, a metre of them as W metres of travel (default: off)",
+    )
     args = parser.parse_args(argv)
     classes = args.classes
     records = []
     OUT.parent.mkdir(exist_ok=True)
     with tqdm(total=len(classes), desc="setup-change prediction", unit="class") as bar:
         for name in classes:
-            records.append(run_class(name, SEED + car_classes().index(name), bar, args.known_inertias))
-            run = {"duration_s": DURATION_S, "known_inertias": args.known_inertias, "classes": records}
+            seed = SEED + car_classes().index(name)
+            records.append(run_class(name, seed, bar, args.known_inertias, args.ride_height_weight))
+            run = {
+                "duration_s": DURATION_S,
+                "known_inertias": args.known_inertias,
+                "ride_height_weight": args.ride_height_weight,
+                "classes": records,
+            }
             write_atomically(OUT, json.dumps(run, indent=1))
             print_record(records[-1])
             bar.update()
