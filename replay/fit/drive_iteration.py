@@ -402,7 +402,7 @@ def identify_logged_drive(
     target = np.column_stack([on_rig_step(lap.travel_m[:, i]) for i in range(4)])
     has_az = bool(np.any(lap.az_mps2 != 0))
     ride_height = None
-    if lap.ride_height_m is not None:
+    if lap.ride_height_m is not None and ride_height_weight > 0:
         axles = np.column_stack([lap.ride_height_m[:, :2].mean(axis=1), lap.ride_height_m[:, 2:].mean(axis=1)])
         ride_height = np.column_stack([on_rig_step(axles[:, k]) for k in range(2)])
     result = identify_drive(

@@ -491,6 +491,13 @@ def identify(
     )
 
 
+def _gap_corners(parameter: Parameter) -> list[int] | None:
+    """The corners (fl, fr, rl, rr indices) of a bump-stop gap's axle; None for a parameter that is no gap."""
+    if parameter not in BUMP_STOP_GAPS.values():
+        return None
+    return [2, 3] if parameter.name.startswith("rear") else [0, 1]
+
+
 def _bump_stops_within_reach(fit: _Fit, x: np.ndarray) -> np.ndarray:
     """``x`` with each fitted bump-stop gap (:data:`BUMP_STOP_GAPS`) begun no further out than the log's slow travel
     reaches (its :data:`REACH_PERCENTILE` over the axle's corners, in the model's wheel travel: the log's about its
@@ -503,11 +510,10 @@ def _bump_stops_within_reach(fit: _Fit, x: np.ndarray) -> np.ndarray:
     reach_m = np.percentile(reading, REACH_PERCENTILE, axis=0) / fit.gain(x)
     out = x.copy()
     for j, parameter in enumerate(fit.start.parameters):
-        if parameter in BUMP_STOP_GAPS.values():
-            axle = parameter.name.partition(".")[0]
-            corners = reach_m[[2, 3] if axle == "rear" else [0, 1]]
+        corners = _gap_corners(parameter)
+        if corners is not None:
             gap_m = parameter.value(fit.start.car, fit.start.setup)
-            out[j] = min(0.0, math.log(max(float(corners.max()), parameter.limits[0]) / gap_m))
+            out[j] = min(0.0, math.log(max(float(reach_m[corners].max()), parameter.limits[0]) / gap_m))
     return out
 
 
@@ -518,13 +524,16 @@ def _bump_stops_shown(probe: _Fit) -> dict[str, float]:
     there, and one fitted anyway would only stand in for what else the model misses at the top of its travel."""
     x = np.zeros(len(probe.start.parameters) + len(probe.gain_axles))
     within = _bump_stops_within_reach(probe, x)
-    gaps = [j for j, p in enumerate(probe.start.parameters) if p in BUMP_STOP_GAPS.values() and within[j] < 0]
-    points = [x] + [np.where(np.arange(x.size) == j, within, x) for j in gaps]
+    gaps = [j for j, p in enumerate(probe.start.parameters) if _gap_corners(p) is not None and within[j] < 0]
+    points = [x]
+    for j in gaps:
+        points.append(x.copy())
+        points[-1][j] = within[j]
     errors = [probe.log.error_pct(travel) for travel, _ in probe.simulated(points)]
     shown = {}
     for k, j in enumerate(gaps, start=1):
         parameter = probe.start.parameters[j]
-        corners = [2, 3] if parameter.name.startswith("rear") else [0, 1]
+        corners = _gap_corners(parameter)
         if 1 - np.mean(errors[k][corners]) / np.mean(errors[0][corners]) >= STOPS_SHOWN_BY:
             shown[parameter.name] = float(within[j])
     return shown
@@ -541,11 +550,11 @@ def _undetermined_bump_stops_kept(
     x, estimates = x.copy(), list(estimates)
     fitted_pct = fit.log.error_pct(fit.travel_m(x))
     for j, parameter in enumerate(fit.start.parameters):
-        if parameter not in BUMP_STOP_GAPS.values() or x[j] == 0.0:
+        corners = _gap_corners(parameter)
+        if corners is None or x[j] == 0.0:
             continue
         at_start = x.copy()
         at_start[j] = 0.0
-        corners = [2, 3] if parameter.name.startswith("rear") else [0, 1]
         worse = float(np.mean(fit.log.error_pct(fit.travel_m(at_start))[corners]) / np.mean(fitted_pct[corners]) - 1)
         if not estimates[j].determined or worse < STOPS_SHOWN_BY:
             x[j] = 0.0
