@@ -27,7 +27,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from bench_identify import LOGGED_CAR_FACTORS, bare_engine_lap_s  # tests/cases.py's
+from bench_identify import bare_engine_lap_s, logged_car  # tests/cases.py's
 from bench_lap import native_controls, native_rig, time_rollout
 
 from replay.fit import drive_iteration, identification, slow_response
@@ -192,11 +192,8 @@ def identified_and_iterated(
 
 def whole_band() -> None:
     bare_s = bare_engine_lap_s()
-    car = Car.default()
-    start = identification.Start(car, load_setup(), slow_response.PARAMETERS)
-    _, logged_setup = start.candidate(np.log([LOGGED_CAR_FACTORS.get(p.name, 1.0) for p in slow_response.PARAMETERS]))
     logged = dataclasses.replace(
-        slow_response.replayed_lap(car, logged_setup, default_lap(), "changed_indycar"), road_m=None
+        slow_response.replayed_lap(*logged_car(), default_lap(), "changed_indycar"), road_m=None
     )
     with tempfile.TemporaryDirectory() as folder:  # through the log file, as a user's log comes
         path = Path(folder) / "changed_indycar.csv"

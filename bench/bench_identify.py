@@ -30,7 +30,7 @@ from replay.telemetry.logged_lap import write_lap_csv
 from replay.telemetry.read import read_telemetry, select_lap
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from cases import LOGGED_CAR_FACTORS  # noqa: E402 (tests/ is not a package)
+from cases import logged_car  # noqa: E402 (tests/ is not a package)
 
 
 def bare_engine_lap_s() -> float:
@@ -42,13 +42,11 @@ def bare_engine_lap_s() -> float:
 
 
 def main() -> None:
-    car = Car.default()
-    start = identification.Start(car, load_setup(), slow_response.PARAMETERS)
-    _, logged_setup = start.candidate(np.log([LOGGED_CAR_FACTORS.get(p.name, 1.0) for p in slow_response.PARAMETERS]))
-    truth = {p.name: p.value(car, logged_setup) for p in slow_response.PARAMETERS}
+    logged = logged_car()
+    truth = {p.name: p.value(*logged) for p in slow_response.PARAMETERS}
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "changed_indycar.csv"
-        write_lap_csv(slow_response.replayed_lap(car, logged_setup, default_lap(), str(path)), path)
+        write_lap_csv(slow_response.replayed_lap(*logged, default_lap(), str(path)), path)
         lap = select_lap(read_telemetry(path))
     bare_s = bare_engine_lap_s()
     print(f"default lap {lap.duration_s:.1f} s; one bare-engine replay of it {bare_s:.3f} s")
@@ -57,7 +55,7 @@ def main() -> None:
         ("on a flat road (road withheld)", dataclasses.replace(lap, road_m=None)),
     ):
         started, started_cpu = time.perf_counter(), time.process_time()
-        result = identification.identify(log, car, load_setup())
+        result = identification.identify(log, Car.default(), load_setup())
         wall_s, cpu_s = time.perf_counter() - started, time.process_time() - started_cpu
         print(
             f"\n{what}: step {PRODUCTION_STEP_S * 1e3:g} ms, {result.rollouts} rollouts, {wall_s:.1f} s wall "

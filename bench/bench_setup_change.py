@@ -45,7 +45,7 @@ from replay.fit import drive_iteration, identification
 from replay.fit.car_class import class_car_and_setup, class_drive
 from replay.fit.drive_signals import band_passed, settled_window
 from replay.fit.known_facts import KnownFacts
-from replay.fit.slow_response import PARAMETERS, raise_cog_over_floor, replayed_lap, scaled_curve
+from replay.fit.slow_response import PARAMETERS, replayed_lap, scale_cog_height, scaled_curve
 from replay.full_car.car import Car, car_classes
 from replay.full_car.rig import Rig
 from replay.full_car.setup import Setup, setup_from_dict, springs_roll_stiffness_nm_per_rad
@@ -94,13 +94,10 @@ def unseen_car(name: str, seed: int) -> tuple[Car, Setup, dict[str, float]]:
     for key in ("roll", "pitch", "yaw"):
         car_data["sprung"][f"{key}_inertia_kgm2"] *= factors["inertias"]
     factors["sprung.cog_height"] = 1 + _pick(rng, 0.1, 0.1)
-    raised_m = setup.cog_height_m * (factors["sprung.cog_height"] - 1)
-    raise_cog_over_floor(car_data, raised_m)
+    scale_cog_height(car_data, setup_data, factors["sprung.cog_height"])
     for axle in AXLES:
         factors[f"{axle}.damper"] = 1 - rng.uniform(0.1, 0.25)
         _scale_curve(setup_data[axle], "damper_force_n_vs_velocity_mps", factors[f"{axle}.damper"])
-    if "cog_height_m" in setup_data:
-        setup_data["cog_height_m"] += raised_m
     car = Car.from_dict(car_data, source=f"unseen {name}")
     setup = setup_from_dict(setup_data, source=f"unseen {name}", car=car)
     parameters = _parameters(setup)

@@ -197,17 +197,19 @@ def test_a_run_that_drops_the_floor_through_the_road_is_not_credible(baseline):
     assert problems and "floor strikes the road 2 times" in problems[0] and "the skid takes" in problems[0]
 
 
-def test_identification_scales_a_ride_height_sheets_cog_by_raising_its_floor_level(baseline):
-    """Identification's h of a sheet that gives ride heights: both raised alike, so h moves by the factor and the car's
-    rake and vehicle sheet stay as they were (as a sheet's h moves its floor)."""
+def test_identification_scales_a_ride_height_sheets_cog_over_a_floor_that_stays(baseline):
+    """Identification's h of a sheet that gives ride heights: the COG rises over the floor (the vehicle sheet's
+    floor_below_cog_m, both axles alike), so h moves by the factor and the static ride heights, the setup's, stay
+    where they stood."""
     from replay.fit import slow_response
 
     [cog] = [p for p in slow_response.PARAMETERS if p.name == "cog_height_m"]
     setup = at_ride_heights(baseline, 0.020, 0.050)
     car_data, data = CAR.to_dict(), setup.to_dict()
     cog.scale(car_data, data, 1.1)
-    scaled = setup_from_dict(data, source="scaled")
+    car = Car.from_dict(car_data)
+    scaled = setup_from_dict(data, source="scaled", car=car)
     assert scaled.cog_height_m == pytest.approx(1.1 * setup.cog_height_m, rel=1e-12)
-    raised = scaled.ride_heights_m(CAR) - setup.ride_heights_m(CAR)
+    np.testing.assert_array_equal(scaled.ride_heights_m(car), setup.ride_heights_m(CAR))
+    raised = car.floor_below_cog_m - CAR.floor_below_cog_m
     assert raised == pytest.approx([0.1 * setup.cog_height_m] * 2, rel=1e-12)
-    assert car_data == CAR.to_dict()

@@ -18,21 +18,24 @@ import types
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from cases import LOGGED_CAR_FACTORS
+import tomli_w
+from cases import LOGGED_CAR_FACTORS, logged_car
 from test_telemetry import write_ibt
 
 from replay import identify, lap
-from replay.conventions import CORNERS
+from replay.conventions import AXLES, CORNERS
 from replay.fit import drive_iteration, identification, slow_response
 from replay.full_car.car import Car, load_car
 from replay.full_car.rig import PRODUCTION_STEP_S
-from replay.full_car.setup import load_setup, setup_from_dict
+from replay.full_car.setup import cog_height_at_ride_heights_m, load_setup, setup_from_dict
 from replay.road.track import default_lap
 from replay.telemetry.logged_lap import write_lap_csv
 
 GAINS = {"front.travel_gain": 0.85, "rear.travel_gain": 1.15}
 """Its logger's travel per wheel travel (pots on the dampers, motion ratios the map does not know)."""
 LAP_S = 30.0
+RAISED_M = 0.015
+"""How much higher than its sheet the whole-band check's car runs (both axles)."""
 IDENTIFY_LAP_S = 45.0
 """Identification alone gets the lap's first 45 s: with the travel gains fitted too, on 30 s the rear roll stiffness
 lands 0.5 % from the logged car's but at R_bound 0.986, not determined (0.996 on 45 s)."""
@@ -44,22 +47,8 @@ def _read_by_pots(lap):
     return dataclasses.replace(lap, travel_m=lap.travel_m * gain)
 
 
-def _changed_setup(car: Car):
-    data = copy.deepcopy(load_setup().to_dict())
-    for axle in ("front", "rear"):
-        data[axle]["roll_stiffness_nm_per_deg"] *= LOGGED_CAR_FACTORS[f"{axle}.roll_stiffness_nm_per_deg"]
-        spring = LOGGED_CAR_FACTORS[f"{axle}.spring_wheel_rate_n_per_m"]
-        curve = data[axle]["spring_force_n_vs_compression_m"]
-        data[axle]["spring_force_n_vs_compression_m"] = [[x, y * spring] for x, y in curve]
-    data["cog_height_m"] *= LOGGED_CAR_FACTORS["cog_height_m"]
-    data["aero"]["cl_a_m2"] *= LOGGED_CAR_FACTORS["aero.cl_a_m2"]
-    data["aero"]["front_share"] *= LOGGED_CAR_FACTORS["aero.front_share"]
-    return setup_from_dict(data, car=car)
-
-
 def test_identifies_a_changed_indycar_from_its_own_log(tmp_path, capsys):
-    car = Car.default()
-    logged_setup = _changed_setup(car)
+    car, logged_setup = logged_car()
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=IDENTIFY_LAP_S)
     log = tmp_path / "changed_indycar.csv"
     write_lap_csv(_read_by_pots(slow_response.replayed_lap(car, logged_setup, drive, str(log))), log)
@@ -191,24 +180,35 @@ def test_a_parameter_the_travels_do_not_see_keeps_its_prior_spread():
 
 def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_whole_band(tmp_path, capsys):
     """The whole-band check: the changed IndyCar's log, its road withheld as a real log's is, through
-    ``replay.lap --telemetry`` with no car or setup: it identifies the car (on a flat road its slow travels come to
-    6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line, finds the drive on
-    it over the whole band and replays it; the replayed travels match the log's within 2 % of their RMS, nothing
-    filtered (the first 2 s, the settling from rest, left out; measured 1.0-1.9 %). Replayed at the iteration's
-    step: at the production step the drive replays a little worse (``drive_iteration.STEP_S``)."""
-    car = Car.default()
+    ``replay.lap --telemetry`` with no car or setup, only the static ride heights its team ran it at (15 mm above
+    the sheet's, so that its floor stays off the road): it identifies the car (on a flat road its slow travels come
+    to 6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line, finds the drive
+    on it over the whole band and replays it; the replayed travels match the log's within 2 % of their RMS, nothing
+    filtered (the first 2 s, the settling from rest, left out). Replayed at the iteration's step: at the production
+    step the drive replays a little worse (``drive_iteration.STEP_S``). At the sheet's ride heights its front floor
+    comes within a millimetre of the road, and the drive found strikes it there (docs/results.md, "The COG moves
+    over the floor")."""
+    car, setup = logged_car()
+    setup = setup_from_dict(setup.to_dict() | {"cog_height_m": setup.cog_height_m + RAISED_M}, car=car)
+    ride_height_m = setup.ride_heights_m(car)
+    known = tmp_path / "known.toml"
+    known.write_text(
+        tomli_w.dumps({axle: {"static_ride_height_m": float(ride_height_m[i])} for i, axle in enumerate(AXLES)})
+    )
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=LAP_S)
-    logged = dataclasses.replace(slow_response.replayed_lap(car, _changed_setup(car), drive, "changed"), road_m=None)
+    logged = dataclasses.replace(slow_response.replayed_lap(car, setup, drive, "changed"), road_m=None)
     log = tmp_path / "changed_indycar.csv"
     write_lap_csv(logged, log)
     out = tmp_path / "out"
-    argv = ["--telemetry", str(log), "--out", str(out), "--name", "found", "--headless"]
+    argv = ["--telemetry", str(log), "--known", str(known), "--out", str(out), "--name", "found", "--headless"]
     assert lap.main([*argv, "--step", str(drive_iteration.STEP_S)]) == 0
     said = [line for line in capsys.readouterr().out.splitlines() if line.startswith("identified the logged car")]
     assert len(said) == 1 and str(out / "found.setup.toml") in said[0]
     identified_car = load_car(out / "found.car.toml")
     identified = load_setup(out / "found.setup.toml", car=identified_car)
-    assert identified.cog_height_m != pytest.approx(load_setup().cog_height_m, rel=0.02)  # it moved off the start
+    np.testing.assert_allclose(identified.ride_heights_m(identified_car), ride_height_m, rtol=1e-9)  # known: kept
+    start_m = cog_height_at_ride_heights_m(Car.default(), ride_height_m)
+    assert identified.cog_height_m != pytest.approx(start_m, rel=0.02)  # it moved off the start, over the floor
 
     replayed = pq.read_table(out / "found.response.parquet")
     time_s = replayed.column("time_s").to_numpy()
@@ -264,9 +264,8 @@ def test_replay_lap_with_travel_gains_iterates_on_the_identified_cars_wheel_trav
     flat road the gains are not determined (identified 1.01 / 1.27 for 0.85 / 1.15) and the replay comes to 1.5-2.6 %
     over the whole band, not the 2 % of the log read as wheel travel: the gains trade against the stiffnesses, and a
     car with the wrong scale has the wrong body modes (docs/identify.md)."""
-    car = Car.default()
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=12.0)
-    logged = dataclasses.replace(slow_response.replayed_lap(car, _changed_setup(car), drive, "gained"), road_m=None)
+    logged = dataclasses.replace(slow_response.replayed_lap(*logged_car(), drive, "gained"), road_m=None)
     logged = _read_by_pots(logged)
     log = tmp_path / "gained.csv"
     write_lap_csv(logged, log)

@@ -67,6 +67,18 @@ def test_a_coil_rate_at_its_motion_ratio_is_a_wheel_rate_of_k_mr_squared_and_rid
     assert setup.cog_height_m == pytest.approx(0.44)  # the COG over a floor where the ride heights put it
 
 
+@pytest.mark.parametrize("name, cog_height_m", [("gt3", 0.50), ("indycar", 0.33)])
+def test_a_known_cog_height_without_ride_heights_moves_the_cog_over_the_sheets_floor(name, cog_height_m):
+    """h is where the mass is; the ride heights, not given, stay the sheet's: on a sheet of ride heights (the GT3's)
+    and on one that gives h (the IndyCar's) alike, the COG rises over a floor that stays where it stood."""
+    car, setup = car_class.class_car_and_setup(name)
+    known_car, known_setup = _applied({"cog_height_m": cog_height_m}, name)
+    assert known_setup.cog_height_m == pytest.approx(cog_height_m, rel=1e-9)
+    np.testing.assert_allclose(known_setup.ride_heights_m(known_car), setup.ride_heights_m(car), atol=1e-12)
+    raised_m = cog_height_m - setup.cog_height_m
+    np.testing.assert_allclose(known_setup.floor_below_cog_m(known_car), setup.floor_below_cog_m(car) + raised_m)
+
+
 @pytest.mark.parametrize(
     "data, expected",
     [

@@ -74,3 +74,18 @@ def test_logged_ride_heights_pin_the_road_heave_the_travels_miss():
     )
     assert alone.min() > 10.0  # measured 13.5-17.4 %
     assert weighed.max() < 0.4 * alone.min()  # measured 2.8-4.1 %
+
+
+def test_an_indycar_whose_ride_heights_are_not_known_keeps_its_floor_and_finds_its_cog():
+    """The IndyCar's sheet gives h, not ride heights, and its team's facts here give none: its h is fitted as the COG
+    over the floor, and the floor stays where the sheet stands it. The unseen IndyCar's COG is 10 % lower over its
+    floor; fitted with the floor moving with h, h came out 7.6 % high and the roll stiffnesses 8 % (docs/results.md,
+    "The COG moves over the floor")."""
+    name = "indycar"
+    car, setup, _ = bench.unseen_car(name, bench.SEED + car_classes().index(name))
+    log = dataclasses.replace(replayed_lap(car, setup, class_drive(name, bench.DURATION_S), name), road_m=None)
+    result = bench.identify_from_log(log, name, car, setup)
+    truth, found = bench.physical(car, setup), bench.physical(result.car, result.setup)
+    for quantity in ("cog_height_m", "front.roll_stiffness_nm_per_deg", "rear.roll_stiffness_nm_per_deg"):
+        assert found[quantity] == pytest.approx(truth[quantity], rel=0.05), quantity  # measured within 1.2 %
+    np.testing.assert_allclose(result.setup.ride_heights_m(result.car), setup.ride_heights_m(car), atol=1e-9)

@@ -23,7 +23,6 @@ from replay.engine.runner import DivergedError
 from replay.fit.known_facts import KnownFacts
 from replay.fit.slow_response import (
     BUMP_STOP_GAPS,
-    COG_HEIGHT_OVER_FLOOR,
     INDEPENDENT_SHARE,
     PARAMETERS,
     SAMPLE_S,
@@ -400,8 +399,6 @@ def identify(
     car, setup = known.applied(car, setup)
     pinned = known.pinned(car)
     candidates = [p for p in PARAMETERS if not p.aero or (setup.aero is not None and has_speed)]
-    if known.ride_heights_known:
-        candidates = [COG_HEIGHT_OVER_FLOOR if p.name == "cog_height_m" else p for p in candidates]
     for axle in ("front", "rear"):
         if known.coil_without_ratio(axle):  # the wheel rate fitted through the ratio, the coil kept as known
             wheel_rate = f"{axle}.spring_wheel_rate_n_per_m"

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from replay.cli import closest
 from replay.conventions import AXLES, GRAVITY_MPS2
-from replay.fit.slow_response import raise_cog_over_floor, scale_cog_height, scaled_curve, shifted_bump_stop
+from replay.fit.slow_response import raise_cog_over_floor, scaled_curve, shifted_bump_stop
 from replay.full_car.car import Car, CarError
 from replay.full_car.setup import Setup, cog_height_at_ride_heights_m, setup_from_dict
 from replay.input_files import read_toml
@@ -150,8 +150,8 @@ class KnownFacts:
 
     @property
     def ride_heights_known(self) -> bool:
-        """Both axles' static ride heights are given: a COG height moves the COG over the floor (the vehicle
-        sheet's ``floor_below_cog_m``), not the floor with it."""
+        """Both axles' static ride heights are given: the floor stands there (a COG height, known or fitted,
+        moves the COG over the floor wherever it stands: replay/fit/slow_response.py, ``scale_cog_height``)."""
         return all(f"{axle}.static_ride_height_m" in self for axle in AXLES)
 
     def applied(self, car: Car, setup: Setup) -> tuple[Car, Setup]:
@@ -162,8 +162,12 @@ class KnownFacts:
         car_data = copy.deepcopy(car.to_dict())
         self._apply_car(car_data)
         known_car = self._car(car_data, car.source)
-        if "cog_height_m" in self and self.ride_heights_known:  # the COG over a floor at known heights
-            ride_height = [self.value(f"{axle}.static_ride_height_m") for axle in AXLES]
+        if "cog_height_m" in self:  # the COG over the floor at the static ride heights, known or the sheet's
+            ride_height = (
+                [self.value(f"{axle}.static_ride_height_m") for axle in AXLES]
+                if self.ride_heights_known
+                else setup.ride_heights_m(known_car)
+            )
             raise_cog_over_floor(
                 car_data, self.value("cog_height_m") - cog_height_at_ride_heights_m(known_car, ride_height)
             )
@@ -247,11 +251,8 @@ class KnownFacts:
                 f"{self.source}: {given}.static_ride_height_m: expected both axles' static ride heights (a car's "
                 "attitude is two numbers), got one"
             )
-        if "cog_height_m" in self and not self.ride_heights_known:
-            height_m = data.get("cog_height_m") or cog_height_at_ride_heights_m(
-                car, [data[axle]["static_ride_height_m"] for axle in AXLES]
-            )
-            scale_cog_height(car.to_dict(), data, self.value("cog_height_m") / height_m)
+        if "cog_height_m" in self and "cog_height_m" in data:  # a sheet that gives h: the floor's depth moved with it
+            data["cog_height_m"] = self.value("cog_height_m")
         for key in ("cl_a_m2", "front_share"):
             if f"aero.{key}" not in self:
                 continue

@@ -102,29 +102,26 @@ def _scale_spring_motion_ratio(axle: str) -> Callable[[dict, dict, float], None]
 
 
 def scale_cog_height(car_data, setup_data, factor):
-    """h times ``factor``, as a setup sheet's h moves: the floor with it (a sheet of ride heights raises both by the
-    change), so that the car's own geometry, the vehicle sheet, stays as it was."""
+    """h times ``factor``, the COG moving over the floor (both axles' ``floor_below_cog_m``), so that the static
+    ride heights stay where they stand: h is where the mass is, a property of the car, and a ride height is a
+    setup's, known or the sheet's (a setup sheet that gives h moves its h with the floor's depth under it). Were the
+    floor to move with the fitted h, the fit would also move the aero's ride height and the floor's clearance, and
+    trade the load transfer against them (measured on an IndyCar: docs/results.md, "The COG moves over the
+    floor")."""
     if "cog_height_m" in setup_data:
-        setup_data["cog_height_m"] *= factor
-        return
-    ride_height = [setup_data[axle]["static_ride_height_m"] for axle in AXLES]
-    raised_m = cog_height_at_ride_heights_m(Car.from_dict(car_data), ride_height) * (factor - 1)
-    for axle in AXLES:
-        setup_data[axle]["static_ride_height_m"] += raised_m
+        height_m = setup_data["cog_height_m"]
+        setup_data["cog_height_m"] = height_m * factor
+    else:
+        ride_height = [setup_data[axle]["static_ride_height_m"] for axle in AXLES]
+        height_m = cog_height_at_ride_heights_m(Car.from_dict(car_data), ride_height)
+    raise_cog_over_floor(car_data, height_m * (factor - 1))
 
 
 def raise_cog_over_floor(car_data: dict, raised_m: float) -> None:
     """The vehicle sheet ``car_data`` with its COG ``raised_m`` higher over its floor (both axles'
-    ``floor_below_cog_m``): the COG height of a car whose static ride heights are known."""
+    ``floor_below_cog_m``): on a sheet of static ride heights, the COG height at those heights."""
     for axle in AXLES:
         car_data[axle]["floor_below_cog_m"] += raised_m
-
-
-def _scale_cog_height_over_floor(car_data, setup_data, factor):
-    """h times ``factor`` at the sheet's static ride heights (known: replay/fit/known_facts.py), the COG moving
-    over the floor."""
-    ride_height = [setup_data[axle]["static_ride_height_m"] for axle in AXLES]
-    raise_cog_over_floor(car_data, cog_height_at_ride_heights_m(Car.from_dict(car_data), ride_height) * (factor - 1))
 
 
 def _scale_sprung_mass(car_data, setup_data, factor):
@@ -188,10 +185,6 @@ PARAMETERS = (
     Parameter("aero.front_share", "", lambda car, setup: setup.aero.front_share, _scale_aero("front_share"), aero=True),
 )
 """What the slow response can determine, in the order reported."""
-COG_HEIGHT_OVER_FLOOR = Parameter(
-    "cog_height_m", "m", lambda car, setup: setup.cog_height_m, _scale_cog_height_over_floor
-)
-"""The COG height of a car whose static ride heights are known: the COG moves over the floor."""
 SPRING_MOTION_RATIOS = {
     axle: Parameter(
         f"{axle}.spring_motion_ratio",
