@@ -27,10 +27,12 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from bench_identify import bare_engine_lap_s, logged_car  # tests/cases.py's
+from bench_identify import bare_engine_lap_s  # puts tests/ on the path, for cases
 from bench_lap import native_controls, native_rig, time_rollout
+from cases import RAISED_M, logged_car, logged_ride_heights
 
 from replay.fit import drive_iteration, identification, slow_response
+from replay.fit.known_facts import KnownFacts
 from replay.full_car.car import Car
 from replay.full_car.rig import Rig
 from replay.full_car.setup import load_setup
@@ -179,12 +181,13 @@ def print_what_no_road_undoes(found: drive_iteration.LoggedDrive) -> None:
 
 
 def identified_and_iterated(
-    lap, name: str
+    lap, name: str, known: KnownFacts | None = None
 ) -> tuple[drive_iteration.LoggedDrive, identification.Identification, float, float]:
     """What replay.lap --telemetry does: identify from the IndyCar's sheets (the travel gains too where the log's
-    channel map asks for them), iterate on the identified car; wall and CPU seconds for both."""
+    channel map asks for them) with what is ``known``, iterate on the identified car; wall and CPU seconds for
+    both."""
     started, started_cpu = time.perf_counter(), time.process_time()
-    identified = identification.identify(lap, Car.default(), load_setup())
+    identified = identification.identify(lap, Car.default(), load_setup(), known=known)
     wheel_lap = identified.wheel_travel_lap(lap)
     found = drive_iteration.identify_logged_drive(wheel_lap, identified.car, identified.setup, name)
     return found, identified, time.perf_counter() - started, time.process_time() - started_cpu
@@ -193,13 +196,15 @@ def identified_and_iterated(
 def whole_band() -> None:
     bare_s = bare_engine_lap_s()
     logged = dataclasses.replace(
-        slow_response.replayed_lap(*logged_car(), default_lap(), "changed_indycar"), road_m=None
+        slow_response.replayed_lap(*logged_car(RAISED_M), default_lap(), "changed_indycar"), road_m=None
     )
     with tempfile.TemporaryDirectory() as folder:  # through the log file, as a user's log comes
         path = Path(folder) / "changed_indycar.csv"
         write_lap_csv(logged, path)
         lap = select_lap(read_telemetry(path))
-    found, identified, wall_s, cpu_s = identified_and_iterated(lap, "changed_indycar")
+    found, identified, wall_s, cpu_s = identified_and_iterated(
+        lap, "changed_indycar", KnownFacts.from_dict(logged_ride_heights(RAISED_M), "its team's ride heights")
+    )
     whole, band = found.travel_error_pct()
     print(
         f"known car, {lap.duration_s:.1f} s default lap, road withheld: identification ({identified.rollouts} "

@@ -19,11 +19,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import tomli_w
-from cases import LOGGED_CAR_FACTORS, logged_car
+from cases import LOGGED_CAR_FACTORS, RAISED_M, logged_car, logged_ride_heights
 from test_telemetry import write_ibt
 
 from replay import identify, lap
-from replay.conventions import AXLES, CORNERS
+from replay.conventions import CORNERS
 from replay.fit import drive_iteration, identification, slow_response
 from replay.full_car.car import Car, load_car
 from replay.full_car.rig import PRODUCTION_STEP_S
@@ -34,8 +34,6 @@ from replay.telemetry.logged_lap import write_lap_csv
 GAINS = {"front.travel_gain": 0.85, "rear.travel_gain": 1.15}
 """Its logger's travel per wheel travel (pots on the dampers, motion ratios the map does not know)."""
 LAP_S = 30.0
-RAISED_M = 0.015
-"""How much higher than its sheet the whole-band check's car runs (both axles)."""
 IDENTIFY_LAP_S = 45.0
 """Identification alone gets the lap's first 45 s: with the travel gains fitted too, on 30 s the rear roll stiffness
 lands 0.5 % from the logged car's but at R_bound 0.986, not determined (0.996 on 45 s)."""
@@ -180,21 +178,15 @@ def test_a_parameter_the_travels_do_not_see_keeps_its_prior_spread():
 
 def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_whole_band(tmp_path, capsys):
     """The whole-band check: the changed IndyCar's log, its road withheld as a real log's is, through
-    ``replay.lap --telemetry`` with no car or setup, only the static ride heights its team ran it at (15 mm above
-    the sheet's, so that its floor stays off the road): it identifies the car (on a flat road its slow travels come
-    to 6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line, finds the drive
-    on it over the whole band and replays it; the replayed travels match the log's within 2 % of their RMS, nothing
-    filtered (the first 2 s, the settling from rest, left out). Replayed at the iteration's step: at the production
-    step the drive replays a little worse (``drive_iteration.STEP_S``). At the sheet's ride heights its front floor
-    comes within a millimetre of the road, and the drive found strikes it there (docs/results.md, "The COG moves
-    over the floor")."""
-    car, setup = logged_car()
-    setup = setup_from_dict(setup.to_dict() | {"cog_height_m": setup.cog_height_m + RAISED_M}, car=car)
-    ride_height_m = setup.ride_heights_m(car)
+    ``replay.lap --telemetry`` with no car or setup, only the static ride heights its team ran it at (``RAISED_M``
+    above the sheet's, so that its floor stays off the road): it identifies the car (on a flat road its slow
+    travels come to 6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line,
+    finds the drive on it over the whole band and replays it; the replayed travels match the log's within 2 % of
+    their RMS, nothing filtered (the first 2 s, the settling from rest, left out). Replayed at the iteration's step:
+    at the production step the drive replays a little worse (``drive_iteration.STEP_S``)."""
+    car, setup = logged_car(RAISED_M)
     known = tmp_path / "known.toml"
-    known.write_text(
-        tomli_w.dumps({axle: {"static_ride_height_m": float(ride_height_m[i])} for i, axle in enumerate(AXLES)})
-    )
+    known.write_text(tomli_w.dumps(logged_ride_heights(RAISED_M)))
     drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=LAP_S)
     logged = dataclasses.replace(slow_response.replayed_lap(car, setup, drive, "changed"), road_m=None)
     log = tmp_path / "changed_indycar.csv"
@@ -206,6 +198,7 @@ def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_w
     assert len(said) == 1 and str(out / "found.setup.toml") in said[0]
     identified_car = load_car(out / "found.car.toml")
     identified = load_setup(out / "found.setup.toml", car=identified_car)
+    ride_height_m = setup.ride_heights_m(car)
     np.testing.assert_allclose(identified.ride_heights_m(identified_car), ride_height_m, rtol=1e-9)  # known: kept
     start_m = cog_height_at_ride_heights_m(Car.default(), ride_height_m)
     assert identified.cog_height_m != pytest.approx(start_m, rel=0.02)  # it moved off the start, over the floor
