@@ -99,7 +99,8 @@ LIFT_MARGIN = 0.08
 lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too,
 and on a flat road some to spare, as the road it is then driven over adds its own dynamic load. It stays under
 what a car that keeps its wheels down reaches on a flat road (the changed IndyCar of tests/test_identify.py, 9 %
-at its fronts on the default lap), so that the logged car itself is never penalised (docs/identify.md, step 3a)."""
+at its fronts on the default lap), so that such a logged car is not penalised (docs/identify.md, step 3a). One that
+runs a wheel lighter is, and the fit is pushed off it (docs/results.md, "The COG moves over the floor")."""
 LIFT_WEIGHT = 10.0
 """A wheel the log shows on the road (:func:`replay.fit.slow_response.on_road`) whose slow load the model takes to
 nothing costs as ten slow-RMS travel errors at that sample: a constraint, not a trade. The penalty rises from zero
