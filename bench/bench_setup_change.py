@@ -38,6 +38,7 @@ import numpy as np
 from bench_identify import bare_engine_lap_s
 from tqdm import tqdm
 
+from replay.cli import bounded_number
 from replay.conventions import AXLES, CORNERS
 from replay.engine.response import Response
 from replay.files import write_atomically
@@ -347,7 +348,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument(
         "--ride-height-weight",
-        type=float,
+        type=bounded_number(0, 100, "a weight"),
         default=0.0,
         metavar="W",
         help="match the logged ride heights too, a metre of them as W metres of travel (default: off)",
