@@ -25,6 +25,7 @@ from test_telemetry import write_ibt
 from replay import identify, lap
 from replay.conventions import CORNERS
 from replay.fit import drive_iteration, identification, slow_response
+from replay.fit.known_facts import KnownFacts
 from replay.full_car.car import Car, load_car
 from replay.full_car.rig import PRODUCTION_STEP_S
 from replay.full_car.setup import cog_height_at_ride_heights_m, load_setup, setup_from_dict
@@ -218,6 +219,22 @@ def test_a_wheel_the_log_shows_on_the_road_is_penalised_for_lifting():
     assert identification.lift_residual(share, on_road) == pytest.approx([0.0, 0.0, identification.LIFT_WEIGHT / 2, 10])
     # where the log shows the wheel in the air, the model may lift it
     assert identification.lift_residual(share, ~on_road) == pytest.approx(np.zeros(4))
+
+
+def test_a_car_that_runs_a_wheel_light_over_its_own_road_is_identified_where_it_is():
+    """The changed IndyCar run ``RAISED_M`` higher (its ride heights known) takes its inside fronts to 4-6 % of
+    their static load over its road, under the lift margin a model on a flat road must keep. Identified from its
+    30 s log with that road, as a synthetic log has it, the model meets the road as the car did and is not held
+    to the margin: every fitted quantity within 1 % of the logged car (measured 0.2 %; held to the margin there
+    too, the fit stopped 4-9 % low on all but the aero balance, each called determined)."""
+    car, setup = logged_car(RAISED_M)
+    truth = {p.name: p.value(car, setup) for p in slow_response.PARAMETERS}
+    drive = default_lap().resampled(PRODUCTION_STEP_S, duration_s=LAP_S)
+    logged = slow_response.replayed_lap(car, setup, drive, "light fronts")
+    known = KnownFacts.from_dict(logged_ride_heights(RAISED_M), "its team's ride heights")
+    identified = identification.identify(logged, Car.default(), load_setup(), known=known)
+    off = {e.name: e.identified / truth[e.name] - 1 for e in identified.estimates if e.name in truth}
+    assert len(off) == len(truth) and max(map(abs, off.values())) < 0.01, off
 
 
 def test_a_wheel_whose_travel_loses_the_roads_roughness_is_off_the_road():

@@ -96,13 +96,14 @@ share it falls by with them begun at the log's reach (:func:`_bump_stops_shown`)
 with the fitted ones put back (:func:`_undetermined_bump_stops_kept`)."""
 LIFT_MARGIN = 0.08
 """The tyre load, as a share of its static load, below which a replayed wheel the log shows on the road is taken as
-lifting (:data:`LIFT_WEIGHT`): the logged car's slow load is what keeps it down, so its model must keep some too,
-and on a flat road some to spare, as the road it is then driven over adds its own dynamic load. It stays under
-what a car that keeps its wheels down reaches on a flat road (the changed IndyCar of tests/test_identify.py, 9 %
-at its fronts on the default lap), so that such a logged car is not penalised (docs/identify.md, step 3a). One that
-runs a wheel lighter is, and the fit is pushed off it (docs/results.md, "The COG moves over the floor")."""
+lifting (:data:`LIFT_WEIGHT`), on a flat road (:attr:`replay.fit.slow_response.SlowLog.lift_judged`): the logged
+car's load is what keeps it down, so its model must keep some too, and some to spare, as the road it is then driven
+over adds its own dynamic load. It stays under what a car that keeps its wheels down reaches on a flat road (the
+changed IndyCar of tests/test_identify.py, 9 % at its fronts on the default lap), so that such a logged car is not
+penalised (docs/identify.md, step 3a). One that runs a wheel lighter is, and the fit is pushed off it
+(docs/results.md, "The lift margin on a flat road only")."""
 LIFT_WEIGHT = 10.0
-"""A wheel the log shows on the road (:func:`replay.fit.slow_response.on_road`) whose slow load the model takes to
+"""A wheel whose load is judged (:attr:`replay.fit.slow_response.SlowLog.lift_judged`) that the model takes to
 nothing costs as ten slow-RMS travel errors at that sample: a constraint, not a trade. The penalty rises from zero
 at :data:`LIFT_MARGIN`."""
 
@@ -294,7 +295,7 @@ class _Fit:
             travel, share = self.simulated([x])[0]
         except (DivergedError, SetupError, CarError, TableError):  # a trial point that is no car: the step shrinks
             return np.full(self.log.samples.size * 8, np.nan)
-        return np.concatenate([self.log.residual(travel), lift_residual(share, self.log.on_road)])
+        return np.concatenate([self.log.residual(travel), lift_residual(share, self.log.lift_judged)])
 
     def jacobian(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d residual / d log factor (n_samples * 8, n: travel rows, then lift rows) and d mean travel / d log factor
@@ -323,10 +324,11 @@ class _Fit:
         return jac, mean
 
 
-def lift_residual(load_share: np.ndarray, on_road: np.ndarray) -> np.ndarray:
-    """(n_samples * 4,) :data:`LIFT_WEIGHT` (1 - share / :data:`LIFT_MARGIN`) where a wheel the log shows on the road
-    has a slow tyre load below LIFT_MARGIN of its static one, else 0."""
-    return (LIFT_WEIGHT * np.clip(1.0 - load_share / LIFT_MARGIN, 0.0, None) * on_road).ravel()
+def lift_residual(load_share: np.ndarray, judged: np.ndarray) -> np.ndarray:
+    """(n_samples * 4,) :data:`LIFT_WEIGHT` (1 - share / :data:`LIFT_MARGIN`) where a wheel whose load is judged
+    (:attr:`replay.fit.slow_response.SlowLog.lift_judged`) has a tyre load below LIFT_MARGIN of its static one,
+    else 0."""
+    return (LIFT_WEIGHT * np.clip(1.0 - load_share / LIFT_MARGIN, 0.0, None) * judged).ravel()
 
 
 def posterior(

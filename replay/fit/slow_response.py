@@ -292,14 +292,19 @@ class SlowLog:
     def step_s(self) -> float:
         return float(self.loads.time_s[1] - self.loads.time_s[0])
 
+    @property
+    def lift_judged(self) -> np.ndarray:
+        """(n_samples, 4) where the lift penalty judges the model's tyre loads: where the log shows each wheel on the
+        road (:attr:`on_road`), on a flat road only. A model replayed on a flat road meets none of the road that
+        will load and unload its wheels once it is driven over one, so it must keep a margin. On the log's own road
+        (a synthetic log) it meets that road as the logged car did: its tyre loads are the logged car's once the
+        car is, and a wheel it lifts where the logged one stayed down shows in the slow travels the fit compares."""
+        return self.on_road & (not np.any(self.loads.road_m))
+
     def least_load_n(self, tyre_load_n: np.ndarray) -> np.ndarray:
-        """(n_samples, 4) the least tyre load about each sample (over :data:`SAMPLE_S`) that the lift penalty judges.
-        On a flat road, the load itself: there is no road to hop over, so a wheel that lifts there is lifted by the
-        loads and the body's answer to them, for as long as the log's travels would show. On the log's own road (a
-        synthetic log) its slow part only: a wheel hopping over the road for a few hundredths of a second is the
-        logged car's own, and its travels do not show it (:func:`on_road` judges over :data:`AIRBORNE_WINDOW_S`)."""
-        if np.any(self.loads.road_m):
-            return slow_part(tyre_load_n, self.step_s)[self.samples]
+        """(n_samples, 4) the least tyre load about each sample (over :data:`SAMPLE_S`) that the lift penalty judges:
+        on a flat road there is no road to hop over, so a wheel that lifts there is lifted by the loads and the
+        body's answer to them, for as long as the log's travels would show."""
         window = int(round(SAMPLE_S / self.step_s))
         return ndimage.minimum_filter1d(tyre_load_n, window, axis=0)[self.samples]
 
