@@ -1,11 +1,13 @@
-"""Bump stops identified from a log (replay/fit/slow_response.py, ``BUMP_STOP_GAPS``; replay/fit/identification.py).
+"""Bump stops and heave packers identified from a log (replay/fit/slow_response.py, ``STOP_GAPS``;
+replay/fit/identification.py).
 
-The known answer: a GT3 whose bump stops begin 12 / 13 mm from static (its class sheet's begin at 30 / 35 mm), so
+The known answers: a GT3 whose bump stops begin 12 / 13 mm from static (its class sheet's begin at 30 / 35 mm), so
 that the downforce puts it on them at speed, logs 40 s of the class's lap with the road withheld. Identified from the
 class sheets and what the team knows of its setup (corner weights, coils, dampers, ride heights), the gaps come out
 where they are, and the downforce and COG height with them; with the sheet's gaps held, the same fit puts the
 stops' work on a smaller downforce. The class sheet's own car, which stays off its rear stops, keeps the sheet's gap
-there.
+there. An F3 whose front heave element meets its packers at 6 mm of compression (its sheet's at 10 mm) is
+identified the same way.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import pytest
 
 from replay.fit import identification
 from replay.fit.car_class import class_car_and_setup, class_drive
-from replay.fit.known_facts import KnownFacts
+from replay.fit.known_facts import KnownFacts, KnownFactsError
 from replay.fit.slow_response import replayed_lap, shifted_bump_stop
 from replay.full_car.setup import setup_from_dict
 
@@ -110,3 +112,50 @@ def test_a_stop_that_begins_at_static_is_left_as_it_is():
     result = identification.identify(log, car, at_static)
     assert "front.bump_stop_gap_m" not in _estimates(result)
     assert result.setup.front.bump_stop.x[0] == 0.0
+
+
+ON_PACKERS_GAP_M = 0.006
+"""The F3's front heave packers: inside the 8.4 mm its heave element's compression reaches at its 95th percentile,
+slow, on 40 s of the class's lap with them there (10.8 mm on the class sheet's 10 mm packers)."""
+
+
+def _identified_f3(known_gap_m: float | None = None) -> tuple:
+    """The F3 on :data:`ON_PACKERS_GAP_M` front packers, and its identification from 40 s of its log, the road
+    withheld, with what its team knows (and the front packers' gap, where ``known_gap_m`` is given)."""
+    packers = {"front": {"heave_packer_gap_m": ON_PACKERS_GAP_M}}
+    car, setup = KnownFacts.from_dict(packers, "the logged car's packers").applied(*class_car_and_setup("f3"))
+    log = dataclasses.replace(replayed_lap(car, setup, class_drive("f3", 40.0), "f3_log"), road_m=None)
+    facts = bench.known_facts(car, setup)
+    if known_gap_m is not None:
+        facts["front"] |= {"heave_packer_gap_m": known_gap_m}
+    known = KnownFacts.from_dict(facts, "the team's")
+    return setup, identification.identify(log, *class_car_and_setup("f3"), known=known)
+
+
+def test_a_heave_element_the_downforce_puts_on_its_packers_has_them_identified_where_they_are():
+    setup, result = _identified_f3()
+    estimates = _estimates(result)
+    estimate = estimates["front.heave_packer_gap_m"]
+    assert estimate.determined, estimate
+    assert estimate.identified == pytest.approx(ON_PACKERS_GAP_M, abs=1e-3), estimate  # measured 5.8 mm
+    assert result.setup.front.heave.bump_stop.x[0] == pytest.approx(estimate.identified)
+    for name, truth in (("aero.cl_a_m2", setup.aero.cl_a_m2), ("cog_height_m", setup.cog_height_m)):
+        assert estimates[name].identified == pytest.approx(truth, rel=0.03), name  # measured 1.1 % and 0.2 %
+
+    sheet_gap_m = class_car_and_setup("f3")[1].front.heave.bump_stop.x[0]
+    _, held = _identified_f3(sheet_gap_m)  # what identification did before it fitted the packers
+    assert "front.heave_packer_gap_m" not in _estimates(held)
+    assert _estimates(held)["aero.cl_a_m2"].identified < 0.95 * setup.aero.cl_a_m2  # measured 9.4 % low
+    assert max(held.error_pct[:2]) > 1.5 * max(result.error_pct[:2])  # measured 17.9 % against 9.3 %
+
+
+def test_a_known_packer_gap_needs_a_heave_element_with_packers():
+    known = KnownFacts.from_dict({"rear": {"heave_packer_gap_m": 0.01}}, "known.toml")
+    with pytest.raises(KnownFactsError, match=r"known.toml: rear.heave_packer_gap_m: expected a setup whose rear"):
+        known.applied(*class_car_and_setup("f3"))  # the F3's heave element is at the front only
+    _, setup = KnownFacts.from_dict({"front": {"heave_packer_gap_m": 0.004}}, "known.toml").applied(
+        *class_car_and_setup("f3")
+    )
+    sheet = class_car_and_setup("f3")[1].front.heave.bump_stop
+    assert setup.front.heave.bump_stop.x[0] == pytest.approx(0.004)
+    assert setup.front.heave.bump_stop.x[-1] - 0.004 == pytest.approx(sheet.x[-1] - sheet.x[0])  # moved whole

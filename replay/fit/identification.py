@@ -22,13 +22,14 @@ from replay.conventions import CORNERS
 from replay.engine.runner import DivergedError
 from replay.fit.known_facts import KnownFacts
 from replay.fit.slow_response import (
-    BUMP_STOP_GAPS,
+    HEAVE_PACKER_GAPS,
     INDEPENDENT_SHARE,
     PARAMETERS,
     SAMPLE_S,
     SLOW_HZ,
     SPRING_MOTION_RATIOS,
     SPRUNG_MASS,
+    STOP_GAPS,
     IdentifyError,
     Parameter,
     SlowLog,
@@ -85,15 +86,16 @@ ASSUMED = {
 }
 """Quantities of the sheets the slow response does not see (or, the sprung mass, sees only against a known
 stiffness), each with the known fact that gives it: where none does and they are not fitted, they are the starting
-sheets' and the report says they were assumed; the stops (but the bump stops' gaps) and tyres always are."""
+sheets' and the report says they were assumed; the stops (but the bump stops' and heave packers' gaps) and tyres
+always are."""
 REACH_PERCENTILE = 95.0
-"""The log's slow travel into bump at which a bump stop is tried and fitted from, a percentile of its samples
-(:func:`_bump_stops_within_reach`): a car on its stops is on them for more than the last 5 % of its log, so a
+"""The log's slow travel into bump at which a bump stop or heave packer is tried and fitted from, a percentile of its
+samples (:func:`_stops_within_reach`): a car on its stops is on them for more than the last 5 % of its log, so a
 stop begun there carries it where it was carried; one the car never reached then carries it where it was not."""
 STOPS_SHOWN_BY = 0.1
-"""How much of an axle's slow travel error its bump stops must explain for the log to show the car on them: the
-share it falls by with them begun at the log's reach (:func:`_bump_stops_shown`), and the share it rises by
-with the fitted ones put back (:func:`_undetermined_bump_stops_kept`)."""
+"""How much of an axle's slow travel error its bump stops (or heave packers) must explain for the log to show the car
+on them: the share it falls by with them begun at the log's reach (:func:`_stops_shown`), and the share it rises
+by with the fitted ones put back (:func:`_undetermined_stops_kept`)."""
 LIFT_MARGIN = 0.08
 """The tyre load, as a share of its static load, below which a replayed wheel the log shows on the road is taken as
 lifting (:data:`LIFT_WEIGHT`), on a flat road (:attr:`replay.fit.slow_response.SlowLog.lift_judged`): the logged
@@ -408,7 +410,7 @@ def identify(
             candidates = [SPRING_MOTION_RATIOS[axle] if p.name == wheel_rate else p for p in candidates]
     if "sprung_mass_kg" in pinned or known.stiffness_known:
         candidates.insert(0, SPRUNG_MASS)
-    candidates += [p for p in BUMP_STOP_GAPS.values() if p.value(car, setup) >= p.limits[0]]  # not a stop at static
+    candidates += [p for p in STOP_GAPS.values() if p.value(car, setup) >= p.limits[0]]  # not a stop at static
     parameters = tuple(p for p in candidates if p.name not in pinned or pinned[p.name] is not None)
     log = SlowLog.from_lap(lap)
     setup = stops_outside_log(car, setup, lap)
@@ -420,10 +422,10 @@ def identify(
     probe = _Fit(log, Start(car, setup, parameters), gains, start_gain)
     if not np.all(np.isfinite(probe.residual(np.zeros(len(parameters) + len(gains))))):
         raise IdentifyError(f"{lap.source}: the starting car ({car.source}, {setup.name}) diverges on the log's loads")
-    gap_starts = _bump_stops_shown(probe)
-    parameters = tuple(p for p in parameters if p not in BUMP_STOP_GAPS.values() or p.name in gap_starts)
+    gap_starts = _stops_shown(probe)
+    parameters = tuple(p for p in parameters if p.name not in STOP_GAPS or p.name in gap_starts)
     for name, log_factor in gap_starts.items():
-        gap_mm = 1e3 * BUMP_STOP_GAPS[name.partition(".")[0]].value(car, setup)
+        gap_mm = 1e3 * STOP_GAPS[name].value(car, setup)
         begun_mm = gap_mm * math.exp(log_factor)
         say(f"{name}: the log shows the car on them; fitted from {begun_mm:.1f} mm, its prior on {gap_mm:.1f} mm")
     names = [p.name for p in parameters] + list(gains)
@@ -466,7 +468,7 @@ def identify(
     ]
     priors = [_prior_text(name, s, known, name in pinned, setup.name) for name, s in zip(names, spread, strict=True)]
     estimates = _estimates(names, units, starts, values, covariance, at_limit, spread, priors)
-    x, estimates = _undetermined_bump_stops_kept(fit, x, estimates)
+    x, estimates = _undetermined_stops_kept(fit, x, estimates)
     identified_car, identified_setup = fit.start.candidate(x[: len(parameters)])
     simulated = fit.travel_m(x)
     estimates += _offset_estimates(log, simulated, covariance, mean_jac, variance * tau)
@@ -492,38 +494,47 @@ def identify(
 
 
 def _gap_corners(parameter: Parameter) -> list[int] | None:
-    """The corners (fl, fr, rl, rr indices) of a bump-stop gap's axle; None for a parameter that is no gap."""
-    if parameter not in BUMP_STOP_GAPS.values():
+    """The corners (fl, fr, rl, rr indices) of a stop gap's axle; None for a parameter that is no gap."""
+    if parameter.name not in STOP_GAPS:
         return None
     return [2, 3] if parameter.name.startswith("rear") else [0, 1]
 
 
-def _bump_stops_within_reach(fit: _Fit, x: np.ndarray) -> np.ndarray:
-    """``x`` with each fitted bump-stop gap (:data:`BUMP_STOP_GAPS`) begun no further out than the log's slow travel
-    reaches (its :data:`REACH_PERCENTILE` over the axle's corners, in the model's wheel travel: the log's about its
-    mean, on the model's mean, over the travel gain). A stop beyond that moves no slow travel, so a fit begun there
-    could never find one the car runs on; one begun inside it is pushed out by a log that shows none. The prior
-    stays on the sheet's gap."""
+def _reach_m(parameter: Parameter, setup: Setup, wheel_travel_m: np.ndarray) -> float:
+    """How far into a stop's gap the log's slow travel (n_samples, 4), in the model's wheel travel, reaches: its
+    :data:`REACH_PERCENTILE` at the axle's corners for a bump stop, of the heave element's compression (its motion
+    ratio times the axle's mean travel) for a heave packer."""
+    corners = _gap_corners(parameter)
+    if parameter in HEAVE_PACKER_GAPS.values():
+        motion_ratio = getattr(setup, parameter.name.partition(".")[0]).heave.motion_ratio
+        return motion_ratio * float(np.percentile(wheel_travel_m[:, corners].mean(axis=1), REACH_PERCENTILE))
+    return float(np.percentile(wheel_travel_m[:, corners], REACH_PERCENTILE, axis=0).max())
+
+
+def _stops_within_reach(fit: _Fit, x: np.ndarray) -> np.ndarray:
+    """``x`` with each fitted stop gap (:data:`STOP_GAPS`) begun no further out than the log's slow travel reaches
+    (:func:`_reach_m`: the log's travel about its mean, on the model's mean, over the travel gain). A stop beyond
+    that moves no slow travel, so a fit begun there could never find one the car runs on; one begun inside it is
+    pushed out by a log that shows none. The prior stays on the sheet's gap."""
     log = fit.log
     simulated = fit.travel_m(x)
-    reading = log.travel_m - log.mean_m(log.travel_m) + log.mean_m(simulated)
-    reach_m = np.percentile(reading, REACH_PERCENTILE, axis=0) / fit.gain(x)
+    wheel_travel_m = (log.travel_m - log.mean_m(log.travel_m) + log.mean_m(simulated)) / fit.gain(x)
     out = x.copy()
     for j, parameter in enumerate(fit.start.parameters):
-        corners = _gap_corners(parameter)
-        if corners is not None:
+        if _gap_corners(parameter) is not None:
             gap_m = parameter.value(fit.start.car, fit.start.setup)
-            out[j] = min(0.0, math.log(max(float(reach_m[corners].max()), parameter.limits[0]) / gap_m))
+            reach_m = _reach_m(parameter, fit.start.setup, wheel_travel_m)
+            out[j] = min(0.0, math.log(max(reach_m, parameter.limits[0]) / gap_m))
     return out
 
 
-def _bump_stops_shown(probe: _Fit) -> dict[str, float]:
-    """The bump-stop gaps the log shows the car on, each with the log factor of its sheet's gap it is fitted from:
-    those whose stops, begun at the log's reach (:func:`_bump_stops_within_reach`), take the starting car's slow
-    travel error on their axle down by :data:`STOPS_SHOWN_BY` or more. A stop the car stays off moves nothing
-    there, and one fitted anyway would only stand in for what else the model misses at the top of its travel."""
+def _stops_shown(probe: _Fit) -> dict[str, float]:
+    """The stop gaps the log shows the car on, each with the log factor of its sheet's gap it is fitted from: those
+    whose stops, begun at the log's reach (:func:`_stops_within_reach`), take the starting car's slow travel error on
+    their axle down by :data:`STOPS_SHOWN_BY` or more. A stop the car stays off moves nothing there, and one fitted
+    anyway would only stand in for what else the model misses at the top of its travel."""
     x = np.zeros(len(probe.start.parameters) + len(probe.gain_axles))
-    within = _bump_stops_within_reach(probe, x)
+    within = _stops_within_reach(probe, x)
     gaps = [j for j, p in enumerate(probe.start.parameters) if _gap_corners(p) is not None and within[j] < 0]
     points = [x]
     for j in gaps:
@@ -539,14 +550,12 @@ def _bump_stops_shown(probe: _Fit) -> dict[str, float]:
     return shown
 
 
-def _undetermined_bump_stops_kept(
-    fit: _Fit, x: np.ndarray, estimates: list[Estimate]
-) -> tuple[np.ndarray, list[Estimate]]:
-    """A bump-stop gap the log does not show the car on is put back where it started (the sheet's, or a known one):
-    one it does not determine, or one without which, the rest as fitted, the axle's slow travel error would be
-    less than :data:`STOPS_SHOWN_BY` worse. The log then says only that the stops lie beyond its reach, not where;
-    and a stop fitted at the top of the log's travel there stands in for what else the model misses (the flat
-    road's, at speed), not for a stop the car runs on."""
+def _undetermined_stops_kept(fit: _Fit, x: np.ndarray, estimates: list[Estimate]) -> tuple[np.ndarray, list[Estimate]]:
+    """A stop gap the log does not show the car on is put back where it started (the sheet's, or a known one): one
+    it does not determine, or one without which, the rest as fitted, the axle's slow travel error would be less
+    than :data:`STOPS_SHOWN_BY` worse. The log then says only that the stops lie beyond its reach, not where; and a
+    stop fitted at the top of the log's travel there stands in for what else the model misses (the flat road's, at
+    speed), not for a stop the car runs on."""
     x, estimates = x.copy(), list(estimates)
     fitted_pct = fit.log.error_pct(fit.travel_m(x))
     for j, parameter in enumerate(fit.start.parameters):

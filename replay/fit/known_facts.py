@@ -33,6 +33,7 @@ from replay.fit.slow_response import raise_cog_over_floor, scaled_curve, shifted
 from replay.full_car.car import Car, CarError
 from replay.full_car.setup import Setup, cog_height_at_ride_heights_m, setup_from_dict
 from replay.input_files import read_toml
+from replay.sheets.heave import HEAVE_STOP_KEY
 from replay.sheets.sheet import SetupError
 from replay.sheets.tables import Table
 
@@ -58,6 +59,11 @@ KEYS = {
             "wheel_rate_n_per_m": ("N/m", "spring rate at the wheel (coil x motion ratio^2)", (1e3, 2e6)),
             "static_ride_height_m": ("m", "static ride height", (0.005, 0.5)),
             "bump_stop_gap_m": ("m", "wheel travel from static to where the bump stops begin", (0.002, 0.15)),
+            "heave_packer_gap_m": (
+                "m",
+                "heave element's compression from static to where its packers begin",
+                (0.002, 0.15),
+            ),
             "roll_stiffness_nm_per_deg": ("N m/deg", "roll stiffness, springs and anti-roll bar", (1.0, 20000.0)),
             "travel_gain": ("", "log channel's travel per wheel travel (a damper pot's motion ratio)", (0.2, 5.0)),
         }.items()
@@ -75,7 +81,11 @@ PINNED_AS_GIVEN = (
     "cog_height_m",
     "aero.cl_a_m2",
     "aero.front_share",
-    *(f"{axle}.{key}" for axle in AXLES for key in ("roll_stiffness_nm_per_deg", "travel_gain", "bump_stop_gap_m")),
+    *(
+        f"{axle}.{key}"
+        for axle in AXLES
+        for key in ("roll_stiffness_nm_per_deg", "travel_gain", "bump_stop_gap_m", "heave_packer_gap_m")
+    ),
 )
 """The facts that are identification's parameters as they stand (the rest are turned into them, or set only)."""
 
@@ -241,6 +251,15 @@ class KnownFacts:
             if f"{axle}.bump_stop_gap_m" in self:
                 key, gap_m = "bump_stop_force_n_vs_travel_m", self.value(f"{axle}.bump_stop_gap_m")
                 section[key] = shifted_bump_stop(section[key], gap_m)
+            if f"{axle}.heave_packer_gap_m" in self:
+                if HEAVE_STOP_KEY not in section:
+                    raise KnownFactsError(
+                        f"{self.source}: {axle}.heave_packer_gap_m: expected a setup whose {axle} axle has a heave "
+                        f"element with packers ({HEAVE_STOP_KEY}), got a setup without them"
+                    )
+                section[HEAVE_STOP_KEY] = shifted_bump_stop(
+                    section[HEAVE_STOP_KEY], self.value(f"{axle}.heave_packer_gap_m")
+                )
         if self.ride_heights_known:
             data.pop("cog_height_m", None)
             for axle in AXLES:

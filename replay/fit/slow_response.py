@@ -22,6 +22,7 @@ from replay.full_car.car import Car
 from replay.full_car.rig import PRODUCTION_STEP_S, Rig
 from replay.full_car.setup import Setup, cog_height_at_ride_heights_m, load_setup, setup_from_dict
 from replay.road.drive import Drive
+from replay.sheets.heave import HEAVE_STOP_KEY
 from replay.telemetry.logged_lap import Lap
 
 SLOW_HZ = 1.0
@@ -207,10 +208,12 @@ def shifted_bump_stop(curve, gap_m: float) -> list[list[float]]:
     return [[x + shift_m, f] for x, f in curve]
 
 
-def _scale_bump_stop_gap(axle: str) -> Callable[[dict, dict, float], None]:
+def _scale_stop_gap(axle: str, key: str) -> Callable[[dict, dict, float], None]:
+    """The scale of a gap: the axle's stop curve ``key`` moved whole to begin ``factor`` times as far out."""
+
     def scale(car_data, setup_data, factor):
-        curve = setup_data[axle]["bump_stop_force_n_vs_travel_m"]
-        setup_data[axle]["bump_stop_force_n_vs_travel_m"] = shifted_bump_stop(curve, factor * curve[0][0])
+        curve = setup_data[axle][key]
+        setup_data[axle][key] = shifted_bump_stop(curve, factor * curve[0][0])
 
     return scale
 
@@ -220,7 +223,7 @@ BUMP_STOP_GAPS = {
         f"{axle}.bump_stop_gap_m",
         "m",
         lambda car, setup, axle=axle: float(getattr(setup, axle).bump_stop.x[0]),
-        _scale_bump_stop_gap(axle),
+        _scale_stop_gap(axle, "bump_stop_force_n_vs_travel_m"),
         limits=(0.002, 0.15),
     )
     for axle in AXLES
@@ -230,6 +233,29 @@ onto its stops at speed travels no further there, and on springs alone its model
 the log; where its slow travel stays off them, the log says only that they lie beyond it
 (replay/fit/identification.py starts the gap inside the log's reach and keeps the sheet's where the log does not
 determine it)."""
+
+
+def _heave_packer_gap_m(setup: Setup, axle: str) -> float:
+    heave = getattr(setup, axle).heave
+    return 0.0 if heave is None or heave.bump_stop is None else float(heave.bump_stop.x[0])
+
+
+HEAVE_PACKER_GAPS = {
+    axle: Parameter(
+        f"{axle}.heave_packer_gap_m",
+        "m",
+        lambda car, setup, axle=axle: _heave_packer_gap_m(setup, axle),
+        _scale_stop_gap(axle, HEAVE_STOP_KEY),
+        limits=(0.002, 0.15),
+    )
+    for axle in AXLES
+}
+"""The heave element's compression from static at which its packers begin (docs/physics.md section 4b), their curve
+moved whole: a car whose aero puts its heave element on its packers at speed, as a formula car's is, travels no
+further in heave there, as on its bump stops. 0 on an axle without a heave element or packers, which is never
+fitted."""
+STOP_GAPS = {p.name: p for p in (*BUMP_STOP_GAPS.values(), *HEAVE_PACKER_GAPS.values())}
+"""Every stop's gap identification fits where the log shows the car on it, by name."""
 SPRUNG_MASS = Parameter("sprung_mass_kg", "kg", lambda car, setup: car.sprung_mass_kg, _scale_sprung_mass)
 """The sprung mass, its inertias with it. The slow travels see it only against a stiffness (a car twice as heavy
 on springs and bars twice as stiff, with twice the downforce, travels as far) and, its load transfer, only times

@@ -33,7 +33,7 @@ class HeaveSetup:
         """The element's keys of an axle's section (TOML-ready); the inerter's only where there is one."""
         out = {f"heave_{key}": getattr(self, key) for key in _HEAVE_SCALARS}
         if self.bump_stop is not None:
-            out[_HEAVE_STOP_KEY] = self.bump_stop.points()
+            out[HEAVE_STOP_KEY] = self.bump_stop.points()
         if self.inerter_kg > 0:
             out["heave_inerter_kg"] = self.inerter_kg
         return out
@@ -42,8 +42,8 @@ class HeaveSetup:
 INERTER_KEYS = ("inerter_kg", "inerter_motion_ratio")
 _HEAVE_SCALARS = ("motion_ratio", "spring_rate_n_per_m", "damping_ns_per_m")  # each "heave_" + this, always written
 _HEAVE_READ = (*_HEAVE_SCALARS, "inerter_kg")
-_HEAVE_STOP_KEY = "heave_bump_stop_force_n_vs_compression_m"
-HEAVE_KEYS = (*(f"heave_{key}" for key in _HEAVE_READ), _HEAVE_STOP_KEY)
+HEAVE_STOP_KEY = "heave_bump_stop_force_n_vs_compression_m"
+HEAVE_KEYS = (*(f"heave_{key}" for key in _HEAVE_READ), HEAVE_STOP_KEY)
 HEAVE_AND_INERTER_KEYS = (*INERTER_KEYS, *HEAVE_KEYS)
 """An axle section's optional keys that this module reads (absent: none)."""
 
@@ -60,11 +60,11 @@ def heave_and_inerter_fields(source: str, axle_name: str, data: dict, corner: di
         for key in _HEAVE_READ
         if f"heave_{key}" in data
     }
-    if _HEAVE_STOP_KEY in data:
-        stop = sheet_curve(source, f"{axle_name}.{_HEAVE_STOP_KEY}", data[_HEAVE_STOP_KEY], "linear")
+    if HEAVE_STOP_KEY in data:
+        stop = sheet_curve(source, f"{axle_name}.{HEAVE_STOP_KEY}", data[HEAVE_STOP_KEY], "linear")
         if stop.x[0] < 0 or stop.y[0] != 0 or not stop.is_monotone_increasing():
             raise SetupError(
-                f"{source}: {axle_name}.{_HEAVE_STOP_KEY}: expected a first point [packer gap >= 0, 0] and y never "
+                f"{source}: {axle_name}.{HEAVE_STOP_KEY}: expected a first point [packer gap >= 0, 0] and y never "
                 f"falling, got [{stop.x[0]:g}, {stop.y[0]:g}] first and y = {stop.y.tolist()}"
             )
         heave["bump_stop"] = stop
