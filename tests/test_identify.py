@@ -178,13 +178,14 @@ def test_a_parameter_the_travels_do_not_see_keeps_its_prior_spread():
 
 
 def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_whole_band(tmp_path, capsys):
-    """The whole-band check: the changed IndyCar's log, its road withheld as a real log's is, through
-    ``replay.lap --telemetry`` with no car or setup, only the static ride heights its team ran it at (``RAISED_M``
-    above the sheet's, so that its floor stays off the road): it identifies the car (on a flat road its slow
-    travels come to 6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line,
-    finds the drive on it over the whole band and replays it; the replayed travels match the log's within 2 % of
-    their RMS, nothing filtered (the first 2 s, the settling from rest, left out). Replayed at the iteration's step:
-    at the production step the drive replays a little worse (``drive_iteration.STEP_S``)."""
+    """The whole-band check: the changed IndyCar's log, its road withheld as a real log's is, through ``replay.lap
+    --telemetry`` with no car or setup, only the static ride heights its team ran it at (``RAISED_M`` above the
+    sheet's, so that its floor stays off the road): it identifies the car (on a flat road its slow travels come to
+    6-10 %, not 2 %: the road's slow part is missing), writes its sheets and says so in one line, reports its fit
+    stopped on the lift margin at the fronts (they run at 5.5 % of static on a flat road), finds the drive on it
+    over the whole band and replays it; the replayed travels match the log's within 2 % of their RMS, nothing
+    filtered (the first 2 s, the settling from rest, left out). Replayed at the iteration's step: at the production
+    step the drive replays a little worse (``drive_iteration.STEP_S``)."""
     car, setup = logged_car(RAISED_M)
     known = tmp_path / "known.toml"
     known.write_text(tomli_w.dumps(logged_ride_heights(RAISED_M)))
@@ -197,6 +198,10 @@ def test_replay_lap_on_a_log_of_a_changed_indycar_matches_its_travels_over_the_w
     assert lap.main([*argv, "--step", str(drive_iteration.STEP_S)]) == 0
     said = [line for line in capsys.readouterr().out.splitlines() if line.startswith("identified the logged car")]
     assert len(said) == 1 and str(out / "found.setup.toml") in said[0]
+    # its fronts run at 5.5 % of their static load on a flat road, under the lift margin: the fit stops on it
+    margin = json.loads((out / "found.identify.json").read_text())["lift_margin"]
+    fronts = [margin["least_tyre_load_share"][corner] for corner in ("fl", "fr")]
+    assert min(fronts) < identification.LIFT_MARGIN + 0.005, margin  # measured 8.00 and 8.22 %
     identified_car = load_car(out / "found.car.toml")
     identified = load_setup(out / "found.setup.toml", car=identified_car)
     ride_height_m = setup.ride_heights_m(car)
@@ -221,6 +226,22 @@ def test_a_wheel_the_log_shows_on_the_road_is_penalised_for_lifting():
     assert identification.lift_residual(share, ~on_road) == pytest.approx(np.zeros(4))
 
 
+def test_the_report_says_where_the_lift_margin_holds_the_fit():
+    """Two samples of four corners: fl well loaded, fr under the margin once, rl lifted once (judged), rr lifted but
+    where the log shows it in the air (not judged)."""
+    share = np.array([[0.9, 0.05, 0.5, 0.0], [0.8, 0.5, 0.0, 0.6]])
+    judged = np.array([[True, True, True, False], [True, True, True, True]])
+    margin = identification.LiftMargin.of(share, judged)
+    assert margin.least_share == pytest.approx([0.8, 0.05, 0.0, 0.6])
+    assert margin.samples_under.tolist() == [0, 1, 1, 0] and margin.samples_judged.tolist() == [2, 2, 2, 1]
+    assert margin.holds_fit
+    line = margin.line()
+    assert "at fr (50.0 % of the samples), rl (50.0 % of the samples): the fit is held there" in line, line
+    assert line.endswith("at rl its wheel leaves the road, which the log does not show"), line
+    assert not identification.LiftMargin.of(share.clip(0.5), judged).holds_fit
+    assert identification.LiftMargin.of(share, np.zeros_like(judged)) is None  # nothing judged: a log's own road
+
+
 def test_a_car_that_runs_a_wheel_light_over_its_own_road_is_identified_where_it_is():
     """The changed IndyCar run ``RAISED_M`` higher (its ride heights known) takes its inside fronts to 4-6 % of
     their static load over its road, under the lift margin a model on a flat road must keep. Identified from its
@@ -233,6 +254,7 @@ def test_a_car_that_runs_a_wheel_light_over_its_own_road_is_identified_where_it_
     logged = slow_response.replayed_lap(car, setup, drive, "light fronts")
     known = KnownFacts.from_dict(logged_ride_heights(RAISED_M), "its team's ride heights")
     identified = identification.identify(logged, Car.default(), load_setup(), known=known)
+    assert identified.lift_margin is None  # its loads were not judged
     off = {e.name: e.identified / truth[e.name] - 1 for e in identified.estimates if e.name in truth}
     assert len(off) == len(truth) and max(map(abs, off.values())) < 0.01, off
 

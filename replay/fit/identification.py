@@ -165,6 +165,71 @@ class Estimate:
 
 
 @dataclasses.dataclass(frozen=True)
+class LiftMargin:
+    """How the identified car's tyre loads stand against :data:`LIFT_MARGIN` where the lift penalty judged
+    them (on a flat road, :attr:`replay.fit.slow_response.SlowLog.lift_judged`). Where they fall under it, the fit
+    was held there by the margin, an assumption (docs/identify.md, step 3a), not by the log.
+
+    Attributes:
+        least_share: (4,) the least tyre load at the judged samples, a share of the static load; nan at a corner
+            never judged.
+        samples_under: (4,) how many judged samples are under :data:`LIFT_MARGIN`.
+        samples_judged: (4,) how many samples were judged.
+    """
+
+    least_share: np.ndarray
+    samples_under: np.ndarray
+    samples_judged: np.ndarray
+
+    @classmethod
+    def of(cls, load_share: np.ndarray, judged: np.ndarray) -> LiftMargin | None:
+        """From the load shares (n_samples, 4) and where they were judged; None where none was (a log's own
+        road)."""
+        if not judged.any():
+            return None
+        least = np.where(judged, load_share, np.inf).min(axis=0)
+        under = ((load_share < LIFT_MARGIN) & judged).sum(axis=0)
+        return cls(np.where(np.isfinite(least), least, np.nan), under, judged.sum(axis=0))
+
+    @property
+    def holds_fit(self) -> bool:
+        return bool(np.any(self.samples_under))
+
+    def report(self) -> dict:
+        return {
+            "margin_share": LIFT_MARGIN,
+            "least_tyre_load_share": dict(zip(CORNERS, [_rounded(v) for v in self.least_share], strict=True)),
+            "samples_under_margin": dict(zip(CORNERS, self.samples_under.tolist(), strict=True)),
+            "samples_judged": dict(zip(CORNERS, self.samples_judged.tolist(), strict=True)),
+            "holds_fit": self.holds_fit,
+        }
+
+    def line(self) -> str:
+        """The report's line: the least loads, and the corners where the margin holds the fit."""
+        least = ", ".join(f"{c} {100 * v:.1f} %" for c, v in zip(CORNERS, self.least_share, strict=True))
+        said = f"lift margin: the identified car's least tyre load on a flat road, of static: {least}"
+        margin = f"{100 * LIFT_MARGIN:g} %"
+        if not self.holds_fit:
+            return f"{said}; above {margin} at every corner, so the margin did not hold the fit"
+        held = ", ".join(
+            f"{c} ({100 * n / judged:.1f} % of the samples)"
+            for c, n, judged in zip(CORNERS, self.samples_under, self.samples_judged, strict=True)
+            if n
+        )
+        lifted = [c for c, v in zip(CORNERS, self.least_share, strict=True) if v <= 0.0]
+        off_road = f"; at {', '.join(lifted)} its wheel leaves the road, which the log does not show" if lifted else ""
+        return (
+            f"{said}; under the {margin} of static the model must keep where the log shows the wheel on the road, "
+            f"at {held}: the fit is held there by that margin, an assumption (docs/identify.md, step 3a), not by the "
+            f"log{off_road}"
+        )
+
+
+def _rounded(value: float) -> float | None:
+    return None if np.isnan(value) else round(float(value), 4)
+
+
+@dataclasses.dataclass(frozen=True)
 class Identification:
     """The identified car and setup, the log's travel per wheel travel at each corner (:data:`TRAVEL_GAINS`), every
     estimate (the parameters, the gains, then the four travel offsets), and the slow travel error per corner, % of
@@ -188,6 +253,8 @@ class Identification:
     """What makes the identification not credible: a value at its range's end or outside its class's range."""
     judged_class: str = ""
     """The class whose ranges the values were judged against; empty where the sheets are no class's."""
+    lift_margin: LiftMargin | None = None
+    """The identified car's tyre loads against the lift margin; None where they were not judged (a log's own road)."""
 
     @property
     def fitted_travel_gains(self) -> bool:
@@ -217,6 +284,7 @@ class Identification:
             "assumed": list(self.assumed),
             "credible": not self.problems,
             "not_credible": list(self.problems),
+            "lift_margin": None if self.lift_margin is None else self.lift_margin.report(),
         }
 
 
@@ -470,7 +538,7 @@ def identify(
     estimates = _estimates(names, units, starts, values, covariance, at_limit, spread, priors)
     x, estimates = _undetermined_stops_kept(fit, x, estimates)
     identified_car, identified_setup = fit.start.candidate(x[: len(parameters)])
-    simulated = fit.travel_m(x)
+    simulated, load_share = fit.simulated([x])[0]
     estimates += _offset_estimates(log, simulated, covariance, mean_jac, variance * tau)
     with fit.stage("verdicts", len(estimates), "quantities", timed=False) as bar:
         determined = sum(e.determined for e in estimates)
@@ -490,6 +558,7 @@ def identify(
         assumed=tuple(name for name, key in ASSUMED.items() if key not in known and name not in fitted),
         problems=tuple(_problems(estimates, class_ranges)),
         judged_class=class_ranges[0] if class_ranges else "",
+        lift_margin=LiftMargin.of(load_share, log.lift_judged),
     )
 
 

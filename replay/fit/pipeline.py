@@ -181,6 +181,8 @@ def format_report(identification: Identification) -> str:
             f"the log reads {gains[0]:.3g} (front) and {gains[2]:.3g} (rear) times the identified car's wheel travel: "
             f"with these sheets as --car and --setup, give travel_*_m a scale of 1/gain in the channel map"
         )
+    if identification.lift_margin is not None:
+        lines.append(identification.lift_margin.line())
     if not identification.settled:
         lines.append(f"note: the residual noise still moved after {ROUNDS} fits: the uncertainties are rough")
     if identification.problems:
