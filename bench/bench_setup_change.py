@@ -22,6 +22,7 @@ class's wall time is also given as a ratio to one replay of the default lap by t
     python bench/bench_setup_change.py gt3 indycar  # the classes named
     python bench/bench_setup_change.py --known-inertias  # the inertias known too, as from CAD or a swing test
     python bench/bench_setup_change.py --ride-height-weight 3  # the logged ride heights matched too
+    python bench/bench_setup_change.py --tie-rear-road  # one road under both axles (replay.lap's option)
 """
 
 from __future__ import annotations
@@ -244,7 +245,14 @@ def physical(car: Car, setup: Setup) -> dict[str, float]:
     return {"sprung_mass_kg": car.sprung_mass_kg} | {p.name: p.value(car, setup) for p in _parameters(setup)}
 
 
-def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False, ride_height_weight: float = 0.0) -> dict:
+def run_class(
+    name: str,
+    seed: int,
+    bar: tqdm,
+    known_inertias: bool = False,
+    ride_height_weight: float = 0.0,
+    tie_rear_road: bool = False,
+) -> dict:
     """One class's record: the unseen car, the identification and drive found, and the changes compared, as
     predicted on the identified car and on the true car over the drive found for each."""
     started = time.perf_counter()
@@ -264,7 +272,7 @@ def run_class(name: str, seed: int, bar: tqdm, known_inertias: bool = False, rid
     def at_pass(iteration: drive_iteration.Iteration) -> None:
         bar.set_postfix_str(f"{name}: drive pass {iteration.number}, {iteration.score:.1f} %")
 
-    weighed = {"ride_height_weight": ride_height_weight}
+    weighed = {"ride_height_weight": ride_height_weight, "tie_rear_road": tie_rear_road}
     found = drive_iteration.identify_logged_drive(
         result.wheel_travel_lap(log), result.car, result.setup, name, progress=at_pass, **weighed
     )
@@ -353,6 +361,9 @@ def main(argv: list[str] | None = None) -> None:
         metavar="W",
         help="match the logged ride heights too, a metre of them as W metres of travel (default: off)",
     )
+    parser.add_argument(
+        "--tie-rear-road", action="store_true", help="find one road under both axles, the rear's a wheelbase later"
+    )
     args = parser.parse_args(argv)
     classes = args.classes
     records = []
@@ -360,11 +371,12 @@ def main(argv: list[str] | None = None) -> None:
     with tqdm(total=len(classes), desc="setup-change prediction", unit="class") as bar:
         for name in classes:
             seed = SEED + car_classes().index(name)
-            records.append(run_class(name, seed, bar, args.known_inertias, args.ride_height_weight))
+            records.append(run_class(name, seed, bar, args.known_inertias, args.ride_height_weight, args.tie_rear_road))
             run = {
                 "duration_s": DURATION_S,
                 "known_inertias": args.known_inertias,
                 "ride_height_weight": args.ride_height_weight,
+                "tie_rear_road": args.tie_rear_road,
                 "classes": records,
             }
             write_atomically(OUT, json.dumps(run, indent=1))
