@@ -193,9 +193,11 @@ class LiftMargin:
 
     @property
     def holds_fit(self) -> bool:
+        """Whether any judged sample is under the margin: the margin's penalty then bears on where the fit ended."""
         return bool(np.any(self.samples_under))
 
     def report(self) -> dict:
+        """The JSON report's ``lift_margin``."""
         return {
             "margin_share": LIFT_MARGIN,
             "least_tyre_load_share": dict(zip(CORNERS, [_rounded(v) for v in self.least_share], strict=True)),
