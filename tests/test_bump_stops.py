@@ -140,13 +140,13 @@ def test_a_heave_element_the_downforce_puts_on_its_packers_has_them_identified_w
     assert estimate.identified == pytest.approx(ON_PACKERS_GAP_M, abs=1e-3), estimate  # measured 5.8 mm
     assert result.setup.front.heave.bump_stop.x[0] == pytest.approx(estimate.identified)
     for name, truth in (("aero.cl_a_m2", setup.aero.cl_a_m2), ("cog_height_m", setup.cog_height_m)):
-        assert estimates[name].identified == pytest.approx(truth, rel=0.03), name  # measured 1.1 % and 0.2 %
+        assert estimates[name].identified == pytest.approx(truth, rel=0.03), name  # measured 1.0 % and 0.2 %
 
     sheet_gap_m = class_car_and_setup("f3")[1].front.heave.bump_stop.x[0]
     _, held = _identified_f3(sheet_gap_m)  # what identification did before it fitted the packers
     assert "front.heave_packer_gap_m" not in _estimates(held)
-    assert _estimates(held)["aero.cl_a_m2"].identified < 0.95 * setup.aero.cl_a_m2  # measured 9.4 % low
-    assert max(held.error_pct[:2]) > 1.5 * max(result.error_pct[:2])  # measured 17.9 % against 9.3 %
+    assert _estimates(held)["aero.cl_a_m2"].identified < 0.95 * setup.aero.cl_a_m2  # measured 9.5 % low
+    assert max(held.error_pct[:2]) > 1.5 * max(result.error_pct[:2])  # measured 18.0 % against 9.5 %
 
 
 def test_a_known_packer_gap_needs_a_heave_element_with_packers():

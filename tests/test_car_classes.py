@@ -99,6 +99,25 @@ def test_the_proposal_finds_the_class_of_a_lap_its_sheets_made_and_that_lap_is_c
     assert (proposal.car_sheet, proposal.setup_sheet) == class_sheets(name)
 
 
+def test_a_classs_drive_runs_its_rear_wheels_on_the_front_road_a_wheelbase_later():
+    """At the class's speed, not the IndyCar's for which the default lap made its rear road: the Formula Student's
+    rear wheels meet what its fronts met wheelbase / (mean speed over that time) earlier (a time delay here, where
+    the drive builds it along the distance run)."""
+    drive = car_class.class_drive("formula_student", 20.0)
+    wheelbase_m = car_class.class_car_and_setup("formula_student")[0].wheelbase_m
+    time_s, speed_mps = drive.time_s, drive.speed_mps
+    later = time_s > 1.0  # past the first wheelbase
+    delay_s = wheelbase_m / speed_mps[later]
+    for _ in range(3):  # the speed varies within the delay: the mean over it
+        span = time_s[later, None] - delay_s[:, None] * np.linspace(0.0, 1.0, 9)
+        delay_s = wheelbase_m / np.interp(span, time_s, speed_mps).mean(axis=1)
+    for front, rear in ((0, 2), (1, 3)):
+        met = np.interp(time_s[later] - delay_s, time_s, drive.road_m[:, front])
+        np.testing.assert_allclose(drive.road_m[later, rear], met, atol=2e-4)  # measured 0.11 mm at the most
+    indycar = car_class.class_drive("indycar", 20.0)
+    assert np.abs(drive.road_m[later, 2] - indycar.road_m[later, 2]).max() > 1e-3  # not the lap's own rear road
+
+
 def test_a_lap_read_by_pots_is_judged_without_its_travels():
     logged, _ = _class_lap("gt3")
     assert "travel" in car_class.lap_figures(logged)

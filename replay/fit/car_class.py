@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from replay.conventions import GRAVITY_MPS2
+from replay.fit.drive_signals import rear_on_front_road
 from replay.fit.slow_response import replayed_lap
 from replay.full_car.car import Car, car_classes, class_sheets, load_car
 from replay.full_car.rig import PRODUCTION_STEP_S
@@ -135,13 +136,18 @@ def class_car_and_setup(name: str) -> tuple[Car, Setup]:
 def class_drive(name: str, duration_s: float) -> Drive:
     """The first ``duration_s`` of the default lap (replay/road/track.py, made for the IndyCar) at the production
     step, its speed, lateral and longitudinal accelerations scaled by class ``name``'s figures (:data:`CLASS_FIGURES`)
-    over the IndyCar's sheets' own replay of it, its road kept: what a car of that class meets on that road."""
+    over the IndyCar's sheets' own replay of it: what a car of that class meets on that road. The front wheels' road is
+    kept and each rear wheel runs on it a wheelbase later at the class's speed, the class car's wheelbase (the lap's
+    own rear road is the IndyCar's, a wheelbase later at the IndyCar's speed)."""
     base = default_lap().resampled(PRODUCTION_STEP_S, duration_s=duration_s)
     figures = lap_figures(replayed_lap(*class_car_and_setup("indycar"), base))
     _, speed, lateral, longitudinal = CLASS_FIGURES[name]
+    speed_mps = base.speed_mps * speed / figures["top speed"]
+    wheelbase_m = class_car_and_setup(name)[0].wheelbase_m
     return dataclasses.replace(
         base,
-        speed_mps=base.speed_mps * speed / figures["top speed"],
+        road_m=rear_on_front_road(base.road_m, base.time_s, speed_mps, wheelbase_m),
+        speed_mps=speed_mps,
         ay_mps2=base.ay_mps2 * lateral / figures["lateral"],
         ax_mps2=base.ax_mps2 * longitudinal / figures["longitudinal"],
     )

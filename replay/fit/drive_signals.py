@@ -82,16 +82,31 @@ def high_passed(values: np.ndarray, dt_s: float, gain: Callable[[np.ndarray], np
     return np.fft.irfft(np.fft.rfft(values - values.mean(), n_fft) * weights * gain(omega), n_fft)[:n]
 
 
+def distance_run_m(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray:
+    """(n,) the distance run from the start, m: the speed integrated by trapezoids."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (speed_mps[1:] + speed_mps[:-1]) * np.diff(time_s))])
+
+
+def rear_on_front_road(road_m: np.ndarray, time_s: np.ndarray, speed_mps: np.ndarray, wheelbase_m: float) -> np.ndarray:
+    """``road_m`` (n, 4) with each rear wheel on its front wheel's road a wheelbase later (delay = wheelbase /
+    speed), as a car's rear wheels meet the road its fronts ran over; over its first wheelbase, the road's start."""
+    distance_m = distance_run_m(time_s, speed_mps)
+    out = road_m.copy()
+    for front, rear in ((0, 2), (1, 3)):
+        out[:, rear] = np.interp(distance_m - wheelbase_m, distance_m, road_m[:, front])
+    return out
+
+
 def one_road(road_m: np.ndarray, time_s: np.ndarray, speed_mps: np.ndarray, wheelbase_m: float) -> np.ndarray:
     """The road (n, 4) nearest ``road_m`` on which each rear wheel follows its front one a wheelbase later
-    (delay = wheelbase / speed): per track, the road along the distance run is the mean of what the front wheel
+    (:func:`rear_on_front_road`): per track, the road along the distance run is the mean of what the front wheel
     and (a wheelbase on) the rear wheel were given there; the rear wheel's first wheelbase is the road's start."""
-    distance_m = np.concatenate([[0.0], np.cumsum(0.5 * (speed_mps[1:] + speed_mps[:-1]) * np.diff(time_s))])
-    out = np.empty_like(road_m)
+    distance_m = distance_run_m(time_s, speed_mps)
+    fronts = road_m.copy()
     for front, rear in ((0, 2), (1, 3)):
         ahead = distance_m + wheelbase_m
         rear_there = np.interp(ahead, distance_m, road_m[:, rear])
-        track = np.where(ahead <= distance_m[-1] + 1e-9, 0.5 * (road_m[:, front] + rear_there), road_m[:, front])
-        out[:, front] = track
-        out[:, rear] = np.interp(distance_m - wheelbase_m, distance_m, track)
-    return out
+        fronts[:, front] = np.where(
+            ahead <= distance_m[-1] + 1e-9, 0.5 * (road_m[:, front] + rear_there), road_m[:, front]
+        )
+    return rear_on_front_road(fronts, time_s, speed_mps, wheelbase_m)
