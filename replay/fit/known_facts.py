@@ -248,18 +248,18 @@ class KnownFacts:
                 section["spring_force_n_vs_compression_m"] = scaled_curve(curve, factor)
             if f"{axle}.roll_stiffness_nm_per_deg" in self:
                 section["roll_stiffness_nm_per_deg"] = self.value(f"{axle}.roll_stiffness_nm_per_deg")
-            if f"{axle}.bump_stop_gap_m" in self:
-                key, gap_m = "bump_stop_force_n_vs_travel_m", self.value(f"{axle}.bump_stop_gap_m")
-                section[key] = shifted_bump_stop(section[key], gap_m)
-            if f"{axle}.heave_packer_gap_m" in self:
-                if HEAVE_STOP_KEY not in section:
+            for fact, key in (
+                ("bump_stop_gap_m", "bump_stop_force_n_vs_travel_m"),
+                ("heave_packer_gap_m", HEAVE_STOP_KEY),
+            ):
+                if f"{axle}.{fact}" not in self:
+                    continue
+                if key not in section:  # every axle has bump stops; a heave element's packers, only where it has one
                     raise KnownFactsError(
-                        f"{self.source}: {axle}.heave_packer_gap_m: expected a setup whose {axle} axle has a heave "
-                        f"element with packers ({HEAVE_STOP_KEY}), got a setup without them"
+                        f"{self.source}: {axle}.{fact}: expected a setup whose {axle} axle has a heave element with "
+                        f"packers ({key}), got a setup without them"
                     )
-                section[HEAVE_STOP_KEY] = shifted_bump_stop(
-                    section[HEAVE_STOP_KEY], self.value(f"{axle}.heave_packer_gap_m")
-                )
+                section[key] = shifted_bump_stop(section[key], self.value(f"{axle}.{fact}"))
         if self.ride_heights_known:
             data.pop("cog_height_m", None)
             for axle in AXLES:
